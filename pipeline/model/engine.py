@@ -1,0 +1,308 @@
+"""Monte Carlo engine: validate, seed, allocate, run the kernel block by block, reduce.
+
+The public entry point is :func:`simulate`.  It knows lattices, q-distributions and depth
+schedules, and nothing of YAML, Dask or files.  Output is a :class:`Statistics` of sufficient
+statistics that merge exactly (:meth:`Statistics.merge`), bit for bit whatever the grouping of
+realisations into calls.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from . import kernel
+from .kernel import BLOCK, STATUS_OK
+from .lattice import Lattice
+from .qdist import QDist
+from .stats import DyadicSum
+
+FLOAT32_EXACT = 2.0**24
+"""Beyond this magnitude float32 weights lose the grain weight ``w0 = 1`` to rounding."""
+
+
+class NonFiniteWeight(FloatingPointError):
+    """A weight stopped being finite; names the realisation and the depth."""
+
+
+@dataclass(frozen=True)
+class Histogram:
+    """Uniform bins of the normalised weight ``v`` on ``[lo, hi)`` (plus under/overflow).
+
+    ``v = w * scale / (t + 1)`` when ``per_depth`` (periodic walls: ``scale = 1/w0``),
+    else ``v = w * scale`` (absorbing walls: ``scale = 1/(w0 L^2)``).
+    """
+
+    lo: float
+    hi: float
+    n_bins: int
+    scale: float
+    per_depth: bool
+
+    @property
+    def edges(self) -> np.ndarray:
+        return np.linspace(self.lo, self.hi, self.n_bins + 1)
+
+
+@dataclass(frozen=True)
+class Observables:
+    """What to accumulate.  Anything left empty costs nothing.
+
+    - ``depths``: depths ``t`` (layers) at which each realisation's ``W_r(t)`` (eq. c1), absorbed
+      weight and conservation residual are kept;
+    - ``profile_depths``: depths at which ``sum_r w_i`` and ``sum_r w_i^2`` are accumulated;
+    - ``window``: ``(start, stop)`` depths, ``stop`` exclusive, over which the profile (and
+      ``histogram``, if given) is averaged, layer by layer.
+    """
+
+    depths: tuple[int, ...] = ()
+    profile_depths: tuple[int, ...] = ()
+    window: tuple[int, int] | None = None
+    histogram: Histogram | None = None
+
+    def __post_init__(self):
+        for name in ("depths", "profile_depths"):
+            v = tuple(sorted(set(int(x) for x in getattr(self, name))))
+            if v and v[0] < 0:
+                raise ValueError(f"{name} must be >= 0, got {v[0]}")
+            object.__setattr__(self, name, v)
+        if self.window is not None:
+            a, b = (int(x) for x in self.window)
+            if not 0 <= a < b:
+                raise ValueError(f"window must satisfy 0 <= start < stop, got {self.window!r}")
+            object.__setattr__(self, "window", (a, b))
+        if self.histogram is not None and self.window is None:
+            raise ValueError("a histogram is accumulated over a window; give window=(start, stop)")
+
+    @property
+    def depth_max(self) -> int:
+        """Deepest layer any observable reads; the kernel stops there."""
+        m = max(self.depths + self.profile_depths + (0,))
+        if self.window is not None:
+            m = max(m, self.window[1] - 1)
+        return m
+
+
+@dataclass
+class Statistics:
+    """Sufficient statistics of a set of realisations of one parameter point.
+
+    Per realisation (rows in ``realisations`` order): ``mean_weight`` ``W_r(t)`` (R x n_depths),
+    ``absorbed`` (cumulative absorbed weight), ``residual`` (relative conservation residual).
+    Summed over realisations (:class:`DyadicSum`): ``profile_w``, ``profile_w2``
+    (n_profile_depths x n_sites); ``window_w``, ``window_w2`` (parity x n_sites, summed over the
+    window's layers too).  ``window_layers[p]``: layers of parity ``p`` in the window.
+    ``histogram``: counts (n_bins + 2, under- and overflow first and last).
+    """
+
+    realisations: np.ndarray
+    depths: np.ndarray
+    mean_weight: np.ndarray
+    absorbed: np.ndarray
+    residual: np.ndarray
+    profile_depths: np.ndarray
+    profile_w: DyadicSum
+    profile_w2: DyadicSum
+    window_layers: np.ndarray
+    window_w: DyadicSum
+    window_w2: DyadicSum
+    histogram: np.ndarray
+    final_weights: np.ndarray | None = None
+    site_updates: int = 0
+
+    @property
+    def n_realisations(self) -> int:
+        return int(self.realisations.size)
+
+    def merge(self, other: "Statistics") -> "Statistics":
+        """Statistics of the union of two disjoint realisation sets (same observables)."""
+        if not (np.array_equal(self.depths, other.depths)
+                and np.array_equal(self.profile_depths, other.profile_depths)
+                and np.array_equal(self.window_layers, other.window_layers)):
+            raise ValueError("cannot merge statistics of different observables")
+        if np.intersect1d(self.realisations, other.realisations).size:
+            raise ValueError("cannot merge statistics that share realisations")
+        r = np.concatenate([self.realisations, other.realisations])
+        order = np.argsort(r, kind="stable")
+
+        def cat(a, b):
+            return np.concatenate([a, b])[order]
+
+        fw = None
+        if self.final_weights is not None and other.final_weights is not None:
+            fw = cat(self.final_weights, other.final_weights)
+        return Statistics(
+            r[order], self.depths, cat(self.mean_weight, other.mean_weight),
+            cat(self.absorbed, other.absorbed), cat(self.residual, other.residual),
+            self.profile_depths, self.profile_w.merge(other.profile_w),
+            self.profile_w2.merge(other.profile_w2), self.window_layers,
+            self.window_w.merge(other.window_w), self.window_w2.merge(other.window_w2),
+            self.histogram + other.histogram, fw, self.site_updates + other.site_updates,
+        )
+
+
+def stream_key(*parts: object) -> tuple[int, int]:
+    """Stable 128-bit key (two uint64) naming a parameter point's family of random streams."""
+    h = hashlib.sha256(repr(parts).encode()).digest()
+    return int.from_bytes(h[:8], "little"), int.from_bytes(h[8:16], "little")
+
+
+def seed_states(seed: int, key: Sequence[int], realisations: np.ndarray) -> np.ndarray:
+    """xoshiro256+ states ``(4, R)`` uint64: realisation ``r`` of stream family ``key`` under sweep
+    seed ``seed`` always gets ``SeedSequence(seed, spawn_key=(*key, r))``'s state."""
+    out = np.empty((4, len(realisations)), dtype=np.uint64)
+    for n, r in enumerate(realisations):
+        st = np.random.SeedSequence(int(seed), spawn_key=(*map(int, key), int(r)))
+        out[:, n] = st.generate_state(4, np.uint64)
+        if not out[:, n].any():  # pragma: no cover - probability 2^-256
+            out[0, n] = 1
+    return out
+
+
+def check_float32(lattice: Lattice, w0: float, observables: Observables) -> None:
+    """Refuse a float32 run whose weights would exceed 2^24 grain weights (rounding eats w0)."""
+    t = observables.depth_max
+    layers = t + 1.0
+    if lattice.absorbing:  # the stationary mean's maximum, eq. b6/b7
+        layers = min(layers, lattice.wall_span**2 / (8 * lattice.gamma))
+    bound = layers * abs(w0)
+    if w0 != 0 and bound / abs(w0) > FLOAT32_EXACT:
+        raise ValueError(
+            f"float32 is unsafe here: weights reach ~{bound:.3g} = {bound / abs(w0):.3g} w0 "
+            f"> 2^24 w0 at depth {t}; use float64")
+
+
+def simulate(
+    lattice: Lattice,
+    q_dist: QDist,
+    w0: float,
+    observables: Observables,
+    realisations: Sequence[int] | range,
+    seed: int = 0,
+    key: Sequence[int] = (0, 0),
+    dtype: type = np.float64,
+    initial_weights: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,
+    keep_final: bool = False,
+    on_block: Callable[[int], None] | None = None,
+) -> Statistics:
+    """Run realisations ``realisations`` of the q-model (eqs. 1-2) and return their statistics.
+
+    ``w0``: grain weight (any unit; every weight is in that unit).  ``initial_weights``: the top
+    layer ``w_i(0)``, ``(R, n_sites)`` array or ``f(realisations) -> array``; default ``w0``
+    everywhere (the paper).  ``key``: the parameter point's stream family (:func:`stream_key`).
+    ``on_block(n)`` is called after each block of ``n`` realisations (progress reporting).
+    """
+    dtype = np.dtype(dtype)
+    if dtype not in (np.float64, np.float32):
+        raise ValueError(f"dtype must be float64 or float32, got {dtype}")
+    if not math.isfinite(w0) or w0 < 0:
+        raise ValueError(f"w0 must be finite and >= 0, got {w0!r}")
+    realisations = np.asarray(list(realisations), dtype=np.int64)
+    if realisations.size == 0:
+        raise ValueError("no realisations to run")
+    if np.any(np.diff(realisations) <= 0) or realisations[0] < 0:
+        raise ValueError("realisations must be distinct, ascending and >= 0")
+    if dtype == np.float32:
+        check_float32(lattice, w0, observables)
+    obs = observables
+    n = lattice.n_sites
+    P = lattice.n_parity
+    depth_max = obs.depth_max
+    rec = np.array(obs.depths, dtype=np.int64)
+    prof = np.array(obs.profile_depths, dtype=np.int64)
+    win = obs.window or (0, 0)
+    hist = obs.histogram
+    n_bins = hist.n_bins if hist else 0
+    R = realisations.size
+
+    init = None
+    if initial_weights is not None:
+        init = initial_weights(realisations) if callable(initial_weights) else initial_weights
+        init = np.asarray(init, dtype=np.float64)
+        if init.shape != (R, n):
+            raise ValueError(f"initial_weights must have shape {(R, n)}, got {init.shape}")
+        if not np.all(np.isfinite(init)) or np.any(init < 0):
+            raise ValueError("initial_weights must be finite and >= 0")
+
+    states = seed_states(seed, key, realisations)
+    mean_w = np.empty((R, rec.size))
+    absorbed = np.empty((R, rec.size))
+    residual = np.empty((R, rec.size))
+    prof_w = DyadicSum((prof.size, n))
+    prof_w2 = DyadicSum((prof.size, n))
+    win_w = DyadicSum((P, n))
+    win_w2 = DyadicSum((P, n))
+    hist_total = np.zeros(n_bins + 2, dtype=np.int64)
+    final = np.empty((R, n), dtype=dtype) if keep_final else None
+    win_layers = np.zeros(P, dtype=np.int64)
+    w0c = dtype.type(w0)
+
+    for b0 in range(0, R, BLOCK):
+        lanes = min(BLOCK, R - b0)
+        w = np.zeros((n + 1, BLOCK), dtype=dtype)
+        n_top = int(lattice.n_active[0])
+        if init is None:
+            w[:n_top] = w0c
+        else:
+            w[:n, :lanes] = init[b0:b0 + lanes].T
+            w[:n_top, lanes:] = w0c
+        w = w.ravel()
+        nxt = np.zeros_like(w)
+        s = np.empty((4, BLOCK), dtype=np.uint64)
+        s[:, :lanes] = states[:, b0:b0 + lanes]
+        s[:, lanes:] = states[:, b0:b0 + 1]  # idle lanes: any valid state, results discarded
+        s = s.ravel()
+        rm = np.zeros((rec.size, BLOCK))
+        ra = np.zeros((rec.size, BLOCK))
+        rr = np.zeros((rec.size, BLOCK))
+        pw = np.zeros((prof.size, n * BLOCK))
+        pw2 = np.zeros((prof.size, n * BLOCK))
+        nw = n * BLOCK if obs.window else 0
+        ww, wwc, ww2, ww2c = (np.zeros((P, nw)) for _ in range(4))
+        wc = np.zeros(P, dtype=np.int64)
+        hc = np.zeros((n_bins + 2, BLOCK), dtype=np.int64)
+        status, depth = kernel.run_block(
+            w, nxt, lattice.targets, lattice.n_active, w0c, q_dist.code, q_dist.kernel_alpha,
+            lattice.N, s, depth_max, rec, rm, ra, rr, prof, pw, pw2, win[0], win[1],
+            ww, wwc, ww2, ww2c, wc, hist is not None, hist.lo if hist else 0.0,
+            hist.n_bins / (hist.hi - hist.lo) if hist else 1.0, hist.scale if hist else 1.0,
+            bool(hist.per_depth) if hist else False, hc,
+        )
+        w = w.reshape(n + 1, BLOCK)
+        if status != STATUS_OK:
+            i = int(np.searchsorted(rec, depth))
+            bad = [int(realisations[b0 + l]) for l in range(lanes) if not np.isfinite(rm[i, l])]
+            raise NonFiniteWeight(
+                f"non-finite weight at depth {depth} in realisation(s) {bad} (lattice "
+                f"{lattice.name}, L = {lattice.L}, q_dist {q_dist.label}, w0 = {w0})")
+        if not np.all(np.isfinite(w[:, :lanes])):
+            raise NonFiniteWeight(f"non-finite weight at depth {depth_max} (lattice "
+                                  f"{lattice.name}, L = {lattice.L}, q_dist {q_dist.label}, w0 = {w0})")
+        mean_w[b0:b0 + lanes] = rm[:, :lanes].T
+        absorbed[b0:b0 + lanes] = ra[:, :lanes].T
+        residual[b0:b0 + lanes] = rr[:, :lanes].T
+        pw, pw2 = pw.reshape(prof.size, n, BLOCK), pw2.reshape(prof.size, n, BLOCK)
+        win_sum = (ww - wwc).reshape(P, -1, BLOCK)
+        win_sum2 = (ww2 - ww2c).reshape(P, -1, BLOCK)
+        for l in range(lanes):
+            r = int(realisations[b0 + l])
+            if prof.size:
+                prof_w.add_leaf(r, pw[:, :, l])
+                prof_w2.add_leaf(r, pw2[:, :, l])
+            if obs.window:
+                win_w.add_leaf(r, win_sum[:, :, l])
+                win_w2.add_leaf(r, win_sum2[:, :, l])
+        hist_total += hc[:, :lanes].sum(axis=1)
+        win_layers = wc
+        if final is not None:
+            final[b0:b0 + lanes] = w[:n, :lanes].T
+        if on_block is not None:
+            on_block(lanes)
+
+    site_updates = int(round(lattice.sites_per_layer * depth_max * R))
+    return Statistics(realisations, rec, mean_w, absorbed, residual, prof, prof_w, prof_w2,
+                      win_layers, win_w, win_w2, hist_total, final, site_updates)

@@ -1,0 +1,514 @@
+"""Numba kernel of the q-model, eqs. 1-2: ``w_i(t+1) = w0 + sum_j q_ij(t) w_j(t)``.
+
+Pure: arrays and scalars in, preallocated arrays filled; no I/O, no configuration, no logging.
+A *block* of ``BLOCK`` realisations is advanced together; realisations are the innermost,
+contiguous axis of every array, so the compiler vectorises across them (AVX-512), and each
+realisation (lane) owns one xoshiro256+ generator (Blackman & Vigna 2018; doubles from the upper
+53 bits).  The lattice enters only through its ``targets`` table (see ``lattice.py``), so every
+lattice runs the same loop: bead ``j`` scatters ``q_k w_j`` onto ``targets[p, j, k]``; the row
+``n_sites`` is the wall, whose content is the load absorbed in that layer.
+
+The last of a bead's ``N`` shares is ``w_j`` minus the others, so each bead passes on exactly its
+load up to one rounding per share and the total weight is conserved to rounding.
+"""
+
+from __future__ import annotations
+
+from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
+
+import numpy as np
+from numba import literally, njit, types
+from numba.extending import overload
+
+from .qdist import DIRICHLET, FIXED, SINGULAR, UNIFORM
+
+BLOCK = 32
+"""Realisations advanced together (the SIMD lanes); a compile-time constant of the loops."""
+
+_TWO_M53 = 1.0 / 9007199254740992.0
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+
+
+_U = np.uint64
+UB = np.uint64(BLOCK)
+
+
+@njit(inline="always")
+def _next_double(s, l):
+    """One xoshiro256+ step of lane ``l`` (uint64) of the flat state ``s`` (4 x BLOCK): U[0, 1)."""
+    s0 = s[l]
+    s1 = s[UB + l]
+    s2 = s[_U(2) * UB + l]
+    s3 = s[_U(3) * UB + l]
+    result = s0 + s3
+    t = s1 << _U(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = (s3 << _U(45)) | (s3 >> _U(19))
+    s[l] = s0
+    s[UB + l] = s1
+    s[_U(2) * UB + l] = s2
+    s[_U(3) * UB + l] = s3
+    return np.float64(result >> _U(11)) * _TWO_M53
+
+
+@njit
+def _std_normal(s, l):
+    # Box-Muller on (0, 1]: 1 - U avoids log(0).
+    u1 = 1.0 - _next_double(s, l)
+    u2 = _next_double(s, l)
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+
+
+@njit
+def _log_gamma_variate(s, l, alpha):
+    """log of a Gamma(alpha, 1) variate (Marsaglia & Tsang 2000; alpha < 1 by the boost
+    ``G(a) = G(a + 1) U^(1/a)``, kept in logs so tiny alpha never underflows to 0/0)."""
+    a = alpha if alpha >= 1.0 else alpha + 1.0
+    dd = a - 1.0 / 3.0
+    c = 1.0 / np.sqrt(9.0 * dd)
+    while True:
+        x = _std_normal(s, l)
+        v = 1.0 + c * x
+        if v <= 0.0:
+            continue
+        v = v * v * v
+        u = 1.0 - _next_double(s, l)
+        if np.log(u) < 0.5 * x * x + dd - dd * v + dd * np.log(v):
+            break
+    lg = np.log(dd * v)
+    if alpha < 1.0:
+        lg += np.log(1.0 - _next_double(s, l)) / alpha
+    return lg
+
+
+@njit
+def _draw_fractions(q, s, dist, alpha, N, lg):
+    """Fill ``q[k B + l]`` (``k < N - 1``) with one bead's fractions, for every lane ``l``."""
+    if dist == UNIFORM and N == 3:
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            a = _next_double(s, l)
+            b = _next_double(s, l)
+            lo = min(a, b)
+            q[l] = lo
+            q[UB + l] = max(a, b) - lo
+    elif dist == UNIFORM and N == 4:
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            a = _next_double(s, l)
+            b = _next_double(s, l)
+            c = _next_double(s, l)
+            lo = min(a, b)
+            hi = max(a, b)
+            x1 = min(lo, c)
+            mid = max(lo, min(hi, c))
+            q[l] = x1
+            q[UB + l] = mid - x1
+            q[_U(2) * UB + l] = max(hi, c) - mid
+    elif dist == FIXED:
+        for l0 in range((N - 1) * BLOCK):
+            q[l0] = 1.0 / N
+    elif dist == SINGULAR:
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            pick = min(int(_next_double(s, l) * N), N - 1)
+            for k in range(N - 1):
+                q[_U(k) * UB + l] = 1.0 if k == pick else 0.0
+    else:
+        # Dirichlet(alpha) (and uniform for N > 4): normalised Gamma variates, in logs.
+        a = alpha if dist == DIRICHLET else 1.0
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            m = -np.inf
+            for k in range(N):
+                lg[k] = _log_gamma_variate(s, l, a)
+                m = max(m, lg[k])
+            tot = 0.0
+            for k in range(N):
+                lg[k] = np.exp(lg[k] - m)
+                tot += lg[k]
+            for k in range(N - 1):
+                q[_U(k) * UB + l] = lg[k] / tot
+
+
+@njit(inline="always")
+def _dirichlet_lane(s, l, alpha, N, lg):
+    """Dirichlet(alpha) fractions of one lane into ``lg[:N]`` (normalised Gamma variates)."""
+    m = -np.inf
+    for k in range(N):
+        lg[k] = _log_gamma_variate(s, l, alpha)
+        m = max(m, lg[k])
+    tot = 0.0
+    for k in range(N):
+        lg[k] = np.exp(lg[k] - m)
+        tot += lg[k]
+    for k in range(N):
+        lg[k] /= tot
+
+
+# Fractions of one bead for lane ``l``: one small function per (distribution, N), each returning
+# the first N - 1 fractions (the last share is the remainder).  ``dist`` and ``N`` reach the
+# kernel as compile-time literals (``numba.literally``), and :func:`_fractions` resolves to one of
+# these at compile time, so every combination compiles to its own branch-free, vectorisable loop
+# (a run-time branch on ``dist`` inside the lane loop would stop vectorisation).
+
+
+@njit(inline="always")
+def _uniform2(s, l, alpha, lg):
+    return _next_double(s, l)
+
+
+@njit(inline="always")
+def _fixed2(s, l, alpha, lg):
+    return 0.5
+
+
+@njit(inline="always")
+def _singular2(s, l, alpha, lg):
+    return 1.0 if _next_double(s, l) < 0.5 else 0.0
+
+
+@njit
+def _dirichlet2(s, l, alpha, lg):
+    _dirichlet_lane(s, l, alpha, 2, lg)
+    return lg[0]
+
+
+@njit(inline="always")
+def _uniform3(s, l, alpha, lg):
+    # spacings of two sorted uniforms: uniform on the simplex
+    a = _next_double(s, l)
+    b = _next_double(s, l)
+    lo = min(a, b)
+    return lo, max(a, b) - lo
+
+
+@njit(inline="always")
+def _fixed3(s, l, alpha, lg):
+    return 1.0 / 3.0, 1.0 / 3.0
+
+
+@njit(inline="always")
+def _singular3(s, l, alpha, lg):
+    pick = min(int(_next_double(s, l) * 3.0), 2)
+    return (1.0 if pick == 0 else 0.0), (1.0 if pick == 1 else 0.0)
+
+
+@njit
+def _dirichlet3(s, l, alpha, lg):
+    _dirichlet_lane(s, l, alpha, 3, lg)
+    return lg[0], lg[1]
+
+
+@njit(inline="always")
+def _uniform4(s, l, alpha, lg):
+    # spacings of three sorted uniforms: uniform on the simplex
+    a = _next_double(s, l)
+    b = _next_double(s, l)
+    c = _next_double(s, l)
+    lo = min(a, b)
+    hi = max(a, b)
+    x1 = min(lo, c)
+    mid = max(lo, min(hi, c))
+    return x1, mid - x1, max(hi, c) - mid
+
+
+@njit(inline="always")
+def _fixed4(s, l, alpha, lg):
+    return 0.25, 0.25, 0.25
+
+
+@njit(inline="always")
+def _singular4(s, l, alpha, lg):
+    pick = min(int(_next_double(s, l) * 4.0), 3)
+    return (1.0 if pick == 0 else 0.0), (1.0 if pick == 1 else 0.0), (1.0 if pick == 2 else 0.0)
+
+
+@njit
+def _dirichlet4(s, l, alpha, lg):
+    _dirichlet_lane(s, l, alpha, 4, lg)
+    return lg[0], lg[1], lg[2]
+
+
+_FRACTIONS = {
+    (UNIFORM, 2): _uniform2, (FIXED, 2): _fixed2, (SINGULAR, 2): _singular2, (DIRICHLET, 2): _dirichlet2,
+    (UNIFORM, 3): _uniform3, (FIXED, 3): _fixed3, (SINGULAR, 3): _singular3, (DIRICHLET, 3): _dirichlet3,
+    (UNIFORM, 4): _uniform4, (FIXED, 4): _fixed4, (SINGULAR, 4): _singular4, (DIRICHLET, 4): _dirichlet4,
+}
+
+
+def _fractions(dist, N, s, l, alpha, lg):  # pragma: no cover - resolved at compile time
+    raise NotImplementedError
+
+
+@overload(_fractions, inline="always")
+def _fractions_impl(dist, N, s, l, alpha, lg):
+    if not isinstance(dist, types.IntegerLiteral) or not isinstance(N, types.IntegerLiteral):
+        return None
+    f = _FRACTIONS[(dist.literal_value, N.literal_value)]
+
+    def impl(dist, N, s, l, alpha, lg):
+        return f(s, l, alpha, lg)
+
+    return impl
+
+
+@njit
+def _scatter2(w, nxt, targets, p, n_src, s, dist, alpha, lg):
+    for j in range(n_src):
+        jb = _U(j) * UB
+        t0 = _U(targets[p, j, 0]) * UB
+        t1 = _U(targets[p, j, 1]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            u = _fractions(dist, 2, s, l, alpha, lg)
+            wj = w[jb + l]
+            a = u * wj
+            nxt[t0 + l] += a
+            nxt[t1 + l] += wj - a
+
+
+@njit
+def _scatter3(w, nxt, targets, p, n_src, s, dist, alpha, lg):
+    for j in range(n_src):
+        jb = _U(j) * UB
+        t0 = _U(targets[p, j, 0]) * UB
+        t1 = _U(targets[p, j, 1]) * UB
+        t2 = _U(targets[p, j, 2]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            q0, q1 = _fractions(dist, 3, s, l, alpha, lg)
+            wj = w[jb + l]
+            a0 = q0 * wj
+            a1 = q1 * wj
+            nxt[t0 + l] += a0
+            nxt[t1 + l] += a1
+            nxt[t2 + l] += (wj - a0) - a1
+
+
+@njit
+def _scatter4(w, nxt, targets, p, n_src, s, dist, alpha, lg):
+    for j in range(n_src):
+        jb = _U(j) * UB
+        t0 = _U(targets[p, j, 0]) * UB
+        t1 = _U(targets[p, j, 1]) * UB
+        t2 = _U(targets[p, j, 2]) * UB
+        t3 = _U(targets[p, j, 3]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            q0, q1, q2 = _fractions(dist, 4, s, l, alpha, lg)
+            wj = w[jb + l]
+            a0 = q0 * wj
+            a1 = q1 * wj
+            a2 = q2 * wj
+            nxt[t0 + l] += a0
+            nxt[t1 + l] += a1
+            nxt[t2 + l] += a2
+            nxt[t3 + l] += ((wj - a0) - a1) - a2
+
+
+def _scatter(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):  # pragma: no cover
+    raise NotImplementedError
+
+
+@overload(_scatter)
+def _scatter_impl(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):
+    if not isinstance(N, types.IntegerLiteral):
+        return None
+    n = N.literal_value
+    if n in (2, 3, 4) and isinstance(dist, types.IntegerLiteral):
+        f = {2: _scatter2, 3: _scatter3, 4: _scatter4}[n]
+
+        def impl(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):
+            f(w, nxt, targets, p, n_src, s, dist, alpha, lg)
+            return True
+
+        return impl
+
+    def generic(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):
+        return False
+
+    return generic
+
+
+@njit
+def _step_layer(w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, N, scratch):
+    """Advance one layer of parity ``p``: ``w`` (layer t) -> ``nxt`` (layer t+1, eq. 1).
+
+    Flat arrays indexed ``site * BLOCK + lane`` with unsigned indices: LLVM then knows the
+    row offsets and needs few run-time alias checks, and Numba emits no wraparound code.
+    """
+    sink = nxt.shape[0] // BLOCK - 1
+    for i in range(n_dst * BLOCK):
+        nxt[i] = w0
+    for i in range(n_dst * BLOCK, (sink + 1) * BLOCK):
+        nxt[i] = 0.0
+    if _scatter(N, w, nxt, targets, p, n_src, s, dist, alpha, scratch):
+        return
+    # Any other N: fractions for all lanes first, then one scatter per neighbour.
+    last = _U(N - 1) * UB
+    for j in range(n_src):
+        jb = _U(j) * UB
+        _draw_fractions(q, s, dist, alpha, N, scratch)
+        for l0 in range(BLOCK):
+            q[last + _U(l0)] = w[jb + _U(l0)]  # the remainder, sent to the last neighbour
+        for k in range(N - 1):
+            tk = _U(targets[p, j, k]) * UB
+            kb = _U(k) * UB
+            for l0 in range(BLOCK):
+                l = _U(l0)
+                a = q[kb + l] * w[jb + l]
+                nxt[tk + l] += a
+                q[last + l] -= a
+        tl = _U(targets[p, j, N - 1]) * UB
+        for l0 in range(BLOCK):
+            nxt[tl + _U(l0)] += q[last + _U(l0)]
+
+
+@njit(cache=True, nogil=True)
+def run_block(
+    w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max,
+    rec_depths, rec_mean, rec_absorbed, rec_residual,
+    prof_depths, prof_w, prof_w2,
+    win_start, win_stop, win_w, win_wc, win_w2, win_w2c, win_count,
+    hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts,
+):
+    """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max`` (see
+    :func:`_run_block`); compiled once per (q-distribution, N, dtype), each cached on disk."""
+    return _run_block(
+        w, nxt, targets, n_active, w0, literally(dist), alpha, literally(N), s, depth_max,
+        rec_depths, rec_mean, rec_absorbed, rec_residual, prof_depths, prof_w, prof_w2,
+        win_start, win_stop, win_w, win_wc, win_w2, win_w2c, win_count,
+        hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts)
+
+
+@njit(nogil=True)
+def _run_block(
+    w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max,
+    rec_depths, rec_mean, rec_absorbed, rec_residual,
+    prof_depths, prof_w, prof_w2,
+    win_start, win_stop, win_w, win_wc, win_w2, win_w2c, win_count,
+    hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts,
+):
+    """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max``.
+
+    Arrays are flat, ``site * BLOCK + lane`` (``n`` = lattice sites, site ``n`` the wall):
+
+    - ``w0``: grain weight, a scalar of the state's dtype.
+    - ``w, nxt``: ``(n + 1) B`` state (float64 or float32); ``w`` holds the top layer on entry
+      and the layer at ``depth_max`` on exit (``nxt`` is scratch).
+    - ``s``: ``4 B`` uint64 generator states, advanced in place.
+    - ``rec_depths`` (sorted): depths at which ``rec_mean`` (each realisation's spatial mean
+      weight ``W_r(t)``, eq. c1), ``rec_absorbed`` (cumulative absorbed weight) and
+      ``rec_residual`` (relative conservation residual ``(sum_i w_i + absorbed - injected) /
+      injected``), all ``(len, B)`` float64, are written.
+    - ``prof_depths`` (sorted): depths at which ``w_i`` and ``w_i^2`` are *added* to
+      ``prof_w, prof_w2`` ``(len, n B)``.
+    - window ``[win_start, win_stop)``: for each layer, by parity ``p``, ``w_i`` and ``w_i^2`` are
+      added to ``win_w[p], win_w2[p]`` (``(P, n B)``, Kahan-compensated with carries ``win_wc,
+      win_w2c``) and ``win_count[p]`` counts the layers; if ``hist_on``, ``v = w hist_scale /
+      (t + 1 if hist_per_depth else 1)`` is binned uniformly from ``hist_lo`` into
+      ``hist_counts`` ``(n_bins + 2, B)`` int64 (row 0 underflow, last row overflow).
+
+    Returns ``(status, depth)``: ``STATUS_NONFINITE`` and the first recorded depth at which a
+    lane's total weight was not finite.
+    """
+    n_par = targets.shape[0]
+    n_bins = hist_counts.shape[0] - 2
+    q = np.empty(N * BLOCK, dtype=w.dtype)
+    scratch = np.empty(N)
+    swapped = False
+    injected = np.zeros((2, BLOCK))  # Kahan (sum, carry)
+    absorbed = np.zeros((2, BLOCK))
+    n0 = n_active[0]
+    for l in range(BLOCK):
+        acc = 0.0
+        for i in range(n0):
+            acc += w[i * BLOCK + l]
+        injected[0, l] = acc
+    ir = 0
+    ip = 0
+    for t in range(depth_max + 1):
+        p = t % n_par
+        n_here = n_active[p]
+        if t > 0:
+            pp = (t - 1) % n_par
+            _step_layer(w, nxt, q, targets, pp, n_active[pp], n_here, w0, s, dist, alpha, N, scratch)
+            w, nxt = nxt, w
+            swapped = not swapped
+            sink = w.shape[0] // BLOCK - 1
+            for l in range(BLOCK):
+                _kahan_add(absorbed, l, np.float64(w[sink * BLOCK + l]))
+                _kahan_add(injected, l, np.float64(w0) * n_here)
+        if t >= win_start and t < win_stop:
+            win_count[p] += 1
+            _accumulate_window(w, n_here, win_w[p], win_wc[p], win_w2[p], win_w2c[p])
+            if hist_on:
+                sc = hist_scale / (t + 1.0) if hist_per_depth else hist_scale
+                for i in range(n_here):
+                    for l in range(BLOCK):
+                        v = (np.float64(w[i * BLOCK + l]) * sc - hist_lo) * hist_inv_width
+                        if v < 0.0:
+                            b = 0
+                        elif v >= n_bins:
+                            b = n_bins + 1
+                        else:
+                            b = int(v) + 1
+                        hist_counts[b, l] += 1
+        while ip < prof_depths.shape[0] and prof_depths[ip] == t:
+            pw = prof_w[ip]
+            pw2 = prof_w2[ip]
+            for i in range(n_here * BLOCK):
+                x = np.float64(w[i])
+                pw[i] += x
+                pw2[i] += x * x
+            ip += 1
+        while ir < rec_depths.shape[0] and rec_depths[ir] == t:
+            bad = False
+            for l in range(BLOCK):
+                acc = 0.0
+                for i in range(n_here):
+                    acc += np.float64(w[i * BLOCK + l])
+                if not np.isfinite(acc):
+                    bad = True
+                rec_mean[ir, l] = acc / n_here
+                tot_abs = absorbed[0, l] - absorbed[1, l]
+                rec_absorbed[ir, l] = tot_abs
+                inj = injected[0, l] - injected[1, l]
+                rec_residual[ir, l] = (acc + tot_abs - inj) / inj if inj != 0.0 else acc + tot_abs
+            if bad:
+                return STATUS_NONFINITE, t
+            ir += 1
+    if swapped:
+        nxt[:] = w  # hand the deepest layer back in the caller's ``w``
+    return STATUS_OK, depth_max
+
+
+@njit
+def _accumulate_window(w, n_here, sw, cw, sw2, cw2):
+    """Kahan-add ``w`` and ``w^2`` of one layer into the window sums (flat, ``n_here B``)."""
+    for i0 in range(n_here * BLOCK):
+        i = _U(i0)
+        x = np.float64(w[i])
+        y = x - cw[i]
+        z = sw[i] + y
+        cw[i] = (z - sw[i]) - y
+        sw[i] = z
+        y = x * x - cw2[i]
+        z = sw2[i] + y
+        cw2[i] = (z - sw2[i]) - y
+        sw2[i] = z
+
+
+@njit(inline="always")
+def _kahan_add(acc, l, x):
+    y = x - acc[1, l]
+    z = acc[0, l] + y
+    acc[1, l] = (z - acc[0, l]) - y
+    acc[0, l] = z

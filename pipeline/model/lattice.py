@@ -1,0 +1,233 @@
+"""Lattices of the q-model: which beads of layer t+1 each bead of layer t rests on.
+
+A lattice is data, not code: the kernel only ever sees the arrays of :class:`Lattice`, so adding a
+lattice means adding one builder to :data:`LATTICES`, never touching the kernel.
+
+Conventions (positions in bead spacings, depth ``t`` in layers, top layer ``t = 0``):
+
+``chain`` (d = 1, N = 2) -- the paper's rotated square lattice.
+    Every layer has ``L`` beads.  Beads of even layers sit at ``x = j + 1``, beads of odd layers at
+    ``x = j + 1/2`` (``j = 0 .. L-1``); each bead passes its load to the two beads half a spacing to
+    either side in the layer below.  Layers alternate their offset, so the frame does not drift
+    with depth.  With absorbing walls the walls stand at ``x = 0`` and ``x = L + 1/2``: the left
+    wall takes what odd layers pass to ``j = -1``, the right wall what even layers pass to
+    ``j = L``.  The load of a bead performs a walk of steps +-1/2 (variance 1/4 per layer), so
+    ``lambda = 1``, ``Gamma = 1/8`` in eq. 7 and the stationary mean profile of eq. b6 is
+    ``W(x) = 4 w0 x (L + 1/2 - x)`` -- which is exact for ``fixed`` (and, by linearity, for any
+    q-distribution with ``E[q] = 1/2``), since it is the mean exit time of that walk.  In the
+    scaled variable ``x/L`` this is ``4 x/L (1 - x/L) L^2 (1 + O(1/L))``: the paper's
+    ``b = c = 4``.
+``chain3`` (d = 1, N = 3)
+    Beads at ``x = j + 1``; each bead passes to the beads directly below at offsets -1, 0, +1
+    (variance 2/3 per layer: ``Gamma = 1/3``).  Walls at ``x = 0`` and ``x = L + 1``; the exact
+    stationary mean profile is ``W(x) = (3/2) w0 x (L + 1 - x)``.
+``box`` (d = 2, N = 4)
+    ``L x L`` beads per layer, stacked body-centred: each bead passes to the four beads at offsets
+    ``(+-1/2, +-1/2)`` below.  Along each axis positions alternate as for ``chain``; each axis is
+    periodic or absorbing on its own (a channel mixes them).  ``Gamma = 1/8`` per axis.
+``disk`` (d = 2, N = 4) -- the cylindrical silo of eq. b7.
+    The ``box`` stacking restricted to beads strictly within radius ``R`` (the sweep's ``L``) of
+    the axis: even layers at integer points ``(i, j)``, odd layers at ``(i + 1/2, j + 1/2)``.  Load
+    passed to a point outside the disk is absorbed by the wall.  Prediction (eq. b7 with
+    ``Gamma = 1/8``): ``W(r) = 2 w0 (R^2 - r^2)``.
+
+Arrays (``P`` parities, ``n`` = most beads in a layer, ``N`` beads below each bead):
+
+``targets[p, j, k]`` (int64, ``P x n x N``)
+    index, in the layer below, of the ``k``-th bead that bead ``j`` of a layer of parity ``p``
+    passes to; the value ``n`` is the wall (the *sink*, absorbed load).
+``n_active[p]``
+    beads in layers of parity ``p`` (``<= n``; beads ``j >= n_active[p]`` do not exist).
+``positions[p, j, :]`` (float64, ``P x n x d``)
+    bead positions, for profiles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+BOUNDARIES = ("periodic", "absorbing")
+
+
+@dataclass(frozen=True, eq=False)
+class Lattice:
+    """One lattice geometry with its boundary, as the arrays the kernel reads (see module doc)."""
+
+    name: str
+    d: int
+    N: int
+    L: int
+    boundary: tuple[str, ...]
+    targets: np.ndarray
+    n_active: np.ndarray
+    positions: np.ndarray
+    gamma: float  # Gamma of eq. 7 per axis, lambda = 1
+    wall_span: float  # distance between opposite walls (diameter for the disk), bead spacings
+    description: str = field(default="")
+
+    @property
+    def n_parity(self) -> int:
+        return int(self.targets.shape[0])
+
+    @property
+    def n_sites(self) -> int:
+        """Array length of a layer (the most beads any layer has); the sink is index ``n_sites``."""
+        return int(self.targets.shape[1])
+
+    @property
+    def sites_per_layer(self) -> float:
+        """Mean number of beads per layer, ``L^d`` for box lattices."""
+        return float(np.mean(self.n_active))
+
+    @property
+    def absorbing(self) -> bool:
+        return "absorbing" in self.boundary
+
+    def layer_parity(self, depth: int) -> int:
+        return depth % self.n_parity
+
+    def predicted_profile(self, x: np.ndarray, w0: float) -> np.ndarray:
+        """Continuum stationary mean profile (eq. b6 / b7) at positions ``x`` (``... x d``)."""
+        if not self.absorbing:
+            raise ValueError("a stationary profile exists only with absorbing walls")
+        if self.name == "disk":
+            R = self.wall_span / 2
+            return w0 / (2 * self.d * self.gamma) * (R**2 - np.sum(x**2, axis=-1))
+        if self.d != 1:
+            raise ValueError("no closed-form stationary profile for the square box")
+        x1 = x[..., 0]
+        return w0 / (2 * self.gamma) * x1 * (self.wall_span - x1)
+
+
+def _axis_tables(L: int, boundary: str, half_step: bool):
+    """Per-axis targets and positions of a chain axis.
+
+    Returns ``(offsets[p] -> list of target index arrays, positions[p])``.  With ``half_step`` the
+    axis alternates (``chain``/``box``): parity 0 passes to ``(j, j+1)``, parity 1 to ``(j-1, j)``.
+    Without, one parity passing to ``(j-1, j, j+1)``.  Indices out of range are ``-1`` for an
+    absorbing axis and wrapped for a periodic one.
+    """
+    j = np.arange(L)
+    if half_step:
+        deltas = [(0, 1), (-1, 0)]
+        pos = [j + 1.0, j + 0.5]
+    else:
+        deltas = [(-1, 0, 1)]
+        pos = [j + 1.0]
+    tables = []
+    for dl in deltas:
+        cols = []
+        for dj in dl:
+            t = j + dj
+            if boundary == "periodic":
+                t = t % L
+            else:
+                t = np.where((t < 0) | (t >= L), -1, t)
+            cols.append(t)
+        tables.append(cols)
+    return tables, pos
+
+
+def _check_boundary(boundary: tuple[str, ...], d: int) -> tuple[str, ...]:
+    if len(boundary) == 1:
+        boundary = boundary * d
+    if len(boundary) != d or any(b not in BOUNDARIES for b in boundary):
+        raise ValueError(f"boundary must be one of {BOUNDARIES} per axis (d = {d}), got {boundary!r}")
+    return boundary
+
+
+def chain(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 1, N = 2 rotated square lattice (the paper's case); see the module doc."""
+    (b,) = _check_boundary(tuple(boundary), 1)
+    tables, pos = _axis_tables(L, b, half_step=True)
+    targets = np.stack([np.stack(cols, axis=1) for cols in tables])
+    return _finish("chain", 1, 2, L, (b,), targets, np.array([L, L]),
+                   np.stack(pos)[:, :, None], gamma=1 / 8, wall_span=L + 0.5)
+
+
+def chain3(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 1, N = 3: each bead passes to the three beads directly below."""
+    (b,) = _check_boundary(tuple(boundary), 1)
+    tables, pos = _axis_tables(L, b, half_step=False)
+    targets = np.stack([np.stack(cols, axis=1) for cols in tables])
+    return _finish("chain3", 1, 3, L, (b,), targets, np.array([L]),
+                   np.stack(pos)[:, :, None], gamma=1 / 3, wall_span=L + 1.0)
+
+
+def box(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 2, N = 4 body-centred stacking of ``L x L`` layers; boundary per axis (x, y)."""
+    bx, by = _check_boundary(tuple(boundary), 2)
+    tx, px = _axis_tables(L, bx, half_step=True)
+    ty, py = _axis_tables(L, by, half_step=True)
+    targets = np.empty((2, L * L, 4), dtype=np.int64)
+    positions = np.empty((2, L * L, 2))
+    for p in range(2):
+        k = 0
+        for ix in tx[p]:
+            for iy in ty[p]:
+                t = ix[:, None] * L + iy[None, :]
+                wall = (ix[:, None] < 0) | (iy[None, :] < 0)
+                targets[p, :, k] = np.where(wall, -1, t).ravel()
+                k += 1
+        positions[p, :, 0] = np.repeat(px[p], L)
+        positions[p, :, 1] = np.tile(py[p], L)
+    return _finish("box", 2, 4, L, (bx, by), targets, np.array([L * L, L * L]),
+                   positions, gamma=1 / 8, wall_span=L + 0.5)
+
+
+def disk(R: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 2, N = 4 cylindrical silo of radius ``R``, absorbing cylindrical wall (eq. b7)."""
+    if tuple(boundary) not in (("absorbing",), ("absorbing", "absorbing")):
+        raise ValueError(f"the disk silo has an absorbing wall only, got boundary {boundary!r}")
+    shifts = (0.0, 0.5)
+    pts, index = [], []
+    for s in shifts:
+        g = np.arange(-R - 1, R + 1) + s
+        X, Y = np.meshgrid(g, g, indexing="ij")
+        inside = X**2 + Y**2 < R**2
+        p = np.stack([X[inside], Y[inside]], axis=1)
+        pts.append(p)
+        index.append({(round(2 * a), round(2 * b)): n for n, (a, b) in enumerate(p)})
+    n_max = max(len(p) for p in pts)
+    targets = np.full((2, n_max, 4), -1, dtype=np.int64)
+    positions = np.full((2, n_max, 2), np.nan)
+    for p in range(2):
+        below = index[1 - p]
+        for j, (a, b) in enumerate(pts[p]):
+            for k, (da, db) in enumerate(((-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.5, 0.5))):
+                targets[p, j, k] = below.get((round(2 * (a + da)), round(2 * (b + db))), -1)
+        positions[p, : len(pts[p])] = pts[p]
+    return _finish("disk", 2, 4, R, ("absorbing",), targets,
+                   np.array([len(p) for p in pts]), positions, gamma=1 / 8, wall_span=2.0 * R)
+
+
+def _finish(name, d, N, L, boundary, targets, n_active, positions, gamma, wall_span) -> Lattice:
+    n_max = int(targets.shape[1])
+    targets = np.where(targets < 0, n_max, targets).astype(np.int64)
+    # Beads that do not exist in a layer pass nothing; point them at the sink for safety.
+    for p in range(targets.shape[0]):
+        targets[p, int(n_active[p]):, :] = n_max
+    return Lattice(name, d, N, int(L), tuple(boundary), np.ascontiguousarray(targets),
+                   np.asarray(n_active, dtype=np.int64), np.ascontiguousarray(positions),
+                   float(gamma), float(wall_span))
+
+
+LATTICES: dict[str, Callable[..., Lattice]] = {"chain": chain, "chain3": chain3, "box": box, "disk": disk}
+"""Registry: lattice name -> builder ``f(L, boundary) -> Lattice``."""
+
+LATTICE_SHAPE = {"chain": (1, 2), "chain3": (1, 3), "box": (2, 4), "disk": (2, 4)}
+"""Lattice name -> ``(d, N)``."""
+
+
+def make_lattice(name: str, L: int, boundary: str | tuple[str, ...]) -> Lattice:
+    """Build lattice ``name`` of linear size ``L`` (radius for ``disk``) with ``boundary``."""
+    if name not in LATTICES:
+        raise ValueError(f"unknown lattice {name!r}; known: {sorted(LATTICES)}")
+    if int(L) != L or L < 3:
+        raise ValueError(f"L must be an integer >= 3, got {L!r}")
+    if isinstance(boundary, str):
+        boundary = (boundary,)
+    return LATTICES[name](int(L), tuple(boundary))
