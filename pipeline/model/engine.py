@@ -96,6 +96,8 @@ class Statistics:
     Summed over realisations (:class:`DyadicSum`): ``profile_w``, ``profile_w2``
     (n_profile_depths x n_sites); ``window_w``, ``window_w2`` (parity x n_sites, summed over the
     window's layers too).  ``window_layers[p]``: layers of parity ``p`` in the window.
+    ``window_rmean2``: sum over realisations of the square of each realisation's window-average
+    of ``w_i`` (parity x n_sites), for the standard error of the window profile.
     ``histogram``: counts (n_bins + 2, under- and overflow first and last).
     """
 
@@ -110,6 +112,7 @@ class Statistics:
     window_layers: np.ndarray
     window_w: DyadicSum
     window_w2: DyadicSum
+    window_rmean2: DyadicSum
     histogram: np.ndarray
     final_weights: np.ndarray | None = None
     site_updates: int = 0
@@ -141,7 +144,7 @@ class Statistics:
             self.profile_depths, self.profile_w.merge(other.profile_w),
             self.profile_w2.merge(other.profile_w2), self.window_layers,
             self.window_w.merge(other.window_w), self.window_w2.merge(other.window_w2),
-            self.histogram + other.histogram, fw, self.site_updates + other.site_updates,
+            self.window_rmean2.merge(other.window_rmean2), self.histogram + other.histogram, fw, self.site_updates + other.site_updates,
         )
 
 
@@ -236,6 +239,7 @@ def simulate(
     prof_w2 = DyadicSum((prof.size, n))
     win_w = DyadicSum((P, n))
     win_w2 = DyadicSum((P, n))
+    win_rm2 = DyadicSum((P, n))
     hist_total = np.zeros(n_bins + 2, dtype=np.int64)
     final = np.empty((R, n), dtype=dtype) if keep_final else None
     win_layers = np.zeros(P, dtype=np.int64)
@@ -288,6 +292,7 @@ def simulate(
         pw, pw2 = pw.reshape(prof.size, n, BLOCK), pw2.reshape(prof.size, n, BLOCK)
         win_sum = (ww - wwc).reshape(P, -1, BLOCK)
         win_sum2 = (ww2 - ww2c).reshape(P, -1, BLOCK)
+        layers = np.maximum(wc, 1).astype(float)[:, None]
         for l in range(lanes):
             r = int(realisations[b0 + l])
             if prof.size:
@@ -296,6 +301,7 @@ def simulate(
             if obs.window:
                 win_w.add_leaf(r, win_sum[:, :, l])
                 win_w2.add_leaf(r, win_sum2[:, :, l])
+                win_rm2.add_leaf(r, (win_sum[:, :, l] / layers) ** 2)
         hist_total += hc[:, :lanes].sum(axis=1)
         win_layers = wc
         if final is not None:
@@ -305,4 +311,4 @@ def simulate(
 
     site_updates = int(round(lattice.sites_per_layer * depth_max * R))
     return Statistics(realisations, rec, mean_w, absorbed, residual, prof, prof_w, prof_w2,
-                      win_layers, win_w, win_w2, hist_total, final, site_updates)
+                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates)

@@ -44,6 +44,7 @@ Arrays (``P`` parities, ``n`` = most beads in a layer, ``N`` beads below each be
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -88,6 +89,21 @@ class Lattice:
 
     def layer_parity(self, depth: int) -> int:
         return depth % self.n_parity
+
+    @property
+    def relaxation_depth(self) -> float:
+        """Layers per e-fold of the slowest mode of the mean with absorbing walls (eq. 7).
+
+        ``tau = 1 / (Gamma k_1^2)``: ``k_1 = pi / span`` per absorbing axis (so ``8 L^2 / pi^2``
+        for ``chain``), ``j_01 / R`` for the disk (``j_01`` the first zero of ``J_0``).
+        Periodic lattices never become stationary: ``inf``.
+        """
+        if not self.absorbing:
+            return math.inf
+        if self.name == "disk":
+            return (self.wall_span / 2) ** 2 / (self.gamma * 2.404825557695773**2)
+        k2 = sum((math.pi / self.wall_span) ** 2 for b in self.boundary if b == "absorbing")
+        return 1.0 / (self.gamma * k2)
 
     def predicted_profile(self, x: np.ndarray, w0: float) -> np.ndarray:
         """Continuum stationary mean profile (eq. b6 / b7) at positions ``x`` (``... x d``)."""

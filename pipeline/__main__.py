@@ -1,0 +1,63 @@
+"""Command line: ``python -m pipeline {sweep,report,bench,demo} ...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("sweep", help="run a sweep file: tasks on Dask -> data/<name>/dataset.nc -> report")
+    s.add_argument("spec", help="sweep YAML file, e.g. sweeps/fig.yaml")
+    s.add_argument("--out", default="data", help="output folder (default: data/)")
+    s.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use an existing Dask scheduler")
+    s.add_argument("--dry-run", action="store_true", help="print the plan and its estimated cost; run nothing")
+    s.add_argument("--no-report", action="store_true", help="do not build the report afterwards")
+    s.add_argument("--report-dir", default=None, help="report folder (default: reports/<name>/)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    r = sub.add_parser("report", help="build the HTML/PNG report of a dataset (or of a sweep file's dataset)")
+    r.add_argument("source", help="dataset.nc, or the sweep YAML whose dataset is under --data")
+    r.add_argument("--out", default=None, help="report folder (default: reports/<sweep name>/)")
+    r.add_argument("--data", default="data", help="where sweep datasets live (with a YAML source)")
+
+    b = sub.add_parser("bench", help="benchmarks (kernel throughput)")
+    b.add_argument("target", nargs="?", default="engine", choices=["engine", "all"])
+    b.add_argument("--quick", action="store_true", help="tiny sizes, seconds")
+    b.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+
+    d = sub.add_parser("demo", help="run the engine once and print W(t) (no sweep file needed)")
+    d.add_argument("--L", type=int, default=50)
+    d.add_argument("--realisations", type=int, default=64)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "sweep":
+        from .run import sweep_command
+
+        return sweep_command(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                             dry_run=args.dry_run, report=not args.no_report,
+                             report_dir=args.report_dir, progress=not args.no_progress)
+    if args.command == "report":
+        from .report import report_command
+
+        return report_command(args.source, args.out, args.data)
+    if args.command == "bench":
+        from .bench import main as bench_main
+
+        return bench_main(args.target, args.quick, args.json)
+    if args.command == "demo":
+        from .demo import main as demo_main
+
+        return demo_main(args.L, args.realisations)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

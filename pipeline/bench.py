@@ -1,0 +1,116 @@
+"""``python -m pipeline bench engine [--quick] [--json FILE]``: kernel throughput.
+
+Throughput is site-updates per second, ``L^d x realisations x layers`` over wall time, for every
+lattice, float64 and float32, one and two worker processes, beside the plain vectorised NumPy
+implementation (:mod:`pipeline.model.numpy_reference`) timed in the same run on the same problem.
+The machine is shared and noisy, so the headline is the *ratio* to that baseline, and each
+figure is the median of several repeats.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+CASES = [  # (lattice, boundary, L for the full run, L for --quick)
+    ("chain", "periodic", 400, 64),
+    ("chain3", "periodic", 400, 64),
+    ("box", "periodic", 32, 8),
+    ("disk", "absorbing", 18, 5),
+]
+
+
+@dataclass
+class EngineRow:
+    lattice: str
+    d: int
+    N: int
+    boundary: str
+    L: int
+    dtype: str
+    workers: int
+    site_updates_per_s: float
+    site_updates_per_s_per_core: float
+    ns_per_update: float
+    numpy_site_updates_per_s: float
+    ratio_to_numpy_per_core: float
+
+
+def _time_kernel(args) -> tuple[float, int]:
+    """Run one simulate() in this process; return (wall seconds, site-updates)."""
+    from .model import Observables, QDist, make_lattice, simulate
+
+    name, boundary, L, depth, R, dtype, seed = args
+    lat = make_lattice(name, L, boundary)
+    obs = Observables(depths=(depth,))
+    simulate(lat, QDist("uniform"), 1.0, Observables(depths=(2,)), range(32), dtype=dtype)  # compile
+    t0 = time.perf_counter()
+    st = simulate(lat, QDist("uniform"), 1.0, obs, range(R), seed=seed, dtype=dtype)
+    return time.perf_counter() - t0, st.site_updates
+
+
+def _time_numpy(name, boundary, L, depth, R, dtype) -> float:
+    from .model import QDist, make_lattice
+    from .model.numpy_reference import mean_weight
+
+    lat = make_lattice(name, L, boundary)
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    mean_weight(lat, QDist("uniform"), 1.0, depth, R, rng, dtype=dtype)
+    dt = time.perf_counter() - t0
+    return lat.sites_per_layer * depth * R / dt
+
+
+def bench_engine(quick: bool = False, repeats: int | None = None, log=print) -> list[EngineRow]:
+    """Measure every lattice x dtype x {1, 2} workers; returns one row each."""
+    from .model import LATTICE_SHAPE, make_lattice
+
+    repeats = repeats or (1 if quick else 3)
+    target_updates = 2e6 if quick else 1.5e8
+    rows: list[EngineRow] = []
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        for name, boundary, L_full, L_quick in CASES:
+            L = L_quick if quick else L_full
+            lat = make_lattice(name, L, boundary)
+            R = 32 if quick else 64
+            depth = max(4, int(target_updates / (lat.sites_per_layer * R)))
+            d, N = LATTICE_SHAPE[name]
+            for dtype in ("float64", "float32"):
+                # NumPy gets many realisations per call: whole-array operations want long rows
+                R_np = 256 if quick else 1024
+                depth_np = max(2, int(target_updates / 8 / (lat.sites_per_layer * R_np)))
+                np_rate = statistics.median(
+                    _time_numpy(name, boundary, L, depth_np, R_np, dtype) for _ in range(repeats))
+                for workers in (1, 2):
+                    rates = []
+                    for rep in range(repeats):
+                        jobs = [(name, boundary, L, depth, R, dtype, rep * 2 + k) for k in range(workers)]
+                        results = list(pool.map(_time_kernel, jobs))
+                        updates = sum(u for _, u in results)
+                        # wall of the slowest worker: the two run concurrently
+                        rates.append(updates / max(t for t, _ in results))
+                    rate = statistics.median(rates)
+                    row = EngineRow(name, d, N, boundary, L, dtype, workers, rate, rate / workers,
+                                    1e9 / (rate / workers), np_rate, rate / workers / np_rate)
+                    rows.append(row)
+                    log(f"{name:7s} d={d} N={N} {boundary:9s} L={L:<4d} {dtype:7s} workers={workers}  "
+                        f"{rate:9.3g} upd/s ({row.ns_per_update:5.2f} ns/update/core)  "
+                        f"numpy {np_rate:9.3g}  ratio {row.ratio_to_numpy_per_core:5.1f}x")
+    return rows
+
+
+def main(argv_target: str, quick: bool, json_path: str | None) -> int:
+    if argv_target not in ("engine", "all"):
+        raise SystemExit(f"bench: unknown target {argv_target!r} (known: engine, all)")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    rows = bench_engine(quick=quick)
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump([asdict(r) for r in rows], f, indent=1)
+    return 0

@@ -1,0 +1,162 @@
+"""Merged statistics of every point -> one labelled :class:`xarray.Dataset` per sweep.
+
+Layout (``POINT_DIMS`` = lattice, L, boundary, q_dist, w0 first on every variable):
+
+- depth-resolved variables have dim ``depth_index``; the depth itself is the coordinate
+  ``depth`` (layers) and ``scaled_depth`` (``t/L^2``), both per point because schedules given in
+  units of ``L^2`` differ between sizes.  Unused slots are NaN.
+- profiles have dims ``(parity, site)``: layers alternate their offset (see the lattice docs), so
+  the two parities have their own bead positions, the coordinates ``position`` and
+  ``scaled_position`` (``x/L``); sizes differ, so ``site`` is padded with NaN to the largest.
+- ``realisation`` is padded to the largest count in the sweep.
+
+Loading: ``ds = xr.open_dataset("data/<sweep>/dataset.nc")``; one point:
+``p = ds.sel(lattice="chain", L=100, boundary="absorbing", q_dist="uniform", w0=1.0)``;
+then ``p.mean_weight`` against ``p.depth`` (``dropna("depth_index")``).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+from .model.engine import Statistics
+from .plan import Plan, PointPlan
+from .spec import boundary_label, q_dist_label
+from .variables import POINT_DIMS, VARIABLES, attrs_for
+
+
+def point_coords(plan: Plan) -> dict[str, list]:
+    ax = plan.sweep.axes
+    return {
+        "lattice": list(dict.fromkeys(ax.lattice)),
+        "L": list(dict.fromkeys(ax.L)),
+        "boundary": list(dict.fromkeys(boundary_label(b) for b in ax.boundary)),
+        "q_dist": list(dict.fromkeys(q_dist_label(q) for q in ax.q_dist)),
+        "w0": list(dict.fromkeys(float(w) for w in ax.w0)),
+    }
+
+
+def _index(coords, pp: PointPlan) -> tuple[int, ...]:
+    p = pp.point
+    return (coords["lattice"].index(p.lattice), coords["L"].index(p.L),
+            coords["boundary"].index(p.boundary_label), coords["q_dist"].index(p.q_dist.label),
+            coords["w0"].index(p.w0))
+
+
+def derived(st: Statistics) -> dict[str, np.ndarray]:
+    """Means, variances and standard errors of one point's merged statistics."""
+    R = st.n_realisations
+    W = st.mean_weight
+    out: dict[str, np.ndarray] = {}
+    mean = W.mean(axis=0)
+    out["mean_weight"] = mean
+    out["mean_weight_se"] = W.std(axis=0, ddof=1) / np.sqrt(R) if R > 1 else np.full_like(mean, np.nan)
+    if R > 1:
+        dev = W - mean
+        var = (dev**2).sum(axis=0) / (R - 1)
+        m4 = (dev**4).mean(axis=0)
+        out["weight_variance"] = var
+        out["weight_variance_se"] = np.sqrt(np.maximum(m4 - var**2, 0.0) / R)
+    else:
+        out["weight_variance"] = out["weight_variance_se"] = np.full_like(mean, np.nan)
+    out["mean_absorbed"] = st.absorbed.mean(axis=0)
+    layers = st.window_layers.astype(float)
+    if layers.sum() > 0:
+        s1, s2, rm2 = st.window_w.total(), st.window_w2.total(), st.window_rmean2.total()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            prof = s1 / (R * layers[:, None])
+            out["profile_sum"], out["profile_sum_sq"], out["profile_rmean_sum_sq"] = s1, s2, rm2
+            out["profile"] = prof
+            out["local_variance"] = s2 / (R * layers[:, None]) - prof**2
+            out["profile_se"] = (np.sqrt(np.maximum(rm2 / R - prof**2, 0.0) / (R - 1))
+                                 if R > 1 else np.full_like(prof, np.nan))
+    return out
+
+
+def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.Dataset:
+    """One dataset for the sweep; ``merged[i]`` holds the statistics of ``plan.points[i]``."""
+    coords = point_coords(plan)
+    shape = tuple(len(coords[d]) for d in POINT_DIMS)
+    plans = [(pp, merged[i]) for i, pp in enumerate(plan.points) if i in merged]
+    n_depth = max([st.depths.size for _, st in plans] + [1])
+    n_real = max([st.n_realisations for _, st in plans] + [1])
+    lats = {i: pp.point.build_lattice() for i, (pp, _) in enumerate(plans)}
+    n_site = max([lat.n_sites for lat in lats.values()] + [1])
+    d_max = max([lat.d for lat in lats.values()] + [1])
+    hist = next((pp.observables.histogram for pp, _ in plans if pp.observables.histogram), None)
+    n_bins = hist.n_bins if hist else 0
+
+    sizes = {"depth_index": n_depth, "realisation": n_real, "parity": 2, "site": n_site,
+             "axis": d_max, "v_edge": n_bins + 1, "v_bin": n_bins, "side": 2}
+    arrays: dict[str, np.ndarray] = {}
+
+    def arr(name, dtype=float, fill=np.nan):
+        if name not in arrays:
+            arrays[name] = np.full(shape + tuple(sizes[d] for d in VARIABLES[name].dims), fill, dtype=dtype)
+        return arrays[name]
+
+    for i, (pp, st) in enumerate(plans):
+        ix = _index(coords, pp)
+        lat = lats[i]
+        D, R = st.depths.size, st.n_realisations
+        if D:
+            arr("depth")[ix][:D] = st.depths
+            arr("scaled_depth")[ix][:D] = st.depths / pp.point.L**2
+            arr("realisation_weight")[ix][:R, :D] = st.mean_weight
+            arr("realisation_absorbed")[ix][:R, :D] = st.absorbed
+        arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
+        arr("site_updates")[ix] = st.site_updates
+        arr("conservation_residual")[ix] = float(np.max(np.abs(st.residual))) if st.residual.size else np.nan
+        dv = derived(st)
+        for name, val in dv.items():
+            a = arr(name)
+            if VARIABLES[name].dims == ("depth_index",):
+                a[ix][:D] = val
+            else:
+                P, n = val.shape
+                a[ix][:P, :n] = val
+        P, n = lat.n_parity, lat.n_sites
+        pos = lat.positions
+        arr("position")[ix][:P, :n, : lat.d] = pos
+        scale = lat.wall_span / 2 if lat.name == "disk" else lat.wall_span
+        arr("scaled_position")[ix][:P, :n, : lat.d] = pos / scale
+        if pp.window is not None:
+            arr("window_start")[ix] = pp.window[0]
+            arr("window_stop")[ix] = pp.window[1]
+        if st.window_layers.sum():
+            arr("window_layers", dtype=np.int64, fill=0)[ix][:P] = st.window_layers
+        h = pp.observables.histogram
+        if h is not None and st.histogram.size:
+            c = st.histogram
+            arr("histogram_counts", dtype=np.int64, fill=0)[ix] = c[1:-1]
+            arr("histogram_outside", dtype=np.int64, fill=0)[ix] = [c[0], c[-1]]
+            total = c.sum()
+            width = (h.hi - h.lo) / h.n_bins
+            arr("pdf")[ix] = c[1:-1] / (total * width)
+            arr("pdf_se")[ix] = np.sqrt(c[1:-1]) / (total * width)
+            arr("v_scale")[ix] = h.scale
+
+    data_vars, coord_vars = {}, {}
+    coordinate_names = {"depth", "scaled_depth", "position", "scaled_position"}
+    for name, a in arrays.items():
+        dims = POINT_DIMS + VARIABLES[name].dims
+        target = coord_vars if name in coordinate_names else data_vars
+        target[name] = xr.Variable(dims, a, attrs=attrs_for(name))
+    all_coords = {d: (d, coords[d]) for d in POINT_DIMS}
+    if hist is not None:
+        all_coords["v_edge"] = ("v_edge", hist.edges, attrs_for("v_edge"))
+        centres = 0.5 * (hist.edges[1:] + hist.edges[:-1])
+        all_coords["v"] = ("v_bin", centres, {"long_name": "bin centre of the normalised weight", "units": "1"})
+    all_coords["axis"] = ("axis", ["x", "y"][:d_max])
+    all_coords.update(coord_vars)
+    ds = xr.Dataset(data_vars, coords=all_coords)
+    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units="bead spacings")
+    ds["w0"].attrs.update(long_name="grain weight", units="w0")
+    ds.attrs.update(attrs)
+    ds.attrs["method"] = "monte_carlo"
+    ds.attrs["scenes"] = json.dumps({pp.point.lattice + "/" + str(pp.point.L) + "/" + pp.point.boundary_label
+                                     + "/" + pp.point.q_dist.label: list(pp.scenes) for pp in plan.points})
+    return ds

@@ -1,0 +1,25 @@
+"""A one-screen demonstration of the engine: W(t) with and without walls."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import Observables, QDist, make_lattice, simulate
+
+
+def main(L: int = 50, realisations: int = 64) -> int:
+    depths = tuple(int(x) for x in np.unique(np.geomspace(1, 3 * L * L, 12).astype(int)))
+    print(f"q-model, d = 1, N = 2, uniform q, w0 = 1, L = {L}, {realisations} realisations")
+    print(f"{'t':>8} {'W periodic':>12} {'W absorbing':>12} {'+- s.e.':>9}")
+    res = {}
+    for b in ("periodic", "absorbing"):
+        st = simulate(make_lattice("chain", L, b), QDist("uniform"), 1.0, Observables(depths=depths),
+                      range(realisations), seed=1)
+        res[b] = st.mean_weight
+    for k, t in enumerate(depths):
+        a = res["absorbing"][:, k]
+        print(f"{t:8d} {res['periodic'][:, k].mean():12.2f} {a.mean():12.2f} "
+              f"{a.std(ddof=1) / np.sqrt(len(a)):9.2f}")
+    print(f"stationary prediction (eq. b6): W_s = 4 w0 <x (L + 1/2 - x)> = "
+          f"{np.mean(4 * (np.arange(L) + 1.0) * (L + 0.5 - np.arange(L) - 1.0)):.1f}")
+    return 0

@@ -1,0 +1,92 @@
+"""A straightforward vectorised NumPy q-model (eqs. 1-2): the baseline the kernel is measured
+against, and an independent implementation for cross-checks.
+
+Realisations are rows; one layer is a handful of whole-array operations.  Gather form: each bead
+of layer t+1 sums the shares sent to it (``sources``: the inverse of ``Lattice.targets``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .lattice import Lattice
+from .qdist import QDist
+
+
+def inverse_targets(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
+    """``(src, wall)``: ``src[p, i, m]`` is the flat share index ``j * N + k`` of the ``m``-th
+    share bead ``i`` of the layer below a parity-``p`` layer receives (``-1``: none, padded);
+    ``wall[p]`` lists the share indices absorbed by the wall."""
+    P, n, N = lattice.targets.shape
+    src = np.full((P, n, N), -1, dtype=np.int64)
+    walls = []
+    for p in range(P):
+        fill = np.zeros(n, dtype=np.int64)
+        wall = []
+        for j in range(int(lattice.n_active[p])):
+            for k in range(N):
+                i = lattice.targets[p, j, k]
+                if i == n:
+                    wall.append(j * N + k)
+                else:
+                    src[p, i, fill[i]] = j * N + k
+                    fill[i] += 1
+        walls.append(np.array(wall, dtype=np.int64))
+    return src, walls
+
+
+def draw_fractions(rng: np.random.Generator, q_dist: QDist, shape: tuple[int, ...], N: int) -> np.ndarray:
+    """Fractions ``(*shape, N)`` summing to 1 along the last axis."""
+    if q_dist.name == "fixed":
+        return np.full((*shape, N), 1.0 / N)
+    if q_dist.name == "singular":
+        pick = rng.integers(0, N, size=shape)
+        return np.eye(N)[pick]
+    alpha = 1.0 if q_dist.name == "uniform" else float(q_dist.alpha)
+    if N == 2 and alpha == 1.0:
+        u = rng.random(shape)
+        return np.stack([u, 1.0 - u], axis=-1)
+    g = rng.standard_gamma(alpha, size=(*shape, N))
+    return g / g.sum(axis=-1, keepdims=True)
+
+
+def mean_weight(lattice: Lattice, q_dist: QDist, w0: float, depth: int, realisations: int,
+                rng: np.random.Generator, dtype=np.float64) -> np.ndarray:
+    """Each realisation's spatial mean weight ``W_r(depth)`` (eq. c1), shape ``(R,)``.
+
+    Layout ``(site, realisation)`` so that scattering a share moves whole contiguous rows; for
+    a fixed neighbour slot ``k`` the map ``j -> targets[p, j, k]`` is one-to-one (apart from the
+    wall row, whose content is discarded), so ``nxt[targets[:, k]] += share`` is exact.
+    """
+    P, n, N = lattice.targets.shape
+    R = realisations
+    w = np.zeros((n + 1, R), dtype=dtype)
+    w[: lattice.n_active[0]] = w0
+    nxt = np.empty_like(w)
+    u = np.empty((n, R))
+    share = np.empty((n, R), dtype=dtype)
+    rest = np.empty((n, R), dtype=dtype)
+    for t in range(depth):
+        p = t % P
+        m = int(lattice.n_active[p])
+        m_next = int(lattice.n_active[(t + 1) % P])
+        nxt[:m_next] = w0
+        nxt[m_next:] = 0.0
+        tg = lattice.targets[p, :m]
+        if N == 2 and q_dist.name == "uniform":
+            rng.random(out=u[:m])
+            np.multiply(u[:m], w[:m], out=share[:m])
+            nxt[tg[:, 0]] += share[:m]
+            np.subtract(w[:m], share[:m], out=share[:m])
+            nxt[tg[:, 1]] += share[:m]
+        else:
+            q = draw_fractions(rng, q_dist, (m, R), N)
+            rest[:m] = w[:m]
+            for k in range(N - 1):
+                np.multiply(q[..., k], w[:m], out=share[:m])
+                nxt[tg[:, k]] += share[:m]
+                rest[:m] -= share[:m]
+            nxt[tg[:, N - 1]] += rest[:m]
+        w, nxt = nxt, w
+    m = int(lattice.n_active[depth % P])
+    return w[:m].mean(axis=0)

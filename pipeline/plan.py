@@ -1,0 +1,241 @@
+"""Sweep -> plan: parameter points, the observables each needs, and tasks.
+
+The scenes decide the work.  Each scene declares what it reads (:data:`SCENE_NEEDS`); a point is
+simulated only if some scene needs it, and only the observables and depths some scene reads are
+accumulated.  In particular the periodic mean weight, exactly ``w0 (t + 1)`` by conservation, is
+never simulated for its own sake, and no histogram is made unless a distribution scene asks.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model.engine import Histogram, Observables
+from .model.kernel import BLOCK
+from .model.lattice import Lattice, make_lattice
+from .model.qdist import QDist
+from .spec import Sweep, q_dist_of
+
+SCHEMA_VERSION = 1
+"""Bump when a task file's content would change for the same task (kernel, statistics, layout)."""
+
+# What each scene reads.  "depths": every realisation's W(t) on the depth schedule; "stationary":
+# W(t) at depths inside the window; "profile": the window-averaged profile; "histogram": P(v) over
+# the window.  The boundaries a scene needs simulated: periodic W(t) is exact, so only the
+# distribution scene simulates periodic points.
+SCENE_NEEDS: dict[str, dict] = {
+    "fig1_mean_weight": {"observables": {"depths"}, "boundaries": {"absorbing"}},
+    "fig2_profile": {"observables": {"profile"}, "boundaries": {"absorbing"}},
+    "fig3_transient": {"observables": {"depths"}, "boundaries": {"absorbing"}},
+    "fig4_fluctuations": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
+    "fig5_distribution": {"observables": {"histogram"}, "boundaries": {"absorbing", "periodic"}},
+    "table_scaling": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
+}
+
+CALIBRATED_UPDATES_PER_S = 8e8
+"""Kernel throughput per worker assumed for task sizing (measured: `bench engine`)."""
+
+
+@dataclass(frozen=True)
+class Point:
+    """One parameter point of the sweep."""
+
+    lattice: str
+    L: int
+    boundary: tuple[str, ...]
+    q_dist: QDist
+    w0: float
+
+    @property
+    def boundary_label(self) -> str:
+        return self.boundary[0] if len(set(self.boundary)) == 1 else "+".join(self.boundary)
+
+    @property
+    def is_absorbing(self) -> bool:
+        return "absorbing" in self.boundary
+
+    def key(self) -> tuple:
+        """Canonical identity (streams, hashes): everything that defines the model."""
+        return ("qmodel", self.lattice, self.L, self.boundary, self.q_dist.name,
+                self.q_dist.alpha, float(self.w0))
+
+    def build_lattice(self) -> Lattice:
+        return make_lattice(self.lattice, self.L, self.boundary)
+
+
+@dataclass(frozen=True)
+class PointPlan:
+    point: Point
+    realisations: int
+    observables: Observables
+    scenes: tuple[str, ...]
+    window: tuple[int, int] | None
+    sites: float
+
+    @property
+    def site_updates(self) -> float:
+        return self.sites * self.observables.depth_max * self.realisations
+
+
+@dataclass(frozen=True)
+class Task:
+    """A block of realisations of one point: the unit of work, of storage and of resume."""
+
+    point: Point
+    observables: Observables
+    start: int
+    stop: int
+    seed: int
+    precision: str
+
+    def identity(self) -> dict:
+        o = self.observables
+        return {
+            "schema": SCHEMA_VERSION, "point": list(map(_jsonable, self.point.key())),
+            "depths": list(o.depths), "profile_depths": list(o.profile_depths),
+            "window": list(o.window) if o.window else None,
+            "histogram": None if o.histogram is None else [o.histogram.lo, o.histogram.hi,
+                                                           o.histogram.n_bins, o.histogram.scale,
+                                                           o.histogram.per_depth],
+            "realisations": [self.start, self.stop], "seed": self.seed, "precision": self.precision,
+        }
+
+    @property
+    def hash(self) -> str:
+        blob = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    @property
+    def filename(self) -> str:
+        return f"task-{self.hash[:32]}.nc"
+
+    @property
+    def site_updates(self) -> float:
+        lat = self.point.build_lattice()
+        return lat.sites_per_layer * self.observables.depth_max * (self.stop - self.start)
+
+
+@dataclass
+class Plan:
+    sweep: Sweep
+    points: list[PointPlan]
+    skipped: list[tuple[Point, str]] = field(default_factory=list)
+
+    @property
+    def tasks(self) -> list[Task]:
+        return [t for pp in self.points for t in tasks_for(pp, self.sweep)]
+
+    @property
+    def site_updates(self) -> float:
+        return sum(pp.site_updates for pp in self.points)
+
+
+def _jsonable(x):
+    if isinstance(x, tuple):
+        return [_jsonable(y) for y in x]
+    return x
+
+
+def expand_points(sweep: Sweep) -> list[Point]:
+    """Cartesian product of the axes, with ``zip`` groups varying together."""
+    ax = sweep.axes
+    names = ["lattice", "L", "boundary", "q_dist", "w0"]
+    groups: list[list[str]] = [list(g) for g in sweep.zip]
+    grouped = {a for g in groups for a in g}
+    groups += [[a] for a in names if a not in grouped]
+    factors = []
+    for g in groups:
+        lists = [getattr(ax, a) for a in g]
+        factors.append([dict(zip(g, vals)) for vals in zip(*lists)])
+    points = []
+    for combo in itertools.product(*factors):
+        v = {k: val for part in combo for k, val in part.items()}
+        b = v["boundary"]
+        boundary = (b,) if isinstance(b, str) else tuple(b)
+        points.append(Point(v["lattice"], int(v["L"]), boundary, q_dist_of(v["q_dist"]), float(v["w0"])))
+    return points
+
+
+def _layers(value: float, unit: str, L: int) -> float:
+    return value * L * L if unit == "L2" else value
+
+
+def window_for(sweep: Sweep, point: Point) -> tuple[int, int]:
+    """The stationary window ``[start, stop)`` in layers.
+
+    ``start: auto`` puts it where the slowest mode of the mean (relaxation depth ``tau`` of the
+    absorbing lattice of the same size) has decayed below ``transient_tolerance``:
+    ``start = tau ln(1 / tolerance)`` (the slowest mode carries at most all of the deficit).
+    """
+    w = sweep.window
+    if w.start == "auto":
+        tau = make_lattice(point.lattice, point.L, "absorbing").relaxation_depth
+        start = tau * math.log(1.0 / w.transient_tolerance)
+    else:
+        start = _layers(w.start, w.unit, point.L)
+    length = _layers(w.length, w.unit, point.L)
+    a = int(math.ceil(start))
+    return a, a + max(1, int(round(length)))
+
+
+def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
+    s = sweep.depths
+    t_max = _layers(s.max, s.unit, point.L)
+    if s.spacing == "log":
+        t = np.geomspace(1.0, max(t_max, 1.0), s.points)
+    else:
+        t = np.linspace(0.0, t_max, s.points)
+    return np.unique(np.concatenate([[0], np.round(t)]).astype(np.int64))
+
+
+def plan_sweep(sweep: Sweep) -> Plan:
+    """Which points to run with which observables, derived from the scenes."""
+    plans, skipped = [], []
+    for point in expand_points(sweep):
+        lat = point.build_lattice()
+        boundary_kind = "absorbing" if point.is_absorbing else "periodic"
+        scenes = tuple(s for s in sweep.scenes if boundary_kind in SCENE_NEEDS[s]["boundaries"])
+        if not scenes:
+            skipped.append((point, "no scene needs it (periodic W(t) = w0 (t+1) is exact)"))
+            continue
+        needs = set().union(*(SCENE_NEEDS[s]["observables"] for s in scenes))
+        window = window_for(sweep, point) if needs & {"stationary", "profile", "histogram"} else None
+        depths = set()
+        if "depths" in needs:
+            depths |= set(depth_schedule(sweep, point).tolist())
+        if "stationary" in needs:
+            a, b = window
+            depths |= set(np.unique(np.linspace(a, b - 1, sweep.window.points).round().astype(int)).tolist())
+        hist = None
+        if "histogram" in needs:
+            per_depth = not point.is_absorbing
+            scale = 1.0 / point.w0 if per_depth else 1.0 / (point.w0 * point.L**2)
+            hist = Histogram(0.0, sweep.histogram.v_max, sweep.histogram.bins, scale, per_depth)
+        obs = Observables(depths=tuple(sorted(depths)),
+                          window=window if needs & {"profile", "histogram"} else None,
+                          histogram=hist)
+        plans.append(PointPlan(point, sweep.realisations_for(point.L), obs, scenes, window,
+                               lat.sites_per_layer))
+    return Plan(sweep, plans, skipped)
+
+
+def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
+    """Blocks of realisations sized to run ~``task_seconds`` each, in multiples of the SIMD block.
+
+    Block boundaries depend on the point and its observables only, not on the total count, so
+    raising ``realisations`` later reuses every complete block already on disk.
+    """
+    per_realisation = pp.sites * max(pp.observables.depth_max, 1)
+    n = math.ceil(sweep.task_seconds * CALIBRATED_UPDATES_PER_S / per_realisation / BLOCK)
+    size = BLOCK * max(1, min(n, 64))
+    out = []
+    for a in range(0, pp.realisations, size):
+        out.append(Task(pp.point, pp.observables, a, min(a + size, pp.realisations),
+                        sweep.seed, sweep.precision))
+    return out

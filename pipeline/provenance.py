@@ -1,0 +1,59 @@
+"""Provenance recorded in every output file: versions, git commit, host, time."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import platform
+import subprocess
+from functools import lru_cache
+from importlib import metadata
+from pathlib import Path
+
+from . import __version__
+
+LIBRARIES = ("numpy", "numba", "scipy", "xarray", "dask", "distributed", "netCDF4", "matplotlib", "pydantic")
+
+
+@lru_cache(maxsize=1)
+def git_commit() -> str:
+    """Commit of the source tree this package runs from ("unknown" outside a checkout)."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        commit = out.stdout.strip() if out.returncode == 0 else "unknown"
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "."],
+                               capture_output=True, text=True, timeout=5)
+        if commit != "unknown" and dirty.stdout.strip():
+            commit += "-dirty"
+        return commit
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def library_versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for lib in LIBRARIES:
+        try:
+            out[lib] = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            out[lib] = "absent"
+    return out
+
+
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+
+
+def attrs(title: str, command: str) -> dict[str, str]:
+    """CF-style global attributes plus versions."""
+    versions = library_versions()
+    return {
+        "Conventions": "CF-1.8",
+        "title": title,
+        "source": f"qmodel-pipeline {__version__}",
+        "history": f"{now_iso()}: {command}",
+        "git_commit": git_commit(),
+        "library_versions": ", ".join(f"{k} {v}" for k, v in versions.items()),
+        "host": platform.node(),
+    }

@@ -1,0 +1,316 @@
+"""Plan -> tasks on Dask -> task files -> merged dataset.  Resumable: a task whose file exists
+and whose stored hash matches is not run again; an interrupted sweep, rerun, runs only what is
+missing; a file that fails to read is reported and recomputed, never merged.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .model.engine import Statistics, simulate, stream_key
+from .plan import Plan, Task, plan_sweep
+from .spec import Sweep, load_sweep
+from .store import TaskFileInvalid, read_task, write_netcdf, write_task
+
+EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY = 0, 1, 2, 3
+
+
+class SweepBusy(RuntimeError):
+    """Another sweep holds the output folder's lock."""
+
+
+@dataclass
+class Failure:
+    task: Task
+    error: str
+    traceback: str
+
+
+@dataclass
+class SweepResult:
+    dataset_path: Path | None
+    ran: int = 0
+    reused: int = 0
+    recomputed_invalid: list[str] = field(default_factory=list)
+    failures: list[Failure] = field(default_factory=list)
+    wall_seconds: float = 0.0
+    cpu_seconds: float = 0.0
+    site_updates: float = 0.0
+
+
+def execute_task(task: Task, path: str) -> dict:
+    """Run one task and write its file (idempotent: a valid existing file is kept).
+
+    Runs in a Dask worker; everything it needs is in ``task``.
+    """
+    p = Path(path)
+    if p.exists():
+        try:
+            read_task(p, task.hash)
+            return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0, "site_updates": 0}
+        except TaskFileInvalid:
+            p.unlink(missing_ok=True)
+    t0, c0 = time.perf_counter(), time.process_time()
+    st = simulate(task.point.build_lattice(), task.point.q_dist, task.point.w0, task.observables,
+                  range(task.start, task.stop), seed=task.seed, key=stream_key(*task.point.key()),
+                  dtype=np.dtype(task.precision))
+    cpu = time.process_time() - c0
+    write_task(p, task.hash, task.identity(), st,
+               {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu})
+    return {"hash": task.hash, "skipped": False, "cpu_seconds": cpu, "site_updates": st.site_updates}
+
+
+def warm_kernels(plan: Plan) -> None:
+    """Compile (or load from Numba's cache) every kernel specialisation the plan uses, once, here,
+    so that worker processes only load cached machine code."""
+    from .model import Observables, make_lattice
+
+    seen = set()
+    for pp in plan.points:
+        lat = pp.point.build_lattice()
+        k = (pp.point.q_dist.code, lat.N, plan.sweep.precision, pp.observables.histogram is not None)
+        if k in seen:
+            continue
+        seen.add(k)
+        small = make_lattice(pp.point.lattice, 3, pp.point.boundary)
+        simulate(small, pp.point.q_dist, 1.0, Observables(depths=(2,)), range(1),
+                 dtype=np.dtype(plan.sweep.precision))
+
+
+def _lock(out: Path):
+    from filelock import FileLock, Timeout
+
+    out.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(out / ".sweep.lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise SweepBusy(f"{out}: another sweep is writing to this folder (lock {out / '.sweep.lock'} "
+                        f"is held); wait for it to finish or use another --out") from None
+    return lock
+
+
+def _client(workers: int | None, scheduler: str | None, log):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+        log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
+        return client, None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address="127.0.0.1:0", silence_logs=40)
+    client = Client(cluster)
+    log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
+    return client, cluster
+
+
+def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = None,
+             scheduler: str | None = None, progress: bool = True, log=print,
+             command: str = "python -m pipeline sweep") -> SweepResult:
+    """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc``."""
+    from tqdm import tqdm
+
+    from . import provenance
+    from .dataset import build_dataset
+
+    sweep = plan.sweep
+    out = Path(out_dir) / sweep.name
+    task_dir = out / "tasks"
+    lock = _lock(out)
+    t_start = time.perf_counter()
+    try:
+        task_dir.mkdir(parents=True, exist_ok=True)
+        tasks = plan.tasks
+        result = SweepResult(None)
+        todo = []
+        for t in tasks:
+            path = task_dir / t.filename
+            if path.exists():
+                try:
+                    read_task(path, t.hash)
+                    result.reused += 1
+                    continue
+                except TaskFileInvalid as e:
+                    result.recomputed_invalid.append(str(e))
+                    log(f"warning: {e}; recomputing")
+                    path.unlink(missing_ok=True)
+            todo.append(t)
+        log(f"sweep {sweep.name}: {len(plan.points)} points, {len(tasks)} tasks "
+            f"({result.reused} already done, {len(todo)} to run), "
+            f"{sum(t.site_updates for t in todo):.3g} site-updates to go")
+        for point, why in plan.skipped:
+            log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
+        if todo:
+            warm_kernels(plan)
+            client, cluster = _client(workers, scheduler, log)
+            try:
+                from dask.distributed import as_completed
+
+                futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
+                                         retries=2, key=f"qmodel-{t.hash[:24]}"): t for t in todo}
+                bar = tqdm(total=len(todo), unit="task", disable=not progress, file=sys.stderr,
+                           dynamic_ncols=True, mininterval=0.5)
+                done_updates = 0.0
+                t0 = time.perf_counter()
+                for fut in as_completed(futures):
+                    task = futures[fut]
+                    if fut.status == "error":
+                        exc = fut.exception()
+                        tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
+                        result.failures.append(Failure(task, f"{type(exc).__name__}: {exc}", tb))
+                    else:
+                        info = fut.result()
+                        result.ran += 1
+                        result.cpu_seconds += info["cpu_seconds"]
+                        done_updates += info["site_updates"]
+                        result.site_updates += info["site_updates"]
+                    rate = done_updates / max(time.perf_counter() - t0, 1e-9)
+                    bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
+                    bar.update(1)
+                bar.close()
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+        # merge, point by point, reading every task file of the plan
+        merged: dict[int, Statistics] = {}
+        failed_hashes = {f.task.hash for f in result.failures}
+        incomplete = []
+        cpu_total = 0.0
+        for i, pp in enumerate(plan.points):
+            st = None
+            ok = True
+            for t in (t for t in tasks if t.point == pp.point):
+                if t.hash in failed_hashes:
+                    ok = False
+                    continue
+                s = read_task(task_dir / t.filename, t.hash)
+                st = s if st is None else st.merge(s)
+            if st is not None and ok:
+                merged[i] = st
+            else:
+                incomplete.append(f"{pp.point.lattice} L={pp.point.L} {pp.point.boundary_label} "
+                                  f"{pp.point.q_dist.label} w0={pp.point.w0}")
+        for t in tasks:
+            if t.hash not in failed_hashes:
+                cpu_total += _task_cpu(task_dir / t.filename)
+        attrs = provenance.attrs(f"q-model sweep {sweep.name}", command)
+        attrs.update({
+            "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": str(sweep.seed),
+            "precision": sweep.precision, "sweep_scenes": ",".join(sweep.scenes),
+            "complete": "true" if not incomplete else "false",
+            "incomplete_points": "; ".join(incomplete),
+            "site_updates_total": float(sum(s.site_updates for s in merged.values())),
+            "cpu_seconds_total": cpu_total,
+        })
+        ds = build_dataset(plan, merged, attrs)
+        path = out / "dataset.nc"
+        write_netcdf(ds, path)
+        result.dataset_path = path
+        result.wall_seconds = time.perf_counter() - t_start
+        return result
+    finally:
+        lock.release()
+
+
+def _task_cpu(path: Path) -> float:
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path) as nc:
+            return float(getattr(nc, "cpu_seconds", 0.0))
+    except OSError:
+        return 0.0
+
+
+def describe_plan(plan: Plan, rate: float | None = None) -> str:
+    """The plan as a table (``--dry-run``)."""
+    lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
+             f"{len(plan.tasks)} tasks, {plan.site_updates:.3g} site-updates"]
+    hdr = f"  {'lattice':7s} {'L':>5s} {'boundary':9s} {'q_dist':14s} {'w0':>5s} {'R':>5s} " \
+          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s}  scenes"
+    lines.append(hdr)
+    for pp in plan.points:
+        p = pp.point
+        w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
+        nt = len([t for t in plan.tasks if t.point == p])
+        lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
+                     f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
+                     f"{nt:5d} {pp.site_updates:12.3g}  {','.join(pp.scenes)}")
+    for p, why in plan.skipped:
+        lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
+    if rate:
+        lines.append(f"estimated run time: {plan.site_updates / rate:.1f} CPU-seconds at the "
+                     f"calibrated {rate:.3g} site-updates/s per worker")
+    return "\n".join(lines)
+
+
+def calibrate(plan: Plan, seconds: float = 0.3) -> float:
+    """Measured kernel throughput (site-updates/s, one core) on a small lattice of the plan."""
+    from .model import Observables, make_lattice
+
+    if not plan.points:
+        return math.nan
+    warm_kernels(plan)
+    pp = max(plan.points, key=lambda p: p.site_updates)
+    lat = make_lattice(pp.point.lattice, min(pp.point.L, 64), pp.point.boundary)
+    depth = max(8, int(seconds * 5e8 / (lat.sites_per_layer * 32)))
+    t0 = time.perf_counter()
+    st = simulate(lat, pp.point.q_dist, 1.0, Observables(depths=(depth,)), range(32),
+                  dtype=np.dtype(plan.sweep.precision))
+    return st.site_updates / (time.perf_counter() - t0)
+
+
+def sweep_command(path: str, out: str = "data", workers: int | None = None,
+                  scheduler: str | None = None, dry_run: bool = False, report: bool = True,
+                  report_dir: str | None = None, progress: bool = True) -> int:
+    """``python -m pipeline sweep``; returns the exit status."""
+    from .spec import SpecError
+
+    try:
+        sweep, text = load_sweep(path)
+        plan = plan_sweep(sweep)
+    except SpecError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_INVALID
+    if workers is not None and workers < 1:
+        print(f"error: --workers must be >= 1, got {workers}", file=sys.stderr)
+        return EXIT_INVALID
+    if dry_run:
+        print(describe_plan(plan, calibrate(plan)))
+        return EXIT_OK
+    try:
+        res = run_plan(plan, Path(out), text, workers=workers, scheduler=scheduler,
+                       progress=progress, command=f"python -m pipeline sweep {path}")
+    except SweepBusy as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BUSY
+    except OSError as e:
+        print(f"error: cannot write the sweep's output under {out}: {e}", file=sys.stderr)
+        return EXIT_BUSY
+    print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
+          f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
+    status = EXIT_OK
+    if res.failures:
+        print(f"error: {len(res.failures)} task(s) failed after retries:", file=sys.stderr)
+        for f in res.failures:
+            p = f.task.point
+            print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
+                  f"realisations [{f.task.start}, {f.task.stop}): {f.error}\n{f.traceback}", file=sys.stderr)
+        status = EXIT_TASKS_FAILED
+    if report:
+        from .report import make_report
+
+        rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
+        index = make_report(res.dataset_path, rdir)
+        print(f"report: {index}")
+    return status

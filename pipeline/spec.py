@@ -1,0 +1,282 @@
+"""The sweep file: YAML -> validated :class:`Sweep`.
+
+One model per YAML section, unknown keys rejected, every field documented where it is defined.
+Errors name the file, the field path and the offending value (:class:`SpecError`); the command
+line turns them into exit status 2 before anything runs.
+
+Units: depths ``t`` in layers (top layer ``t = 0``) or, with ``unit: L2``, in units of ``L^2``;
+weights in units of the grain weight ``w0``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
+                      model_validator)
+
+from .model.lattice import LATTICE_SHAPE
+from .model.qdist import Q_DISTS, QDist
+
+SCENES = ("fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations",
+          "fig5_distribution", "table_scaling")
+MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
+
+
+class SpecError(ValueError):
+    """An invalid sweep file; ``str()`` is the message shown to the user."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class LatticeSpec(_Model):
+    """A lattice by dimension, neighbours and geometry (alternative to its name)."""
+
+    d: Literal[1, 2]
+    N: int = Field(description="beads below each bead")
+    geometry: Literal["box", "disk"] = "box"
+
+    def name(self) -> str:
+        for name, (d, N) in LATTICE_SHAPE.items():
+            if (d, N) == (self.d, self.N) and (name == "disk") == (self.geometry == "disk"):
+                return name
+        have = sorted(f"d={d}, N={N}" + (" (disk)" if n == "disk" else "") for n, (d, N) in LATTICE_SHAPE.items())
+        raise ValueError(f"no lattice has d = {self.d}, N = {self.N}, geometry = {self.geometry!r}; "
+                         f"available: {', '.join(have)}")
+
+
+class QDistSpec(_Model):
+    """A q-distribution with its parameter: ``{name: dirichlet, alpha: 3}``."""
+
+    name: Literal[Q_DISTS]  # type: ignore[valid-type]
+    alpha: FiniteFloat | None = Field(None, description="Dirichlet parameter, > 0")
+
+    @model_validator(mode="after")
+    def _check(self):
+        try:
+            QDist(self.name, self.alpha)
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+        return self
+
+
+class Axes(_Model):
+    """Axes of the sweep; the sweep is their cartesian product (see ``Sweep.zip``)."""
+
+    lattice: list[Union[Literal["chain", "chain3", "box", "disk"], LatticeSpec]] = Field(
+        default_factory=lambda: ["chain"], min_length=1,
+        description="chain (d=1,N=2), chain3 (d=1,N=3), box (d=2,N=4), disk (d=2,N=4)")
+    L: list[int] = Field(min_length=1, description="linear size in beads (disk: radius R), >= 3")
+    boundary: list[Union[Literal["periodic", "absorbing"], list[Literal["periodic", "absorbing"]]]] = Field(
+        default_factory=lambda: ["absorbing"], min_length=1,
+        description="periodic or absorbing walls; d = 2: one per axis allowed (a channel)")
+    q_dist: list[Union[Literal[Q_DISTS], QDistSpec]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: ["uniform"], min_length=1)
+    w0: list[FiniteFloat] = Field(default_factory=lambda: [1.0], min_length=1,
+                                  description="grain weight, > 0")
+
+    @field_validator("L")
+    @classmethod
+    def _sizes(cls, v):
+        for L in v:
+            if L < 3:
+                raise ValueError(f"L must be >= 3, got {L}")
+        if len(set(v)) != len(v):
+            raise ValueError(f"L values repeat: {v}")
+        return v
+
+    @field_validator("w0")
+    @classmethod
+    def _w0(cls, v):
+        for w in v:
+            if not w > 0:
+                raise ValueError(f"w0 must be > 0, got {w}")
+        return v
+
+    @field_validator("lattice", mode="after")
+    @classmethod
+    def _lattice_names(cls, v):
+        return [x if isinstance(x, str) else x.name() for x in v]
+
+
+class DepthSchedule(_Model):
+    """Depths at which ``W(t)`` is recorded for every realisation."""
+
+    max: FiniteFloat = Field(gt=0, description="deepest recorded depth, in `unit`")
+    unit: Literal["layers", "L2"] = Field("L2", description="layers, or units of L^2")
+    spacing: Literal["log", "linear"] = "log"
+    points: int = Field(60, ge=2, le=20000, description="number of depths (before rounding)")
+
+
+class Window(_Model):
+    """The stationary depth window over which profiles, histograms and ``Delta W^2`` are averaged."""
+
+    start: Union[FiniteFloat, Literal["auto"]] = Field(
+        "auto", description="in `unit`; auto: where the slowest transient has decayed below "
+                            "`transient_tolerance` (relative), from the lattice's relaxation depth")
+    length: FiniteFloat = Field(2.0, gt=0, description="in `unit`")
+    unit: Literal["layers", "L2"] = "L2"
+    transient_tolerance: FiniteFloat = Field(1e-3, gt=0, lt=1)
+    points: int = Field(20, ge=1, le=10000, description="depths inside the window at which W is recorded")
+
+    @field_validator("start")
+    @classmethod
+    def _start(cls, v):
+        if v != "auto" and v < 0:
+            raise ValueError(f"window start must be >= 0, got {v}")
+        return v
+
+
+class HistogramSpec(_Model):
+    """Bins of the normalised weight ``v`` (absorbing: ``w/(w0 L^2)``, periodic: ``w/(w0 (t+1))``)."""
+
+    bins: int = Field(80, ge=2, le=100000)
+    v_max: FiniteFloat = Field(4.0, gt=0, description="upper edge of the last bin, in units of v")
+
+
+class SceneOptions(_Model):
+    """Per-scene options (all optional)."""
+
+    method: Literal["monte_carlo", "auto"] = Field(
+        "auto", description="monte_carlo, or auto (the exact-moment method is not available yet)")
+
+
+class Sweep(_Model):
+    """A whole sweep file."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$",
+                      description="names the output folder: letters, digits, _ . - only")
+    description: str = ""
+    seed: int = Field(ge=0, lt=2**63, description="sweep seed; realisation r of a point always gets one stream")
+    precision: Literal["float64", "float32"] = "float64"
+    axes: Axes
+    zip: list[list[Literal["lattice", "L", "boundary", "q_dist", "w0"]]] = Field(
+        default_factory=list, description="groups of axes whose lists vary together")
+    realisations: Union[int, dict[int, int]] = Field(
+        description="per point, or a mapping L -> realisations covering every L")
+    depths: DepthSchedule
+    window: Window = Field(default_factory=Window)
+    histogram: HistogramSpec = Field(default_factory=HistogramSpec)
+    scenes: dict[Literal[SCENES], SceneOptions | None] = Field(min_length=1)  # type: ignore[valid-type]
+    task_seconds: FiniteFloat = Field(3.0, gt=0, description="target run time of one task")
+
+    @model_validator(mode="after")
+    def _check(self):
+        R = self.realisations
+        counts = R.values() if isinstance(R, dict) else [R]
+        for c in counts:
+            if c < 1:
+                raise ValueError(f"realisations must be >= 1, got {c}")
+        if isinstance(R, dict):
+            missing = [L for L in self.axes.L if L not in R]
+            if missing:
+                raise ValueError(f"realisations gives no count for L = {missing}")
+        seen = set()
+        for group in self.zip:
+            lens = {a: len(getattr(self.axes, a)) for a in group}
+            if len(set(lens.values())) != 1:
+                raise ValueError(f"zip group {group} has lists of different lengths {lens}")
+            if seen & set(group):
+                raise ValueError(f"axis in more than one zip group: {sorted(seen & set(group))}")
+            seen |= set(group)
+        for lat in self.axes.lattice:
+            d = LATTICE_SHAPE[lat][0]
+            for b in self.axes.boundary:
+                if isinstance(b, list) and len(b) != d:
+                    raise ValueError(f"boundary {b} has {len(b)} entries but lattice {lat} has d = {d}")
+                if lat == "disk" and "periodic" in (b if isinstance(b, list) else [b]):
+                    raise ValueError("the disk silo has an absorbing wall only; sweep it separately "
+                                     "from periodic boundaries")
+            for L in self.axes.L:
+                sites = L**d if lat != "disk" else math.pi * L * L
+                if sites > MAX_SITES:
+                    raise ValueError(
+                        f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
+                        f"32 realisations would need ~{sites * 32 * 8 * 8 / 2**30:.1f} GiB "
+                        f"(limit {MAX_SITES} beads)")
+        return self
+
+    def realisations_for(self, L: int) -> int:
+        return self.realisations[L] if isinstance(self.realisations, dict) else self.realisations
+
+
+def _format_validation(path: str, err: ValidationError) -> str:
+    lines = [f"{path}: invalid sweep file ({err.error_count()} error(s))"]
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
+        val = e.get("input")
+        shown = repr(val) if not isinstance(val, dict) else "{...}"
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        msg = e["msg"].removeprefix("Value error, ")
+        lines.append(f"  {loc}: {msg} (got {shown})")
+    return "\n".join(lines)
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """Safe loader (no object construction) that also rejects duplicate keys."""
+
+
+def _construct_mapping(loader, node, deep=False):
+    keys = set()
+    for k, _ in node.value:
+        key = loader.construct_object(k, deep=deep)
+        if key in keys:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", k.start_mark)
+        keys.add(key)
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def parse_sweep(data: Any, path: str = "<sweep>") -> Sweep:
+    """Validate an already-parsed mapping."""
+    if not isinstance(data, dict):
+        raise SpecError(f"{path}: a sweep file must be a mapping of sections, got {type(data).__name__}")
+    try:
+        return Sweep.model_validate(data)
+    except ValidationError as e:
+        raise SpecError(_format_validation(path, e)) from None
+
+
+def load_sweep(path: str | Path) -> tuple[Sweep, str]:
+    """Read and validate a sweep file; returns the model and the file's text (for provenance)."""
+    path = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise SpecError(f"{path}: cannot read sweep file ({e.strerror})") from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(e, "problem", None) or str(e)
+        raise SpecError(f"{path}: YAML syntax error{where}: {problem}") from None
+    return parse_sweep(data, path), text
+
+
+def q_dist_of(value) -> QDist:
+    """The :class:`QDist` of an axis entry."""
+    if isinstance(value, str):
+        return QDist(value)
+    return QDist(value.name, value.alpha)
+
+
+def q_dist_label(value) -> str:
+    return q_dist_of(value).label
+
+
+def boundary_label(value) -> str:
+    return value if isinstance(value, str) else "+".join(value) if len(set(value)) > 1 else value[0]
+

@@ -1,0 +1,121 @@
+"""Storage: task files (one netCDF4 file per task, named by the task's hash) and the merged
+dataset; every write goes to a temporary name in the same folder and is renamed into place, so
+a file that exists under its final name is complete.  HDF5 Fletcher-32 checksums on every
+variable make a corrupted chunk fail to read instead of being merged.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .model.engine import Statistics
+from .model.stats import DyadicSum
+
+_SUMS = ("profile_w", "profile_w2", "window_w", "window_w2", "window_rmean2")
+
+
+class TaskFileInvalid(RuntimeError):
+    """A task file that cannot be used (unreadable, corrupted, or for another task)."""
+
+
+@contextlib.contextmanager
+def atomic_path(final: Path):
+    """Yield a temporary path beside ``final``; on success rename it to ``final``."""
+    final = Path(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _encoding(ds: xr.Dataset) -> dict:
+    enc = {}
+    for name, var in ds.variables.items():
+        if var.dtype.kind in "fiu" and var.ndim > 0:
+            enc[name] = {"zlib": True, "complevel": 1, "fletcher32": True}
+    return enc
+
+
+def write_netcdf(ds: xr.Dataset, path: Path) -> None:
+    """Write ``ds`` atomically with checksums."""
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+
+
+def stats_to_dataset(stats: Statistics, attrs: dict) -> xr.Dataset:
+    """A task's raw sufficient statistics as a (flat, self-describing) dataset."""
+    data = {
+        "realisation": ("realisation", stats.realisations),
+        "depth": ("depth_index", stats.depths),
+        "realisation_weight": (("realisation", "depth_index"), stats.mean_weight),
+        "realisation_absorbed": (("realisation", "depth_index"), stats.absorbed),
+        "realisation_residual": (("realisation", "depth_index"), stats.residual),
+        "profile_depth": ("profile_index", stats.profile_depths),
+        "window_layers": ("parity", stats.window_layers),
+        "histogram": ("hist_bin", stats.histogram),
+        "site_updates": ((), np.int64(stats.site_updates)),
+    }
+    for name in _SUMS:
+        levels, ks, values = getattr(stats, name).as_arrays()
+        dims = tuple(f"{name}_dim{k}" for k in range(values.ndim - 1))
+        data[f"{name}_level"] = (f"{name}_node", levels)
+        data[f"{name}_k"] = (f"{name}_node", ks)
+        data[f"{name}_value"] = ((f"{name}_node", *dims), values)
+        data[f"{name}_shape"] = (f"{name}_rank", np.array(getattr(stats, name).shape, dtype=np.int64))
+    ds = xr.Dataset({k: v for k, v in data.items()})
+    ds.attrs.update(attrs)
+    return ds
+
+
+def dataset_to_stats(ds: xr.Dataset) -> Statistics:
+    sums = {}
+    for name in _SUMS:
+        shape = tuple(int(x) for x in ds[f"{name}_shape"].values)
+        sums[name] = DyadicSum.from_arrays(ds[f"{name}_level"].values, ds[f"{name}_k"].values,
+                                           ds[f"{name}_value"].values.reshape(ds[f"{name}_level"].size, *shape), shape)
+    return Statistics(
+        ds["realisation"].values.astype(np.int64), ds["depth"].values.astype(np.int64),
+        ds["realisation_weight"].values, ds["realisation_absorbed"].values,
+        ds["realisation_residual"].values, ds["profile_depth"].values.astype(np.int64),
+        sums["profile_w"], sums["profile_w2"], ds["window_layers"].values.astype(np.int64),
+        sums["window_w"], sums["window_w2"], sums["window_rmean2"],
+        ds["histogram"].values.astype(np.int64), None, int(ds["site_updates"].values),
+    )
+
+
+def write_task(path: Path, task_hash: str, identity: dict, stats: Statistics, extra_attrs: dict) -> None:
+    attrs = {"task_hash": task_hash, "task_identity": json.dumps(identity, sort_keys=True), **extra_attrs}
+    write_netcdf(stats_to_dataset(stats, attrs), path)
+
+
+def read_task(path: Path, expected_hash: str) -> Statistics:
+    """Load a task file; :class:`TaskFileInvalid` if it is unreadable, corrupted or not this task's."""
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            if ds.attrs.get("task_hash") != expected_hash:
+                raise TaskFileInvalid(f"{path}: stored task hash {ds.attrs.get('task_hash')!r} "
+                                      f"does not match {expected_hash!r}")
+            ds = ds.load()
+        stats = dataset_to_stats(ds)
+    except TaskFileInvalid:
+        raise
+    except Exception as e:  # corrupted HDF5, checksum failure, missing variables
+        raise TaskFileInvalid(f"{path}: unreadable task file ({type(e).__name__}: {e})") from e
+    if not np.all(np.isfinite(stats.mean_weight)):
+        raise TaskFileInvalid(f"{path}: non-finite weights stored")
+    return stats

@@ -1,0 +1,77 @@
+"""The one table of output variables: name -> dims, long_name, units, the paper's symbol.
+
+Every dataset is built from it (:func:`attrs_for`), and the report takes its axis labels from the
+same entries, so files, figures and docs cannot drift apart.  Weights are in units of the grain
+weight ``w0`` (``units: "w0"``); depths in layers.  Point dimensions (the sweep axes) come first:
+``POINT_DIMS``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+POINT_DIMS = ("lattice", "L", "boundary", "q_dist", "w0")
+
+
+@dataclass(frozen=True)
+class Var:
+    dims: tuple[str, ...]  # beyond POINT_DIMS
+    long_name: str
+    units: str
+    symbol: str = ""
+    description: str = ""
+
+
+VARIABLES: dict[str, Var] = {
+    # coordinates
+    "depth": Var(("depth_index",), "depth below the top layer", "layers", "t"),
+    "scaled_depth": Var(("depth_index",), "depth in units of L^2", "1", "t/L^2"),
+    "position": Var(("parity", "site", "axis"), "bead position (walls at 0 and wall_span)", "bead spacings", "x"),
+    "scaled_position": Var(("parity", "site", "axis"), "bead position over the wall span (disk: over R, from the axis)", "1", "x/L"),
+    "v_edge": Var(("v_edge",), "histogram bin edge of the normalised weight", "1", "v"),
+    # per realisation
+    "realisation_weight": Var(("realisation", "depth_index"), "spatial mean weight of one realisation (eq. c1 before the average)", "w0", "W_r(t)"),
+    "realisation_absorbed": Var(("realisation", "depth_index"), "cumulative weight absorbed by the walls, one realisation", "w0", "A_r(t)"),
+    # derived over realisations
+    "mean_weight": Var(("depth_index",), "global mean weight (eq. c1)", "w0", "W(t)"),
+    "mean_weight_se": Var(("depth_index",), "standard error of the global mean weight", "w0", "se W(t)"),
+    "weight_variance": Var(("depth_index",), "variance over realisations of the spatially averaged weight", "w0^2", "Delta W^2(t)"),
+    "weight_variance_se": Var(("depth_index",), "standard error of Delta W^2 (from the fourth moment)", "w0^2", "se Delta W^2"),
+    "mean_absorbed": Var(("depth_index",), "mean cumulative absorbed weight", "w0", "A(t)"),
+    "n_realisations": Var((), "realisations merged", "1", "R"),
+    "conservation_residual": Var((), "largest relative conservation residual |sum w + absorbed - injected| / injected", "1"),
+    "site_updates": Var((), "bead updates spent (L^d x layers x realisations)", "1"),
+    "window_start": Var((), "first layer of the stationary window", "layers", "t_0"),
+    "window_stop": Var((), "layer after the last of the stationary window", "layers", "t_1"),
+    "window_layers": Var(("parity",), "layers of each parity in the window", "1"),
+    # window profile (sufficient statistics and derived)
+    "profile_sum": Var(("parity", "site"), "sum over realisations and window layers of w_i", "w0"),
+    "profile_sum_sq": Var(("parity", "site"), "sum over realisations and window layers of w_i^2", "w0^2"),
+    "profile_rmean_sum_sq": Var(("parity", "site"), "sum over realisations of the squared window average of w_i", "w0^2"),
+    "profile": Var(("parity", "site"), "stationary mean weight profile (window average)", "w0", "<w_i>"),
+    "profile_se": Var(("parity", "site"), "standard error of the stationary profile (over realisations)", "w0", "se <w_i>"),
+    "local_variance": Var(("parity", "site"), "variance of the local weight in the window", "w0^2", "<w_i^2> - <w_i>^2"),
+    # distribution
+    "histogram_counts": Var(("v_bin",), "counts of the normalised weight v over the window", "1"),
+    "histogram_outside": Var(("side",), "counts below the first / above the last bin edge", "1"),
+    "pdf": Var(("v_bin",), "probability density of the normalised weight", "1", "P(v)"),
+    "pdf_se": Var(("v_bin",), "standard error of P(v) (Poisson, ignoring correlations between layers)", "1"),
+    "v_scale": Var((), "v = w * v_scale (absorbing), or w * v_scale / (t + 1) (periodic)", "1/w0"),
+}
+
+
+def attrs_for(name: str) -> dict[str, str]:
+    v = VARIABLES[name]
+    a = {"long_name": v.long_name, "units": v.units}
+    if v.symbol:
+        a["symbol"] = v.symbol
+    if v.description:
+        a["description"] = v.description
+    return a
+
+
+def label(name: str) -> str:
+    """Axis label for the report: symbol and units."""
+    v = VARIABLES[name]
+    sym = v.symbol or v.long_name
+    return sym if v.units in ("1", "") else f"{sym} [{v.units}]"

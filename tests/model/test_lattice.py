@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from pipeline.model import LATTICE_SHAPE, make_lattice
+from tests.conftest import build, lattice_cases
+
+
+@pytest.mark.parametrize("name,L,boundary", lattice_cases())
+def test_tables_are_consistent(name, L, boundary):
+    lat = build(name, L, boundary)
+    d, N = LATTICE_SHAPE[name]
+    assert (lat.d, lat.N) == (d, N)
+    n = lat.n_sites
+    for p in range(lat.n_parity):
+        m = lat.n_active[p]
+        below = lat.n_active[(p + 1) % lat.n_parity]
+        t = lat.targets[p, :m]
+        assert np.all((t == n) | ((t >= 0) & (t < below)))
+        # a bead passes to N distinct beads (or the wall)
+        for row in t:
+            inner = row[row < n]
+            assert len(set(inner.tolist())) == inner.size
+        indeg = np.bincount(t[t < n], minlength=below)
+        if boundary == "periodic":
+            assert np.all(indeg == N) and not np.any(t == n)
+        else:
+            assert np.all(indeg <= N) and np.any(t == n)
+
+
+@pytest.mark.parametrize("name,L,boundary", lattice_cases())
+def test_neighbours_are_half_steps_below(name, L, boundary):
+    """Targets are the geometric neighbours the module docstring describes."""
+    lat = build(name, L, boundary)
+    if boundary == "periodic":
+        pytest.skip("distances wrap")
+    n = lat.n_sites
+    for p in range(lat.n_parity):
+        q = (p + 1) % lat.n_parity
+        for j in range(lat.n_active[p]):
+            for i in lat.targets[p, j]:
+                if i == n:
+                    continue
+                delta = lat.positions[q, i] - lat.positions[p, j]
+                if name == "chain3":
+                    assert abs(delta[0]) in (0.0, 1.0)
+                else:
+                    assert np.allclose(np.abs(delta), 0.5)
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(ValueError, match="unknown lattice"):
+        make_lattice("hexagonal", 10, "periodic")
+    with pytest.raises(ValueError, match="L must be"):
+        make_lattice("chain", 2, "periodic")
+    with pytest.raises(ValueError, match="boundary"):
+        make_lattice("chain", 10, "reflecting")
+    with pytest.raises(ValueError, match="disk"):
+        make_lattice("disk", 10, "periodic")
+
+
+def test_channel_mixes_boundaries():
+    lat = make_lattice("box", 6, ("periodic", "absorbing"))
+    assert lat.boundary == ("periodic", "absorbing")
+    assert lat.absorbing
