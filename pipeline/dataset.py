@@ -108,6 +108,9 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
             arr("realisation_weight")[ix][:R, :D] = st.mean_weight
             arr("realisation_absorbed")[ix][:R, :D] = st.absorbed
         arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
+        if st.realisation_profile is not None:
+            Pp, nn = st.realisation_profile.shape[1:]
+            arr("realisation_profile")[ix][:R, :Pp, :nn] = st.realisation_profile
         arr("site_updates")[ix] = st.site_updates
         arr("conservation_residual")[ix] = float(np.max(np.abs(st.residual))) if st.residual.size else np.nan
         dv = derived(st)
@@ -118,6 +121,10 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
             else:
                 P, n = val.shape
                 a[ix][:P, :n] = val
+        arr("continuum_gamma")[ix] = lat.gamma
+        arr("wall_span")[ix] = lat.wall_span
+        arr("dimension", dtype=np.int64, fill=0)[ix] = lat.d
+        arr("neighbours", dtype=np.int64, fill=0)[ix] = lat.N
         P, n = lat.n_parity, lat.n_sites
         pos = lat.positions
         arr("position")[ix][:P, :n, : lat.d] = pos

@@ -38,6 +38,10 @@ SCENE_NEEDS: dict[str, dict] = {
     "table_scaling": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
 }
 
+REALISATION_PROFILE_LIMIT = 4_000_000
+"""Keep every realisation's window profile (for bootstrap errors of profile fits) up to this many
+numbers per point (32 MB); beyond it only sums are kept and fit errors assume independent sites."""
+
 CALIBRATED_UPDATES_PER_S = 8e8
 """Kernel throughput per worker assumed for task sizing (measured: `bench engine`)."""
 
@@ -77,6 +81,7 @@ class PointPlan:
     scenes: tuple[str, ...]
     window: tuple[int, int] | None
     sites: float
+    keep_realisation_profiles: bool = False
 
     @property
     def site_updates(self) -> float:
@@ -93,6 +98,7 @@ class Task:
     stop: int
     seed: int
     precision: str
+    keep_realisation_profiles: bool = False
 
     def identity(self) -> dict:
         o = self.observables
@@ -104,6 +110,7 @@ class Task:
                                                            o.histogram.n_bins, o.histogram.scale,
                                                            o.histogram.per_depth],
             "realisations": [self.start, self.stop], "seed": self.seed, "precision": self.precision,
+            "realisation_profiles": self.keep_realisation_profiles,
         }
 
     @property
@@ -220,8 +227,9 @@ def plan_sweep(sweep: Sweep) -> Plan:
         obs = Observables(depths=tuple(sorted(depths)),
                           window=window if needs & {"profile", "histogram"} else None,
                           histogram=hist)
-        plans.append(PointPlan(point, sweep.realisations_for(point.L), obs, scenes, window,
-                               lat.sites_per_layer))
+        R = sweep.realisations_for(point.L)
+        keep = "profile" in needs and lat.n_sites * lat.n_parity * R <= REALISATION_PROFILE_LIMIT
+        plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep))
     return Plan(sweep, plans, skipped)
 
 
@@ -237,5 +245,5 @@ def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
     out = []
     for a in range(0, pp.realisations, size):
         out.append(Task(pp.point, pp.observables, a, min(a + size, pp.realisations),
-                        sweep.seed, sweep.precision))
+                        sweep.seed, sweep.precision, pp.keep_realisation_profiles))
     return out

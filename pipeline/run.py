@@ -61,7 +61,7 @@ def execute_task(task: Task, path: str) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     st = simulate(task.point.build_lattice(), task.point.q_dist, task.point.w0, task.observables,
                   range(task.start, task.stop), seed=task.seed, key=stream_key(*task.point.key()),
-                  dtype=np.dtype(task.precision))
+                  dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
     cpu = time.process_time() - c0
     write_task(p, task.hash, task.identity(), st,
                {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu})
@@ -129,6 +129,9 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     t_start = time.perf_counter()
     try:
         task_dir.mkdir(parents=True, exist_ok=True)
+        # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
+        for stale in list(task_dir.glob(".*.tmp")) + list(out.glob(".*.tmp")):
+            stale.unlink(missing_ok=True)
         tasks = plan.tasks
         result = SweepResult(None)
         todo = []

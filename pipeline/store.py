@@ -70,6 +70,8 @@ def stats_to_dataset(stats: Statistics, attrs: dict) -> xr.Dataset:
         "histogram": ("hist_bin", stats.histogram),
         "site_updates": ((), np.int64(stats.site_updates)),
     }
+    if stats.realisation_profile is not None:
+        data["realisation_profile"] = (("realisation", "parity", "site"), stats.realisation_profile)
     for name in _SUMS:
         levels, ks, values = getattr(stats, name).as_arrays()
         dims = tuple(f"{name}_dim{k}" for k in range(values.ndim - 1))
@@ -95,6 +97,7 @@ def dataset_to_stats(ds: xr.Dataset) -> Statistics:
         sums["profile_w"], sums["profile_w2"], ds["window_layers"].values.astype(np.int64),
         sums["window_w"], sums["window_w2"], sums["window_rmean2"],
         ds["histogram"].values.astype(np.int64), None, int(ds["site_updates"].values),
+        ds["realisation_profile"].values if "realisation_profile" in ds else None,
     )
 
 

@@ -32,6 +32,7 @@ VARIABLES: dict[str, Var] = {
     # per realisation
     "realisation_weight": Var(("realisation", "depth_index"), "spatial mean weight of one realisation (eq. c1 before the average)", "w0", "W_r(t)"),
     "realisation_absorbed": Var(("realisation", "depth_index"), "cumulative weight absorbed by the walls, one realisation", "w0", "A_r(t)"),
+    "realisation_profile": Var(("realisation", "parity", "site"), "window-averaged weight profile of one realisation", "w0", "<w_i>_r"),
     # derived over realisations
     "mean_weight": Var(("depth_index",), "global mean weight (eq. c1)", "w0", "W(t)"),
     "mean_weight_se": Var(("depth_index",), "standard error of the global mean weight", "w0", "se W(t)"),
@@ -56,6 +57,10 @@ VARIABLES: dict[str, Var] = {
     "histogram_outside": Var(("side",), "counts below the first / above the last bin edge", "1"),
     "pdf": Var(("v_bin",), "probability density of the normalised weight", "1", "P(v)"),
     "pdf_se": Var(("v_bin",), "standard error of P(v) (Poisson, ignoring correlations between layers)", "1"),
+    "continuum_gamma": Var((), "Gamma of the coarse-grained eq. 7 (lambda = 1), per axis", "bead spacings^2 per layer", "Gamma"),
+    "wall_span": Var((), "distance between opposite walls (disk: diameter)", "bead spacings", "L_w"),
+    "dimension": Var((), "horizontal dimension of the lattice", "1", "d"),
+    "neighbours": Var((), "beads below each bead", "1", "N"),
     "v_scale": Var((), "v = w * v_scale (absorbing), or w * v_scale / (t + 1) (periodic)", "1/w0"),
 }
 

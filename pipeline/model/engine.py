@@ -116,6 +116,7 @@ class Statistics:
     histogram: np.ndarray
     final_weights: np.ndarray | None = None
     site_updates: int = 0
+    realisation_profile: np.ndarray | None = None  # (R, parity, n_sites) window averages, if kept
 
     @property
     def n_realisations(self) -> int:
@@ -135,16 +136,19 @@ class Statistics:
         def cat(a, b):
             return np.concatenate([a, b])[order]
 
-        fw = None
+        fw = rp = None
         if self.final_weights is not None and other.final_weights is not None:
             fw = cat(self.final_weights, other.final_weights)
+        if self.realisation_profile is not None and other.realisation_profile is not None:
+            rp = cat(self.realisation_profile, other.realisation_profile)
         return Statistics(
             r[order], self.depths, cat(self.mean_weight, other.mean_weight),
             cat(self.absorbed, other.absorbed), cat(self.residual, other.residual),
             self.profile_depths, self.profile_w.merge(other.profile_w),
             self.profile_w2.merge(other.profile_w2), self.window_layers,
             self.window_w.merge(other.window_w), self.window_w2.merge(other.window_w2),
-            self.window_rmean2.merge(other.window_rmean2), self.histogram + other.histogram, fw, self.site_updates + other.site_updates,
+            self.window_rmean2.merge(other.window_rmean2), self.histogram + other.histogram, fw,
+            self.site_updates + other.site_updates, rp,
         )
 
 
@@ -190,6 +194,7 @@ def simulate(
     dtype: type = np.float64,
     initial_weights: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,
     keep_final: bool = False,
+    keep_realisation_profiles: bool = False,
     on_block: Callable[[int], None] | None = None,
 ) -> Statistics:
     """Run realisations ``realisations`` of the q-model (eqs. 1-2) and return their statistics.
@@ -197,6 +202,8 @@ def simulate(
     ``w0``: grain weight (any unit; every weight is in that unit).  ``initial_weights``: the top
     layer ``w_i(0)``, ``(R, n_sites)`` array or ``f(realisations) -> array``; default ``w0``
     everywhere (the paper).  ``key``: the parameter point's stream family (:func:`stream_key`).
+    ``keep_realisation_profiles``: also return every realisation's window-averaged profile
+    (``R x parity x n_sites``), for bootstrap errors of profile fits.
     ``on_block(n)`` is called after each block of ``n`` realisations (progress reporting).
     """
     dtype = np.dtype(dtype)
@@ -242,6 +249,7 @@ def simulate(
     win_rm2 = DyadicSum((P, n))
     hist_total = np.zeros(n_bins + 2, dtype=np.int64)
     final = np.empty((R, n), dtype=dtype) if keep_final else None
+    rprof = np.empty((R, P, n)) if keep_realisation_profiles and obs.window else None
     win_layers = np.zeros(P, dtype=np.int64)
     w0c = dtype.type(w0)
 
@@ -302,6 +310,8 @@ def simulate(
                 win_w.add_leaf(r, win_sum[:, :, l])
                 win_w2.add_leaf(r, win_sum2[:, :, l])
                 win_rm2.add_leaf(r, (win_sum[:, :, l] / layers) ** 2)
+                if rprof is not None:
+                    rprof[b0 + l] = win_sum[:, :, l] / layers
         hist_total += hc[:, :lanes].sum(axis=1)
         win_layers = wc
         if final is not None:
@@ -311,4 +321,4 @@ def simulate(
 
     site_updates = int(round(lattice.sites_per_layer * depth_max * R))
     return Statistics(realisations, rec, mean_w, absorbed, residual, prof, prof_w, prof_w2,
-                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates)
+                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates, rprof)

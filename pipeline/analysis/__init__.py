@@ -1,0 +1,1 @@
+"""Analysis: fits and scene computations on a dataset (never runs a simulation)."""

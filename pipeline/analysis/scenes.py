@@ -1,0 +1,523 @@
+"""Scene analyses: dataset -> numbers, curves and fits for each figure and table of the paper.
+
+Reads the dataset only (variables and attributes); knows nothing of how it was produced.
+Every scene returns a :class:`SceneResult`; a scene whose data are missing says so in
+``missing`` instead of failing.  Uncertainties of fitted quantities come from a bootstrap over
+realisations (``B`` resamples, fixed seed) where per-realisation data exist.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+from scipy import stats as sps
+
+from .fits import (Fit, fit_collapse, fit_exponential_tail, fit_janssen, fit_power_law, fit_profile,
+                   fit_profile_bootstrap)
+
+BOOTSTRAP = 200
+SEED = 12345
+FLAG_SIGMAS = 3.0
+
+
+@dataclass
+class Curve:
+    label: str
+    x: np.ndarray
+    y: np.ndarray
+    err: np.ndarray | None = None
+    L: int | None = None
+    style: str = "data"  # data | fit | theory
+
+
+@dataclass
+class Row:
+    """A table row: ``quantity``, measured value +- error, prediction, deviation in sigmas."""
+
+    quantity: str
+    value: float
+    error: float
+    prediction: float | None = None
+    paper: str = ""
+    note: str = ""
+
+    @property
+    def deviation(self) -> float | None:
+        if self.prediction is None or not (self.error > 0) or not math.isfinite(self.value):
+            return None
+        return (self.value - self.prediction) / self.error
+
+    @property
+    def flagged(self) -> bool:
+        d = self.deviation
+        return d is not None and abs(d) > FLAG_SIGMAS
+
+
+@dataclass
+class SceneResult:
+    name: str
+    title: str
+    missing: str | None = None
+    panels: list[dict] = field(default_factory=list)  # {"title", "xlabel", "ylabel", "xscale", "yscale", "curves"}
+    rows: list[Row] = field(default_factory=list)
+    reading: str = ""
+    notes: list[str] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------ dataset access
+@dataclass
+class PointData:
+    lattice: str
+    L: int
+    boundary: str
+    q_dist: str
+    w0: float
+    ds: xr.Dataset  # the point's slice
+
+    @property
+    def span(self) -> float:
+        return float(self.ds.wall_span)
+
+    @property
+    def scale_length(self) -> float:
+        """The length that makes profiles collapse: wall span (chain, box) or radius (disk)."""
+        return self.span / 2 if self.lattice == "disk" else self.span
+
+    def depths(self) -> tuple[np.ndarray, np.ndarray]:
+        t = self.ds.depth.values
+        ok = np.isfinite(t)
+        return t[ok], ok
+
+    def realisation_weight(self) -> np.ndarray:
+        t, ok = self.depths()
+        R = int(self.ds.n_realisations)
+        return self.ds.realisation_weight.values[:R][:, ok]
+
+    def window_mask(self, t: np.ndarray) -> np.ndarray:
+        a, b = float(self.ds.window_start), float(self.ds.window_stop)
+        return (t >= a) & (t < b)
+
+
+def points(ds: xr.Dataset, boundary: str | None = None) -> list[PointData]:
+    out = []
+    for lat in ds.lattice.values:
+        for L in ds.L.values:
+            for b in ds.boundary.values:
+                if boundary is not None and b != boundary:
+                    continue
+                for q in ds.q_dist.values:
+                    for w0 in ds.w0.values:
+                        p = ds.sel(lattice=lat, L=L, boundary=b, q_dist=q, w0=w0)
+                        if int(p.n_realisations) > 0:
+                            out.append(PointData(str(lat), int(L), str(b), str(q), float(w0), p))
+    return out
+
+
+def _families(pts: list[PointData]) -> dict[tuple, list[PointData]]:
+    fam: dict[tuple, list[PointData]] = {}
+    for p in pts:
+        fam.setdefault((p.lattice, p.boundary, p.q_dist, p.w0), []).append(p)
+    return {k: sorted(v, key=lambda p: p.L) for k, v in fam.items()}
+
+
+def _fam_label(key) -> str:
+    lat, b, q, w0 = key
+    return f"{lat}, {b}, q: {q}, w0 = {w0:g}"
+
+
+def _has(p: PointData, var: str) -> bool:
+    return var in p.ds and bool(np.any(np.isfinite(p.ds[var].values)))
+
+
+def _bootstrap_indices(R: int, B: int = BOOTSTRAP, seed: int = SEED) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, R, size=(B, R))
+
+
+# ------------------------------------------------------------------ per-point quantities
+def stationary(p: PointData, B: int = BOOTSTRAP) -> dict[str, float]:
+    """Window averages of ``W`` and ``Delta W^2`` with bootstrap errors over realisations."""
+    t, _ = p.depths()
+    Wr = p.realisation_weight()
+    m = p.window_mask(t)
+    if not m.any() or Wr.shape[0] < 2:
+        return {}
+    Ww = Wr[:, m]
+    W_s = float(Ww.mean())
+    dW2 = float(Ww.var(axis=0, ddof=1).mean())
+    idx = _bootstrap_indices(Wr.shape[0], B)
+    bs_W = np.array([Ww[i].mean() for i in idx])
+    bs_v = np.array([Ww[i].var(axis=0, ddof=1).mean() for i in idx])
+    return {"W_s": W_s, "W_s_err": float(bs_W.std(ddof=1)), "dW2": dW2, "dW2_err": float(bs_v.std(ddof=1))}
+
+
+_JANSSEN_CACHE: dict = {}
+
+
+def janssen_fit(p: PointData, B: int = BOOTSTRAP) -> Fit:
+    """Janssen fit over every recorded depth up to the window's end (the documented fit window),
+    errors from a bootstrap over realisations (depths are correlated within a realisation)."""
+    key = (id(p.ds.realisation_weight.values), B)
+    if key in _JANSSEN_CACHE:
+        return _JANSSEN_CACHE[key]
+    t, _ = p.depths()
+    Wr = p.realisation_weight()
+    stop = float(p.ds.window_stop)
+    keep = t < stop if np.isfinite(stop) else np.ones_like(t, bool)
+    t, Wr = t[keep], Wr[:, keep]
+    f = fit_janssen(t, Wr.mean(axis=0))
+    bs = []
+    for i in _bootstrap_indices(Wr.shape[0], B):
+        try:
+            bs.append([fit_janssen(t, Wr[i].mean(axis=0)).params[k] for k in ("W_s", "t_s")])
+        except RuntimeError:
+            continue
+    bs = np.array(bs)
+    f.errors = {"W_s": float(bs[:, 0].std(ddof=1)), "t_s": float(bs[:, 1].std(ddof=1))}
+    f.extra["fit_window"] = (float(t.min()), float(t.max()))
+    _JANSSEN_CACHE[key] = f
+    return f
+
+
+# ------------------------------------------------------------------ scenes
+def scene_fig1(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig1_mean_weight", "Global mean weight W(t) (eq. c1)")
+    pts = [p for p in points(ds, "absorbing") if _has(p, "mean_weight")]
+    if not pts:
+        r.missing = "no absorbing point with recorded depths in this dataset"
+        return r
+    curves = []
+    tmax = 0.0
+    for p in sorted(pts, key=lambda p: p.L):
+        t, ok = p.depths()
+        W = p.ds.mean_weight.values[ok]
+        se = p.ds.mean_weight_se.values[ok]
+        curves.append(Curve(f"L = {p.L}, absorbing", t + 1, W / p.w0, se / p.w0, L=p.L))
+        f = janssen_fit(p)
+        tt = np.geomspace(1, t.max() + 1, 200)
+        curves.append(Curve(f"Janssen fit, L = {p.L}", tt, _janssen(tt, f) / p.w0, L=p.L, style="fit"))
+        tmax = max(tmax, t.max())
+    tt = np.geomspace(1, tmax + 1, 100)
+    curves.append(Curve("periodic: w0 (t + 1) (exact)", tt, tt, style="theory"))
+    r.panels.append({"title": "W(t): periodic grows linearly, walls saturate", "xlabel": "t + 1 [layers]",
+                     "ylabel": "W(t) [w0]", "xscale": "log", "yscale": "log", "curves": curves})
+    r.reading = ("With periodic walls the mean weight is exactly w0 (t + 1) (conservation); with absorbing "
+                 "walls it follows it until the load reaches the walls, then saturates at W_s ~ L^2.")
+    return r
+
+
+def _janssen(t, f: Fit):
+    return f["W_s"] * (1 - np.exp(-t / f["t_s"]))
+
+
+def scene_fig2(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig2_profile", "Stationary weight profile w/L^2 against x/L (eq. b6 / b7)")
+    pts = [p for p in points(ds, "absorbing") if _has(p, "profile")]
+    if not pts:
+        r.missing = "no absorbing point with a window profile in this dataset"
+        return r
+    for key, fam in _families(pts).items():
+        curves, allx, ally, alls = [], [], [], []
+        lat = key[0]
+        d = int(fam[0].ds.dimension)
+        boot_all, have_boot = [], True
+        for p in fam:
+            x, y, s, boot = _scaled_profile(p, with_bootstrap=True)
+            curves.append(Curve(f"L = {p.L}", x, y, s, L=p.L))
+            f = fit_profile(x, y, s)
+            if boot is not None:
+                bc = fit_profile_bootstrap(x, boot, s)
+                f.errors = dict(zip(("a", "b", "c"), map(float, bc.std(axis=0, ddof=1))))
+                boot_all.append(boot)
+            else:
+                have_boot = False
+            paper = lat == "chain"
+            r.rows.append(Row(f"b (L = {p.L})", f["b"], f.err("b"), _pred_bc(p), "3.91 ± 0.1" if paper else ""))
+            r.rows.append(Row(f"c (L = {p.L})", f["c"], f.err("c"), _pred_bc(p), "3.92 ± 0.1" if paper else ""))
+            r.rows.append(Row(f"a (L = {p.L})", f["a"], f.err("a"), 0.0 if lat != "box" else None,
+                              "0.02 ± 0.01" if paper else ""))
+            allx.append(x), ally.append(y), alls.append(s)
+        if lat in ("chain", "chain3", "disk"):
+            X, S = np.concatenate(allx), np.concatenate(alls)
+            f = fit_profile(X, np.concatenate(ally), S)
+            if have_boot and boot_all:
+                bc = fit_profile_bootstrap(X, np.concatenate(boot_all, axis=1), S)
+                f.errors = dict(zip(("a", "b", "c"), map(float, bc.std(axis=0, ddof=1))))
+            xx = np.linspace(0, 1, 200)
+            curves.append(Curve(f"fit a + b x - c x^2: a = {f['a']:.3f}, b = {f['b']:.3f}, c = {f['c']:.3f}",
+                                xx, f["a"] + f["b"] * xx - f["c"] * xx**2, style="fit"))
+            g = float(fam[0].ds.continuum_gamma)
+            pred = (1 / (2 * g)) * xx * (1 - xx) if lat != "disk" else (1 / (4 * g)) * (1 - xx**2)
+            lab = f"continuum (eq. b6): {1 / (2 * g):g} x (1 - x)" if lat != "disk" else f"continuum (eq. b7): {1 / (4 * g):g} (1 - (r/R)^2)"
+            curves.append(Curve(lab, xx, pred, style="theory"))
+            r.rows.append(Row("b (all L, collapse)", f["b"], f.err("b"), _pred_bc(fam[0]), "3.91 +- 0.1" if lat == "chain" else ""))
+            r.rows.append(Row("c (all L, collapse)", f["c"], f.err("c"), _pred_bc(fam[0]), "3.92 +- 0.1" if lat == "chain" else ""))
+            r.rows.append(Row("a (all L, collapse)", f["a"], f.err("a"), 0.0, "0.02 +- 0.01" if lat == "chain" else ""))
+            how = (f"bootstrap over realisations ({BOOTSTRAP} resamples, each size resampled on its own)"
+                   if have_boot else "per-site errors treated as independent (a lower bound: neighbouring "
+                   "sites are correlated)")
+            r.notes.append(f"{_fam_label(key)}: weighted least squares (1/se^2 per site); parameter errors: {how}. "
+                           f"chi^2/dof of the collapse fit with independent errors: {f.extra['chi2_per_dof']:.2f}.")
+        xl = "r / R" if lat == "disk" else "x / L  (L = wall separation)"
+        r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L^2 [w0]",
+                         "xscale": "linear", "yscale": "linear", "curves": curves})
+    r.reading = ("The stationary profiles of all sizes collapse in w/L^2 against x/L onto the parabola of "
+                 "eq. b6; since E[q] = 1/N the mean profile is exactly the fixed model's, "
+                 "4 x (L_w - x) w0 for the chain, so b = c = 4 and a = 0 exactly in these variables.")
+    return r
+
+
+def _pred_bc(p: PointData) -> float | None:
+    if p.lattice in ("chain", "chain3"):
+        return 1.0 / (2.0 * float(p.ds.continuum_gamma))
+    if p.lattice == "disk":
+        return 1.0 / (4.0 * float(p.ds.continuum_gamma))
+    return None
+
+
+def _scaled_profile(p: PointData, with_bootstrap: bool = False, B: int = BOOTSTRAP):
+    """Points ``(x/L, <w>/L^2, se/L^2)`` of both parities (L: wall span, or R for the disk), and,
+    where per-realisation profiles are stored, ``B`` bootstrap resamples of ``<w>/L^2``."""
+    prof = p.ds.profile.values
+    se = p.ds.profile_se.values
+    pos = p.ds.position.values  # parity, site, axis
+    Ls = p.scale_length
+    R = int(p.ds.n_realisations)
+    rp = None
+    if with_bootstrap and "realisation_profile" in p.ds and np.isfinite(p.ds.realisation_profile.values[0]).any():
+        rp = p.ds.realisation_profile.values[:R]
+        idx = _bootstrap_indices(R, B)
+    xs, ys, ss, bs = [], [], [], []
+    for par in range(prof.shape[0]):
+        ok = np.isfinite(prof[par]) & np.isfinite(pos[par, :, 0])
+        if not ok.any():
+            continue
+        if p.lattice == "disk":
+            x = np.hypot(pos[par, ok, 0], pos[par, ok, 1]) / Ls
+        elif int(p.ds.dimension) == 2:
+            # box: the row nearest the centre line y = L_w / 2
+            y = pos[par, :, 1]
+            ymid = y[ok][np.argmin(np.abs(y[ok] - p.span / 2))]
+            ok &= np.isclose(y, ymid)
+            x = pos[par, ok, 0] / Ls
+        else:
+            x = pos[par, ok, 0] / Ls
+        norm = Ls * Ls * p.w0
+        xs.append(x), ys.append(prof[par, ok] / norm), ss.append(se[par, ok] / norm)
+        if rp is not None:
+            sub = rp[:, par, ok] / norm
+            bs.append(np.stack([sub[i].mean(axis=0) for i in idx]))
+    x, y, s = (np.concatenate(v) for v in (xs, ys, ss))
+    o = np.argsort(x)
+    boot = np.concatenate(bs, axis=1)[:, o] if bs else None
+    if with_bootstrap:
+        return x[o], y[o], s[o], boot
+    return x[o], y[o], s[o]
+
+
+def scene_fig3(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig3_transient", "Transient W(t)/L^2 against t/L^2, with Janssen fits")
+    pts = [p for p in points(ds, "absorbing") if _has(p, "mean_weight")]
+    if not pts:
+        r.missing = "no absorbing point with recorded depths in this dataset"
+        return r
+    for key, fam in _families(pts).items():
+        curves = []
+        for p in fam:
+            t, ok = p.depths()
+            Ls2 = p.scale_length**2
+            curves.append(Curve(f"L = {p.L}", t / Ls2, p.ds.mean_weight.values[ok] / (Ls2 * p.w0),
+                                p.ds.mean_weight_se.values[ok] / (Ls2 * p.w0), L=p.L))
+            f = janssen_fit(p)
+            tt = np.linspace(0, t.max(), 200)
+            curves.append(Curve(f"Janssen, L = {p.L}", tt / Ls2, _janssen(tt, f) / (Ls2 * p.w0), L=p.L, style="fit"))
+            r.rows.append(Row(f"W_s / L^2 (L = {p.L})", f["W_s"] / (Ls2 * p.w0), f.err("W_s") / (Ls2 * p.w0)))
+            r.rows.append(Row(f"t_s / L^2 (L = {p.L})", f["t_s"] / Ls2, f.err("t_s") / Ls2))
+            lo, hi = f.extra["fit_window"]
+        r.panels.append({"title": _fam_label(key), "xlabel": "t / L^2", "ylabel": "W(t) / L^2 [w0]",
+                         "xscale": "linear", "yscale": "linear", "curves": curves})
+        r.notes.append(f"Janssen fit W_s (1 - exp(-t/t_s)) over every recorded depth from 0 to the end of "
+                       f"the stationary window (last fit: t in [{lo:.0f}, {hi:.0f}]); errors: bootstrap over "
+                       f"realisations ({BOOTSTRAP} resamples).  L here is the wall separation.")
+    r.reading = ("In scaled variables the transients of all sizes collapse: t_s ~ L^2 and W_s ~ L^2. Janssen's "
+                 "single exponential is an approximation (the exact transient is a sum of modes).")
+    return r
+
+
+def _variance_curves(fam: list[PointData], idx_per_point=None):
+    curves = []
+    for k, p in enumerate(fam):
+        t, _ = p.depths()
+        Wr = p.realisation_weight()
+        if idx_per_point is not None:
+            Wr = Wr[idx_per_point[k]]
+        v = Wr.var(axis=0, ddof=1)
+        tau = t / p.L**2
+        ok = (t > 0) & (v > 0)
+        curves.append((tau[ok], v[ok], float(p.L)))
+    return curves
+
+
+def zeta_collapse(fam: list[PointData], B: int = BOOTSTRAP) -> dict:
+    """ζ from the collapse of ``Delta W^2 / L^(2 zeta)`` against ``t/L^2`` (bootstrap errors)."""
+    zeta, grid = fit_collapse(_variance_curves(fam))
+    rng = np.random.default_rng(SEED)
+    bs = []
+    for _ in range(B):
+        idx = [rng.integers(0, int(p.ds.n_realisations), int(p.ds.n_realisations)) for p in fam]
+        try:
+            bs.append(fit_collapse(_variance_curves(fam, idx))[0])
+        except ValueError:
+            continue
+    return {"zeta": zeta, "zeta_err": float(np.std(bs, ddof=1)), "tau_range": (math.exp(grid[0]), math.exp(grid[-1]))}
+
+
+def scene_fig4(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig4_fluctuations", "Fluctuations Delta W^2 / L^(2 zeta) against t/L^2")
+    pts = [p for p in points(ds, "absorbing") if _has(p, "weight_variance")]
+    if not pts:
+        r.missing = "no absorbing point with per-realisation W(t) in this dataset"
+        return r
+    for key, fam in _families(pts).items():
+        d = int(fam[0].ds.dimension)
+        pred = (4 - d) / 2
+        if len(fam) < 2:
+            r.notes.append(f"{_fam_label(key)}: one size only; no collapse possible")
+            continue
+        zc = zeta_collapse(fam)
+        zeta, dz = zc["zeta"], zc["zeta_err"]
+        r.rows.append(Row("zeta (collapse)", zeta, dz, pred, "1.50 +- 0.05" if key[0] == "chain" else "",
+                          f"tau in [{zc['tau_range'][0]:.3g}, {zc['tau_range'][1]:.3g}]"))
+        st = [stationary(p) for p in fam]
+        Ls = np.array([p.L for p in fam], dtype=float)
+        pl = fit_power_law(Ls, np.array([s["dW2"] for s in st]), np.array([s["dW2_err"] for s in st]))
+        r.rows.append(Row("zeta (slope of stationary Delta W^2 vs L, / 2)", pl["p"] / 2, pl.err("p") / 2, pred))
+        for z, title in ((zeta, f"collapse at the fitted zeta = {zeta:.3f}"), (0.5, "at zeta = 1/2 (eq. b10, white noise)")):
+            curves = [Curve(f"L = {int(L)}", tau, v / L ** (2 * z), L=int(L)) for tau, v, L in _variance_curves(fam)]
+            r.panels.append({"title": f"{_fam_label(key)}: {title}", "xlabel": "t / L^2",
+                             "ylabel": f"Delta W^2 / L^(2 x {z:.3g}) [w0^2]", "xscale": "linear",
+                             "yscale": "log", "curves": curves})
+        r.notes.append(f"{_fam_label(key)}: collapse cost = mean over a 40-point grid in log(t/L^2) of the variance "
+                       f"across sizes of log(Delta W^2) - 2 zeta log L, minimised over zeta; error: bootstrap over "
+                       f"realisations ({BOOTSTRAP} resamples).")
+    r.reading = ("The fluctuations collapse with zeta near 3/2 (eq. b11, noise correlated in depth); the "
+                 "white-noise exponent 1/2 (eq. b10) leaves the curves of different sizes far apart.")
+    return r
+
+
+def _gamma_shape(q_label: str, N: int) -> float | None:
+    if q_label == "uniform":
+        return float(N)
+    m = re.fullmatch(r"dirichlet\(([^)]+)\)", q_label)
+    return N * float(m.group(1)) if m else None
+
+
+def scene_fig5(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig5_distribution", "Distribution P(v) of the normalised weight")
+    pts = [p for p in points(ds) if _has(p, "pdf")]
+    if not pts:
+        r.missing = "no histogram in this dataset"
+        return r
+    v = ds.v.values
+    for key, fam in _families(pts).items():
+        curves = []
+        lat, b, q, w0 = key
+        for p in fam:
+            pdf, se = p.ds.pdf.values, p.ds.pdf_se.values
+            ok = pdf > 0
+            curves.append(Curve(f"L = {p.L}", v[ok], pdf[ok], se[ok], L=p.L))
+            mean_v = float(np.sum(v * pdf) / np.sum(pdf))
+            counts = p.ds.histogram_counts.values
+            populated = np.nonzero(counts >= 25)[0]
+            v_hi = float(v[populated[-1]]) if populated.size else float(v[-1])
+            k = _gamma_shape(q, int(p.ds.neighbours)) if b == "periodic" else None
+            try:
+                f = fit_exponential_tail(v, pdf, se, 2.0 * mean_v, v_hi)
+                pred = None
+                if k is not None:
+                    # the exact Gamma law is not a pure exponential: its own best exponential
+                    # over the same bins is the prediction to compare with
+                    edges = p.ds.v_edge.values
+                    exact = np.diff(sps.gamma(k, scale=1 / k).cdf(edges)) / np.diff(edges)
+                    pred = fit_exponential_tail(v, exact, se, 2.0 * mean_v, v_hi)["lambda"]
+                r.rows.append(Row(f"tail rate lambda ({b}, L = {p.L})", f["lambda"], f.err("lambda"), pred,
+                                  note=f"v in [{f.extra['v_min']:.2f}, {f.extra['v_max']:.2f}]"
+                                  + (f"; prediction: exact Gamma({k:g}) law fitted the same way" if k else "")))
+                vv = np.linspace(f.extra["v_min"], f.extra["v_max"], 50)
+                curves.append(Curve(f"exp fit, L = {p.L}: lambda = {f['lambda']:.2f}", vv,
+                                    np.exp(f["c"] - f["lambda"] * vv), L=p.L, style="fit"))
+            except ValueError as e:
+                r.notes.append(f"{_fam_label(key)}, L = {p.L}: no tail fit ({e})")
+        if b == "periodic":
+            k = _gamma_shape(q, int(fam[0].ds.neighbours))
+            if k is not None:
+                vv = np.linspace(1e-3, v[-1], 300)
+                curves.append(Curve(f"exact Gamma({k:g}) law" + (" = 4 v exp(-2v)" if k == 2 else ""),
+                                    vv, sps.gamma(k, scale=1 / k).pdf(vv), style="theory"))
+        xl = "v = w / (w0 (t + 1))" if b == "periodic" else "v = w / (w0 L^2)"
+        r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "P(v)", "xscale": "linear",
+                         "yscale": "log", "curves": curves})
+    r.notes.append("Tail fit: exponential, weighted in log P, over v from twice the mean of v to the last bin with "
+                   ">= 25 counts; errors treat bin counts as Poisson (layers in the window are correlated, so "
+                   "they are lower bounds).")
+    r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v. With periodic "
+                 "walls P(v) of v = w/(t+1) follows the exact Gamma law of uniform fractions.")
+    return r
+
+
+def scene_table(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("table_scaling", "Scaling of W_s, t_s and Delta W^2 with L")
+    pts = [p for p in points(ds, "absorbing") if _has(p, "weight_variance")]
+    if not pts:
+        r.missing = "no absorbing point with per-realisation W(t) in this dataset"
+        return r
+    per_L = []
+    for key, fam in _families(pts).items():
+        d = int(fam[0].ds.dimension)
+        Ws, dWs, ts, dts, v, dv, Ls = [], [], [], [], [], [], []
+        for p in fam:
+            s = stationary(p)
+            f = janssen_fit(p)
+            per_L.append({"family": _fam_label(key), "L": p.L, "W_s": s["W_s"], "W_s_err": s["W_s_err"],
+                          "t_s": f["t_s"], "t_s_err": f.err("t_s"), "dW2": s["dW2"], "dW2_err": s["dW2_err"],
+                          "R": int(p.ds.n_realisations)})
+            Ws.append(s["W_s"]), dWs.append(s["W_s_err"]), ts.append(f["t_s"]), dts.append(f.err("t_s"))
+            v.append(s["dW2"]), dv.append(s["dW2_err"]), Ls.append(p.L)
+        if len(Ls) >= 2:
+            a = fit_power_law(np.array(Ls), np.array(Ws), np.array(dWs))
+            b = fit_power_law(np.array(Ls), np.array(ts), np.array(dts))
+            z = fit_power_law(np.array(Ls), np.array(v), np.array(dv))
+            fam_lab = _fam_label(key)
+            r.rows.append(Row(f"exponent of W_s ~ L^a [{fam_lab}]", a["p"], a.err("p"), 2.0, "2 (W_s ~ L^2)"))
+            r.rows.append(Row(f"exponent of t_s ~ L^b [{fam_lab}]", b["p"], b.err("p"), 2.0, "2 (t_s ~ L^2)"))
+            r.rows.append(Row(f"zeta from Delta W^2 ~ L^(2 zeta) [{fam_lab}]", z["p"] / 2, z.err("p") / 2,
+                              (4 - d) / 2, "1.50 +- 0.05" if key[0] == "chain" else ""))
+    r.extra_table = per_L  # type: ignore[attr-defined]
+    r.reading = ("Power-law fits over the sizes of the sweep.  Finite-size corrections (the walls stand at "
+                 "L + 1/2) bias the exponents at small L; a deviation flagged here is real at this precision.")
+    r.notes.append("W_s and Delta W^2: averages over the recorded depths in the stationary window; t_s: Janssen fit. "
+                   "Errors: bootstrap over realisations; exponents: weighted log-log fits.")
+    return r
+
+
+SCENE_FUNCS = {
+    "fig1_mean_weight": scene_fig1, "fig2_profile": scene_fig2, "fig3_transient": scene_fig3,
+    "fig4_fluctuations": scene_fig4, "fig5_distribution": scene_fig5, "table_scaling": scene_table,
+}
+
+
+def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult]:
+    names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(SCENE_FUNCS)
+    out = []
+    for name in names:
+        if name not in SCENE_FUNCS:
+            out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
+            continue
+        try:
+            out.append(SCENE_FUNCS[name](ds))
+        except Exception as e:  # a failing scene is reported, the others still render
+            out.append(SceneResult(name, name, missing=f"analysis failed: {type(e).__name__}: {e}"))
+    return out

@@ -1,0 +1,7 @@
+"""Report stage: dataset -> reports/<sweep>/index.html with PNG/SVG figures and CSV tables.
+
+Reads the dataset and its attributes only (:mod:`pipeline.analysis.scenes`)."""
+
+from .build import make_report, report_command
+
+__all__ = ["make_report", "report_command"]

@@ -1,0 +1,150 @@
+"""Build ``index.html`` + figures + CSV tables for one dataset."""
+
+from __future__ import annotations
+
+import csv
+import html
+import math
+import sys
+from pathlib import Path
+
+import xarray as xr
+
+from ..analysis.scenes import FLAG_SIGMAS, SceneResult, analyse
+from ..store import atomic_path
+from .figures import draw_panels
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;margin:.8em 0;font-size:.9em}td,th{border:1px solid #ddd;padding:.25em .6em;text-align:right}
+th{background:#f4f4f4}td.q{text-align:left}tr.flag td{background:#ffe3e0}
+.missing{background:#fff6d6;border-left:4px solid #e6b800;padding:.6em 1em}
+.reading{font-style:italic;color:#333}img{max-width:100%;border:1px solid #eee}
+pre{background:#f7f7f7;padding:.8em;overflow-x:auto;font-size:.85em}.note{color:#555;font-size:.9em}
+"""
+
+
+def _fmt(x: float, err: float | None = None) -> str:
+    if x is None or not math.isfinite(x):
+        return "-"
+    if err is not None and math.isfinite(err) and err > 0:
+        digits = max(0, 1 - int(math.floor(math.log10(err))))
+        return f"{x:.{digits}f} ± {err:.{digits}f}"
+    return f"{x:.5g}"
+
+
+def _rows_html(res: SceneResult) -> str:
+    if not res.rows:
+        return ""
+    out = ["<table><tr><th>quantity</th><th>measured</th><th>prediction</th><th>paper</th>"
+           "<th>deviation [σ]</th><th>note</th></tr>"]
+    for r in res.rows:
+        dev = r.deviation
+        cls = ' class="flag"' if r.flagged else ""
+        flag = f" ⚠ &gt; {FLAG_SIGMAS:g}σ" if r.flagged else ""
+        out.append(f"<tr{cls}><td class=q>{html.escape(r.quantity)}</td><td>{_fmt(r.value, r.error)}</td>"
+                   f"<td>{'-' if r.prediction is None else _fmt(r.prediction)}</td><td>{html.escape(r.paper)}</td>"
+                   f"<td>{'-' if dev is None else f'{dev:+.1f}'}{flag}</td><td class=q>{html.escape(r.note)}</td></tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def make_report(dataset_path: str | Path, out_dir: str | Path) -> Path:
+    """Analyse ``dataset_path`` and write ``out_dir/index.html``; returns its path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with xr.open_dataset(dataset_path) as ds:
+        ds = ds.load()
+    results = analyse(ds)
+    parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
+             f"<style>{_CSS}</style></head><body>",
+             f"<h1>{html.escape(ds.attrs.get('title', 'q-model sweep'))}</h1>"]
+    if ds.attrs.get("complete") == "false":
+        parts.append(f"<p class=missing>This dataset is incomplete: {html.escape(ds.attrs.get('incomplete_points', ''))}</p>")
+    parts.append("<p>Contents: " + ", ".join(f"<a href='#{r.name}'>{r.name}</a>" for r in results) + ", <a href='#provenance'>provenance</a></p>")
+    all_rows = []
+    for res in results:
+        parts.append(f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>")
+        if res.missing:
+            parts.append(f"<p class=missing>No result: {html.escape(res.missing)}</p>")
+            continue
+        if res.panels:
+            files = draw_panels(res.panels, out / res.name)
+            parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
+                         f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
+        if res.reading:
+            parts.append(f"<p class=reading>{html.escape(res.reading)}</p>")
+        parts.append(_rows_html(res))
+        for n in res.notes:
+            parts.append(f"<p class=note>{html.escape(n)}</p>")
+        extra = getattr(res, "extra_table", None)
+        if extra:
+            hdr = ["family", "L", "R", "W_s", "W_s_err", "t_s", "t_s_err", "dW2", "dW2_err"]
+            _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra])
+            parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
+                         "<th>ΔW² [w0²]</th></tr>")
+            for e in extra:
+                parts.append(f"<tr><td class=q>{html.escape(e['family'])}</td><td>{e['L']}</td><td>{e['R']}</td>"
+                             f"<td>{_fmt(e['W_s'], e['W_s_err'])}</td><td>{_fmt(e['t_s'], e['t_s_err'])}</td>"
+                             f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
+            parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
+        for r in res.rows:
+            all_rows.append([res.name, r.quantity, r.value, r.error, r.prediction, r.paper,
+                             r.deviation, r.flagged])
+    _write_csv(out / "tables.csv", ["scene", "quantity", "value", "error", "prediction", "paper",
+                                    "deviation_sigma", "flagged"], all_rows)
+    prov = ["<h2 id=provenance>Provenance</h2><table>"]
+    for k in ("source", "history", "git_commit", "seed", "precision", "library_versions", "host",
+              "site_updates_total", "cpu_seconds_total", "method"):
+        if k in ds.attrs:
+            v = ds.attrs[k]
+            if k == "site_updates_total":
+                v = f"{float(v):.4g}"
+            prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(str(v))}</td></tr>")
+    prov.append("</table><p>Tables: <a href='tables.csv'>tables.csv</a>. Sweep file:</p>")
+    prov.append(f"<pre>{html.escape(ds.attrs.get('sweep_yaml', '(not recorded)'))}</pre>")
+    parts += prov
+    parts.append("</body></html>")
+    index = out / "index.html"
+    with atomic_path(index) as tmp:
+        tmp.write_text("\n".join(parts))
+    return index
+
+
+def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
+    """``python -m pipeline report``; returns the exit status."""
+    src = Path(source)
+    if src.suffix in (".yaml", ".yml"):
+        from ..spec import SpecError, load_sweep
+
+        try:
+            sweep, _ = load_sweep(src)
+        except SpecError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        dataset = Path(data_dir) / sweep.name / "dataset.nc"
+        name = sweep.name
+    else:
+        dataset = src
+        name = None
+    if not dataset.exists():
+        print(f"error: no dataset at {dataset} (run the sweep first)", file=sys.stderr)
+        return 2
+    if name is None:
+        try:
+            with xr.open_dataset(dataset) as ds:
+                name = ds.attrs.get("sweep_name", dataset.parent.name)
+        except Exception as e:
+            print(f"error: cannot open {dataset}: {e}", file=sys.stderr)
+            return 2
+    index = make_report(dataset, Path(out) if out else Path("reports") / name)
+    print(f"report: {index}")
+    return 0

@@ -1,0 +1,82 @@
+"""Validation of sweep files: every error names the file, the field path and the value."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pipeline.spec import SpecError, load_sweep, parse_sweep
+
+BASE = yaml.safe_load((Path(__file__).parent / "data" / "tiny.yaml").read_text())
+
+
+def with_(**changes):
+    d = yaml.safe_load(yaml.safe_dump(BASE))
+    for path, value in changes.items():
+        keys = path.split("__")
+        node = d
+        for k in keys[:-1]:
+            node = node[k]
+        if value is None:
+            node.pop(keys[-1])
+        else:
+            node[keys[-1]] = value
+    return d
+
+
+def test_the_shipped_sweeps_are_valid():
+    for f in (Path(__file__).parents[1] / "sweeps").glob("*.yaml"):
+        load_sweep(f)
+
+
+@pytest.mark.parametrize("changes,fragment", [
+    ({"axes__L": [8, 2]}, "axes.L: L must be >= 3, got 2"),
+    ({"realisations": -5}, "realisations must be >= 1, got -5"),
+    ({"axes__q_dist": [{"name": "dirichlet", "alpha": 0}]}, "alpha"),
+    ({"axes__q_dist": [{"name": "dirichlet", "alpha": -1.0}]}, "alpha = -1.0"),
+    ({"axes__lattice": [{"d": 1, "N": 4}]}, "no lattice has d = 1, N = 4"),
+    ({"axes__boundary": ["reflecting"]}, "axes.boundary.0"),
+    ({"scenes": {"fig9_unknown": {}}}, "scenes.fig9_unknown"),
+    ({"colour": "blue"}, "colour: Extra inputs are not permitted"),
+    ({"axes__w0": ["nan"]}, "axes.w0.0"),
+    ({"axes__w0": [0.0]}, "w0 must be > 0"),
+    ({"depths__max": "inf"}, "depths.max"),
+    ({"name": "../escape"}, "name: String should match pattern"),
+    ({"realisations": {8: 10}}, "realisations gives no count for L = [12]"),
+    ({"axes__lattice": ["disk"], "axes__boundary": ["periodic"]}, "absorbing wall only"),
+    ({"seed": "abc"}, "seed"),
+    ({"scenes": {}}, "scenes"),
+    ({"zip": [["L", "w0"]]}, "different lengths"),
+])
+def test_invalid_specs_are_refused_with_the_field_and_value(changes, fragment):
+    with pytest.raises(SpecError) as e:
+        parse_sweep(with_(**changes), "spec.yaml")
+    msg = str(e.value)
+    assert msg.startswith("spec.yaml: invalid sweep file")
+    assert fragment in msg, msg
+
+
+def test_yaml_syntax_error_gives_line_and_column(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("name: x\naxes: [1, 2\nseed: 3\n")
+    with pytest.raises(SpecError, match=r"bad.yaml: YAML syntax error at line \d+, column \d+"):
+        load_sweep(f)
+
+
+def test_python_object_tags_are_refused(tmp_path):
+    f = tmp_path / "evil.yaml"
+    f.write_text("name: !!python/object/apply:os.system ['echo pwned']\n")
+    with pytest.raises(SpecError, match="YAML syntax error"):
+        load_sweep(f)
+
+
+def test_duplicate_keys_are_refused(tmp_path):
+    f = tmp_path / "dup.yaml"
+    f.write_text("name: a\nname: b\n")
+    with pytest.raises(SpecError, match="duplicate key 'name'"):
+        load_sweep(f)
+
+
+def test_missing_file():
+    with pytest.raises(SpecError, match="cannot read sweep file"):
+        load_sweep("/nonexistent/sweep.yaml")
