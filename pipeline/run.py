@@ -63,8 +63,12 @@ def execute_task(task: Task, path: str) -> dict:
                   range(task.start, task.stop), seed=task.seed, key=stream_key(*task.point.key()),
                   dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
     cpu = time.process_time() - c0
+    pt = task.point
     write_task(p, task.hash, task.identity(), st,
-               {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu})
+               {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu,
+                "realisation_start": task.start, "realisation_stop": task.stop},
+               {"lattice": pt.lattice, "L": pt.L, "boundary": pt.boundary_label,
+                "q_dist": pt.q_dist.label, "w0": pt.w0})
     return {"hash": task.hash, "skipped": False, "cpu_seconds": cpu, "site_updates": st.site_updates}
 
 

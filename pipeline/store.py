@@ -57,29 +57,44 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> None:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
 
 
-def stats_to_dataset(stats: Statistics, attrs: dict) -> xr.Dataset:
-    """A task's raw sufficient statistics as a (flat, self-describing) dataset."""
+def stats_to_dataset(stats: Statistics, attrs: dict, point_coords: dict | None = None) -> xr.Dataset:
+    """A task's raw sufficient statistics as a self-describing dataset.
+
+    Every dimension has an index coordinate, so the task files of a sweep open together with
+    ``xr.open_mfdataset(files, combine="nested", concat_dim="task")`` (padded with NaN where
+    tasks differ); ``point_coords`` (lattice, L, ...) become scalar coordinates.
+    """
     data = {
-        "realisation": ("realisation", stats.realisations),
-        "depth": ("depth_index", stats.depths),
-        "realisation_weight": (("realisation", "depth_index"), stats.mean_weight),
-        "realisation_absorbed": (("realisation", "depth_index"), stats.absorbed),
-        "realisation_residual": (("realisation", "depth_index"), stats.residual),
-        "profile_depth": ("profile_index", stats.profile_depths),
+        "realisation_weight": (("realisation", "depth"), stats.mean_weight),
+        "realisation_absorbed": (("realisation", "depth"), stats.absorbed),
+        "realisation_residual": (("realisation", "depth"), stats.residual),
         "window_layers": ("parity", stats.window_layers),
         "histogram": ("hist_bin", stats.histogram),
         "site_updates": ((), np.int64(stats.site_updates)),
     }
-    if stats.realisation_profile is not None:
-        data["realisation_profile"] = (("realisation", "parity", "site"), stats.realisation_profile)
+    coords = {"realisation": stats.realisations, "depth": stats.depths,
+              "profile_depth": ("profile_index", stats.profile_depths),
+              "parity": np.arange(stats.window_layers.size), "hist_bin": np.arange(stats.histogram.size)}
+    rp = stats.realisation_profile
+    if rp is None:  # written empty, so that every task file has the same variables
+        rp = np.zeros((stats.realisations.size, stats.window_layers.size, 0))
+    data["realisation_profile"] = (("realisation", "parity", "site"), rp)
+    coords["site"] = np.arange(rp.shape[2])
     for name in _SUMS:
         levels, ks, values = getattr(stats, name).as_arrays()
         dims = tuple(f"{name}_dim{k}" for k in range(values.ndim - 1))
-        data[f"{name}_level"] = (f"{name}_node", levels)
-        data[f"{name}_k"] = (f"{name}_node", ks)
-        data[f"{name}_value"] = ((f"{name}_node", *dims), values)
+        node = f"{name}_node"
+        data[f"{name}_level"] = (node, levels)
+        data[f"{name}_k"] = (node, ks)
+        data[f"{name}_value"] = ((node, *dims), values)
         data[f"{name}_shape"] = (f"{name}_rank", np.array(getattr(stats, name).shape, dtype=np.int64))
-    ds = xr.Dataset({k: v for k, v in data.items()})
+        coords[node] = np.arange(levels.size)
+        coords[f"{name}_rank"] = np.arange(len(getattr(stats, name).shape))
+        for k, dim in enumerate(dims):
+            coords[dim] = np.arange(values.shape[k + 1])
+    ds = xr.Dataset(data, coords=coords)
+    for k, v in (point_coords or {}).items():
+        ds.coords[k] = v
     ds.attrs.update(attrs)
     return ds
 
@@ -97,13 +112,14 @@ def dataset_to_stats(ds: xr.Dataset) -> Statistics:
         sums["profile_w"], sums["profile_w2"], ds["window_layers"].values.astype(np.int64),
         sums["window_w"], sums["window_w2"], sums["window_rmean2"],
         ds["histogram"].values.astype(np.int64), None, int(ds["site_updates"].values),
-        ds["realisation_profile"].values if "realisation_profile" in ds else None,
+        ds["realisation_profile"].values if ds.sizes.get("site", 0) else None,
     )
 
 
-def write_task(path: Path, task_hash: str, identity: dict, stats: Statistics, extra_attrs: dict) -> None:
+def write_task(path: Path, task_hash: str, identity: dict, stats: Statistics, extra_attrs: dict,
+               point_coords: dict | None = None) -> None:
     attrs = {"task_hash": task_hash, "task_identity": json.dumps(identity, sort_keys=True), **extra_attrs}
-    write_netcdf(stats_to_dataset(stats, attrs), path)
+    write_netcdf(stats_to_dataset(stats, attrs, point_coords), path)
 
 
 def read_task(path: Path, expected_hash: str) -> Statistics:

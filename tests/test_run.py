@@ -1,0 +1,188 @@
+"""The sweep command end to end on real Dask clusters: resume, determinism, failures, locks."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+import yaml
+
+from pipeline.run import EXIT_BUSY, EXIT_INVALID, EXIT_OK, EXIT_TASKS_FAILED, sweep_command
+
+TINY = Path(__file__).parent / "data" / "tiny.yaml"
+ROOT = Path(__file__).parents[1]
+
+
+def _data_vars(path):
+    with xr.open_dataset(path) as ds:
+        return ds.load().drop_attrs()
+
+
+def _spec(tmp_path, name, **changes):
+    d = yaml.safe_load(TINY.read_text())
+    d["name"] = name
+    d.update(changes)
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(yaml.safe_dump(d))
+    return f
+
+
+def test_sweep_end_to_end_on_two_workers_and_task_files_open_together(tmp_path):
+    out = tmp_path / "data"
+    assert sweep_command(str(TINY), out=str(out), workers=2, report=False, progress=False) == EXIT_OK
+    path = out / "tiny" / "dataset.nc"
+    ds = xr.open_dataset(path)
+    a = ds.sel(lattice="chain", L=12, boundary="absorbing", q_dist="uniform", w0=1.0)
+    assert int(a.n_realisations) == 70
+    assert float(a.conservation_residual) < 1e-12
+    assert ds.mean_weight.attrs["units"] == "w0" and "long_name" in ds.mean_weight.attrs
+    for k in ("Conventions", "title", "source", "history", "sweep_yaml", "seed", "git_commit", "library_versions"):
+        assert k in ds.attrs
+    # periodic points were simulated only for the distribution scene
+    p = ds.sel(lattice="chain", L=12, boundary="periodic", q_dist="uniform", w0=1.0)
+    assert np.all(np.isnan(p.mean_weight)) and np.isfinite(p.pdf).all()
+    files = sorted((out / "tiny" / "tasks").glob("*.nc"))
+    mf = xr.open_mfdataset(files, combine="nested", concat_dim="task", join="outer")
+    assert int(mf.realisation_weight.notnull().any("depth").sum()) == 2 * 70
+    assert not list((out / "tiny").rglob("*.tmp"))
+
+
+def test_one_and_two_workers_give_identical_datasets(tmp_path):
+    for w in (1, 2):
+        assert sweep_command(str(TINY), out=str(tmp_path / f"w{w}"), workers=w, report=False, progress=False) == 0
+    xr.testing.assert_equal(_data_vars(tmp_path / "w1/tiny/dataset.nc"), _data_vars(tmp_path / "w2/tiny/dataset.nc"))
+
+
+def test_rerun_reuses_every_task_and_more_realisations_reuse_complete_blocks(tmp_path, capsys):
+    spec = _spec(tmp_path, "grow", task_seconds=1e-6)
+    out = str(tmp_path / "data")
+    assert sweep_command(str(spec), out=out, workers=1, report=False, progress=False) == 0
+    first = _data_vars(tmp_path / "data/grow/dataset.nc")
+    assert sweep_command(str(spec), out=out, workers=1, report=False, progress=False) == 0
+    assert "0 to run" in capsys.readouterr().out
+    xr.testing.assert_equal(first, _data_vars(tmp_path / "data/grow/dataset.nc"))
+    spec2 = _spec(tmp_path, "grow", task_seconds=1e-6, realisations=100)
+    assert sweep_command(str(spec2), out=out, workers=1, report=False, progress=False) == 0
+    text = capsys.readouterr().out
+    assert "(8 already done" in text  # 2 full blocks of 32 for each of 4 points
+
+
+def test_resume_after_sigkill_is_bit_identical(tmp_path):
+    spec = _spec(tmp_path, "killme", axes={"lattice": ["chain"], "L": [96], "boundary": ["absorbing"]},
+                 realisations=32 * 12, task_seconds=1e-6,
+                 scenes={"fig3_transient": {}, "fig2_profile": {}})
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "pipeline", "sweep", str(spec), "--out", str(tmp_path / "a"),
+           "--workers", "2", "--no-report", "--no-progress"]
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    tasks = tmp_path / "a" / "killme" / "tasks"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(tasks.glob("task-*.nc"))) < 2:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list(tasks.glob("task-*.nc")))
+    assert 2 <= done < 12, f"kill came too late to test resume ({done} of 12 tasks done)"
+    assert not (tmp_path / "a" / "killme" / "dataset.nc").exists()
+    assert subprocess.run(cmd, env=env, capture_output=True).returncode == 0
+    assert not list((tmp_path / "a").rglob("*.tmp"))
+    ref = cmd[:]
+    ref[ref.index(str(tmp_path / "a"))] = str(tmp_path / "b")
+    assert subprocess.run(ref, env=env, capture_output=True).returncode == 0
+    xr.testing.assert_equal(_data_vars(tmp_path / "a/killme/dataset.nc"), _data_vars(tmp_path / "b/killme/dataset.nc"))
+
+
+def test_corrupted_task_file_is_detected_and_recomputed(tmp_path, capsys):
+    out = str(tmp_path / "data")
+    assert sweep_command(str(TINY), out=out, workers=1, report=False, progress=False) == 0
+    ref = _data_vars(tmp_path / "data/tiny/dataset.nc")
+    victim = sorted((tmp_path / "data/tiny/tasks").glob("task-*.nc"))[0]
+    raw = victim.read_bytes()
+    victim.write_bytes(raw[: len(raw) // 2])
+    assert sweep_command(str(TINY), out=out, workers=1, report=False, progress=False) == 0
+    captured = capsys.readouterr()
+    assert "unreadable task file" in captured.out and "1 to run" in captured.out
+    xr.testing.assert_equal(ref, _data_vars(tmp_path / "data/tiny/dataset.nc"))
+
+
+def test_failing_tasks_are_reported_and_the_rest_completes(tmp_path, capsys):
+    spec = _spec(tmp_path, "fails", axes={"lattice": ["chain"], "L": [8], "boundary": ["absorbing"],
+                                          "w0": [1.0, 1e307]}, scenes={"fig3_transient": {}})
+    status = sweep_command(str(spec), out=str(tmp_path / "d"), workers=1, report=False, progress=False)
+    assert status == EXIT_TASKS_FAILED
+    err = capsys.readouterr().err
+    assert "NonFiniteWeight" in err and "w0=1e+307" in err and "non-finite weight at depth" in err
+    ds = xr.open_dataset(tmp_path / "d/fails/dataset.nc")
+    assert ds.attrs["complete"] == "false"
+    assert int(ds.sel(w0=1.0).n_realisations.squeeze()) == 70
+    assert int(ds.sel(w0=1e307).n_realisations.squeeze()) == 0
+
+
+def test_second_sweep_on_the_same_folder_refuses(tmp_path, capsys):
+    from filelock import FileLock
+
+    (tmp_path / "d" / "tiny").mkdir(parents=True)
+    with FileLock(str(tmp_path / "d" / "tiny" / ".sweep.lock")):
+        assert sweep_command(str(TINY), out=str(tmp_path / "d"), report=False, progress=False) == EXIT_BUSY
+    assert "another sweep is writing" in capsys.readouterr().err
+
+
+def test_invalid_spec_exits_2_and_writes_nothing(tmp_path):
+    bad = _spec(tmp_path, "bad", realisations=-1)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "pipeline", "sweep", str(bad), "--out", str(out)],
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True)
+    assert r.returncode == EXIT_INVALID
+    assert "realisations" in r.stderr and "-1" in r.stderr and str(bad) in r.stderr
+    assert not out.exists()
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert sweep_command(str(TINY), out=str(blocker / "sub"), report=False, progress=False) != 0
+    assert "cannot write" in capsys.readouterr().err
+
+
+def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path, capsys):
+    assert sweep_command(str(TINY), out=str(tmp_path), dry_run=True) == 0
+    text = capsys.readouterr().out
+    assert "site-updates" in text and "estimated run time" in text
+    assert not any(tmp_path.iterdir())
+
+
+def test_external_scheduler_and_worker(tmp_path):
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.time() + 60
+        while not sched_file.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                       str(sched_file), "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                                      env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        address = json.loads(sched_file.read_text())["address"]
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(1, timeout=60)
+        assert sweep_command(str(TINY), out=str(tmp_path / "d"), scheduler=address, report=False, progress=False) == 0
+        assert sweep_command(str(TINY), out=str(tmp_path / "e"), workers=1, report=False, progress=False) == 0
+        xr.testing.assert_equal(_data_vars(tmp_path / "d/tiny/dataset.nc"), _data_vars(tmp_path / "e/tiny/dataset.nc"))
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
