@@ -141,3 +141,50 @@ def fit_exponential_tail(v: np.ndarray, pdf: np.ndarray, se: np.ndarray, v_min: 
                    (1.0, 0.0), ("lambda", "c"))
     f.extra.update(v_min=float(v_min), v_max=float(np.max(v[ok])))
     return f
+
+
+def janssen_with_bootstrap(t: np.ndarray, Wr: np.ndarray, B: int, seed: int) -> Fit:
+    """Janssen fit of the mean of per-realisation curves ``Wr`` (``R x len(t)``); parameter errors
+    from ``B`` bootstrap resamples of the realisations (depths within one are correlated)."""
+    f = fit_janssen(t, Wr.mean(axis=0))
+    rng = np.random.default_rng(seed)
+    bs = []
+    for _ in range(B):
+        i = rng.integers(0, Wr.shape[0], Wr.shape[0])
+        try:
+            bs.append([fit_janssen(t, Wr[i].mean(axis=0)).params[k] for k in ("W_s", "t_s")])
+        except RuntimeError:
+            continue
+    bs = np.array(bs)
+    f.errors = {"W_s": float(bs[:, 0].std(ddof=1)), "t_s": float(bs[:, 1].std(ddof=1))}
+    f.extra["fit_window"] = (float(np.min(t)), float(np.max(t)))
+    return f
+
+
+def variance_curves(items: list[tuple[np.ndarray, np.ndarray, float]], index=None):
+    """``(t/L^2, Delta W^2, L)`` per size from ``(t, W_r, L)`` items (``W_r``: ``R x len(t)``)."""
+    out = []
+    for k, (t, Wr, L) in enumerate(items):
+        if index is not None:
+            Wr = Wr[index[k]]
+        v = Wr.var(axis=0, ddof=1)
+        ok = (t > 0) & (v > 0)
+        out.append((t[ok] / L**2, v[ok], float(L)))
+    return out
+
+
+def zeta_with_bootstrap(items: list[tuple[np.ndarray, np.ndarray, float]], B: int, seed: int,
+                        tau_range=(0.05, 2.0)) -> Fit:
+    """ζ from the collapse of ``Delta W^2 / L^(2 zeta)`` against ``t/L^2`` (:func:`fit_collapse`),
+    error from ``B`` bootstrap resamples of each size's realisations."""
+    zeta, grid = fit_collapse(variance_curves(items), tau_range)
+    rng = np.random.default_rng(seed)
+    bs = []
+    for _ in range(B):
+        idx = [rng.integers(0, Wr.shape[0], Wr.shape[0]) for _, Wr, _ in items]
+        try:
+            bs.append(fit_collapse(variance_curves(items, idx), tau_range)[0])
+        except ValueError:
+            continue
+    return Fit({"zeta": zeta}, {"zeta": float(np.std(bs, ddof=1))},
+               {"tau_range": (math.exp(grid[0]), math.exp(grid[-1]))})

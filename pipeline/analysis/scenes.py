@@ -16,8 +16,8 @@ import numpy as np
 import xarray as xr
 from scipy import stats as sps
 
-from .fits import (Fit, fit_collapse, fit_exponential_tail, fit_janssen, fit_power_law, fit_profile,
-                   fit_profile_bootstrap)
+from .fits import (Fit, fit_exponential_tail, fit_power_law, fit_profile, fit_profile_bootstrap,
+                   janssen_with_bootstrap, variance_curves, zeta_with_bootstrap)
 
 BOOTSTRAP = 200
 SEED = 12345
@@ -159,27 +159,15 @@ _JANSSEN_CACHE: dict = {}
 
 def janssen_fit(p: PointData, B: int = BOOTSTRAP) -> Fit:
     """Janssen fit over every recorded depth up to the window's end (the documented fit window),
-    errors from a bootstrap over realisations (depths are correlated within a realisation)."""
+    errors from a bootstrap over realisations."""
     key = (id(p.ds.realisation_weight.values), B)
-    if key in _JANSSEN_CACHE:
-        return _JANSSEN_CACHE[key]
-    t, _ = p.depths()
-    Wr = p.realisation_weight()
-    stop = float(p.ds.window_stop)
-    keep = t < stop if np.isfinite(stop) else np.ones_like(t, bool)
-    t, Wr = t[keep], Wr[:, keep]
-    f = fit_janssen(t, Wr.mean(axis=0))
-    bs = []
-    for i in _bootstrap_indices(Wr.shape[0], B):
-        try:
-            bs.append([fit_janssen(t, Wr[i].mean(axis=0)).params[k] for k in ("W_s", "t_s")])
-        except RuntimeError:
-            continue
-    bs = np.array(bs)
-    f.errors = {"W_s": float(bs[:, 0].std(ddof=1)), "t_s": float(bs[:, 1].std(ddof=1))}
-    f.extra["fit_window"] = (float(t.min()), float(t.max()))
-    _JANSSEN_CACHE[key] = f
-    return f
+    if key not in _JANSSEN_CACHE:
+        t, _ = p.depths()
+        Wr = p.realisation_weight()
+        stop = float(p.ds.window_stop)
+        keep = t < stop if np.isfinite(stop) else np.ones_like(t, bool)
+        _JANSSEN_CACHE[key] = janssen_with_bootstrap(t[keep], Wr[:, keep], B, SEED)
+    return _JANSSEN_CACHE[key]
 
 
 # ------------------------------------------------------------------ scenes
@@ -253,9 +241,9 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
             pred = (1 / (2 * g)) * xx * (1 - xx) if lat != "disk" else (1 / (4 * g)) * (1 - xx**2)
             lab = f"continuum (eq. b6): {1 / (2 * g):g} x (1 - x)" if lat != "disk" else f"continuum (eq. b7): {1 / (4 * g):g} (1 - (r/R)^2)"
             curves.append(Curve(lab, xx, pred, style="theory"))
-            r.rows.append(Row("b (all L, collapse)", f["b"], f.err("b"), _pred_bc(fam[0]), "3.91 +- 0.1" if lat == "chain" else ""))
-            r.rows.append(Row("c (all L, collapse)", f["c"], f.err("c"), _pred_bc(fam[0]), "3.92 +- 0.1" if lat == "chain" else ""))
-            r.rows.append(Row("a (all L, collapse)", f["a"], f.err("a"), 0.0, "0.02 +- 0.01" if lat == "chain" else ""))
+            r.rows.append(Row("b (all L, collapse)", f["b"], f.err("b"), _pred_bc(fam[0]), "3.91 ± 0.1" if lat == "chain" else ""))
+            r.rows.append(Row("c (all L, collapse)", f["c"], f.err("c"), _pred_bc(fam[0]), "3.92 ± 0.1" if lat == "chain" else ""))
+            r.rows.append(Row("a (all L, collapse)", f["a"], f.err("a"), 0.0, "0.02 ± 0.01" if lat == "chain" else ""))
             how = (f"bootstrap over realisations ({BOOTSTRAP} resamples, each size resampled on its own)"
                    if have_boot else "per-site errors treated as independent (a lower bound: neighbouring "
                    "sites are correlated)")
@@ -347,32 +335,8 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-def _variance_curves(fam: list[PointData], idx_per_point=None):
-    curves = []
-    for k, p in enumerate(fam):
-        t, _ = p.depths()
-        Wr = p.realisation_weight()
-        if idx_per_point is not None:
-            Wr = Wr[idx_per_point[k]]
-        v = Wr.var(axis=0, ddof=1)
-        tau = t / p.L**2
-        ok = (t > 0) & (v > 0)
-        curves.append((tau[ok], v[ok], float(p.L)))
-    return curves
-
-
-def zeta_collapse(fam: list[PointData], B: int = BOOTSTRAP) -> dict:
-    """ζ from the collapse of ``Delta W^2 / L^(2 zeta)`` against ``t/L^2`` (bootstrap errors)."""
-    zeta, grid = fit_collapse(_variance_curves(fam))
-    rng = np.random.default_rng(SEED)
-    bs = []
-    for _ in range(B):
-        idx = [rng.integers(0, int(p.ds.n_realisations), int(p.ds.n_realisations)) for p in fam]
-        try:
-            bs.append(fit_collapse(_variance_curves(fam, idx))[0])
-        except ValueError:
-            continue
-    return {"zeta": zeta, "zeta_err": float(np.std(bs, ddof=1)), "tau_range": (math.exp(grid[0]), math.exp(grid[-1]))}
+def _items(fam: list[PointData]):
+    return [(p.depths()[0], p.realisation_weight(), float(p.L)) for p in fam]
 
 
 def scene_fig4(ds: xr.Dataset) -> SceneResult:
@@ -387,16 +351,17 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
         if len(fam) < 2:
             r.notes.append(f"{_fam_label(key)}: one size only; no collapse possible")
             continue
-        zc = zeta_collapse(fam)
-        zeta, dz = zc["zeta"], zc["zeta_err"]
-        r.rows.append(Row("zeta (collapse)", zeta, dz, pred, "1.50 +- 0.05" if key[0] == "chain" else "",
-                          f"tau in [{zc['tau_range'][0]:.3g}, {zc['tau_range'][1]:.3g}]"))
+        zc = zeta_with_bootstrap(_items(fam), BOOTSTRAP, SEED)
+        zeta, dz = zc["zeta"], zc.err("zeta")
+        lo, hi = zc.extra["tau_range"]
+        r.rows.append(Row("zeta (collapse)", zeta, dz, pred, "1.50 ± 0.05" if key[0] == "chain" else "",
+                          f"t/L^2 in [{lo:.3g}, {hi:.3g}]"))
         st = [stationary(p) for p in fam]
         Ls = np.array([p.L for p in fam], dtype=float)
         pl = fit_power_law(Ls, np.array([s["dW2"] for s in st]), np.array([s["dW2_err"] for s in st]))
         r.rows.append(Row("zeta (slope of stationary Delta W^2 vs L, / 2)", pl["p"] / 2, pl.err("p") / 2, pred))
         for z, title in ((zeta, f"collapse at the fitted zeta = {zeta:.3f}"), (0.5, "at zeta = 1/2 (eq. b10, white noise)")):
-            curves = [Curve(f"L = {int(L)}", tau, v / L ** (2 * z), L=int(L)) for tau, v, L in _variance_curves(fam)]
+            curves = [Curve(f"L = {int(L)}", tau, v / L ** (2 * z), L=int(L)) for tau, v, L in variance_curves(_items(fam))]
             r.panels.append({"title": f"{_fam_label(key)}: {title}", "xlabel": "t / L^2",
                              "ylabel": f"Delta W^2 / L^(2 x {z:.3g}) [w0^2]", "xscale": "linear",
                              "yscale": "log", "curves": curves})
@@ -494,7 +459,7 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
             r.rows.append(Row(f"exponent of W_s ~ L^a [{fam_lab}]", a["p"], a.err("p"), 2.0, "2 (W_s ~ L^2)"))
             r.rows.append(Row(f"exponent of t_s ~ L^b [{fam_lab}]", b["p"], b.err("p"), 2.0, "2 (t_s ~ L^2)"))
             r.rows.append(Row(f"zeta from Delta W^2 ~ L^(2 zeta) [{fam_lab}]", z["p"] / 2, z.err("p") / 2,
-                              (4 - d) / 2, "1.50 +- 0.05" if key[0] == "chain" else ""))
+                              (4 - d) / 2, "1.50 ± 0.05" if key[0] == "chain" else ""))
     r.extra_table = per_L  # type: ignore[attr-defined]
     r.reading = ("Power-law fits over the sizes of the sweep.  Finite-size corrections (the walls stand at "
                  "L + 1/2) bias the exponents at small L; a deviation flagged here is real at this precision.")

@@ -1,0 +1,88 @@
+"""Fits recover known parameters from synthetic data with known noise, and their reported
+uncertainties match the scatter of repeated experiments (neither too small nor absurdly large)."""
+
+import numpy as np
+import pytest
+
+from pipeline.analysis.fits import (fit_collapse, fit_exponential_tail, fit_power_law, fit_profile,
+                                    janssen, janssen_with_bootstrap, zeta_with_bootstrap)
+
+
+def _calibration(estimates, errors, true):
+    est, err = np.asarray(estimates), np.asarray(errors)
+    z = (est - true) / err
+    return abs(est.mean() - true) / (est.std(ddof=1) / np.sqrt(len(est))), est.std(ddof=1) / err.mean(), z
+
+
+def test_profile_fit_recovers_coefficients_with_calibrated_errors():
+    rng = np.random.default_rng(1)
+    x = np.linspace(0.02, 0.98, 60)
+    a, b, c, sigma = 0.01, 3.9, 3.95, 0.01
+    fits = [fit_profile(x, a + b * x - c * x * x + rng.normal(0, sigma, x.size), np.full(x.size, sigma)) for _ in range(300)]
+    for k, true in (("a", a), ("b", b), ("c", c)):
+        bias_z, ratio, z = _calibration([f[k] for f in fits], [f.err(k) for f in fits], true)
+        assert bias_z < 4
+        assert 0.8 < ratio < 1.25, (k, ratio)  # reported error = actual scatter within 25 %
+        assert np.mean(np.abs(z) < 2) > 0.9
+
+
+def test_janssen_bootstrap_recovers_parameters():
+    rng = np.random.default_rng(2)
+    t = np.concatenate([np.geomspace(1, 3000, 40), np.linspace(3000, 6000, 20)])
+    W_s, t_s, R = 500.0, 700.0, 400
+    ests, errs = [], []
+    for _ in range(30):
+        Wr = janssen(t, W_s, t_s)[None, :] + rng.normal(0, 30.0, (R, 1)) * (t / t.max())[None, :] ** 0.5
+        f = janssen_with_bootstrap(t, Wr, B=60, seed=int(rng.integers(1 << 30)))
+        ests.append([f["W_s"], f["t_s"]])
+        errs.append([f.err("W_s"), f.err("t_s")])
+    ests, errs = np.array(ests), np.array(errs)
+    for k, true in enumerate((W_s, t_s)):
+        bias_z, ratio, _ = _calibration(ests[:, k], errs[:, k], true)
+        assert bias_z < 4
+        assert 0.6 < ratio < 1.6, ratio
+
+
+@pytest.mark.parametrize("zeta", [0.5, 1.5])
+def test_collapse_recovers_a_known_zeta(zeta):
+    rng = np.random.default_rng(3)
+    f = lambda tau: 0.1 * (1 - np.exp(-tau / 0.3)) ** 2  # noqa: E731
+    items = []
+    for L in (20, 40, 80, 160):
+        t = np.unique(np.round(np.geomspace(1, 3 * L * L, 50)))
+        sd = np.sqrt(L ** (2 * zeta) * f(t / L**2))
+        Wr = rng.normal(0, 1, (800, 1)) * sd[None, :] + rng.normal(0, 0.05, (800, t.size)) * sd[None, :]
+        items.append((t, Wr, float(L)))
+    res = zeta_with_bootstrap(items, B=40, seed=4)
+    assert abs(res["zeta"] - zeta) < 4 * res.err("zeta")
+    assert res.err("zeta") < 0.05
+
+
+def test_collapse_cost_is_minimal_at_the_true_exponent():
+    tau = np.geomspace(0.01, 3, 60)
+    curves = [(tau, L**3.0 * (1 - np.exp(-tau)), float(L)) for L in (10, 20, 40)]
+    z, _ = fit_collapse(curves)
+    assert abs(z - 1.5) < 1e-4
+
+
+def test_exponential_tail_rate():
+    rng = np.random.default_rng(5)
+    lam = 1.8
+    ests, errs = [], []
+    for _ in range(50):
+        v = rng.exponential(1 / lam, 200_000)
+        edges = np.linspace(0, 5, 51)
+        c, _ = np.histogram(v, edges)
+        width = edges[1] - edges[0]
+        pdf, se = c / (v.size * width), np.sqrt(c) / (v.size * width)
+        f = fit_exponential_tail(0.5 * (edges[1:] + edges[:-1]), pdf, se, 1.0, 4.0)
+        ests.append(f["lambda"]), errs.append(f.err("lambda"))
+    bias_z, ratio, _ = _calibration(ests, errs, lam)
+    assert bias_z < 4 and 0.7 < ratio < 1.4
+
+
+def test_power_law_exponent():
+    L = np.array([50.0, 100, 200, 400])
+    y = 0.7 * L**1.5
+    f = fit_power_law(L, y * (1 + np.array([0.01, -0.01, 0.005, -0.005])), 0.01 * y)
+    assert abs(f["p"] - 1.5) < 4 * f.err("p") and f.err("p") < 0.02

@@ -1,0 +1,116 @@
+"""The smoke sweep's report end to end, and the page in a real browser."""
+
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.analysis.scenes import analyse
+from pipeline.run import sweep_command
+
+ROOT = Path(__file__).parents[2]
+SCENES = ["fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling"]
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs, self.ids, self.stack = [], set(), []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.imgs.append(a["src"])
+        if "id" in a:
+            self.ids.add(a["id"])
+
+
+@pytest.fixture(scope="module")
+def smoke_report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("smoke")
+    status = sweep_command(str(ROOT / "sweeps" / "smoke.yaml"), out=str(tmp / "data"), workers=2,
+                           report=True, report_dir=str(tmp / "report"), progress=False)
+    assert status == 0
+    return tmp
+
+
+def test_smoke_report_has_every_figure_and_parses(smoke_report):
+    rep = smoke_report / "report"
+    html = (rep / "index.html").read_text()
+    p = _Collect()
+    p.feed(html)
+    p.close()
+    for s in SCENES:
+        assert s in p.ids
+        if s != "table_scaling":
+            assert (rep / f"{s}.png").stat().st_size > 10_000 and (rep / f"{s}.svg").exists()
+            assert f"{s}.png" in p.imgs
+    for src in p.imgs:
+        assert (rep / src).exists()
+    assert (rep / "tables.csv").exists() and (rep / "table_scaling_per_L.csv").exists()
+    assert "git_commit" in html and "sweep_yaml" not in html.split("Provenance")[0]
+
+
+def test_smoke_physics_is_consistent_with_theory(smoke_report):
+    """The smoke sizes are small, but b, c and zeta are within 4 of their errors of theory."""
+    import xarray as xr
+
+    ds = xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc").load()
+    rows = {r.quantity: r for s in analyse(ds) for r in s.rows}
+    for q in ("b (all L, collapse)", "c (all L, collapse)", "zeta (collapse)"):
+        assert abs(rows[q].deviation) < 4, (q, rows[q])
+
+
+def test_partial_dataset_reports_missing_scene(smoke_report, tmp_path):
+    import xarray as xr
+
+    from pipeline.report import make_report
+
+    ds = xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc").load()
+    ds = ds.drop_vars(["pdf", "pdf_se", "histogram_counts", "histogram_outside"])
+    ds.to_netcdf(tmp_path / "partial.nc")
+    index = make_report(tmp_path / "partial.nc", tmp_path / "rep")
+    html = index.read_text()
+    assert "No result: no histogram in this dataset" in html
+    assert (tmp_path / "rep" / "fig2_profile.png").exists()
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+@pytest.mark.browser
+def test_report_renders_in_headless_chromium(smoke_report, tmp_path):
+    browser = _chromium()
+    if browser is None:
+        pytest.skip("Chromium is not installed (Debian package 'chromium'; .ci/run installs it)")
+    rep = smoke_report / "report"
+    # a copy of the page with a probe that lists images that failed to load
+    probe = (rep / "index.html").read_text().replace(
+        "</body>", "<script>window.addEventListener('load',()=>{const bad=[...document.images]"
+        ".filter(i=>!(i.complete&&i.naturalWidth>0)).length;document.body.insertAdjacentHTML('beforeend',"
+        "`<div id=probe>images=${document.images.length} broken=${bad}</div>`)});</script></body>")
+    (rep / "probe.html").write_text(probe)
+    flags = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
+    dom = subprocess.run(flags + ["--dump-dom", (rep / "probe.html").as_uri()], capture_output=True,
+                         text=True, timeout=120).stdout
+    m = re.search(r"images=(\d+) broken=(\d+)", dom)
+    assert m, dom[-2000:]
+    assert int(m.group(1)) >= 5 and int(m.group(2)) == 0
+    shot = tmp_path / "shot.png"
+    subprocess.run(flags + ["--window-size=1200,2000", f"--screenshot={shot}", (rep / "index.html").as_uri()],
+                   capture_output=True, timeout=120)
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(shot)
+    assert img.shape[0] > 500 and np.std(img[..., :3]) > 0.05  # not blank
