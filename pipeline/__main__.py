@@ -25,6 +25,19 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="report folder (default: reports/<sweep name>/)")
     r.add_argument("--data", default="data", help="where sweep datasets live (with a YAML source)")
 
+    e = sub.add_parser("exact", help="exact first and second moments of one point (no Monte Carlo)")
+    e.add_argument("--L", type=int, required=True)
+    e.add_argument("--boundary", default="absorbing", choices=["periodic", "absorbing"])
+    e.add_argument("--q-dist", default="uniform", help="uniform, fixed, singular, dirichlet(ALPHA)")
+    e.add_argument("--d", type=int, default=1, choices=[1, 2])
+    e.add_argument("--N", type=int, default=None)
+    e.add_argument("--geometry", default="box", choices=["box", "disk"])
+    e.add_argument("--w0", type=float, default=1.0)
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--stationary", action="store_true", help="the stationary state (direct solve; default)")
+    g.add_argument("--depths", help="comma-separated depths, e.g. 100,1000 (march the recursion)")
+    e.add_argument("--json", metavar="FILE")
+
     b = sub.add_parser("bench", help="benchmarks (kernel throughput)")
     b.add_argument("target", nargs="?", default="engine", choices=["engine", "all"])
     b.add_argument("--quick", action="store_true", help="tiny sizes, seconds")
@@ -48,6 +61,11 @@ def main(argv: list[str] | None = None) -> int:
         from .report import report_command
 
         return report_command(args.source, args.out, args.data)
+    if args.command == "exact":
+        from .exact_cli import exact_command
+
+        return exact_command(args.L, args.boundary, args.q_dist, args.d, args.N, args.geometry,
+                             args.w0, args.stationary, args.depths, args.json)
     if args.command == "bench":
         from .bench import main as bench_main
 

@@ -131,6 +131,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
         scale = lat.wall_span / 2 if lat.name == "disk" else lat.wall_span
         arr("scaled_position")[ix][:P, :n, : lat.d] = pos / scale
         if pp.window is not None:
+            arr("window_stride")[ix] = pp.observables.window_stride
             arr("window_start")[ix] = pp.window[0]
             arr("window_stop")[ix] = pp.window[1]
         if st.window_layers.sum():

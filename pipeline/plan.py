@@ -105,7 +105,7 @@ class Task:
         return {
             "schema": SCHEMA_VERSION, "point": list(map(_jsonable, self.point.key())),
             "depths": list(o.depths), "profile_depths": list(o.profile_depths),
-            "window": list(o.window) if o.window else None,
+            "window": list(o.window) if o.window else None, "window_stride": o.window_stride,
             "histogram": None if o.histogram is None else [o.histogram.lo, o.histogram.hi,
                                                            o.histogram.n_bins, o.histogram.scale,
                                                            o.histogram.per_depth],
@@ -191,6 +191,13 @@ def window_for(sweep: Sweep, point: Point) -> tuple[int, int]:
     return a, a + max(1, int(round(length)))
 
 
+def window_stride(sweep: Sweep, point: Point) -> int:
+    """Sampling stride of the window (odd, so both layer parities are sampled)."""
+    s = sweep.window.stride
+    s = max(1, round(point.L / 8)) if s == "auto" else int(s)
+    return s if s % 2 == 1 else s + 1
+
+
 def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     s = sweep.depths
     t_max = _layers(s.max, s.unit, point.L)
@@ -226,7 +233,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
             hist = Histogram(0.0, sweep.histogram.v_max, sweep.histogram.bins, scale, per_depth)
         obs = Observables(depths=tuple(sorted(depths)),
                           window=window if needs & {"profile", "histogram"} else None,
-                          histogram=hist)
+                          histogram=hist, window_stride=window_stride(sweep, point))
         R = sweep.realisations_for(point.L)
         keep = "profile" in needs and lat.n_sites * lat.n_parity * R <= REALISATION_PROFILE_LIMIT
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep))

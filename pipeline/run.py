@@ -162,8 +162,10 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             try:
                 from dask.distributed import as_completed
 
+                # longest first, so that the last tasks to finish are short ones
                 futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
-                                         retries=2, key=f"qmodel-{t.hash[:24]}"): t for t in todo}
+                                         retries=2, key=f"qmodel-{t.hash[:24]}",
+                                         priority=int(t.site_updates // 1e6)): t for t in todo}
                 bar = tqdm(total=len(todo), unit="task", disable=not progress, file=sys.stderr,
                            dynamic_ncols=True, mininterval=0.5)
                 done_updates = 0.0

@@ -126,6 +126,17 @@ class Window(_Model):
     unit: Literal["layers", "L2"] = "L2"
     transient_tolerance: FiniteFloat = Field(1e-3, gt=0, lt=1)
     points: int = Field(20, ge=1, le=10000, description="depths inside the window at which W is recorded")
+    stride: Union[int, Literal["auto"]] = Field(
+        "auto", description="profile and histogram sample every stride-th window layer (made odd "
+                            "so both layer parities are sampled); auto: about L/8, far below the "
+                            "~L^2/10 layers over which the stationary state decorrelates")
+
+    @field_validator("stride")
+    @classmethod
+    def _stride(cls, v):
+        if v != "auto" and v < 1:
+            raise ValueError(f"window stride must be >= 1, got {v}")
+        return v
 
     @field_validator("start")
     @classmethod

@@ -44,7 +44,8 @@ VARIABLES: dict[str, Var] = {
     "site_updates": Var((), "bead updates spent (L^d x layers x realisations)", "1"),
     "window_start": Var((), "first layer of the stationary window", "layers", "t_0"),
     "window_stop": Var((), "layer after the last of the stationary window", "layers", "t_1"),
-    "window_layers": Var(("parity",), "layers of each parity in the window", "1"),
+    "window_layers": Var(("parity",), "sampled layers of each parity in the window", "1"),
+    "window_stride": Var((), "the window's profile and histogram sample every window_stride-th layer", "layers"),
     # window profile (sufficient statistics and derived)
     "profile_sum": Var(("parity", "site"), "sum over realisations and window layers of w_i", "w0"),
     "profile_sum_sq": Var(("parity", "site"), "sum over realisations and window layers of w_i^2", "w0^2"),

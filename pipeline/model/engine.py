@@ -56,13 +56,15 @@ class Observables:
       weight and conservation residual are kept;
     - ``profile_depths``: depths at which ``sum_r w_i`` and ``sum_r w_i^2`` are accumulated;
     - ``window``: ``(start, stop)`` depths, ``stop`` exclusive, over which the profile (and
-      ``histogram``, if given) is averaged, layer by layer.
+      ``histogram``, if given) is averaged, sampling every ``window_stride``-th layer (successive
+      layers are strongly correlated; an odd stride samples both layer parities).
     """
 
     depths: tuple[int, ...] = ()
     profile_depths: tuple[int, ...] = ()
     window: tuple[int, int] | None = None
     histogram: Histogram | None = None
+    window_stride: int = 1
 
     def __post_init__(self):
         for name in ("depths", "profile_depths"):
@@ -75,6 +77,8 @@ class Observables:
             if not 0 <= a < b:
                 raise ValueError(f"window must satisfy 0 <= start < stop, got {self.window!r}")
             object.__setattr__(self, "window", (a, b))
+        if int(self.window_stride) < 1:
+            raise ValueError(f"window_stride must be >= 1, got {self.window_stride!r}")
         if self.histogram is not None and self.window is None:
             raise ValueError("a histogram is accumulated over a window; give window=(start, stop)")
 
@@ -280,7 +284,7 @@ def simulate(
         status, depth = kernel.run_block(
             w, nxt, lattice.targets, lattice.n_active, w0c, q_dist.code, q_dist.kernel_alpha,
             lattice.N, s, depth_max, rec, rm, ra, rr, prof, pw, pw2, win[0], win[1],
-            ww, wwc, ww2, ww2c, wc, hist is not None, hist.lo if hist else 0.0,
+            int(obs.window_stride), ww, wwc, ww2, ww2c, wc, hist is not None, hist.lo if hist else 0.0,
             hist.n_bins / (hist.hi - hist.lo) if hist else 1.0, hist.scale if hist else 1.0,
             bool(hist.per_depth) if hist else False, hc,
         )

@@ -66,10 +66,8 @@ def _std_normal(s, l):
 
 
 @njit
-def _log_gamma_variate(s, l, alpha):
-    """log of a Gamma(alpha, 1) variate (Marsaglia & Tsang 2000; alpha < 1 by the boost
-    ``G(a) = G(a + 1) U^(1/a)``, kept in logs so tiny alpha never underflows to 0/0)."""
-    a = alpha if alpha >= 1.0 else alpha + 1.0
+def _gamma_core(s, l, a):
+    """Marsaglia & Tsang (2000) for shape ``a >= 1``: returns ``(d, v)`` with ``G = d v``."""
     dd = a - 1.0 / 3.0
     c = 1.0 / np.sqrt(9.0 * dd)
     while True:
@@ -79,12 +77,33 @@ def _log_gamma_variate(s, l, alpha):
             continue
         v = v * v * v
         u = 1.0 - _next_double(s, l)
-        if np.log(u) < 0.5 * x * x + dd - dd * v + dd * np.log(v):
-            break
-    lg = np.log(dd * v)
-    if alpha < 1.0:
-        lg += np.log(1.0 - _next_double(s, l)) / alpha
-    return lg
+        x2 = x * x
+        if u < 1.0 - 0.0331 * x2 * x2:  # the squeeze: no logarithm in ~98 % of draws
+            return dd, v
+        if np.log(u) < 0.5 * x2 + dd - dd * v + dd * np.log(v):
+            return dd, v
+
+
+@njit
+def _gamma_variate(s, l, alpha):
+    """A Gamma(alpha, 1) variate for ``alpha >= 0.05`` (below 1 by the boost
+    ``G(a) = G(a + 1) U^(1/a)``, which cannot underflow at these shapes)."""
+    if alpha >= 1.0:
+        dd, v = _gamma_core(s, l, alpha)
+        return dd * v
+    dd, v = _gamma_core(s, l, alpha + 1.0)
+    return dd * v * (1.0 - _next_double(s, l)) ** (1.0 / alpha)
+
+
+@njit
+def _log_gamma_variate(s, l, alpha):
+    """log of a Gamma(alpha, 1) variate, for tiny ``alpha`` where the variate itself underflows."""
+    dd, v = _gamma_core(s, l, alpha + 1.0)
+    return np.log(dd * v) + np.log(1.0 - _next_double(s, l)) / alpha
+
+
+LOG_GAMMA_BELOW = 0.05
+"""Shapes below this are drawn in logs (``U^(1/alpha)`` would underflow to 0)."""
 
 
 @njit
@@ -121,33 +140,32 @@ def _draw_fractions(q, s, dist, alpha, N, lg):
             for k in range(N - 1):
                 q[_U(k) * UB + l] = 1.0 if k == pick else 0.0
     else:
-        # Dirichlet(alpha) (and uniform for N > 4): normalised Gamma variates, in logs.
+        # Dirichlet(alpha) (and uniform for N > 4): normalised Gamma variates.
         a = alpha if dist == DIRICHLET else 1.0
         for l0 in range(BLOCK):
             l = _U(l0)
-            m = -np.inf
-            for k in range(N):
-                lg[k] = _log_gamma_variate(s, l, a)
-                m = max(m, lg[k])
-            tot = 0.0
-            for k in range(N):
-                lg[k] = np.exp(lg[k] - m)
-                tot += lg[k]
+            _dirichlet_lane(s, l, a, N, lg)
             for k in range(N - 1):
-                q[_U(k) * UB + l] = lg[k] / tot
+                q[_U(k) * UB + l] = lg[k]
 
 
 @njit(inline="always")
 def _dirichlet_lane(s, l, alpha, N, lg):
-    """Dirichlet(alpha) fractions of one lane into ``lg[:N]`` (normalised Gamma variates)."""
-    m = -np.inf
-    for k in range(N):
-        lg[k] = _log_gamma_variate(s, l, alpha)
-        m = max(m, lg[k])
+    """Dirichlet(alpha) fractions of one lane into ``lg[:N]`` (normalised Gamma variates; in logs
+    for tiny alpha, so that the fractions never become 0/0)."""
     tot = 0.0
-    for k in range(N):
-        lg[k] = np.exp(lg[k] - m)
-        tot += lg[k]
+    if alpha >= LOG_GAMMA_BELOW:
+        for k in range(N):
+            lg[k] = _gamma_variate(s, l, alpha)
+            tot += lg[k]
+    else:
+        m = -np.inf
+        for k in range(N):
+            lg[k] = _log_gamma_variate(s, l, alpha)
+            m = max(m, lg[k])
+        for k in range(N):
+            lg[k] = np.exp(lg[k] - m)
+            tot += lg[k]
     for k in range(N):
         lg[k] /= tot
 
@@ -376,7 +394,7 @@ def run_block(
     w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max,
     rec_depths, rec_mean, rec_absorbed, rec_residual,
     prof_depths, prof_w, prof_w2,
-    win_start, win_stop, win_w, win_wc, win_w2, win_w2c, win_count,
+    win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
     hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts,
 ):
     """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max`` (see
@@ -384,7 +402,7 @@ def run_block(
     return _run_block(
         w, nxt, targets, n_active, w0, literally(dist), alpha, literally(N), s, depth_max,
         rec_depths, rec_mean, rec_absorbed, rec_residual, prof_depths, prof_w, prof_w2,
-        win_start, win_stop, win_w, win_wc, win_w2, win_w2c, win_count,
+        win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
         hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts)
 
 
@@ -393,7 +411,7 @@ def _run_block(
     w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max,
     rec_depths, rec_mean, rec_absorbed, rec_residual,
     prof_depths, prof_w, prof_w2,
-    win_start, win_stop, win_w, win_wc, win_w2, win_w2c, win_count,
+    win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
     hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts,
 ):
     """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max``.
@@ -410,7 +428,7 @@ def _run_block(
       injected``), all ``(len, B)`` float64, are written.
     - ``prof_depths`` (sorted): depths at which ``w_i`` and ``w_i^2`` are *added* to
       ``prof_w, prof_w2`` ``(len, n B)``.
-    - window ``[win_start, win_stop)``: for each layer, by parity ``p``, ``w_i`` and ``w_i^2`` are
+    - window ``[win_start, win_stop)``: for every ``win_stride``-th layer, by parity ``p``, ``w_i`` and ``w_i^2`` are
       added to ``win_w[p], win_w2[p]`` (``(P, n B)``, Kahan-compensated with carries ``win_wc,
       win_w2c``) and ``win_count[p]`` counts the layers; if ``hist_on``, ``v = w hist_scale /
       (t + 1 if hist_per_depth else 1)`` is binned uniformly from ``hist_lo`` into
@@ -446,7 +464,7 @@ def _run_block(
             for l in range(BLOCK):
                 _kahan_add(absorbed, l, np.float64(w[sink * BLOCK + l]))
                 _kahan_add(injected, l, np.float64(w0) * n_here)
-        if t >= win_start and t < win_stop:
+        if t >= win_start and t < win_stop and (t - win_start) % win_stride == 0:
             win_count[p] += 1
             _accumulate_window(w, n_here, win_w[p], win_wc[p], win_w2[p], win_w2c[p])
             if hist_on:

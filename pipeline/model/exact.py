@@ -1,0 +1,237 @@
+"""Exact first and second moments of the q-model: no Monte Carlo noise.
+
+Derivation.  Write eq. 1 for one layer as ``w' = w0 1 + Q w`` with ``Q_ij = q_ij`` (bead ``j``
+of layer t sends the fraction ``q_ij`` to bead ``i`` of layer t+1; the wall is dropped).  The
+fractions of layer t are drawn after, and independently of, the weights of layer t, so with
+``A = E[Q]`` (``A_ij = 1/N`` where ``j`` rests on ``i``), ``m = E[w]`` and the centred covariance
+``K = E[w w^T] - m m^T``::
+
+    m' = w0 1 + A m                                                   (first moments)
+    E[q_ij q_kl] = E[q_ij] E[q_kl]                 for j != l   (different beads: independent)
+    E[q_ij q_kj] = s2 (i = k)   or   s11 (i != k)  for one bead j sending to i and k
+    K' = A K A^T + sum_j (K_jj + m_j^2) D_j                           (second moments)
+
+where ``D_j`` is supported on the beads below ``j`` with ``(D_j)_ii = s2 - 1/N^2`` and
+``(D_j)_ik = s11 - 1/N^2`` (``s2 = E[q^2]``, ``s11 = E[q_k q_l]``: :meth:`QDist.second_moments`).
+``w0`` drops out of the centred recursion: a deterministic load adds no variance.  Working on
+``K`` rather than ``E[w w^T]`` keeps the variance's precision when the mean is ``~L^2`` and the
+variance ``~L^3``.  From ``(m, K)``: ``W = mean(m)`` (eq. c1), ``Delta W^2 = 1^T K 1 / n^2``,
+mean local variance ``tr K / n``, nearest-neighbour covariance, absorbed weight ``= injected -
+sum m``.
+
+Stationary state (absorbing walls).  Over one period of the layer parities (two layers for the
+alternating lattices, ``B = A_1 A_0``; one otherwise) the means solve the linear system
+``(I - B) m = w0 (1 + A_1 1)``, and ``K`` the linear system ``(I - L) K = c`` with ``L`` the
+linear part of the period map.  ``L = T + N`` with ``T(K) = B K B^T`` and ``N`` the (diagonal-
+fed) noise part; ``B`` is symmetric here (``A_1 = A_0^T``), so ``(I - T)^{-1}`` is exact in the
+eigenbasis of ``B`` and preconditions GMRES, which converges in a few tens of iterations.  This
+avoids marching ~20 L^2 layers and the ``1e-16 L^2`` stall of time stepping near the fixed point.
+
+Memory: ``K`` is ``n x n`` (``n`` beads per layer): every lattice and boundary in d = 1, and in
+d = 2 up to ``n ~ 5000`` beads (L ~ 70; ``K`` then takes 200 MB).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import linalg as spla
+
+from .lattice import Lattice
+from .qdist import QDist
+
+MAX_EXACT_SITES = 5000
+
+
+@dataclass(frozen=True)
+class Moments:
+    """Exact moments of one layer: ``mean`` ``(n,)`` and centred covariance ``cov`` ``(n, n)``."""
+
+    depth: int
+    mean: np.ndarray
+    cov: np.ndarray
+    absorbed: float  # mean cumulative absorbed weight (nan where not tracked)
+
+    @property
+    def mean_weight(self) -> float:
+        """``W`` (eq. c1)."""
+        return float(self.mean.mean())
+
+    @property
+    def weight_variance(self) -> float:
+        """``Delta W^2``: variance of the spatially averaged weight."""
+        n = self.mean.size
+        return float(self.cov.sum() / n**2)
+
+    @property
+    def mean_local_variance(self) -> float:
+        return float(np.trace(self.cov) / self.mean.size)
+
+    @property
+    def local_variance(self) -> np.ndarray:
+        return np.diag(self.cov).copy()
+
+    @property
+    def nn_covariance(self) -> float:
+        """Mean covariance of beads ``i`` and ``i + 1`` (array neighbours of one layer)."""
+        return float(np.mean(np.diag(self.cov, 1))) if self.mean.size > 1 else math.nan
+
+    @property
+    def nn_correlation(self) -> float:
+        d = np.diag(self.cov)
+        c = np.diag(self.cov, 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return float(np.mean(c / np.sqrt(d[:-1] * d[1:])))
+
+
+class _Layers:
+    """The lattice's mean maps ``A_p`` (sparse, ``n_{p+1} x n_p``) and noise injection ``S_p``."""
+
+    def __init__(self, lattice: Lattice, q_dist: QDist):
+        if lattice.n_sites > MAX_EXACT_SITES:
+            raise ValueError(f"exact moments need an n x n covariance; n = {lattice.n_sites} beads "
+                             f"exceeds {MAX_EXACT_SITES} (~{MAX_EXACT_SITES**2 * 8 / 2**30:.1f} GiB)")
+        self.lat = lattice
+        N = lattice.N
+        s2, s11 = q_dist.second_moments(N)
+        self.d_diag, self.d_off = s2 - 1.0 / N**2, s11 - 1.0 / N**2
+        P = lattice.n_parity
+        self.n = [int(lattice.n_active[p]) for p in range(P)]
+        self.A, self.pairs = [], []
+        sink = lattice.n_sites
+        for p in range(P):
+            n_src, n_dst = self.n[p], self.n[(p + 1) % P]
+            tg = lattice.targets[p, :n_src]
+            rows, cols = np.nonzero(tg < sink)
+            self.A.append(sparse.csr_matrix((np.full(rows.size, 1.0 / N), (tg[rows, cols], rows)),
+                                            shape=(n_dst, n_src)))
+            # (source, target_a, target_b, weight) entries of S_p
+            src, ta, tb, wt = [], [], [], []
+            for j in range(n_src):
+                t = [int(x) for x in tg[j] if x < sink]
+                for a in t:
+                    for b in t:
+                        src.append(j), ta.append(a), tb.append(b)
+                        wt.append(self.d_diag if a == b else self.d_off)
+            self.pairs.append((np.array(src, dtype=np.int64), np.array(ta, dtype=np.int64),
+                               np.array(tb, dtype=np.int64), np.array(wt)))
+
+    def noise(self, p: int, v: np.ndarray) -> np.ndarray:
+        """``S_p(v) = sum_j v_j D_j`` as a dense ``n_{p+1} x n_{p+1}`` matrix."""
+        src, ta, tb, wt = self.pairs[p]
+        n_dst = self.n[(p + 1) % len(self.n)]
+        out = np.zeros((n_dst, n_dst))
+        np.add.at(out, (ta, tb), wt * v[src])
+        return out
+
+    def step(self, p: int, m: np.ndarray, K: np.ndarray, w0: float):
+        """One layer of parity ``p``: ``(m, K) -> (m', K')``."""
+        A = self.A[p]
+        K2 = A @ (A @ K).T  # A K A^T (K symmetric)
+        K2 = 0.5 * (K2 + K2.T) + self.noise(p, np.diag(K) + m * m)
+        return w0 + A @ m, K2
+
+
+def _initial(lattice: Lattice, w0: float, initial_mean, initial_cov):
+    n = int(lattice.n_active[0])
+    m = np.full(n, float(w0)) if initial_mean is None else np.asarray(initial_mean, dtype=float).copy()
+    K = np.zeros((n, n)) if initial_cov is None else np.asarray(initial_cov, dtype=float).copy()
+    if m.shape != (n,) or K.shape != (n, n):
+        raise ValueError(f"initial moments must have shapes ({n},) and ({n}, {n})")
+    return m, K
+
+
+def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, initial_mean=None,
+              initial_cov=None) -> list[Moments]:
+    """Exact moments at each of ``depths`` (layers), marching the recursion layer by layer.
+
+    Cost ``O(n^2 N^2)`` per layer with the banded maps (dense BLAS here; see the module doc).
+    ``initial_mean`` / ``initial_cov``: moments of the top layer (default ``w0``, no variance).
+    """
+    depths = sorted(set(int(t) for t in depths))
+    if depths and depths[0] < 0:
+        raise ValueError("depths must be >= 0")
+    layers = _Layers(lattice, q_dist)
+    m, K = _initial(lattice, w0, initial_mean, initial_cov)
+    injected = m.sum()
+    out = []
+    t = 0
+    P = lattice.n_parity
+    for target in depths:
+        while t < target:
+            m, K = layers.step(t % P, m, K, w0)
+            t += 1
+            injected += w0 * m.size
+        out.append(Moments(t, m.copy(), K.copy(), float(injected - m.sum())))
+    return out
+
+
+def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) -> list[Moments]:
+    """The stationary state with absorbing walls: one :class:`Moments` per layer parity.
+
+    Direct solves (see the module doc); ``depth`` is the parity and ``absorbed`` the mean load
+    absorbed per layer of that parity.
+    """
+    if not lattice.absorbing:
+        raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
+    layers = _Layers(lattice, q_dist)
+    P = lattice.n_parity
+    A = layers.A
+    n0 = layers.n[0]
+    # period map of the means: m -> w0 (1 + A_{P-1} 1 ...) + B m
+    B = sparse.identity(n0, format="csr")
+    c = np.zeros(n0)
+    for p in range(P):
+        B = A[p] @ B
+        c = w0 + A[p] @ c
+    m0 = np.linalg.solve(np.eye(n0) - B.toarray(), c)
+    means = [m0]
+    for p in range(P - 1):
+        means.append(w0 + A[p] @ means[-1])
+
+    def period(K: np.ndarray, with_source: bool) -> np.ndarray:
+        """Linear part of the covariance over one period (plus the m-driven source if asked)."""
+        for p in range(P):
+            m = means[p]
+            Ap = A[p]
+            K2 = Ap @ (Ap @ K).T
+            v = np.diag(K) + (m * m if with_source else 0.0)
+            K = 0.5 * (K2 + K2.T) + layers.noise(p, v)
+        return K
+
+    source = period(np.zeros((n0, n0)), True)
+    Bd = B.toarray()
+    lam, V = np.linalg.eigh(0.5 * (Bd + Bd.T))
+    H = 1.0 / (1.0 - np.outer(lam, lam))
+
+    def precondition(x):
+        R = x.reshape(n0, n0)
+        return (V @ ((V.T @ R @ V) * H) @ V.T).ravel()
+
+    def matvec(x):
+        K = x.reshape(n0, n0)
+        return (K - period(K, False)).ravel()
+
+    op = spla.LinearOperator((n0 * n0, n0 * n0), matvec=matvec, dtype=float)
+    M = spla.LinearOperator((n0 * n0, n0 * n0), matvec=precondition, dtype=float)
+    x0 = precondition(source.ravel())
+    sol, info = spla.gmres(op, source.ravel(), x0=x0, M=M, rtol=rtol, atol=0.0, restart=60, maxiter=50)
+    if info != 0:
+        raise RuntimeError(f"stationary covariance solve did not converge (gmres info {info})")
+    K0 = sol.reshape(n0, n0)
+    K0 = 0.5 * (K0 + K0.T)
+    out = [K0]
+    for p in range(P - 1):
+        m = means[p]
+        K2 = A[p] @ (A[p] @ out[-1]).T
+        out.append(0.5 * (K2 + K2.T) + layers.noise(p, np.diag(out[-1]) + m * m))
+    # mean absorbed per layer of each parity: what comes in (w0 n) minus what stays
+    res = []
+    for p in range(P):
+        q = (p + 1) % P
+        absorbed = float(means[p].sum() + w0 * layers.n[q] - means[q].sum())
+        res.append(Moments(p, means[p], out[p], absorbed))
+    return res

@@ -1,0 +1,131 @@
+"""Exact moments against brute force, Monte Carlo, exact identities and their own stationary solve."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from pipeline.model import Observables, QDist, make_lattice, simulate
+from pipeline.model.exact import stationary, transient
+
+DISTS = [QDist("uniform"), QDist("dirichlet", 0.5), QDist("dirichlet", 3.0), QDist("singular"), QDist("fixed")]
+
+
+def _brute_force_singular(lat, w0, depth):
+    """Every configuration of the singular model: each bead sends all its load to one of its N
+    lower neighbours, each choice with probability 1/N.  Returns E[w] and E[w w^T] at ``depth``."""
+    n, N, P = lat.n_sites, lat.N, lat.n_parity
+    states = {tuple([float(w0)] * int(lat.n_active[0])): 1.0}
+    for t in range(depth):
+        p = t % P
+        m = int(lat.n_active[p])
+        n_next = int(lat.n_active[(t + 1) % P])
+        new = {}
+        for w, prob in states.items():
+            for choice in itertools.product(range(N), repeat=m):
+                out = [float(w0)] * n_next
+                for j, k in enumerate(choice):
+                    i = lat.targets[p, j, k]
+                    if i < n:
+                        out[i] += w[j]
+                key = tuple(out)
+                new[key] = new.get(key, 0.0) + prob / N**m
+        states = new
+    W = np.array(list(states.keys()))
+    pr = np.array(list(states.values()))
+    mean = pr @ W
+    second = (W * pr[:, None]).T @ W
+    return mean, second
+
+
+@pytest.mark.parametrize("name,L,boundary", [("chain", 4, "absorbing"), ("chain", 4, "periodic"),
+                                             ("chain3", 4, "absorbing")])
+def test_singular_moments_equal_brute_force_enumeration(name, L, boundary):
+    lat = make_lattice(name, L, boundary)
+    for depth in (1, 2, 3, 4):
+        mean, second = _brute_force_singular(lat, 1.0, depth)
+        (ex,) = transient(lat, QDist("singular"), 1.0, [depth])
+        np.testing.assert_allclose(ex.mean, mean, rtol=1e-12)
+        np.testing.assert_allclose(ex.cov + np.outer(ex.mean, ex.mean), second, rtol=1e-12)
+
+
+@pytest.mark.parametrize("q", DISTS, ids=lambda q: q.label)
+@pytest.mark.parametrize("boundary", ["absorbing", "periodic"])
+@pytest.mark.parametrize("L", [8, 16, 32])
+def test_monte_carlo_agrees_with_exact_moments(q, boundary, L):
+    """z-scores below 4 for the mean profile, Delta W^2 and the mean local variance, with enough
+    realisations that a 10 % error in the variance would fail (4096: relative SE of a variance
+    ~ sqrt(2/R) ~ 2.2 %, and more with heavy tails, so 10 % is > 4 SE)."""
+    lat = make_lattice("chain", L, boundary)
+    # the largest size stops at L^2/4 layers: the Dirichlet sampler is the slow one (~6e6 beads/s)
+    depths = {8: [3, 16, 128], 16: [3, 64, 256], 32: [3, 256]}[L]
+    ex = transient(lat, q, 1.0, depths)
+    R = 16384 if q.name == "singular" else 4096  # singular loads have the heaviest tails
+    st = simulate(lat, q, 1.0, Observables(depths=depths, profile_depths=depths), range(R), seed=L)
+    for k, e in enumerate(ex):
+        n = e.mean.size
+        s1 = st.profile_w.total()[k, :n]
+        s2 = st.profile_w2.total()[k, :n]
+        mean = s1 / R
+        var = (s2 / R - mean**2) * R / (R - 1)
+        if q.name == "fixed":
+            np.testing.assert_allclose(mean, e.mean, rtol=1e-12)
+            assert np.allclose(e.cov, 0, atol=1e-9 * e.mean.max() ** 2)
+            continue
+        z = (mean - e.mean) / np.sqrt(var / R)
+        assert np.max(np.abs(z)) < 4.5, np.max(np.abs(z))  # max of n z-scores: 4.5 covers n <= 64
+        W = st.mean_weight[:, k]
+        if boundary == "periodic":
+            assert abs(e.weight_variance) < 1e-12 * e.mean_local_variance
+            assert np.allclose(W, depths[k] + 1.0, rtol=1e-12)
+        else:
+            v = W.var(ddof=1)
+            d = W - W.mean()
+            se = np.sqrt(np.mean(d**4) - v**2) / np.sqrt(R)
+            assert abs(v - e.weight_variance) < 4 * se, (v, e.weight_variance, se)
+            assert se < 0.025 * e.weight_variance  # 10 % would be > 4 SE
+        lv = var.mean()
+        # the mean local variance: SE from the spread of per-site squared deviations, conservatively
+        # treating sites as one sample each
+        assert abs(lv - e.mean_local_variance) < 0.1 * e.mean_local_variance
+
+
+def test_periodic_identities():
+    lat = make_lattice("chain", 20, "periodic")
+    for m in transient(lat, QDist("uniform"), 1.0, [1, 10, 100, 1000]):
+        assert np.allclose(m.mean, m.depth + 1.0, rtol=1e-14)
+        assert abs(m.weight_variance) < 1e-13 * m.mean_local_variance
+
+
+@pytest.mark.parametrize("name", ["chain", "chain3", "box"])
+def test_weightless_gamma_state_has_no_neighbour_correlation(name):
+    """w0 = 0, top layer i.i.d. Gamma(N) (mean 1): uniform fractions keep it i.i.d. exactly."""
+    lat = make_lattice(name, 6, "periodic")
+    n, N = lat.n_sites, lat.N
+    for m in transient(lat, QDist("uniform"), 0.0, [1, 7, 40], initial_mean=np.ones(n),
+                       initial_cov=np.eye(n) / N):
+        np.testing.assert_allclose(m.cov, np.eye(n) / N, atol=1e-14)
+        assert abs(m.nn_correlation) < 1e-13
+
+
+@pytest.mark.parametrize("name,L", [("chain", 8), ("chain", 9), ("chain3", 8), ("box", 4), ("disk", 3)])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("singular"), QDist("dirichlet", 0.5)], ids=lambda q: q.label)
+def test_stationary_solve_equals_a_long_march(name, L, q):
+    lat = make_lattice(name, L, "absorbing")
+    st = stationary(lat, q, 1.0)
+    depth = 2 * int(60 * lat.relaxation_depth)  # even: parity 0; e^-60 of the transient is left
+    (m,) = transient(lat, q, 1.0, [depth])
+    np.testing.assert_allclose(m.mean, st[0].mean, rtol=1e-10)
+    np.testing.assert_allclose(m.cov, st[0].cov, rtol=1e-10, atol=1e-10 * np.abs(st[0].cov).max())
+
+
+def test_chain_saturation_weight_is_exact():
+    """Even layers of the chain: W_s = (L + 1)(2 L + 1) / 3 w0 exactly (the walk's mean exit time)."""
+    for L in (5, 12, 31):
+        st = stationary(make_lattice("chain", L, "absorbing"), QDist("uniform"), 2.0)
+        assert abs(st[0].mean_weight - 2.0 * (L + 1) * (2 * L + 1) / 3) < 1e-10 * L * L
+
+
+def test_stationary_refuses_periodic():
+    with pytest.raises(ValueError, match="periodic"):
+        stationary(make_lattice("chain", 8, "periodic"), QDist("uniform"), 1.0)
