@@ -24,7 +24,9 @@ alternating lattices, ``B = A_1 A_0``; one otherwise) the means solve the linear
 ``(I - B) m = w0 (1 + A_1 1)``, and ``K`` the linear system ``(I - L) K = c`` with ``L`` the
 linear part of the period map.  ``L = T + N`` with ``T(K) = B K B^T`` and ``N`` the (diagonal-
 fed) noise part; ``B`` is symmetric here (``A_1 = A_0^T``), so ``(I - T)^{-1}`` is exact in the
-eigenbasis of ``B`` and preconditions GMRES, which converges in a few tens of iterations.  This
+eigenbasis of ``B``.  The noise is fed by the diagonals only, so the unknowns of the solve are
+the diagonals of the stationary covariances at each parity (``sum_p n_p`` numbers; GMRES on
+them converges in tens of iterations), ``K`` following from them in that eigenbasis.  This
 avoids marching ~20 L^2 layers and the ``1e-16 L^2`` stall of time stepping near the fixed point.
 
 Memory: ``K`` is ``n x n`` (``n`` beads per layer): every lattice and boundary in d = 1, and in
@@ -192,42 +194,40 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
     for p in range(P - 1):
         means.append(w0 + A[p] @ means[-1])
 
-    def period(K: np.ndarray, with_source: bool) -> np.ndarray:
-        """Linear part of the covariance over one period (plus the m-driven source if asked)."""
-        for p in range(P):
-            m = means[p]
-            Ap = A[p]
-            K2 = Ap @ (Ap @ K).T
-            v = np.diag(K) + (m * m if with_source else 0.0)
-            K = 0.5 * (K2 + K2.T) + layers.noise(p, v)
-        return K
-
-    source = period(np.zeros((n0, n0)), True)
+    # The noise enters only through the diagonals v_p of the covariances at each parity of
+    # the cycle, so solve for those (sum_p n_p unknowns) instead of for K (n^2 unknowns):
+    #   K_0 = (I - T)^{-1} R(v),  R(v) = sum_p (A_{P-1}..A_{p+1}) S_p(v_p + m_p^2) (...)^T,
+    #   K_p = A_{p-1} K_{p-1} A_{p-1}^T + S_{p-1}(v_{p-1} + m_{p-1}^2),  v_p = diag K_p.
     Bd = B.toarray()
     lam, V = np.linalg.eigh(0.5 * (Bd + Bd.T))
     H = 1.0 / (1.0 - np.outer(lam, lam))
+    sizes = [layers.n[p] for p in range(P)]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
 
-    def precondition(x):
-        R = x.reshape(n0, n0)
-        return (V @ ((V.T @ R @ V) * H) @ V.T).ravel()
+    def propagate(X: np.ndarray, p_from: int) -> np.ndarray:
+        for q in range(p_from, P):
+            X = A[q] @ (A[q] @ X).T
+        return X
 
-    def matvec(x):
-        K = x.reshape(n0, n0)
-        return (K - period(K, False)).ravel()
+    def cycle(v: np.ndarray, with_source: bool) -> tuple[list[np.ndarray], np.ndarray]:
+        """Covariances at each parity of the stationary cycle, given the diagonals ``v``."""
+        vs = [v[offsets[p]:offsets[p + 1]] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
+        R = np.zeros((n0, n0))
+        for p in range(P):
+            R += propagate(layers.noise(p, vs[p]), p + 1)
+        K0 = V @ ((V.T @ R @ V) * H) @ V.T
+        Ks = [0.5 * (K0 + K0.T)]
+        for p in range(P - 1):
+            Kp = A[p] @ (A[p] @ Ks[-1]).T
+            Ks.append(0.5 * (Kp + Kp.T) + layers.noise(p, vs[p]))
+        return Ks, np.concatenate([np.diag(K) for K in Ks])
 
-    op = spla.LinearOperator((n0 * n0, n0 * n0), matvec=matvec, dtype=float)
-    M = spla.LinearOperator((n0 * n0, n0 * n0), matvec=precondition, dtype=float)
-    x0 = precondition(source.ravel())
-    sol, info = spla.gmres(op, source.ravel(), x0=x0, M=M, rtol=rtol, atol=0.0, restart=60, maxiter=50)
+    _, rhs = cycle(np.zeros(offsets[-1]), True)
+    op = spla.LinearOperator((offsets[-1],) * 2, matvec=lambda v: v - cycle(v, False)[1], dtype=float)
+    v, info = spla.gmres(op, rhs, x0=rhs, rtol=rtol, atol=0.0, restart=200, maxiter=20)
     if info != 0:
         raise RuntimeError(f"stationary covariance solve did not converge (gmres info {info})")
-    K0 = sol.reshape(n0, n0)
-    K0 = 0.5 * (K0 + K0.T)
-    out = [K0]
-    for p in range(P - 1):
-        m = means[p]
-        K2 = A[p] @ (A[p] @ out[-1]).T
-        out.append(0.5 * (K2 + K2.T) + layers.noise(p, np.diag(out[-1]) + m * m))
+    out, _ = cycle(v, True)
     # mean absorbed per layer of each parity: what comes in (w0 n) minus what stays
     res = []
     for p in range(P):
