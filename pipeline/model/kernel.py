@@ -108,29 +108,10 @@ LOG_GAMMA_BELOW = 0.05
 
 @njit
 def _draw_fractions(q, s, dist, alpha, N, lg):
-    """Fill ``q[k B + l]`` (``k < N - 1``) with one bead's fractions, for every lane ``l``."""
-    if dist == UNIFORM and N == 3:
-        for l0 in range(BLOCK):
-            l = _U(l0)
-            a = _next_double(s, l)
-            b = _next_double(s, l)
-            lo = min(a, b)
-            q[l] = lo
-            q[UB + l] = max(a, b) - lo
-    elif dist == UNIFORM and N == 4:
-        for l0 in range(BLOCK):
-            l = _U(l0)
-            a = _next_double(s, l)
-            b = _next_double(s, l)
-            c = _next_double(s, l)
-            lo = min(a, b)
-            hi = max(a, b)
-            x1 = min(lo, c)
-            mid = max(lo, min(hi, c))
-            q[l] = x1
-            q[UB + l] = mid - x1
-            q[_U(2) * UB + l] = max(hi, c) - mid
-    elif dist == FIXED:
+    """Fill ``q[k B + l]`` (``k < N - 1``) with one bead's fractions, for every lane ``l``
+    (uniform on the simplex as Dirichlet(1), from normalised exponential variates)."""
+    # Only lattices with N > 4 come here (N = 2, 3, 4 have fused loops below).
+    if dist == FIXED:
         for l0 in range((N - 1) * BLOCK):
             q[l0] = 1.0 / N
     elif dist == SINGULAR:

@@ -285,3 +285,36 @@ def test_bad_arguments_are_refused():
         QDist("dirichlet", 0.0)
     with pytest.raises(ValueError, match="window"):
         Observables(window=(5, 5))
+
+
+# ---------------------------------------------------------------- a new lattice is one definition
+def _ring5(L, boundary):
+    """A d = 1 lattice with N = 5 (offsets -2..2), defined here, outside the package."""
+    from pipeline.model.lattice import _finish
+
+    j = np.arange(L)
+    cols = []
+    for dj in (-2, -1, 0, 1, 2):
+        t = j + dj
+        cols.append(t % L if boundary == "periodic" else np.where((t < 0) | (t >= L), -1, t))
+    return _finish("ring5", 1, 5, L, (boundary,), np.stack(cols, axis=1)[None], np.array([L]),
+                   (j + 1.0)[None, :, None], gamma=1.0, wall_span=L + 1.0)
+
+
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 2.0), QDist("singular"), QDist("fixed")])
+def test_a_lattice_with_five_neighbours_runs_on_the_generic_path(q):
+    lat = _ring5(10, "absorbing")
+    st = simulate(lat, q, 1.0, Observables(depths=(100, 3000)), range(32), seed=1)
+    assert np.max(np.abs(st.residual)) < 1e-12 and np.all(st.absorbed[:, -1] > 0)
+    per = _ring5(10, "periodic")
+    R = 4000
+    x = simulate(per, q, 0.0, Observables(depths=(1,)), range(R), seed=2,
+                 initial_weights=np.ones((R, 10)), keep_final=True).final_weights[:, 0]
+    eq2, _ = q.second_moments(5)
+    var_true = 5 * (eq2 - 1 / 25)
+    if var_true == 0:
+        assert np.allclose(x, 1.0)
+        return
+    v = x.var(ddof=1)
+    se = np.sqrt((np.mean((x - x.mean()) ** 4) - v**2) / R)
+    assert abs(v - var_true) < 4 * se
