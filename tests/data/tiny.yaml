@@ -1,0 +1,18 @@
+name: tiny
+seed: 7
+axes:
+  lattice: [chain]
+  L: [8, 12]
+  boundary: [periodic, absorbing]
+realisations: 70
+depths: {max: 3, unit: L2, points: 12}
+window: {start: 1.5, length: 1, unit: L2, points: 6}
+histogram: {bins: 12, v_max: 3}
+scenes:
+  fig1_mean_weight: {}
+  fig2_profile: {}
+  fig3_transient: {}
+  fig4_fluctuations: {}
+  fig5_distribution: {}
+  table_scaling: {}
+task_seconds: 0.001
