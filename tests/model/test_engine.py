@@ -151,14 +151,13 @@ def test_one_layer_variance_matches_second_moments(name, q):
     assert abs(v - var_true) < 4 * se, (v, var_true, se)
 
 
-@pytest.mark.parametrize("name,L", [("chain", 12), ("box", 4), ("disk", 3)])
-@pytest.mark.parametrize("boundary", ["periodic", "absorbing"])
+@pytest.mark.parametrize("name,L,boundary", [("chain", 12, "periodic"), ("chain", 12, "absorbing"),
+                                             ("box", 4, "periodic"), ("box", 4, "absorbing"),
+                                             ("disk", 3, "absorbing")])
 def test_uniform_mean_profile_equals_fixed(name, L, boundary):
     """E[q] = 1/N, and q(t) is independent of w(t): the mean is the fixed model's, exactly.
 
     Per-site z-score below 4 at every site (fixed seed, 2048 realisations)."""
-    if name == "disk" and boundary == "periodic":
-        pytest.skip("the disk has an absorbing wall only")
     lat = make_lattice(name, L, boundary)
     depth = 3 * L * L + 1
     R = 2048

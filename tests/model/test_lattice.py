@@ -27,12 +27,11 @@ def test_tables_are_consistent(name, L, boundary):
             assert np.all(indeg <= N) and np.any(t == n)
 
 
-@pytest.mark.parametrize("name,L,boundary", lattice_cases())
+@pytest.mark.parametrize("name,L,boundary", [c for c in lattice_cases() if c[2] == "absorbing"])
 def test_neighbours_are_half_steps_below(name, L, boundary):
-    """Targets are the geometric neighbours the module docstring describes."""
+    """Targets are the geometric neighbours the module docstring describes (with walls, where
+    distances do not wrap)."""
     lat = build(name, L, boundary)
-    if boundary == "periodic":
-        pytest.skip("distances wrap")
     n = lat.n_sites
     for p in range(lat.n_parity):
         q = (p + 1) % lat.n_parity
