@@ -13,6 +13,7 @@ import itertools
 import json
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -124,8 +125,7 @@ class Task:
 
     @property
     def site_updates(self) -> float:
-        lat = self.point.build_lattice()
-        return lat.sites_per_layer * self.observables.depth_max * (self.stop - self.start)
+        return _sites_per_layer(self.point) * self.observables.depth_max * (self.stop - self.start)
 
 
 @dataclass
@@ -141,6 +141,11 @@ class Plan:
     @property
     def site_updates(self) -> float:
         return sum(pp.site_updates for pp in self.points)
+
+
+@lru_cache(maxsize=256)
+def _sites_per_layer(point: Point) -> float:
+    return point.build_lattice().sites_per_layer
 
 
 def _jsonable(x):

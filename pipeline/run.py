@@ -17,7 +17,7 @@ import numpy as np
 
 from .model.engine import Statistics, simulate, stream_key
 from .plan import Plan, Task, plan_sweep
-from .spec import Sweep, load_sweep
+from .spec import load_sweep
 from .store import TaskFileInvalid, read_task, write_netcdf, write_task
 
 EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY = 0, 1, 2, 3
@@ -243,15 +243,16 @@ def _task_cpu(path: Path) -> float:
 
 def describe_plan(plan: Plan, rate: float | None = None) -> str:
     """The plan as a table (``--dry-run``)."""
+    tasks = plan.tasks
     lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
-             f"{len(plan.tasks)} tasks, {plan.site_updates:.3g} site-updates"]
+             f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
     hdr = f"  {'lattice':7s} {'L':>5s} {'boundary':9s} {'q_dist':14s} {'w0':>5s} {'R':>5s} " \
           f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s}  scenes"
     lines.append(hdr)
     for pp in plan.points:
         p = pp.point
         w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
-        nt = len([t for t in plan.tasks if t.point == p])
+        nt = sum(t.point == p for t in tasks)
         lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
                      f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
                      f"{nt:5d} {pp.site_updates:12.3g}  {','.join(pp.scenes)}")

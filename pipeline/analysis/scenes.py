@@ -133,6 +133,15 @@ def _has(p: PointData, var: str) -> bool:
     return var in p.ds and bool(np.any(np.isfinite(p.ds[var].values)))
 
 
+def _points_with(ds: xr.Dataset, var: str, r: SceneResult, missing: str, boundary: str | None = "absorbing"):
+    """The points that carry ``var``; none: ``r.missing`` says so and ``None`` is returned."""
+    pts = [p for p in points(ds, boundary) if _has(p, var)]
+    if not pts:
+        r.missing = missing
+        return None
+    return pts
+
+
 def _bootstrap_indices(R: int, B: int = BOOTSTRAP, seed: int = SEED) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, R, size=(B, R))
 
@@ -173,9 +182,8 @@ def janssen_fit(p: PointData, B: int = BOOTSTRAP) -> Fit:
 # ------------------------------------------------------------------ scenes
 def scene_fig1(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig1_mean_weight", "Global mean weight W(t) (eq. c1)")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "mean_weight")]
-    if not pts:
-        r.missing = "no absorbing point with recorded depths in this dataset"
+    pts = _points_with(ds, "mean_weight", r, "no absorbing point with recorded depths in this dataset", "absorbing")
+    if pts is None:
         return r
     curves = []
     tmax = 0.0
@@ -203,9 +211,8 @@ def _janssen(t, f: Fit):
 
 def scene_fig2(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig2_profile", "Stationary weight profile w/L^2 against x/L (eq. b6 / b7)")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "profile")]
-    if not pts:
-        r.missing = "no absorbing point with a window profile in this dataset"
+    pts = _points_with(ds, "profile", r, "no absorbing point with a window profile in this dataset", "absorbing")
+    if pts is None:
         return r
     for key, fam in _families(pts).items():
         curves, allx, ally, alls = [], [], [], []
@@ -308,9 +315,8 @@ def _scaled_profile(p: PointData, with_bootstrap: bool = False, B: int = BOOTSTR
 
 def scene_fig3(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig3_transient", "Transient W(t)/L^2 against t/L^2, with Janssen fits")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "mean_weight")]
-    if not pts:
-        r.missing = "no absorbing point with recorded depths in this dataset"
+    pts = _points_with(ds, "mean_weight", r, "no absorbing point with recorded depths in this dataset", "absorbing")
+    if pts is None:
         return r
     for key, fam in _families(pts).items():
         curves = []
@@ -341,9 +347,8 @@ def _items(fam: list[PointData]):
 
 def scene_fig4(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig4_fluctuations", "Fluctuations Delta W^2 / L^(2 zeta) against t/L^2")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "weight_variance")]
-    if not pts:
-        r.missing = "no absorbing point with per-realisation W(t) in this dataset"
+    pts = _points_with(ds, "weight_variance", r, "no absorbing point with per-realisation W(t) in this dataset", "absorbing")
+    if pts is None:
         return r
     for key, fam in _families(pts).items():
         d = int(fam[0].ds.dimension)
@@ -382,9 +387,8 @@ def _gamma_shape(q_label: str, N: int) -> float | None:
 
 def scene_fig5(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig5_distribution", "Distribution P(v) of the normalised weight")
-    pts = [p for p in points(ds) if _has(p, "pdf")]
-    if not pts:
-        r.missing = "no histogram in this dataset"
+    pts = _points_with(ds, "pdf", r, "no histogram in this dataset", None)
+    if pts is None:
         return r
     v = ds.v.values
     for key, fam in _families(pts).items():
@@ -435,9 +439,8 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
 
 def scene_table(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("table_scaling", "Scaling of W_s, t_s and Delta W^2 with L")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "weight_variance")]
-    if not pts:
-        r.missing = "no absorbing point with per-realisation W(t) in this dataset"
+    pts = _points_with(ds, "weight_variance", r, "no absorbing point with per-realisation W(t) in this dataset", "absorbing")
+    if pts is None:
         return r
     per_L = []
     for key, fam in _families(pts).items():
