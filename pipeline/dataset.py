@@ -76,16 +76,20 @@ def derived(st: Statistics) -> dict[str, np.ndarray]:
     return out
 
 
-def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.Dataset:
-    """One dataset for the sweep; ``merged[i]`` holds the statistics of ``plan.points[i]``."""
+def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
+                  exact: dict[int, dict] | None = None) -> xr.Dataset:
+    """One dataset for the sweep; ``merged[i]`` holds the Monte Carlo statistics of
+    ``plan.points[i]`` and ``exact[i]`` its exact moments (variables ``exact_*``)."""
+    exact = exact or {}
     coords = point_coords(plan)
     shape = tuple(len(coords[d]) for d in POINT_DIMS)
     plans = [(pp, merged[i]) for i, pp in enumerate(plan.points) if i in merged]
-    n_depth = max([st.depths.size for _, st in plans] + [1])
+    n_depth = max([st.depths.size for _, st in plans] + [len(pp.schedule) for pp in plan.points] + [1])
     n_real = max([st.n_realisations for _, st in plans] + [1])
     lats = {i: pp.point.build_lattice() for i, (pp, _) in enumerate(plans)}
-    n_site = max([lat.n_sites for lat in lats.values()] + [1])
-    d_max = max([lat.d for lat in lats.values()] + [1])
+    every = [pp.point.build_lattice() for pp in plan.points]
+    n_site = max([lat.n_sites for lat in every] + [1])
+    d_max = max([lat.d for lat in every] + [1])
     hist = next((pp.observables.histogram for pp, _ in plans if pp.observables.histogram), None)
     n_bins = hist.n_bins if hist else 0
 
@@ -102,11 +106,15 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
         ix = _index(coords, pp)
         lat = lats[i]
         D, R = st.depths.size, st.n_realisations
+        # depth-resolved arrays go to their depth's slot of the point's schedule (shared with the
+        # exact moments, if any)
+        unified = np.array(pp.schedule if pp.schedule else st.depths, dtype=np.int64)
+        cols = np.searchsorted(unified, st.depths)
         if D:
-            arr("depth")[ix][:D] = st.depths
-            arr("scaled_depth")[ix][:D] = st.depths / pp.point.L**2
-            arr("realisation_weight")[ix][:R, :D] = st.mean_weight
-            arr("realisation_absorbed")[ix][:R, :D] = st.absorbed
+            arr("depth")[ix][: unified.size] = unified
+            arr("scaled_depth")[ix][: unified.size] = unified / pp.point.L**2
+            arr("realisation_weight")[ix][:R][:, cols] = st.mean_weight
+            arr("realisation_absorbed")[ix][:R][:, cols] = st.absorbed
         arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
         if st.realisation_profile is not None:
             Pp, nn = st.realisation_profile.shape[1:]
@@ -117,7 +125,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
         for name, val in dv.items():
             a = arr(name)
             if VARIABLES[name].dims == ("depth_index",):
-                a[ix][:D] = val
+                a[ix][cols] = val
             else:
                 P, n = val.shape
                 a[ix][:P, :n] = val
@@ -147,6 +155,42 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
             arr("pdf_se")[ix] = np.sqrt(c[1:-1]) / (total * width)
             arr("v_scale")[ix] = h.scale
 
+    methods = np.full(shape, "", dtype=object)
+    arr("n_realisations", dtype=np.int64, fill=0)  # 0 where nothing was simulated
+    for i, pp in enumerate(plan.points):
+        ix = _index(coords, pp)
+        methods[ix] = ",".join(f"{s}:{'exact' if s in pp.exact_scenes else 'monte_carlo'}" for s in pp.scenes)
+        if i not in exact:
+            continue
+        ex = exact[i]
+        t = np.asarray(ex["depth"], dtype=float)
+        if t.size:
+            arr("depth")[ix][: t.size] = t
+            arr("scaled_depth")[ix][: t.size] = t / pp.point.L**2
+        for name, val in ex.items():
+            if name == "depth":
+                continue
+            a = arr(name)
+            if VARIABLES[name].dims == ("depth_index",):
+                a[ix][: val.size] = val
+            elif VARIABLES[name].dims == ():
+                a[ix] = val
+            else:
+                P, n = val.shape
+                a[ix][:P, :n] = val
+        lat = pp.point.build_lattice()
+        arr("continuum_gamma")[ix] = lat.gamma
+        arr("wall_span")[ix] = lat.wall_span
+        arr("dimension", dtype=np.int64, fill=0)[ix] = lat.d
+        arr("neighbours", dtype=np.int64, fill=0)[ix] = lat.N
+        P, n = lat.n_parity, lat.n_sites
+        arr("position")[ix][:P, :n, : lat.d] = lat.positions
+        scale = lat.wall_span / 2 if lat.name == "disk" else lat.wall_span
+        arr("scaled_position")[ix][:P, :n, : lat.d] = lat.positions / scale
+        if pp.window is not None:
+            arr("window_start")[ix] = pp.window[0]
+            arr("window_stop")[ix] = pp.window[1]
+
     data_vars, coord_vars = {}, {}
     coordinate_names = {"depth", "scaled_depth", "position", "scaled_position"}
     for name, a in arrays.items():
@@ -163,8 +207,10 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict) -> xr.
     ds = xr.Dataset(data_vars, coords=all_coords)
     ds["L"].attrs.update(long_name="linear size (disk: radius R)", units="bead spacings")
     ds["w0"].attrs.update(long_name="grain weight", units="w0")
+    ds["scene_methods"] = xr.Variable(POINT_DIMS, methods.astype(str), attrs={
+        "long_name": "method of each scene at this point (scene:method, comma separated)"})
     ds.attrs.update(attrs)
-    ds.attrs["method"] = "monte_carlo"
+    ds.attrs["method"] = ("mixed" if exact and merged else "exact" if exact else "monte_carlo")
     ds.attrs["scenes"] = json.dumps({pp.point.lattice + "/" + str(pp.point.L) + "/" + pp.point.boundary_label
                                      + "/" + pp.point.q_dist.label: list(pp.scenes) for pp in plan.points})
     return ds

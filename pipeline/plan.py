@@ -43,6 +43,20 @@ REALISATION_PROFILE_LIMIT = 4_000_000
 """Keep every realisation's window profile (for bootstrap errors of profile fits) up to this many
 numbers per point (32 MB); beyond it only sums are kept and fit errors assume independent sites."""
 
+# What the exact-moment method (model/exact.py) computes for a scene: "means" W(t) and the mean
+# profile on the depth schedule, "covariance" Delta W^2(t) on it (marching the covariance),
+# "stationary" the stationary state by direct solves.  P(v) has no exact method.
+EXACT_NEEDS: dict[str, set[str]] = {
+    "fig1_mean_weight": {"means"},
+    "fig3_transient": {"means"},
+    "fig2_profile": {"stationary"},
+    "fig4_fluctuations": {"covariance", "stationary"},
+    "table_scaling": {"means", "stationary"},
+}
+# Calibrated costs (seconds) of the exact method on this machine: per layer of the mean march,
+# per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
+EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9, "stationary_per_bead3": 6e-9}
+
 CALIBRATED_UPDATES_PER_S = 8e8
 """Kernel throughput per worker assumed for task sizing (measured: `bench engine`)."""
 
@@ -83,10 +97,45 @@ class PointPlan:
     window: tuple[int, int] | None
     sites: float
     keep_realisation_profiles: bool = False
+    exact_needs: frozenset = frozenset()
+    exact_scenes: tuple[str, ...] = ()
+    schedule: tuple[int, ...] = ()  # depths of depth-resolved scenes, whatever the method
 
     @property
     def site_updates(self) -> float:
+        if not self.mc_scenes:
+            return 0.0
         return self.sites * self.observables.depth_max * self.realisations
+
+    @property
+    def mc_scenes(self) -> tuple[str, ...]:
+        return tuple(s for s in self.scenes if s not in self.exact_scenes)
+
+
+class PlanError(ValueError):
+    """A sweep that validates but asks for something the planner cannot do."""
+
+
+@dataclass(frozen=True)
+class ExactTask:
+    """The exact moments one point needs (see ``EXACT_NEEDS``)."""
+
+    point: Point
+    needs: frozenset
+    depths: tuple[int, ...]
+
+    def identity(self) -> dict:
+        return {"schema": SCHEMA_VERSION, "kind": "exact", "point": list(map(_jsonable, self.point.key())),
+                "needs": sorted(self.needs), "depths": list(self.depths)}
+
+    @property
+    def hash(self) -> str:
+        blob = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    @property
+    def filename(self) -> str:
+        return f"exact-{self.hash[:32]}.nc"
 
 
 @dataclass(frozen=True)
@@ -136,7 +185,11 @@ class Plan:
 
     @property
     def tasks(self) -> list[Task]:
-        return [t for pp in self.points for t in tasks_for(pp, self.sweep)]
+        return [t for pp in self.points if pp.mc_scenes for t in tasks_for(pp, self.sweep)]
+
+    @property
+    def exact_tasks(self) -> list[ExactTask]:
+        return [ExactTask(pp.point, pp.exact_needs, pp.schedule) for pp in self.points if pp.exact_needs]
 
     @property
     def site_updates(self) -> float:
@@ -213,8 +266,50 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     return np.unique(np.concatenate([[0], np.round(t)]).astype(np.int64))
 
 
+def _exact_cost(needs: set, n: float, layers: float) -> float:
+    c = EXACT_COST
+    cost = 0.0
+    if needs & {"means", "covariance"}:
+        cost += layers * (c["layer"] + n * c["means_per_bead"])
+    if "covariance" in needs:
+        cost += layers * n * n * c["cov_per_bead2"]
+    if "stationary" in needs:
+        cost += n**3 * c["stationary_per_bead3"]
+    return cost
+
+
+def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, ...]) -> tuple[str, ...]:
+    """The scenes of ``point`` done by the exact method (``auto``: where it is cheaper)."""
+    from .model.exact import MAX_EXACT_SITES
+
+    exact = []
+    R = sweep.realisations_for(point.L)
+    for s in scenes:
+        opt = sweep.scenes[s]
+        method = opt.method if opt is not None else "auto"
+        available = s in EXACT_NEEDS and lat.n_sites <= MAX_EXACT_SITES and (
+            point.is_absorbing or "stationary" not in EXACT_NEEDS[s])
+        if method == "exact" and not available:
+            why = ("P(v) needs Monte Carlo" if s not in EXACT_NEEDS else
+                   f"the {lat.n_sites}-bead layers exceed the exact method's {MAX_EXACT_SITES}")
+            raise PlanError(f"scenes.{s}.method: exact is not available for {point.lattice} L = {point.L} "
+                            f"{point.boundary_label} ({why})")
+        if method == "monte_carlo" or not available:
+            continue
+        if method == "exact":
+            exact.append(s)
+            continue
+        layers = float(depth_schedule(sweep, point).max())
+        if s == "table_scaling":
+            layers = max(layers, window_for(sweep, point)[1])
+        mc = lat.sites_per_layer * layers * R / CALIBRATED_UPDATES_PER_S
+        if _exact_cost(EXACT_NEEDS[s], lat.n_sites, layers) < mc:
+            exact.append(s)
+    return tuple(exact)
+
+
 def plan_sweep(sweep: Sweep) -> Plan:
-    """Which points to run with which observables, derived from the scenes."""
+    """Which points to run with which observables and methods, derived from the scenes."""
     plans, skipped = [], []
     for point in expand_points(sweep):
         lat = point.build_lattice()
@@ -223,11 +318,20 @@ def plan_sweep(sweep: Sweep) -> Plan:
         if not scenes:
             skipped.append((point, "no scene needs it (periodic W(t) = w0 (t+1) is exact)"))
             continue
-        needs = set().union(*(SCENE_NEEDS[s]["observables"] for s in scenes))
-        window = window_for(sweep, point) if needs & {"stationary", "profile", "histogram"} else None
+        exact_scenes = _scene_methods(sweep, point, lat, scenes)
+        mc_scenes = [s for s in scenes if s not in exact_scenes]
+        exact_needs = frozenset().union(*(EXACT_NEEDS[s] for s in exact_scenes))
+        needs = set().union(*(SCENE_NEEDS[s]["observables"] for s in mc_scenes))
+        any_depths = any("depths" in SCENE_NEEDS[s]["observables"] for s in scenes)
+        window = window_for(sweep, point) if (needs | set().union(*(SCENE_NEEDS[s]["observables"] for s in scenes))) \
+            & {"stationary", "profile", "histogram"} else None
+        schedule = set(depth_schedule(sweep, point).tolist()) if any_depths else set()
+        if any_depths and window is not None and {"table_scaling", "fig4_fluctuations"} & set(scenes):
+            a, b = window
+            schedule |= set(np.unique(np.linspace(a, b - 1, sweep.window.points).round().astype(int)).tolist())
         depths = set()
         if "depths" in needs:
-            depths |= set(depth_schedule(sweep, point).tolist())
+            depths |= schedule
         if "stationary" in needs:
             a, b = window
             depths |= set(np.unique(np.linspace(a, b - 1, sweep.window.points).round().astype(int)).tolist())
@@ -241,7 +345,8 @@ def plan_sweep(sweep: Sweep) -> Plan:
                           histogram=hist, window_stride=window_stride(sweep, point))
         R = sweep.realisations_for(point.L)
         keep = "profile" in needs and lat.n_sites * lat.n_parity * R <= REALISATION_PROFILE_LIMIT
-        plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep))
+        plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
+                               exact_needs, exact_scenes, tuple(sorted(schedule | depths))))
     return Plan(sweep, plans, skipped)
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .model.engine import Statistics, simulate, stream_key
-from .plan import Plan, Task, plan_sweep
+from .plan import Plan, PlanError, Task, plan_sweep
 from .spec import load_sweep
 from .store import TaskFileInvalid, read_task, write_netcdf, write_task
 
@@ -70,6 +70,70 @@ def execute_task(task: Task, path: str) -> dict:
                {"lattice": pt.lattice, "L": pt.L, "boundary": pt.boundary_label,
                 "q_dist": pt.q_dist.label, "w0": pt.w0})
     return {"hash": task.hash, "skipped": False, "cpu_seconds": cpu, "site_updates": st.site_updates}
+
+
+def execute_exact(task, path: str) -> dict:
+    """Compute one point's exact moments (:mod:`pipeline.model.exact`) and write them to ``path``."""
+    import xarray as xr
+
+    from .model import exact
+
+    p = Path(path)
+    if p.exists():
+        try:
+            with xr.open_dataset(p) as ds:
+                if ds.attrs.get("task_hash") == task.hash:
+                    return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0}
+        except Exception:
+            pass
+        p.unlink(missing_ok=True)
+    c0 = time.process_time()
+    lat = task.point.build_lattice()
+    q, w0 = task.point.q_dist, task.point.w0
+    data: dict = {}
+    depths = np.array(task.depths, dtype=np.int64)
+    if "covariance" in task.needs and depths.size:
+        res = exact.transient(lat, q, w0, depths)
+        data["exact_mean_weight"] = ("depth", np.array([m.mean_weight for m in res]))
+        data["exact_weight_variance"] = ("depth", np.array([m.weight_variance for m in res]))
+        data["exact_mean_local_variance_t"] = ("depth", np.array([m.mean_local_variance for m in res]))
+        data["exact_absorbed"] = ("depth", np.array([m.absorbed for m in res]))
+    elif "means" in task.needs and depths.size:
+        res = exact.mean_transient(lat, w0, depths)
+        data["exact_mean_weight"] = ("depth", np.array([m.mean() for _, m, _ in res]))
+        data["exact_absorbed"] = ("depth", np.array([a for _, _, a in res]))
+    if "stationary" in task.needs:
+        st = exact.stationary(lat, q, w0)
+        n = lat.n_sites
+        prof = np.full((lat.n_parity, n), np.nan)
+        lvar = np.full((lat.n_parity, n), np.nan)
+        for k, m in enumerate(st):
+            prof[k, : m.mean.size] = m.mean
+            lvar[k, : m.mean.size] = m.local_variance
+        data["exact_profile"] = (("parity", "site"), prof)
+        data["exact_local_variance"] = (("parity", "site"), lvar)
+        data["exact_saturation_weight"] = ((), float(np.mean([m.mean_weight for m in st])))
+        data["exact_stationary_weight_variance"] = ((), float(np.mean([m.weight_variance for m in st])))
+        data["exact_mean_local_variance"] = ((), float(np.mean([m.mean_local_variance for m in st])))
+        data["exact_nn_correlation"] = ((), float(np.mean([m.nn_correlation for m in st])))
+    ds = xr.Dataset(data, coords={"depth": depths})
+    ds.attrs.update(task_hash=task.hash, method="exact", cpu_seconds=time.process_time() - c0)
+    write_netcdf(ds, p)
+    return {"hash": task.hash, "skipped": False, "cpu_seconds": time.process_time() - c0}
+
+
+def read_exact(path: Path, expected_hash: str) -> dict:
+    import xarray as xr
+
+    try:
+        with xr.open_dataset(path) as ds:
+            if ds.attrs.get("task_hash") != expected_hash:
+                raise TaskFileInvalid(f"{path}: stored hash does not match")
+            return {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
+    except TaskFileInvalid:
+        raise
+    except Exception as e:
+        raise TaskFileInvalid(f"{path}: unreadable exact-moment file ({type(e).__name__}: {e})") from e
 
 
 def warm_kernels(plan: Plan) -> None:
@@ -151,13 +215,24 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                     log(f"warning: {e}; recomputing")
                     path.unlink(missing_ok=True)
             todo.append(t)
+        exact_tasks = plan.exact_tasks
+        exact_todo = []
+        for et in exact_tasks:
+            try:
+                read_exact(task_dir / et.filename, et.hash)
+            except (TaskFileInvalid, FileNotFoundError, OSError):
+                exact_todo.append(et)
+        if exact_tasks:
+            log(f"exact moments for {len(exact_tasks)} point(s) ({len(exact_todo)} to compute): "
+                + ", ".join(sorted({s for pp in plan.points for s in pp.exact_scenes})))
         log(f"sweep {sweep.name}: {len(plan.points)} points, {len(tasks)} tasks "
             f"({result.reused} already done, {len(todo)} to run), "
             f"{sum(t.site_updates for t in todo):.3g} site-updates to go")
         for point, why in plan.skipped:
             log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
-        if todo:
-            warm_kernels(plan)
+        if todo or exact_todo:
+            if todo:
+                warm_kernels(plan)
             client, cluster = _client(workers, scheduler, log)
             try:
                 from dask.distributed import as_completed
@@ -166,7 +241,10 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                 futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
                                          retries=2, key=f"qmodel-{t.hash[:24]}",
                                          priority=int(t.site_updates // 1e6)): t for t in todo}
-                bar = tqdm(total=len(todo), unit="task", disable=not progress, file=sys.stderr,
+                futures.update({client.submit(execute_exact, t, str(task_dir / t.filename), pure=False,
+                                              retries=2, key=f"exact-{t.hash[:24]}", priority=10**9): t
+                                for t in exact_todo})
+                bar = tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
                            dynamic_ncols=True, mininterval=0.5)
                 done_updates = 0.0
                 t0 = time.perf_counter()
@@ -180,8 +258,8 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                         info = fut.result()
                         result.ran += 1
                         result.cpu_seconds += info["cpu_seconds"]
-                        done_updates += info["site_updates"]
-                        result.site_updates += info["site_updates"]
+                        done_updates += info.get("site_updates", 0)
+                        result.site_updates += info.get("site_updates", 0)
                     rate = done_updates / max(time.perf_counter() - t0, 1e-9)
                     bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
                     bar.update(1)
@@ -195,7 +273,16 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         failed_hashes = {f.task.hash for f in result.failures}
         incomplete = []
         cpu_total = 0.0
+        exact_results: dict[int, dict] = {}
         for i, pp in enumerate(plan.points):
+            if pp.exact_needs:
+                et = next(e for e in exact_tasks if e.point == pp.point)
+                if et.hash in failed_hashes:
+                    incomplete.append(f"exact moments of {pp.point.lattice} L={pp.point.L}")
+                else:
+                    exact_results[i] = read_exact(task_dir / et.filename, et.hash)
+            if not pp.mc_scenes:
+                continue
             st = None
             ok = True
             for t in (t for t in tasks if t.point == pp.point):
@@ -221,7 +308,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             "site_updates_total": float(sum(s.site_updates for s in merged.values())),
             "cpu_seconds_total": cpu_total,
         })
-        ds = build_dataset(plan, merged, attrs)
+        ds = build_dataset(plan, merged, attrs, exact_results)
         path = out / "dataset.nc"
         write_netcdf(ds, path)
         result.dataset_path = path
@@ -255,7 +342,8 @@ def describe_plan(plan: Plan, rate: float | None = None) -> str:
         nt = sum(t.point == p for t in tasks)
         lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
                      f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
-                     f"{nt:5d} {pp.site_updates:12.3g}  {','.join(pp.scenes)}")
+                     f"{nt:5d} {pp.site_updates:12.3g}  "
+                     + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
     if rate:
@@ -289,7 +377,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
     try:
         sweep, text = load_sweep(path)
         plan = plan_sweep(sweep)
-    except SpecError as e:
+    except (SpecError, PlanError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INVALID
     if workers is not None and workers < 1:
@@ -314,8 +402,10 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         print(f"error: {len(res.failures)} task(s) failed after retries:", file=sys.stderr)
         for f in res.failures:
             p = f.task.point
+            what = (f"realisations [{f.task.start}, {f.task.stop})" if hasattr(f.task, "start")
+                    else "exact moments")
             print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
-                  f"realisations [{f.task.start}, {f.task.stop}): {f.error}\n{f.traceback}", file=sys.stderr)
+                  f"{what}: {f.error}\n{f.traceback}", file=sys.stderr)
         status = EXIT_TASKS_FAILED
     if report:
         from .report import make_report

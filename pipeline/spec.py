@@ -156,8 +156,9 @@ class HistogramSpec(_Model):
 class SceneOptions(_Model):
     """Per-scene options (all optional)."""
 
-    method: Literal["monte_carlo", "auto"] = Field(
-        "auto", description="monte_carlo, or auto (the exact-moment method is not available yet)")
+    method: Literal["exact", "monte_carlo", "auto"] = Field(
+        "auto", description="exact (noise-free moments), monte_carlo, or auto: exact wherever it "
+                            "exists and is estimated to cost less than the Monte Carlo run")
 
 
 class Sweep(_Model):

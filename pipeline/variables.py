@@ -53,6 +53,17 @@ VARIABLES: dict[str, Var] = {
     "profile": Var(("parity", "site"), "stationary mean weight profile (window average)", "w0", "<w_i>"),
     "profile_se": Var(("parity", "site"), "standard error of the stationary profile (over realisations)", "w0", "se <w_i>"),
     "local_variance": Var(("parity", "site"), "variance of the local weight in the window", "w0^2", "<w_i^2> - <w_i>^2"),
+    # exact moments (model/exact.py): no statistical error
+    "exact_mean_weight": Var(("depth_index",), "global mean weight, exact (eq. c1)", "w0", "W(t)"),
+    "exact_weight_variance": Var(("depth_index",), "variance of the spatially averaged weight, exact", "w0^2", "Delta W^2(t)"),
+    "exact_absorbed": Var(("depth_index",), "mean cumulative absorbed weight, exact", "w0", "A(t)"),
+    "exact_profile": Var(("parity", "site"), "stationary mean weight profile, exact", "w0", "<w_i>"),
+    "exact_local_variance": Var(("parity", "site"), "stationary local variance, exact", "w0^2", "Var w_i"),
+    "exact_saturation_weight": Var((), "stationary global mean weight (parity average), exact", "w0", "W_s"),
+    "exact_stationary_weight_variance": Var((), "stationary Delta W^2 (parity average), exact", "w0^2", "Delta W_s^2"),
+    "exact_mean_local_variance": Var((), "stationary mean local variance, exact", "w0^2"),
+    "exact_mean_local_variance_t": Var(("depth_index",), "mean local variance at depth t, exact", "w0^2"),
+    "exact_nn_correlation": Var((), "stationary correlation coefficient of neighbouring beads of a layer, exact", "1"),
     # distribution
     "histogram_counts": Var(("v_bin",), "counts of the normalised weight v over the window", "1"),
     "histogram_outside": Var(("side",), "counts below the first / above the last bin edge", "1"),

@@ -16,10 +16,12 @@ depths: {max: 7.6, unit: L2, spacing: log, points: 60}
 # auto start: tau ln(1/tol) with tau = 8 (L + 1/2)^2 / pi^2 (slowest mode) -> ~5.6 L^2
 window: {start: auto, length: 2, unit: L2, transient_tolerance: 1.0e-3, points: 20}
 histogram: {bins: 80, v_max: 4.0}
+# method: monte_carlo -- the paper's protocol; leave it out (auto) to let the exact-moment
+# method take every scene it can do more cheaply (see sweeps/fig_auto.yaml).
 scenes:
-  fig1_mean_weight: {}
-  fig2_profile: {}
-  fig3_transient: {}
-  fig4_fluctuations: {}
-  fig5_distribution: {}
-  table_scaling: {}
+  fig1_mean_weight: {method: monte_carlo}
+  fig2_profile: {method: monte_carlo}
+  fig3_transient: {method: monte_carlo}
+  fig4_fluctuations: {method: monte_carlo}
+  fig5_distribution: {method: monte_carlo}
+  table_scaling: {method: monte_carlo}

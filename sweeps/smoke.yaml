@@ -15,10 +15,12 @@ realisations: 256
 depths: {max: 8, unit: L2, spacing: log, points: 40}
 window: {start: auto, length: 2, unit: L2, transient_tolerance: 1.0e-3, points: 16}
 histogram: {bins: 40, v_max: 3.0}
+# method: monte_carlo -- the paper's protocol; leave it out (auto) to let the exact-moment
+# method take every scene it can do more cheaply (see sweeps/fig_auto.yaml).
 scenes:
-  fig1_mean_weight: {}
-  fig2_profile: {}
-  fig3_transient: {}
-  fig4_fluctuations: {}
-  fig5_distribution: {}
-  table_scaling: {}
+  fig1_mean_weight: {method: monte_carlo}
+  fig2_profile: {method: monte_carlo}
+  fig3_transient: {method: monte_carlo}
+  fig4_fluctuations: {method: monte_carlo}
+  fig5_distribution: {method: monte_carlo}
+  table_scaling: {method: monte_carlo}

@@ -8,7 +8,7 @@ from tests.test_spec import with_
 
 
 def test_mean_weight_scene_alone_runs_no_histogram_and_no_periodic_point():
-    plan = plan_sweep(parse_sweep(with_(scenes={"fig1_mean_weight": {}})))
+    plan = plan_sweep(parse_sweep(with_(scenes={"fig1_mean_weight": {"method": "monte_carlo"}})))
     assert plan.points and all(pp.point.is_absorbing for pp in plan.points)
     assert all(pp.observables.histogram is None and pp.observables.window is None for pp in plan.points)
     assert len(plan.skipped) == 2 and all(not p.is_absorbing for p, _ in plan.skipped)
@@ -26,7 +26,7 @@ def test_distribution_scene_runs_periodic_points_with_a_histogram_and_no_depths(
 
 
 def test_profile_scene_needs_only_the_window():
-    plan = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {}})))
+    plan = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}})))
     for pp in plan.points:
         assert pp.observables.depths == () and pp.observables.histogram is None
         assert pp.observables.window == pp.window
@@ -53,3 +53,31 @@ def test_task_blocks_do_not_depend_on_the_total():
     hb = {t.hash for pp in b.points for t in tasks_for(pp, b.sweep)}
     full_a = {t.hash for pp in a.points for t in tasks_for(pp, a.sweep) if t.stop - t.start == 32}
     assert full_a and full_a <= hb and ha - hb  # complete blocks reused, the partial one not
+
+
+def test_exact_method_replaces_monte_carlo_for_its_scenes():
+    from pipeline.plan import plan_sweep as plan_
+
+    s = parse_sweep(with_(scenes={"fig1_mean_weight": {"method": "exact"}, "fig2_profile": {"method": "exact"}}))
+    plan = plan_(s)
+    assert plan.tasks == []  # no Monte Carlo at all
+    assert len(plan.exact_tasks) == 2
+    assert all(t.needs == {"means", "stationary"} for t in plan.exact_tasks)
+
+
+def test_exact_method_for_the_distribution_is_refused():
+    import pytest
+
+    from pipeline.plan import PlanError
+
+    with pytest.raises(PlanError, match="scenes.fig5_distribution.method: exact is not available.*P\\(v\\) needs Monte Carlo"):
+        plan_sweep(parse_sweep(with_(scenes={"fig5_distribution": {"method": "exact"}})))
+
+
+def test_auto_takes_the_cheap_exact_stationary_state_and_keeps_monte_carlo_for_the_histogram():
+    plan = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {}, "fig5_distribution": {}})))
+    absorbing = [pp for pp in plan.points if pp.point.is_absorbing]
+    assert all(pp.exact_scenes == ("fig2_profile",) for pp in absorbing)
+    assert all(pp.mc_scenes == ("fig5_distribution",) for pp in absorbing)
+    forced = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}})))
+    assert not forced.exact_tasks and forced.tasks

@@ -76,7 +76,7 @@ def test_rerun_reuses_every_task_and_more_realisations_reuse_complete_blocks(tmp
 def test_resume_after_sigkill_is_bit_identical(tmp_path):
     spec = _spec(tmp_path, "killme", axes={"lattice": ["chain"], "L": [96], "boundary": ["absorbing"]},
                  realisations=32 * 12, task_seconds=1e-6,
-                 scenes={"fig3_transient": {}, "fig2_profile": {}})
+                 scenes={"fig3_transient": {"method": "monte_carlo"}, "fig2_profile": {"method": "monte_carlo"}})
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "pipeline", "sweep", str(spec), "--out", str(tmp_path / "a"),
            "--workers", "2", "--no-report", "--no-progress"]
@@ -113,7 +113,7 @@ def test_corrupted_task_file_is_detected_and_recomputed(tmp_path, capsys):
 
 def test_failing_tasks_are_reported_and_the_rest_completes(tmp_path, capsys):
     spec = _spec(tmp_path, "fails", axes={"lattice": ["chain"], "L": [8], "boundary": ["absorbing"],
-                                          "w0": [1.0, 1e307]}, scenes={"fig3_transient": {}})
+                                          "w0": [1.0, 1e307]}, scenes={"fig3_transient": {"method": "monte_carlo"}})
     status = sweep_command(str(spec), out=str(tmp_path / "d"), workers=1, report=False, progress=False)
     assert status == EXIT_TASKS_FAILED
     err = capsys.readouterr().err
@@ -186,3 +186,23 @@ def test_external_scheduler_and_worker(tmp_path):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_exact_scenes_end_to_end(tmp_path):
+    spec = _spec(tmp_path, "exactly", axes={"lattice": ["chain"], "L": [8, 12], "boundary": ["absorbing"]},
+                 scenes={"fig1_mean_weight": {"method": "exact"}, "fig2_profile": {"method": "exact"},
+                         "fig4_fluctuations": {"method": "exact"}, "table_scaling": {"method": "exact"}})
+    rep = tmp_path / "rep"
+    assert sweep_command(str(spec), out=str(tmp_path / "d"), workers=1, report=True, report_dir=str(rep),
+                         progress=False) == 0
+    ds = xr.open_dataset(tmp_path / "d/exactly/dataset.nc")
+    assert int(ds.n_realisations.sum()) == 0  # nothing simulated
+    for L in (8, 12):
+        p = ds.sel(lattice="chain", L=L, boundary="absorbing", q_dist="uniform", w0=1.0)
+        assert abs(float(p.exact_saturation_weight) - (L + 1) * (2 * L + 1) / 3) < 1e-9 * L * L
+        t = p.depth.values[np.isfinite(p.depth.values)]
+        assert np.all(np.diff(t) > 0) and np.isfinite(p.exact_weight_variance.values[: t.size]).all()
+        assert "fig2_profile:exact" in str(p.scene_methods.values)
+        assert -1 < float(p.exact_nn_correlation) < 1 and float(p.exact_mean_local_variance) > 0
+    html = (rep / "index.html").read_text()
+    assert "(exact)" in html and "No result" not in html

@@ -16,8 +16,8 @@ import numpy as np
 import xarray as xr
 from scipy import stats as sps
 
-from .fits import (Fit, fit_exponential_tail, fit_power_law, fit_profile, fit_profile_bootstrap,
-                   janssen_with_bootstrap, variance_curves, zeta_with_bootstrap)
+from .fits import (Fit, fit_collapse, fit_exponential_tail, fit_janssen, fit_power_law, fit_profile,
+                   fit_profile_bootstrap, janssen_with_bootstrap, variance_curves, zeta_with_bootstrap)
 
 BOOTSTRAP = 200
 SEED = 12345
@@ -95,9 +95,39 @@ class PointData:
     def realisation_weight(self) -> np.ndarray:
         t, ok = self.depths()
         R = int(self.ds.n_realisations)
+        if "realisation_weight" not in self.ds:
+            return np.zeros((0, t.size))
         return self.ds.realisation_weight.values[:R][:, ok]
 
+    def mc(self) -> tuple[np.ndarray, np.ndarray]:
+        """Depths and per-realisation ``W_r(t)`` where Monte Carlo recorded them."""
+        t, _ = self.depths()
+        Wr = self.realisation_weight()
+        good = np.all(np.isfinite(Wr), axis=0) if Wr.shape[0] else np.zeros(t.size, bool)
+        return t[good], Wr[:, good]
+
+    def exact(self, var: str) -> tuple[np.ndarray, np.ndarray]:
+        """Depths and values of a depth-resolved exact variable where present."""
+        t = self.ds.depth.values
+        v = self.ds[var].values if var in self.ds else np.full(t.shape, np.nan)
+        ok = np.isfinite(t) & np.isfinite(v)
+        return t[ok], v[ok]
+
+    def has_exact(self, var: str) -> bool:
+        return var in self.ds and bool(np.any(np.isfinite(self.ds[var].values)))
+
+    def method(self, scene: str) -> str:
+        """The method the planner chose for ``scene`` at this point (``scene_methods``)."""
+        text = str(self.ds.scene_methods.values) if "scene_methods" in self.ds else ""
+        for item in text.split(","):
+            name, _, m = item.partition(":")
+            if name == scene:
+                return m
+        return "monte_carlo"
+
     def window_mask(self, t: np.ndarray) -> np.ndarray:
+        if "window_start" not in self.ds:
+            return np.zeros(t.shape, bool)
         a, b = float(self.ds.window_start), float(self.ds.window_stop)
         return (t >= a) & (t < b)
 
@@ -112,7 +142,9 @@ def points(ds: xr.Dataset, boundary: str | None = None) -> list[PointData]:
                 for q in ds.q_dist.values:
                     for w0 in ds.w0.values:
                         p = ds.sel(lattice=lat, L=L, boundary=b, q_dist=q, w0=w0)
-                        if int(p.n_realisations) > 0:
+                        exact = any(v.startswith("exact_") and np.any(np.isfinite(p[v].values))
+                                    for v in p.data_vars)
+                        if int(p.n_realisations) > 0 or exact:
                             out.append(PointData(str(lat), int(L), str(b), str(q), float(w0), p))
     return out
 
@@ -148,9 +180,14 @@ def _bootstrap_indices(R: int, B: int = BOOTSTRAP, seed: int = SEED) -> np.ndarr
 
 # ------------------------------------------------------------------ per-point quantities
 def stationary(p: PointData, B: int = BOOTSTRAP) -> dict[str, float]:
-    """Window averages of ``W`` and ``Delta W^2`` with bootstrap errors over realisations."""
-    t, _ = p.depths()
-    Wr = p.realisation_weight()
+    """Window averages of ``W`` and ``Delta W^2`` with bootstrap errors over realisations, or the
+    exact stationary values (error 0) where the point has them."""
+    prefer_exact = "exact" in (p.method("table_scaling"), p.method("fig4_fluctuations"))
+    if (p.has_exact("exact_saturation_weight") and p.has_exact("exact_stationary_weight_variance")
+            and (prefer_exact or not p.mc()[0].size)):
+        return {"W_s": float(p.ds.exact_saturation_weight), "W_s_err": 0.0,
+                "dW2": float(p.ds.exact_stationary_weight_variance), "dW2_err": 0.0, "exact": True}
+    t, Wr = p.mc()
     m = p.window_mask(t)
     if not m.any() or Wr.shape[0] < 2:
         return {}
@@ -166,33 +203,40 @@ def stationary(p: PointData, B: int = BOOTSTRAP) -> dict[str, float]:
 _JANSSEN_CACHE: dict = {}
 
 
-def janssen_fit(p: PointData, B: int = BOOTSTRAP) -> Fit:
+def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int = BOOTSTRAP) -> Fit:
     """Janssen fit over every recorded depth up to the window's end (the documented fit window),
     errors from a bootstrap over realisations."""
-    key = (id(p.ds.realisation_weight.values), B)
+    use_exact = p.has_exact("exact_mean_weight") and (p.method(scene) == "exact" or p.mc()[0].size == 0)
+    key = (p.lattice, p.L, p.boundary, p.q_dist, p.w0, id(p.ds.depth.values), B, use_exact)
     if key not in _JANSSEN_CACHE:
-        t, _ = p.depths()
-        Wr = p.realisation_weight()
-        stop = float(p.ds.window_stop)
-        keep = t < stop if np.isfinite(stop) else np.ones_like(t, bool)
-        _JANSSEN_CACHE[key] = janssen_with_bootstrap(t[keep], Wr[:, keep], B, SEED)
+        stop = float(p.ds.window_stop) if "window_stop" in p.ds else math.inf
+        t, Wr = p.mc()
+        if use_exact:
+            t, W = p.exact("exact_mean_weight")
+            keep = t < stop if np.isfinite(stop) else np.ones_like(t, bool)
+            f = fit_janssen(t[keep], W[keep])
+            f.errors = {"W_s": 0.0, "t_s": 0.0}
+            f.extra["fit_window"] = (float(t[keep].min()), float(t[keep].max()))
+            f.extra["exact"] = True
+            _JANSSEN_CACHE[key] = f
+        else:
+            keep = t < stop if np.isfinite(stop) else np.ones_like(t, bool)
+            _JANSSEN_CACHE[key] = janssen_with_bootstrap(t[keep], Wr[:, keep], B, SEED)
     return _JANSSEN_CACHE[key]
 
 
 # ------------------------------------------------------------------ scenes
 def scene_fig1(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig1_mean_weight", "Global mean weight W(t) (eq. c1)")
-    pts = _points_with(ds, "mean_weight", r, "no absorbing point with recorded depths in this dataset", "absorbing")
+    pts = _mean_curve_points(ds, r)
     if pts is None:
         return r
     curves = []
     tmax = 0.0
     for p in sorted(pts, key=lambda p: p.L):
-        t, ok = p.depths()
-        W = p.ds.mean_weight.values[ok]
-        se = p.ds.mean_weight_se.values[ok]
-        curves.append(Curve(f"L = {p.L}, absorbing", t + 1, W / p.w0, se / p.w0, L=p.L))
-        f = janssen_fit(p)
+        t, W, se, tag = _mean_curve(p)
+        curves.append(Curve(f"L = {p.L}, absorbing{tag}", t + 1, W / p.w0, None if se is None else se / p.w0, L=p.L))
+        f = janssen_fit(p, "fig1_mean_weight")
         tt = np.geomspace(1, t.max() + 1, 200)
         curves.append(Curve(f"Janssen fit, L = {p.L}", tt, _janssen(tt, f) / p.w0, L=p.L, style="fit"))
         tmax = max(tmax, t.max())
@@ -205,25 +249,49 @@ def scene_fig1(ds: xr.Dataset) -> SceneResult:
     return r
 
 
+def _mean_curve_points(ds, r):
+    pts = [p for p in points(ds, "absorbing") if _has(p, "mean_weight") or p.has_exact("exact_mean_weight")]
+    if not pts:
+        r.missing = "no absorbing point with W(t) (Monte Carlo or exact) in this dataset"
+        return None
+    return pts
+
+
+def _mean_curve(p: PointData, scene: str = "fig1_mean_weight"):
+    """``(t, W, se or None, label tag)``: by the scene's method (exact, or Monte Carlo)."""
+    if _has(p, "mean_weight") and not (p.method(scene) == "exact" and p.has_exact("exact_mean_weight")):
+        t, ok = p.depths()
+        W, se = p.ds.mean_weight.values[ok], p.ds.mean_weight_se.values[ok]
+        good = np.isfinite(W)
+        return t[good], W[good], se[good], ""
+    t, W = p.exact("exact_mean_weight")
+    return t, W, None, " (exact)"
+
+
 def _janssen(t, f: Fit):
     return f["W_s"] * (1 - np.exp(-t / f["t_s"]))
 
 
 def scene_fig2(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig2_profile", "Stationary weight profile w/L^2 against x/L (eq. b6 / b7)")
-    pts = _points_with(ds, "profile", r, "no absorbing point with a window profile in this dataset", "absorbing")
-    if pts is None:
+    pts = [p for p in points(ds, "absorbing") if _has(p, "profile") or p.has_exact("exact_profile")]
+    if not pts:
+        r.missing = "no absorbing point with a stationary profile (Monte Carlo or exact) in this dataset"
         return r
     for key, fam in _families(pts).items():
         curves, allx, ally, alls = [], [], [], []
         lat = key[0]
-        d = int(fam[0].ds.dimension)
-        boot_all, have_boot = [], True
+        boot_all, have_boot, any_exact = [], True, False
         for p in fam:
-            x, y, s, boot = _scaled_profile(p, with_bootstrap=True)
-            curves.append(Curve(f"L = {p.L}", x, y, s, L=p.L))
+            exact = p.method("fig2_profile") == "exact" or not _has(p, "profile")
+            any_exact |= exact
+            x, y, s, boot = _scaled_profile(p, with_bootstrap=True, exact=exact)
+            curves.append(Curve(f"L = {p.L}" + (" (exact)" if exact else ""), x, y, None if exact else s, L=p.L))
             f = fit_profile(x, y, s)
-            if boot is not None:
+            if exact:  # a fit to exact values: no statistical error
+                f.errors = {"a": 0.0, "b": 0.0, "c": 0.0}
+                have_boot = False
+            elif boot is not None:
                 bc = fit_profile_bootstrap(x, boot, s)
                 f.errors = dict(zip(("a", "b", "c"), map(float, bc.std(axis=0, ddof=1))))
                 boot_all.append(boot)
@@ -241,6 +309,9 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
             if have_boot and boot_all:
                 bc = fit_profile_bootstrap(X, np.concatenate(boot_all, axis=1), S)
                 f.errors = dict(zip(("a", "b", "c"), map(float, bc.std(axis=0, ddof=1))))
+            elif any_exact:
+                all_exact = all(p.method("fig2_profile") == "exact" or not _has(p, "profile") for p in fam)
+                f.errors = {k: (0.0 if all_exact else math.nan) for k in "abc"}
             xx = np.linspace(0, 1, 200)
             curves.append(Curve(f"fit a + b x - c x^2: a = {f['a']:.3f}, b = {f['b']:.3f}, c = {f['c']:.3f}",
                                 xx, f["a"] + f["b"] * xx - f["c"] * xx**2, style="fit"))
@@ -273,16 +344,18 @@ def _pred_bc(p: PointData) -> float | None:
     return None
 
 
-def _scaled_profile(p: PointData, with_bootstrap: bool = False, B: int = BOOTSTRAP):
+def _scaled_profile(p: PointData, with_bootstrap: bool = False, B: int = BOOTSTRAP, exact: bool = False):
     """Points ``(x/L, <w>/L^2, se/L^2)`` of both parities (L: wall span, or R for the disk), and,
-    where per-realisation profiles are stored, ``B`` bootstrap resamples of ``<w>/L^2``."""
-    prof = p.ds.profile.values
-    se = p.ds.profile_se.values
+    where per-realisation profiles are stored, ``B`` bootstrap resamples of ``<w>/L^2``.
+    ``exact``: the exact profile, with unit weights in place of errors (equal-weight fits)."""
+    prof = p.ds.exact_profile.values if exact else p.ds.profile.values
+    se = np.where(np.isfinite(prof), 1e-3 * np.nanmax(prof), np.nan) if exact else p.ds.profile_se.values
     pos = p.ds.position.values  # parity, site, axis
     Ls = p.scale_length
     R = int(p.ds.n_realisations)
     rp = None
-    if with_bootstrap and "realisation_profile" in p.ds and np.isfinite(p.ds.realisation_profile.values[0]).any():
+    if (with_bootstrap and not exact and "realisation_profile" in p.ds
+            and np.isfinite(p.ds.realisation_profile.values[0]).any()):
         rp = p.ds.realisation_profile.values[:R]
         idx = _bootstrap_indices(R, B)
     xs, ys, ss, bs = [], [], [], []
@@ -315,17 +388,17 @@ def _scaled_profile(p: PointData, with_bootstrap: bool = False, B: int = BOOTSTR
 
 def scene_fig3(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig3_transient", "Transient W(t)/L^2 against t/L^2, with Janssen fits")
-    pts = _points_with(ds, "mean_weight", r, "no absorbing point with recorded depths in this dataset", "absorbing")
+    pts = _mean_curve_points(ds, r)
     if pts is None:
         return r
     for key, fam in _families(pts).items():
         curves = []
         for p in fam:
-            t, ok = p.depths()
+            t, W, se, tag = _mean_curve(p, "fig3_transient")
             Ls2 = p.scale_length**2
-            curves.append(Curve(f"L = {p.L}", t / Ls2, p.ds.mean_weight.values[ok] / (Ls2 * p.w0),
-                                p.ds.mean_weight_se.values[ok] / (Ls2 * p.w0), L=p.L))
-            f = janssen_fit(p)
+            curves.append(Curve(f"L = {p.L}{tag}", t / Ls2, W / (Ls2 * p.w0),
+                                None if se is None else se / (Ls2 * p.w0), L=p.L))
+            f = janssen_fit(p, "fig3_transient")
             tt = np.linspace(0, t.max(), 200)
             curves.append(Curve(f"Janssen, L = {p.L}", tt / Ls2, _janssen(tt, f) / (Ls2 * p.w0), L=p.L, style="fit"))
             r.rows.append(Row(f"W_s / L^2 (L = {p.L})", f["W_s"] / (Ls2 * p.w0), f.err("W_s") / (Ls2 * p.w0)))
@@ -342,13 +415,14 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
 
 
 def _items(fam: list[PointData]):
-    return [(p.depths()[0], p.realisation_weight(), float(p.L)) for p in fam]
+    return [(*p.mc(), float(p.L)) for p in fam]
 
 
 def scene_fig4(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig4_fluctuations", "Fluctuations Delta W^2 / L^(2 zeta) against t/L^2")
-    pts = _points_with(ds, "weight_variance", r, "no absorbing point with per-realisation W(t) in this dataset", "absorbing")
-    if pts is None:
+    pts = [p for p in points(ds, "absorbing") if _has(p, "weight_variance") or p.has_exact("exact_weight_variance")]
+    if not pts:
+        r.missing = "no absorbing point with Delta W^2(t) (Monte Carlo or exact) in this dataset"
         return r
     for key, fam in _families(pts).items():
         d = int(fam[0].ds.dimension)
@@ -356,17 +430,39 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
         if len(fam) < 2:
             r.notes.append(f"{_fam_label(key)}: one size only; no collapse possible")
             continue
-        zc = zeta_with_bootstrap(_items(fam), BOOTSTRAP, SEED)
+        all_mc = all(p.mc()[0].size and p.method("fig4_fluctuations") != "exact" for p in fam)
+        if all_mc:
+            zc = zeta_with_bootstrap(_items(fam), BOOTSTRAP, SEED)
+            curves_v = variance_curves(_items(fam))
+        else:  # exact curves where the point has them, the Monte Carlo variance elsewhere
+            curves_v = []
+            for p in fam:
+                if p.has_exact("exact_weight_variance") and (p.method("fig4_fluctuations") == "exact"
+                                                             or not p.mc()[0].size):
+                    t, v = p.exact("exact_weight_variance")
+                    ok = (t > 0) & (v > 0)
+                    curves_v.append((t[ok] / p.L**2, v[ok], float(p.L)))
+                else:
+                    curves_v += variance_curves([(*p.mc(), float(p.L))])
+            z, grid = fit_collapse(curves_v)
+            exact_only = all(p.method("fig4_fluctuations") == "exact" or not p.mc()[0].size for p in fam)
+            zc = Fit({"zeta": z}, {"zeta": 0.0 if exact_only else math.nan},
+                     {"tau_range": (math.exp(grid[0]), math.exp(grid[-1]))})
         zeta, dz = zc["zeta"], zc.err("zeta")
         lo, hi = zc.extra["tau_range"]
         r.rows.append(Row("zeta (collapse)", zeta, dz, pred, "1.50 ± 0.05" if key[0] == "chain" else "",
-                          f"t/L^2 in [{lo:.3g}, {hi:.3g}]"))
+                          f"t/L^2 in [{lo:.3g}, {hi:.3g}]" + ("" if all_mc else "; exact curves: no statistical error")))
         st = [stationary(p) for p in fam]
         Ls = np.array([p.L for p in fam], dtype=float)
-        pl = fit_power_law(Ls, np.array([s["dW2"] for s in st]), np.array([s["dW2_err"] for s in st]))
+        if all(s.get("exact") for s in st):
+            v = np.array([s["dW2"] for s in st])
+            pl = fit_power_law(Ls, v, 1e-9 * v)
+            pl.errors["p"] = 0.0
+        else:
+            pl = fit_power_law(Ls, np.array([s["dW2"] for s in st]), np.array([s["dW2_err"] for s in st]))
         r.rows.append(Row("zeta (slope of stationary Delta W^2 vs L, / 2)", pl["p"] / 2, pl.err("p") / 2, pred))
         for z, title in ((zeta, f"collapse at the fitted zeta = {zeta:.3f}"), (0.5, "at zeta = 1/2 (eq. b10, white noise)")):
-            curves = [Curve(f"L = {int(L)}", tau, v / L ** (2 * z), L=int(L)) for tau, v, L in variance_curves(_items(fam))]
+            curves = [Curve(f"L = {int(L)}", tau, v / L ** (2 * z), L=int(L)) for tau, v, L in curves_v]
             r.panels.append({"title": f"{_fam_label(key)}: {title}", "xlabel": "t / L^2",
                              "ylabel": f"Delta W^2 / L^(2 x {z:.3g}) [w0^2]", "xscale": "linear",
                              "yscale": "log", "curves": curves})
@@ -439,8 +535,10 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
 
 def scene_table(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("table_scaling", "Scaling of W_s, t_s and Delta W^2 with L")
-    pts = _points_with(ds, "weight_variance", r, "no absorbing point with per-realisation W(t) in this dataset", "absorbing")
-    if pts is None:
+    pts = [p for p in points(ds, "absorbing")
+           if _has(p, "weight_variance") or p.has_exact("exact_stationary_weight_variance")]
+    if not pts:
+        r.missing = "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset"
         return r
     per_L = []
     for key, fam in _families(pts).items():
@@ -448,16 +546,22 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
         Ws, dWs, ts, dts, v, dv, Ls = [], [], [], [], [], [], []
         for p in fam:
             s = stationary(p)
-            f = janssen_fit(p)
+            f = janssen_fit(p, "table_scaling")
             per_L.append({"family": _fam_label(key), "L": p.L, "W_s": s["W_s"], "W_s_err": s["W_s_err"],
                           "t_s": f["t_s"], "t_s_err": f.err("t_s"), "dW2": s["dW2"], "dW2_err": s["dW2_err"],
                           "R": int(p.ds.n_realisations)})
             Ws.append(s["W_s"]), dWs.append(s["W_s_err"]), ts.append(f["t_s"]), dts.append(f.err("t_s"))
             v.append(s["dW2"]), dv.append(s["dW2_err"]), Ls.append(p.L)
         if len(Ls) >= 2:
-            a = fit_power_law(np.array(Ls), np.array(Ws), np.array(dWs))
-            b = fit_power_law(np.array(Ls), np.array(ts), np.array(dts))
-            z = fit_power_law(np.array(Ls), np.array(v), np.array(dv))
+            def law(y, dy):
+                y, dy = np.array(y), np.array(dy)
+                if np.all(dy == 0):  # exact values: an equal-weight fit, no statistical error
+                    f = fit_power_law(np.array(Ls), y, 1e-9 * y)
+                    f.errors["p"] = 0.0
+                    return f
+                return fit_power_law(np.array(Ls), y, np.where(dy > 0, dy, np.nan))
+
+            a, b, z = law(Ws, dWs), law(ts, dts), law(v, dv)
             fam_lab = _fam_label(key)
             r.rows.append(Row(f"exponent of W_s ~ L^a [{fam_lab}]", a["p"], a.err("p"), 2.0, "2 (W_s ~ L^2)"))
             r.rows.append(Row(f"exponent of t_s ~ L^b [{fam_lab}]", b["p"], b.err("p"), 2.0, "2 (t_s ~ L^2)"))

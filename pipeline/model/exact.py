@@ -42,6 +42,9 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import linalg as spla
 
+from . import _numba_env  # noqa: F401
+from numba import njit
+
 from .lattice import Lattice
 from .qdist import QDist
 
@@ -89,6 +92,54 @@ class Moments:
             return float(np.mean(c / np.sqrt(d[:-1] * d[1:])))
 
 
+@njit(cache=True)
+def _gather_rows(K, src, inv_n, out):
+    """``out[i, :] = inv_n * sum_k K[src[i, k], :]`` (``src = -1``: none): one side of ``A K A^T``."""
+    n = K.shape[1]
+    for i in range(out.shape[0]):
+        row = out[i]
+        for c in range(n):
+            row[c] = 0.0
+        for k in range(src.shape[1]):
+            a = src[i, k]
+            if a >= 0:
+                ka = K[a]
+                for c in range(n):
+                    row[c] += ka[c]
+        for c in range(n):
+            row[c] *= inv_n
+
+
+@njit(cache=True)
+def _transpose(X, out):
+    """Blocked transpose (cache-friendly) of ``X`` into ``out``."""
+    r, c = X.shape
+    bs = 32
+    for i0 in range(0, r, bs):
+        for j0 in range(0, c, bs):
+            for i in range(i0, min(i0 + bs, r)):
+                for j in range(j0, min(j0 + bs, c)):
+                    out[j, i] = X[i, j]
+
+
+@njit(cache=True)
+def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
+    """One layer of the centred recursion: ``out = A K A^T + sum_j (K_jj + m_j^2) D_j``
+    (``A`` by its source table ``src``; ``D_j`` by the entries ``(pa, pb, pw)`` of bead ``pj``)."""
+    _gather_rows(K, src, inv_n, scratch)  # A K   (n' x n)
+    _transpose(scratch, scratch_t)        # (A K)^T
+    _gather_rows(scratch_t, src, inv_n, out)  # A (A K)^T = A K A^T
+    n = out.shape[0]
+    for i in range(n):
+        for k in range(i + 1, n):
+            x = 0.5 * (out[i, k] + out[k, i])
+            out[i, k] = x
+            out[k, i] = x
+    for e in range(pj.shape[0]):
+        j = pj[e]
+        out[pa[e], pb[e]] += pw[e] * (K[j, j] + m[j] * m[j])
+
+
 class _Layers:
     """The lattice's mean maps ``A_p`` (sparse, ``n_{p+1} x n_p``) and noise injection ``S_p``."""
 
@@ -120,6 +171,20 @@ class _Layers:
                         wt.append(self.d_diag if a == b else self.d_off)
             self.pairs.append((np.array(src, dtype=np.int64), np.array(ta, dtype=np.int64),
                                np.array(tb, dtype=np.int64), np.array(wt)))
+        # source beads of every bead below (for the Numba march), -1 padded
+        self.sources = []
+        for p in range(P):
+            n_src, n_dst = self.n[p], self.n[(p + 1) % P]
+            srcs = np.full((n_dst, N), -1, dtype=np.int64)
+            fill = np.zeros(n_dst, dtype=np.int64)
+            for j in range(n_src):
+                for i in lattice.targets[p, j]:
+                    if i < sink:
+                        srcs[i, fill[i]] = j
+                        fill[i] += 1
+            self.sources.append(srcs)
+        self.inv_n = 1.0 / N
+        self._buffers: dict = {}
 
     def noise(self, p: int, v: np.ndarray) -> np.ndarray:
         """``S_p(v) = sum_j v_j D_j`` as a dense ``n_{p+1} x n_{p+1}`` matrix."""
@@ -130,11 +195,17 @@ class _Layers:
         return out
 
     def step(self, p: int, m: np.ndarray, K: np.ndarray, w0: float):
-        """One layer of parity ``p``: ``(m, K) -> (m', K')``."""
-        A = self.A[p]
-        K2 = A @ (A @ K).T  # A K A^T (K symmetric)
-        K2 = 0.5 * (K2 + K2.T) + self.noise(p, np.diag(K) + m * m)
-        return w0 + A @ m, K2
+        """One layer of parity ``p``: ``(m, K) -> (m', K')`` (Numba, ``O(n^2 N)``)."""
+        n_dst = self.n[(p + 1) % len(self.n)]
+        key = (n_dst, K.shape[0])
+        if key not in self._buffers:  # reused layer after layer: no allocation in the march
+            self._buffers[key] = (np.empty((n_dst, K.shape[0])), np.empty((K.shape[0], n_dst)))
+        scratch, scratch_t = self._buffers[key]
+        out = np.empty((n_dst, n_dst))
+        pj, pa, pb, pw = self.pairs[p]
+        _covariance_step(np.ascontiguousarray(K), m, self.sources[p], self.inv_n, pj, pa, pb, pw,
+                         out, scratch, scratch_t)
+        return w0 + self.A[p] @ m, out
 
 
 def _initial(lattice: Lattice, w0: float, initial_mean, initial_cov):
@@ -168,6 +239,31 @@ def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, initial_mean=N
             t += 1
             injected += w0 * m.size
         out.append(Moments(t, m.copy(), K.copy(), float(injected - m.sum())))
+    return out
+
+
+def mean_transient(lattice: Lattice, w0: float, depths) -> list[tuple[int, np.ndarray, float]]:
+    """``(depth, mean profile, mean absorbed)`` at each of ``depths``: the first moments alone,
+    ``m' = w0 + A m``, at ``O(n N)`` per layer (no covariance)."""
+    depths = sorted(set(int(t) for t in depths))
+    A = []
+    P = lattice.n_parity
+    sink = lattice.n_sites
+    for p in range(P):
+        n_src, n_dst = int(lattice.n_active[p]), int(lattice.n_active[(p + 1) % P])
+        tg = lattice.targets[p, :n_src]
+        rows, cols = np.nonzero(tg < sink)
+        A.append(sparse.csr_matrix((np.full(rows.size, 1.0 / lattice.N), (tg[rows, cols], rows)),
+                                   shape=(n_dst, n_src)))
+    m = np.full(int(lattice.n_active[0]), float(w0))
+    injected = m.sum()
+    out, t = [], 0
+    for target in depths:
+        while t < target:
+            m = w0 + A[t % P] @ m
+            injected += w0 * m.size
+            t += 1
+        out.append((t, m.copy(), float(injected - m.sum())))
     return out
 
 

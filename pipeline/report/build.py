@@ -28,6 +28,8 @@ pre{background:#f7f7f7;padding:.8em;overflow-x:auto;font-size:.85em}.note{color:
 def _fmt(x: float, err: float | None = None) -> str:
     if x is None or not math.isfinite(x):
         return "-"
+    if err == 0:
+        return f"{x:.6g} (exact)"
     if err is not None and math.isfinite(err) and err > 0:
         digits = max(0, 1 - int(math.floor(math.log10(err))))
         return f"{x:.{digits}f} ± {err:.{digits}f}"
@@ -37,12 +39,14 @@ def _fmt(x: float, err: float | None = None) -> str:
 def _rows_html(res: SceneResult) -> str:
     if not res.rows:
         return ""
-    out = ["<table><tr><th>quantity</th><th>measured</th><th>prediction</th><th>paper</th>"
+    out = ["<table><tr><th>quantity</th><th>measured or exact</th><th>prediction</th><th>paper</th>"
            "<th>deviation [σ]</th><th>note</th></tr>"]
     for r in res.rows:
         dev = r.deviation
         cls = ' class="flag"' if r.flagged else ""
         flag = f" ⚠ &gt; {FLAG_SIGMAS:g}σ" if r.flagged else ""
+        if r.error == 0 and r.prediction is not None and abs(r.value - r.prediction) > 1e-9 * max(1.0, abs(r.prediction)):
+            r.note = (r.note + "; " if r.note else "") + "exact at these sizes: the gap to the asymptotic prediction is a finite-size correction"
         out.append(f"<tr{cls}><td class=q>{html.escape(r.quantity)}</td><td>{_fmt(r.value, r.error)}</td>"
                    f"<td>{'-' if r.prediction is None else _fmt(r.prediction)}</td><td>{html.escape(r.paper)}</td>"
                    f"<td>{'-' if dev is None else f'{dev:+.1f}'}{flag}</td><td class=q>{html.escape(r.note)}</td></tr>")

@@ -9,10 +9,10 @@ depths: {max: 3, unit: L2, points: 12}
 window: {start: 1.5, length: 1, unit: L2, points: 6}
 histogram: {bins: 12, v_max: 3}
 scenes:
-  fig1_mean_weight: {}
-  fig2_profile: {}
-  fig3_transient: {}
-  fig4_fluctuations: {}
-  fig5_distribution: {}
-  table_scaling: {}
+  fig1_mean_weight: {method: monte_carlo}
+  fig2_profile: {method: monte_carlo}
+  fig3_transient: {method: monte_carlo}
+  fig4_fluctuations: {method: monte_carlo}
+  fig5_distribution: {method: monte_carlo}
+  table_scaling: {method: monte_carlo}
 task_seconds: 0.001
