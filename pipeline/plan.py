@@ -130,8 +130,7 @@ class ExactTask:
 
     @property
     def hash(self) -> str:
-        blob = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()
+        return _identity_hash(self.identity())
 
     @property
     def filename(self) -> str:
@@ -165,8 +164,7 @@ class Task:
 
     @property
     def hash(self) -> str:
-        blob = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()
+        return _identity_hash(self.identity())
 
     @property
     def filename(self) -> str:
@@ -194,6 +192,12 @@ class Plan:
     @property
     def site_updates(self) -> float:
         return sum(pp.site_updates for pp in self.points)
+
+
+def _identity_hash(identity: dict) -> str:
+    """sha256 of the canonical (sorted-key) JSON of everything that determines a file's content."""
+    blob = json.dumps(identity, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()
 
 
 @lru_cache(maxsize=256)
