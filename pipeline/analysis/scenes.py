@@ -113,7 +113,8 @@ class PointData:
         ok = np.isfinite(t) & np.isfinite(v)
         return t[ok], v[ok]
 
-    def has_exact(self, var: str) -> bool:
+    def has(self, var: str) -> bool:
+        """Whether the point carries any finite value of ``var``."""
         return var in self.ds and bool(np.any(np.isfinite(self.ds[var].values)))
 
     def method(self, scene: str) -> str:
@@ -161,13 +162,10 @@ def _fam_label(key) -> str:
     return f"{lat}, {b}, q: {q}, w0 = {w0:g}"
 
 
-def _has(p: PointData, var: str) -> bool:
-    return var in p.ds and bool(np.any(np.isfinite(p.ds[var].values)))
-
-
-def _points_with(ds: xr.Dataset, var: str, r: SceneResult, missing: str, boundary: str | None = "absorbing"):
-    """The points that carry ``var``; none: ``r.missing`` says so and ``None`` is returned."""
-    pts = [p for p in points(ds, boundary) if _has(p, var)]
+def _points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, missing: str,
+                 boundary: str | None = "absorbing"):
+    """The points that carry any of ``variables``; none: ``r.missing`` says so, ``None`` is returned."""
+    pts = [p for p in points(ds, boundary) if any(p.has(v) for v in variables)]
     if not pts:
         r.missing = missing
         return None
@@ -183,7 +181,7 @@ def stationary(p: PointData, B: int = BOOTSTRAP) -> dict[str, float]:
     """Window averages of ``W`` and ``Delta W^2`` with bootstrap errors over realisations, or the
     exact stationary values (error 0) where the point has them."""
     prefer_exact = "exact" in (p.method("table_scaling"), p.method("fig4_fluctuations"))
-    if (p.has_exact("exact_saturation_weight") and p.has_exact("exact_stationary_weight_variance")
+    if (p.has("exact_saturation_weight") and p.has("exact_stationary_weight_variance")
             and (prefer_exact or not p.mc()[0].size)):
         return {"W_s": float(p.ds.exact_saturation_weight), "W_s_err": 0.0,
                 "dW2": float(p.ds.exact_stationary_weight_variance), "dW2_err": 0.0, "exact": True}
@@ -206,7 +204,7 @@ _JANSSEN_CACHE: dict = {}
 def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int = BOOTSTRAP) -> Fit:
     """Janssen fit over every recorded depth up to the window's end (the documented fit window),
     errors from a bootstrap over realisations."""
-    use_exact = p.has_exact("exact_mean_weight") and (p.method(scene) == "exact" or p.mc()[0].size == 0)
+    use_exact = p.has("exact_mean_weight") and (p.method(scene) == "exact" or p.mc()[0].size == 0)
     key = (p.lattice, p.L, p.boundary, p.q_dist, p.w0, id(p.ds.depth.values), B, use_exact)
     if key not in _JANSSEN_CACHE:
         stop = float(p.ds.window_stop) if "window_stop" in p.ds else math.inf
@@ -250,16 +248,13 @@ def scene_fig1(ds: xr.Dataset) -> SceneResult:
 
 
 def _mean_curve_points(ds, r):
-    pts = [p for p in points(ds, "absorbing") if _has(p, "mean_weight") or p.has_exact("exact_mean_weight")]
-    if not pts:
-        r.missing = "no absorbing point with W(t) (Monte Carlo or exact) in this dataset"
-        return None
-    return pts
+    return _points_with(ds, ("mean_weight", "exact_mean_weight"), r,
+                        "no absorbing point with W(t) (Monte Carlo or exact) in this dataset")
 
 
 def _mean_curve(p: PointData, scene: str = "fig1_mean_weight"):
     """``(t, W, se or None, label tag)``: by the scene's method (exact, or Monte Carlo)."""
-    if _has(p, "mean_weight") and not (p.method(scene) == "exact" and p.has_exact("exact_mean_weight")):
+    if p.has("mean_weight") and not (p.method(scene) == "exact" and p.has("exact_mean_weight")):
         t, ok = p.depths()
         W, se = p.ds.mean_weight.values[ok], p.ds.mean_weight_se.values[ok]
         good = np.isfinite(W)
@@ -274,16 +269,16 @@ def _janssen(t, f: Fit):
 
 def scene_fig2(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig2_profile", "Stationary weight profile w/L^2 against x/L (eq. b6 / b7)")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "profile") or p.has_exact("exact_profile")]
-    if not pts:
-        r.missing = "no absorbing point with a stationary profile (Monte Carlo or exact) in this dataset"
+    pts = _points_with(ds, ("profile", "exact_profile"), r,
+                       "no absorbing point with a stationary profile (Monte Carlo or exact) in this dataset")
+    if pts is None:
         return r
     for key, fam in _families(pts).items():
         curves, allx, ally, alls = [], [], [], []
         lat = key[0]
         boot_all, have_boot, any_exact = [], True, False
         for p in fam:
-            exact = p.method("fig2_profile") == "exact" or not _has(p, "profile")
+            exact = p.method("fig2_profile") == "exact" or not p.has("profile")
             any_exact |= exact
             x, y, s, boot = _scaled_profile(p, with_bootstrap=True, exact=exact)
             curves.append(Curve(f"L = {p.L}" + (" (exact)" if exact else ""), x, y, None if exact else s, L=p.L))
@@ -310,7 +305,7 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
                 bc = fit_profile_bootstrap(X, np.concatenate(boot_all, axis=1), S)
                 f.errors = dict(zip(("a", "b", "c"), map(float, bc.std(axis=0, ddof=1))))
             elif any_exact:
-                all_exact = all(p.method("fig2_profile") == "exact" or not _has(p, "profile") for p in fam)
+                all_exact = all(p.method("fig2_profile") == "exact" or not p.has("profile") for p in fam)
                 f.errors = {k: (0.0 if all_exact else math.nan) for k in "abc"}
             xx = np.linspace(0, 1, 200)
             curves.append(Curve(f"fit a + b x - c x^2: a = {f['a']:.3f}, b = {f['b']:.3f}, c = {f['c']:.3f}",
@@ -420,9 +415,9 @@ def _items(fam: list[PointData]):
 
 def scene_fig4(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig4_fluctuations", "Fluctuations Delta W^2 / L^(2 zeta) against t/L^2")
-    pts = [p for p in points(ds, "absorbing") if _has(p, "weight_variance") or p.has_exact("exact_weight_variance")]
-    if not pts:
-        r.missing = "no absorbing point with Delta W^2(t) (Monte Carlo or exact) in this dataset"
+    pts = _points_with(ds, ("weight_variance", "exact_weight_variance"), r,
+                       "no absorbing point with Delta W^2(t) (Monte Carlo or exact) in this dataset")
+    if pts is None:
         return r
     for key, fam in _families(pts).items():
         d = int(fam[0].ds.dimension)
@@ -437,7 +432,7 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
         else:  # exact curves where the point has them, the Monte Carlo variance elsewhere
             curves_v = []
             for p in fam:
-                if p.has_exact("exact_weight_variance") and (p.method("fig4_fluctuations") == "exact"
+                if p.has("exact_weight_variance") and (p.method("fig4_fluctuations") == "exact"
                                                              or not p.mc()[0].size):
                     t, v = p.exact("exact_weight_variance")
                     ok = (t > 0) & (v > 0)
@@ -483,7 +478,7 @@ def _gamma_shape(q_label: str, N: int) -> float | None:
 
 def scene_fig5(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig5_distribution", "Distribution P(v) of the normalised weight")
-    pts = _points_with(ds, "pdf", r, "no histogram in this dataset", None)
+    pts = _points_with(ds, ("pdf",), r, "no histogram in this dataset", None)
     if pts is None:
         return r
     v = ds.v.values
@@ -535,10 +530,9 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
 
 def scene_table(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("table_scaling", "Scaling of W_s, t_s and Delta W^2 with L")
-    pts = [p for p in points(ds, "absorbing")
-           if _has(p, "weight_variance") or p.has_exact("exact_stationary_weight_variance")]
-    if not pts:
-        r.missing = "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset"
+    pts = _points_with(ds, ("weight_variance", "exact_stationary_weight_variance"), r,
+                       "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset")
+    if pts is None:
         return r
     per_L = []
     for key, fam in _families(pts).items():

@@ -140,6 +140,20 @@ def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
         out[pa[e], pb[e]] += pw[e] * (K[j, j] + m[j] * m[j])
 
 
+def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
+    """``A_p = E[Q]`` for each layer parity: ``(A_p)_ij = 1/N`` where bead ``j`` rests on ``i``
+    (sparse, ``n_{p+1} x n_p``; the wall is dropped)."""
+    P, sink = lattice.n_parity, lattice.n_sites
+    out = []
+    for p in range(P):
+        n_src, n_dst = int(lattice.n_active[p]), int(lattice.n_active[(p + 1) % P])
+        tg = lattice.targets[p, :n_src]
+        rows, cols = np.nonzero(tg < sink)
+        out.append(sparse.csr_matrix((np.full(rows.size, 1.0 / lattice.N), (tg[rows, cols], rows)),
+                                     shape=(n_dst, n_src)))
+    return out
+
+
 class _Layers:
     """The lattice's mean maps ``A_p`` (sparse, ``n_{p+1} x n_p``) and noise injection ``S_p``."""
 
@@ -153,14 +167,11 @@ class _Layers:
         self.d_diag, self.d_off = s2 - 1.0 / N**2, s11 - 1.0 / N**2
         P = lattice.n_parity
         self.n = [int(lattice.n_active[p]) for p in range(P)]
-        self.A, self.pairs = [], []
+        self.A, self.pairs = mean_maps(lattice), []
         sink = lattice.n_sites
         for p in range(P):
-            n_src, n_dst = self.n[p], self.n[(p + 1) % P]
+            n_src = self.n[p]
             tg = lattice.targets[p, :n_src]
-            rows, cols = np.nonzero(tg < sink)
-            self.A.append(sparse.csr_matrix((np.full(rows.size, 1.0 / N), (tg[rows, cols], rows)),
-                                            shape=(n_dst, n_src)))
             # (source, target_a, target_b, weight) entries of S_p
             src, ta, tb, wt = [], [], [], []
             for j in range(n_src):
@@ -246,15 +257,8 @@ def mean_transient(lattice: Lattice, w0: float, depths) -> list[tuple[int, np.nd
     """``(depth, mean profile, mean absorbed)`` at each of ``depths``: the first moments alone,
     ``m' = w0 + A m``, at ``O(n N)`` per layer (no covariance)."""
     depths = sorted(set(int(t) for t in depths))
-    A = []
+    A = mean_maps(lattice)
     P = lattice.n_parity
-    sink = lattice.n_sites
-    for p in range(P):
-        n_src, n_dst = int(lattice.n_active[p]), int(lattice.n_active[(p + 1) % P])
-        tg = lattice.targets[p, :n_src]
-        rows, cols = np.nonzero(tg < sink)
-        A.append(sparse.csr_matrix((np.full(rows.size, 1.0 / lattice.N), (tg[rows, cols], rows)),
-                                   shape=(n_dst, n_src)))
     m = np.full(int(lattice.n_active[0]), float(w0))
     injected = m.sum()
     out, t = [], 0
