@@ -24,3 +24,14 @@ def lattice_cases(sizes=ALL_LATTICES):
 
 def build(name, L, boundary):
     return make_lattice(name, L, boundary)
+
+
+def pytest_collection_modifyitems(config, items):
+    """``stress``-marked tests (long: depth 10^7, L = 10^5, repeated kills) run only when asked
+    for with ``-m stress``; the default run keeps their quick counterparts."""
+    if "stress" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="long stress test: run with -m stress")
+    for item in items:
+        if item.get_closest_marker("stress") is not None:
+            item.add_marker(skip)

@@ -36,8 +36,8 @@ UB = np.uint64(BLOCK)
 
 
 @njit(inline="always")
-def _next_double(s, l):
-    """One xoshiro256+ step of lane ``l`` (uint64) of the flat state ``s`` (4 x BLOCK): U[0, 1)."""
+def _next_bits(s, l):
+    """One xoshiro256+ step of lane ``l``: the raw 64-bit output."""
     s0 = s[l]
     s1 = s[UB + l]
     s2 = s[_U(2) * UB + l]
@@ -54,7 +54,42 @@ def _next_double(s, l):
     s[UB + l] = s1
     s[_U(2) * UB + l] = s2
     s[_U(3) * UB + l] = s3
-    return np.float64(result >> _U(11)) * _TWO_M53
+    return result
+
+
+@njit(inline="always")
+def _next_double(s, l):
+    """One xoshiro256+ step of lane ``l`` (uint64) of the flat state ``s`` (4 x BLOCK): U[0, 1)
+    from the upper 53 bits."""
+    return np.float64(_next_bits(s, l) >> _U(11)) * _TWO_M53
+
+
+_TWO_M26 = 1.0 / 67108864.0
+_TWO_M21 = 1.0 / 2097152.0
+
+
+@njit(inline="always")
+def _split2(s, l):
+    """Two uniforms from one draw: bits 63-38 and 37-12 (the upper bits; xoshiro256+'s lowest
+    bits are its weak ones), each the midpoint ``(k + 1/2) 2^-26`` of its cell, so ``u`` and
+    ``1 - u`` have the same law.  A grid of 2^26 cells moves the moments of the fractions
+    by O(2^-52), below float64 resolution of any estimate; it halves the generator's cost."""
+    r = _next_bits(s, l)
+    a = np.float64(r >> _U(38)) + 0.5
+    b = np.float64((r >> _U(12)) & _U(0x3FFFFFF)) + 0.5
+    return a * _TWO_M26, b * _TWO_M26
+
+
+@njit(inline="always")
+def _split3(s, l):
+    """Three uniforms from one draw: bits 63-43, 42-22, 21-1, cell midpoints of a 2^21 grid
+    (moments moved by O(2^-42), far below any statistical error; a third of the generator's
+    cost).  Used for N = 4, where three uniforms per bead made the generator half the time."""
+    r = _next_bits(s, l)
+    a = np.float64(r >> _U(43)) + 0.5
+    b = np.float64((r >> _U(22)) & _U(0x1FFFFF)) + 0.5
+    c = np.float64((r >> _U(1)) & _U(0x1FFFFF)) + 0.5
+    return a * _TWO_M21, b * _TWO_M21, c * _TWO_M21
 
 
 @njit
@@ -170,7 +205,7 @@ def _fixed2(s, l, alpha, lg):
 
 @njit(inline="always")
 def _singular2(s, l, alpha, lg):
-    return 1.0 if _next_double(s, l) < 0.5 else 0.0
+    return np.float64(_next_double(s, l) < 0.5)
 
 
 @njit
@@ -181,9 +216,8 @@ def _dirichlet2(s, l, alpha, lg):
 
 @njit(inline="always")
 def _uniform3(s, l, alpha, lg):
-    # spacings of two sorted uniforms: uniform on the simplex
-    a = _next_double(s, l)
-    b = _next_double(s, l)
+    # spacings of two sorted uniforms: uniform on the simplex (both from one draw, see _split2)
+    a, b = _split2(s, l)
     lo = min(a, b)
     return lo, max(a, b) - lo
 
@@ -196,7 +230,7 @@ def _fixed3(s, l, alpha, lg):
 @njit(inline="always")
 def _singular3(s, l, alpha, lg):
     pick = min(int(_next_double(s, l) * 3.0), 2)
-    return (1.0 if pick == 0 else 0.0), (1.0 if pick == 1 else 0.0)
+    return np.float64(pick == 0), np.float64(pick == 1)
 
 
 @njit
@@ -207,10 +241,8 @@ def _dirichlet3(s, l, alpha, lg):
 
 @njit(inline="always")
 def _uniform4(s, l, alpha, lg):
-    # spacings of three sorted uniforms: uniform on the simplex
-    a = _next_double(s, l)
-    b = _next_double(s, l)
-    c = _next_double(s, l)
+    # spacings of three sorted uniforms: uniform on the simplex (all from one draw, see _split3)
+    a, b, c = _split3(s, l)
     lo = min(a, b)
     hi = max(a, b)
     x1 = min(lo, c)
@@ -226,7 +258,7 @@ def _fixed4(s, l, alpha, lg):
 @njit(inline="always")
 def _singular4(s, l, alpha, lg):
     pick = min(int(_next_double(s, l) * 4.0), 3)
-    return (1.0 if pick == 0 else 0.0), (1.0 if pick == 1 else 0.0), (1.0 if pick == 2 else 0.0)
+    return np.float64(pick == 0), np.float64(pick == 1), np.float64(pick == 2)
 
 
 @njit
@@ -271,6 +303,111 @@ def _scatter2(w, nxt, targets, p, n_src, s, dist, alpha, lg):
             a = u * wj
             nxt[t0 + l] += a
             nxt[t1 + l] += wj - a
+
+
+@njit
+def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
+    """N = 2 when bead ``j``'s second target is bead ``j + 1``'s first (a chain; see
+    :func:`chained_parities`).  Bead ``t0(j)``, ``j >= 1``, then receives exactly
+    ``w0 + (w_{j-1} - a_{j-1}) + a_j``, so it is *stored* once (no read-modify-write and no
+    initialisation pass; the carry stays in registers).  Bead 0's first share and the last
+    bead's second share are added at the end; the caller has initialised the other rows."""
+    first = carry[UB:]
+    for l0 in range(BLOCK):
+        l = _U(l0)
+        u = _fractions(dist, 2, s, l, alpha, lg)
+        wj = w[l]
+        a = u * wj
+        first[l] = a
+        carry[l] = wj - a
+    for j in range(1, n_src):
+        jb = _U(j) * UB
+        t0 = _U(targets[p, j, 0]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            u = _fractions(dist, 2, s, l, alpha, lg)
+            wj = w[jb + l]
+            a = u * wj
+            nxt[t0 + l] = (w0 + carry[l]) + a
+            carry[l] = wj - a
+    t0 = _U(targets[p, 0, 0]) * UB
+    t1 = _U(targets[p, n_src - 1, 1]) * UB
+    for l0 in range(BLOCK):
+        l = _U(l0)
+        nxt[t0 + l] += first[l]
+        nxt[t1 + l] += carry[l]
+
+
+@njit(inline="always")
+def _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, store_a, store_b):
+    """Bead ``j`` of a paired run: stream A (targets 0, 1) and B (2, 3) each finish one bead
+    below with ``carry + share``, stored (with ``w0``) where this is its first touch, else added."""
+    for l0 in range(BLOCK):
+        l = _U(l0)
+        q0, q1, q2 = _fractions(dist, 4, s, l, alpha, lg)
+        wj = w[jb + l]
+        a0 = q0 * wj
+        a1 = q1 * wj
+        a2 = q2 * wj
+        if store_a:
+            nxt[ta + l] = (w0 + ca[l]) + a0
+        else:
+            nxt[ta + l] += ca[l] + a0
+        if store_b:
+            nxt[tb + l] = (w0 + cb[l]) + a2
+        else:
+            nxt[tb + l] += cb[l] + a2
+        ca[l] = a1
+        cb[l] = ((wj - a0) - a1) - a2
+
+
+@njit
+def _scatter4_paired(w, nxt, targets, p, runs, s, dist, alpha, lg, carry, w0):
+    """N = 4 (the body-centred box and disk) along runs of beads ``j`` whose targets 0, 1 and
+    2, 3 are chained pairs, ``t0(j) = t1(j - 1)`` and ``t2(j) = t3(j - 1)`` (one row of the
+    layer along y; see :func:`paired_runs`): each interior bead below gets ``carry + share``
+    once per stream, stored where that is its first contribution (``runs[1 + k, 2:4]``), the
+    carries staying in registers; a run's first and last shares are added."""
+    ca = carry[:UB]
+    cb = carry[UB:_U(2) * UB]
+    for k in range(runs[0, 0]):
+        j0 = runs[1 + k, 0]
+        j1 = runs[1 + k, 1]
+        sa = runs[1 + k, 2] == 1
+        sb = runs[1 + k, 3] == 1
+        jb = _U(j0) * UB
+        t0 = _U(targets[p, j0, 0]) * UB
+        t2 = _U(targets[p, j0, 2]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            q0, q1, q2 = _fractions(dist, 4, s, l, alpha, lg)
+            wj = w[jb + l]
+            a0 = q0 * wj
+            a1 = q1 * wj
+            a2 = q2 * wj
+            nxt[t0 + l] += a0
+            nxt[t2 + l] += a2
+            ca[l] = a1
+            cb[l] = ((wj - a0) - a1) - a2
+        # four copies of the loop, so that each is branch-free (vectorised)
+        for j in range(j0 + 1, j1):
+            jb = _U(j) * UB
+            ta = _U(targets[p, j, 0]) * UB
+            tb = _U(targets[p, j, 2]) * UB
+            if sa and sb:
+                _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, True, True)
+            elif sa:
+                _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, True, False)
+            elif sb:
+                _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, False, True)
+            else:
+                _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, False, False)
+        t1 = _U(targets[p, j1 - 1, 1]) * UB
+        t3 = _U(targets[p, j1 - 1, 3]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            nxt[t1 + l] += ca[l]
+            nxt[t3 + l] += cb[l]
 
 
 @njit
@@ -422,6 +559,8 @@ def _run_block(
     n_bins = hist_counts.shape[0] - 2
     q = np.empty(N * BLOCK, dtype=w.dtype)
     scratch = np.empty(N)
+    chain = chained_parities(targets, n_active, w.shape[0] // BLOCK - 1)
+    runs, runs_init = paired_runs(targets, n_active, w.shape[0] // BLOCK - 1)
     swapped = False
     injected = np.zeros((2, BLOCK))  # Kahan (sum, carry)
     absorbed = np.zeros((2, BLOCK))
@@ -438,7 +577,11 @@ def _run_block(
         n_here = n_active[p]
         if t > 0:
             pp = (t - 1) % n_par
-            _step_layer(w, nxt, q, targets, pp, n_active[pp], n_here, w0, s, dist, alpha, N, scratch)
+            # (called here, not from _step_layer: nested there, the loop ran 30 % slower)
+            if not _chain_scatter(N, chain[pp], (runs[pp], runs_init[pp]), w, nxt, q, targets, pp,
+                                  n_active[pp], n_here, w0, s, dist, alpha, scratch):
+                _step_layer(w, nxt, q, targets, pp, n_active[pp], n_here, w0, s, dist, alpha, N,
+                            scratch)
             w, nxt = nxt, w
             swapped = not swapped
             sink = w.shape[0] // BLOCK - 1
@@ -487,6 +630,158 @@ def _run_block(
     if swapped:
         nxt[:] = w  # hand the deepest layer back in the caller's ``w``
     return STATUS_OK, depth_max
+
+
+@njit
+def paired_runs(targets, n_active, sink):
+    """Runs of N = 4 beads along which targets (0, 1) and (2, 3) chain (see
+    :func:`_scatter4_paired`), per parity: ``runs`` ``(P, n + 1, 4)`` int64 with ``[p, 0, 0]``
+    the number of runs (0 when the layer is not worth it: runs shorter than 4 beads on average)
+    and ``[p, 1 + k]`` = ``(start, stop, store_a, store_b)``; ``init`` ``(P, n + 2)`` with
+    ``[p, 0]`` the number of rows below to initialise (to ``w0``, the wall to 0) and the rows.
+
+    A stream *stores* its interior beads when, in the loop's order, none of them has been
+    touched before (then it writes ``w0`` too); every other row is initialised and added to."""
+    n_par = targets.shape[0]
+    runs = np.zeros((n_par, targets.shape[1] + 1, 4), dtype=np.int64)
+    init = np.zeros((n_par, sink + 2), dtype=np.int64)
+    if targets.shape[2] != 4:
+        return runs, init
+    for p in range(n_par):
+        n = n_active[p]
+        n_dst = n_active[(p + 1) % n_par]
+        k = 0
+        start = 0
+        for j in range(1, n + 1):
+            if (j == n or targets[p, j, 0] != targets[p, j - 1, 1]
+                    or targets[p, j, 2] != targets[p, j - 1, 3]):
+                runs[p, 1 + k, 0] = start
+                runs[p, 1 + k, 1] = j
+                k += 1
+                start = j
+        if n < 1 or 4 * k > n:
+            continue
+        runs[p, 0, 0] = k
+        touched = np.zeros(sink + 1, dtype=np.bool_)
+        needs = np.zeros(sink + 1, dtype=np.bool_)
+        stamp = np.zeros(sink + 1, dtype=np.int64)
+        for r in range(k):
+            j0 = runs[p, 1 + r, 0]
+            j1 = runs[p, 1 + r, 1]
+            edges = (targets[p, j0, 0], targets[p, j0, 2], targets[p, j1 - 1, 1], targets[p, j1 - 1, 3])
+            for x in range(2):  # stream A: target 0, stream B: target 2
+                for j in range(j0 + 1, j1):  # stamp the other stream's interior beads
+                    stamp[targets[p, j, 2 - 2 * x]] = 2 * r + x + 1
+                ok = True
+                for j in range(j0 + 1, j1):
+                    d = targets[p, j, 2 * x]
+                    if (d >= n_dst or touched[d] or stamp[d] == 2 * r + x + 1 or d == edges[0]
+                            or d == edges[1] or d == edges[2] or d == edges[3]):
+                        ok = False
+                        break
+                runs[p, 1 + r, 2 + x] = 1 if ok else 0
+            # mark in the loop's order: first shares, interiors, last shares
+            for e in (edges[0], edges[1]):
+                if not touched[e]:
+                    needs[e] = True
+                    touched[e] = True
+            for j in range(j0 + 1, j1):
+                for x in range(2):
+                    d = targets[p, j, 2 * x]
+                    if runs[p, 1 + r, 2 + x] == 0 and not touched[d]:
+                        needs[d] = True
+                    touched[d] = True
+            for e in (edges[2], edges[3]):
+                if not touched[e]:
+                    needs[e] = True
+                    touched[e] = True
+        m = 0
+        for i in range(n_dst):
+            if needs[i] or not touched[i]:
+                init[p, 1 + m] = i
+                m += 1
+        init[p, 1 + m] = sink
+        init[p, 0] = m + 1
+    return runs, init
+
+
+@njit
+def chained_parities(targets, n_active, sink):
+    """Which parities take the carry loop of :func:`_scatter2_chained`, as ``(P, n + 2)`` int64
+    rows: ``row[0]`` is 1 if, for that parity, ``N = 2`` and every bead ``j >= 1``'s first target
+    equals bead ``j - 1``'s second, these targets being distinct lattice beads (the chain,
+    periodic or walled); ``row[1]`` counts the rows that loop does not store, listed from
+    ``row[2]`` on (the remaining beads below and the wall, which the caller initialises)."""
+    n_par = targets.shape[0]
+    out = np.zeros((n_par, sink + 3), dtype=np.int64)
+    if targets.shape[2] != 2:
+        return out
+    for p in range(n_par):
+        n = n_active[p]
+        n_dst = n_active[(p + 1) % n_par]
+        stored = np.zeros(sink + 1, dtype=np.bool_)
+        ok = n >= 2
+        for j in range(1, n):
+            t = targets[p, j, 0]
+            if t != targets[p, j - 1, 1] or t >= n_dst or stored[t]:
+                ok = False
+                break
+            stored[t] = True
+        if not ok:
+            continue
+        out[p, 0] = 1
+        k = 0
+        for i in range(n_dst):
+            if not stored[i]:
+                out[p, 2 + k] = i
+                k += 1
+        out[p, 2 + k] = sink
+        out[p, 1] = k + 1
+    return out
+
+
+def _chain_scatter(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):  # pragma: no cover
+    raise NotImplementedError
+
+
+@overload(_chain_scatter)
+def _chain_scatter_impl(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):
+    if not (isinstance(N, types.IntegerLiteral) and isinstance(dist, types.IntegerLiteral)):
+        return None  # Numba retries with the literal types
+    if N.literal_value == 4:
+        def paired(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):
+            r, init = runs
+            if r[0, 0] == 0:
+                return False
+            sink = nxt.shape[0] // BLOCK - 1
+            for k in range(init[0]):
+                row = init[1 + k]
+                v = 0.0 if row == sink else w0
+                rb = _U(row) * UB
+                for l0 in range(BLOCK):
+                    nxt[rb + _U(l0)] = v
+            _scatter4_paired(w, nxt, targets, p, r, s, dist, alpha, lg, q, w0)
+            return True
+        return paired
+    if N.literal_value != 2:
+        def no(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):
+            return False
+        return no
+
+    def impl(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):
+        if chain[0] == 0:
+            return False
+        sink = nxt.shape[0] // BLOCK - 1
+        for k in range(chain[1]):
+            r = chain[2 + k]
+            v = 0.0 if r == sink else w0
+            rb = _U(r) * UB
+            for l0 in range(BLOCK):
+                nxt[rb + _U(l0)] = v
+        _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, q, w0)
+        return True
+
+    return impl
 
 
 @njit

@@ -1,0 +1,107 @@
+"""The kernel's fast paths and its uniform draws (issue: simulation engine).
+
+The carry loops for chained targets (``chained_parities`` for N = 2, ``paired_runs`` for N = 4)
+must be taken where they apply (losing them costs ~2x silently) and must give the same weights
+as the plain scatter; the split draws (several uniforms from one generator output) must be
+uniform and independent within their stated tolerance.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from numba import njit
+
+from pipeline.model import Observables, QDist, make_lattice, simulate
+from pipeline.model import kernel as K
+
+
+@pytest.mark.parametrize("boundary", ["periodic", "absorbing"])
+def test_chain_takes_the_carry_loop_on_both_parities(boundary):
+    lat = make_lattice("chain", 7, boundary)
+    chain = K.chained_parities(lat.targets, lat.n_active, lat.n_sites)
+    assert chain[:, 0].tolist() == [1, 1]
+    # rows the loop does not store: the bead receiving bead 0's first share, and the wall row
+    assert chain[0, 2:2 + chain[0, 1]].tolist() == [0, 7]
+    assert chain[1, 2:2 + chain[1, 1]].tolist() == [6, 7]
+
+
+@pytest.mark.parametrize("name,L,boundary", [("box", 5, "periodic"), ("box", 5, "absorbing"),
+                                             ("box", 5, ("periodic", "absorbing")),
+                                             ("disk", 6, "absorbing")])
+def test_d2_lattices_take_the_paired_loop(name, L, boundary):
+    lat = make_lattice(name, L, boundary)
+    runs, _ = K.paired_runs(lat.targets, lat.n_active, lat.n_sites)
+    assert (runs[:, 0, 0] > 0).all()
+    for p in range(lat.n_parity):
+        k = runs[p, 0, 0]
+        spans = runs[p, 1:1 + k]
+        # the runs tile the layer's beads in order
+        assert spans[0, 0] == 0 and spans[-1, 1] == lat.n_active[p]
+        assert (spans[1:, 0] == spans[:-1, 1]).all()
+    if name == "box":
+        assert runs[:, 0, 0].tolist() == [L, L]  # one run per row along y
+
+
+def test_other_lattices_keep_the_plain_scatter():
+    lat = make_lattice("chain3", 6, "periodic")
+    assert not K.chained_parities(lat.targets, lat.n_active, lat.n_sites)[:, 0].any()
+    assert not K.paired_runs(lat.targets, lat.n_active, lat.n_sites)[0][:, 0, 0].any()
+
+
+def _unchained(lat, order):
+    """The same lattice with each bead's targets listed in another order: identical physics for
+    ``fixed`` q, but the carry loops no longer apply."""
+    return dataclasses.replace(lat, targets=np.ascontiguousarray(lat.targets[:, :, order]))
+
+
+@pytest.mark.parametrize("name,L,boundary,order", [
+    ("chain", 9, "periodic", [1, 0]), ("chain", 9, "absorbing", [1, 0]),
+    ("box", 6, "periodic", [1, 0, 3, 2]), ("box", 6, "absorbing", [1, 0, 3, 2]),
+    ("disk", 5, "absorbing", [1, 0, 3, 2])])
+def test_carry_loops_equal_the_plain_scatter(name, L, boundary, order):
+    lat = make_lattice(name, L, boundary)
+    plain = _unchained(lat, order)
+    assert not K.chained_parities(plain.targets, plain.n_active, plain.n_sites)[:, 0].any()
+    assert not K.paired_runs(plain.targets, plain.n_active, plain.n_sites)[0][:, 0, 0].any()
+    obs = Observables(depths=(1, 2, 3, 40, 41), profile_depths=(1, 40, 41))
+    a = simulate(lat, QDist("fixed"), 1.0, obs, range(3), keep_final=True)
+    b = simulate(plain, QDist("fixed"), 1.0, obs, range(3), keep_final=True)
+    np.testing.assert_allclose(a.final_weights, b.final_weights, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(a.mean_weight, b.mean_weight, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(a.absorbed, b.absorbed, rtol=1e-12, atol=1e-12)
+
+
+@njit
+def _draw_split(n, seed_state, three):
+    s = seed_state.copy()
+    out = np.empty((n, 3))
+    for i in range(n):
+        if three:
+            a, b, c = K._split3(s, np.uint64(i % K.BLOCK))
+        else:
+            a, b = K._split2(s, np.uint64(i % K.BLOCK))
+            c = 0.5
+        out[i, 0] = a
+        out[i, 1] = b
+        out[i, 2] = c
+    return out
+
+
+@pytest.mark.parametrize("three", [False, True])
+def test_split_draws_are_uniform_and_uncorrelated(three):
+    from pipeline.model.engine import seed_states
+
+    n = 400_000
+    s = np.ascontiguousarray(seed_states(7, (1,), range(K.BLOCK))).ravel()
+    u = _draw_split(n, s, three)[:, :3 if three else 2]
+    assert (u > 0).all() and (u < 1).all()
+    se_mean = np.sqrt(1 / 12 / n)
+    se_var = np.sqrt((1 / 80 - 1 / 144) / n)  # Var[(u - 1/2)^2] for U(0, 1)
+    assert np.all(np.abs(u.mean(axis=0) - 0.5) < 4 * se_mean)
+    assert np.all(np.abs(u.var(axis=0) - 1 / 12) < 4 * se_var)
+    c = np.corrcoef(u.T)
+    off = c[~np.eye(c.shape[0], dtype=bool)]
+    assert np.all(np.abs(off) < 4 / np.sqrt(n))
+    # symmetric cells: u and 1 - u have the same law, to the grid
+    assert abs(np.mean(u < 0.25) - np.mean(u > 0.75)) < 4 * np.sqrt(2 * 0.25 * 0.75 / (n * u.shape[1]))
