@@ -17,6 +17,7 @@ then ``p.mean_weight`` against ``p.depth`` (``dropna("depth_index")``).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -24,7 +25,8 @@ import xarray as xr
 
 from .model.engine import Statistics
 from .plan import Plan, PointPlan
-from .spec import boundary_label, q_dist_label
+from .model.continuum import Noise
+from .spec import boundary_label, q_dist_label, q_dist_of
 from .variables import POINT_DIMS, VARIABLES, attrs_for
 
 
@@ -119,6 +121,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         if st.realisation_profile is not None:
             Pp, nn = st.realisation_profile.shape[1:]
             arr("realisation_profile")[ix][:R, :Pp, :nn] = st.realisation_profile
+        if st.realisation_mean_sq is not None:
+            arr("realisation_mean_sq")[ix][:R] = st.realisation_mean_sq
         arr("site_updates")[ix] = st.site_updates
         arr("conservation_residual")[ix] = float(np.max(np.abs(st.residual))) if st.residual.size else np.nan
         dv = derived(st)
@@ -203,6 +207,16 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         centres = 0.5 * (hist.edges[1:] + hist.edges[:-1])
         all_coords["v"] = ("v_bin", centres, {"long_name": "bin centre of the normalised weight", "units": "1"})
     all_coords["axis"] = ("axis", ["x", "y"][:d_max])
+    models = {q_dist_label(q): ("continuum" if isinstance(q_dist_of(q), Noise) else "qmodel")
+              for q in plan.sweep.axes.q_dist}
+    all_coords["model"] = ("q_dist", [models[q] for q in coords["q_dist"]], {
+        "long_name": "model of each q_dist entry: qmodel (eqs. 1-2) or continuum (eq. 7; the "
+                     "q_dist label names its noise)"})
+    noises = {q_dist_label(q): q_dist_of(q) for q in plan.sweep.axes.q_dist}
+    all_coords["continuum_noise"] = ("q_dist", [
+        json.dumps(dataclasses.asdict(noises[q])) if isinstance(noises[q], Noise) else ""
+        for q in coords["q_dist"]], {"long_name": "parameters of a continuum entry's noise (JSON; "
+                                                 "pipeline.model.continuum.Noise), empty for the q-model"})
     all_coords.update(coord_vars)
     ds = xr.Dataset(data_vars, coords=all_coords)
     ds["L"].attrs.update(long_name="linear size (disk: radius R)", units="bead spacings")

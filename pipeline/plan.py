@@ -17,13 +17,14 @@ from functools import lru_cache
 
 import numpy as np
 
+from .model.continuum import Noise, continuum_lattice
 from .model.engine import Histogram, Observables
 from .model.kernel import BLOCK
 from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """Bump when a task file's content would change for the same task (kernel, statistics, layout)."""
 
 # What each scene reads.  "depths": every realisation's W(t) on the depth schedule; "stationary":
@@ -37,6 +38,7 @@ SCENE_NEEDS: dict[str, dict] = {
     "fig4_fluctuations": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
     "fig5_distribution": {"observables": {"histogram"}, "boundaries": {"absorbing", "periodic"}},
     "table_scaling": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
+    "continuum_vs_qmodel": {"observables": {"stationary", "profile"}, "boundaries": {"absorbing"}},
 }
 
 REALISATION_PROFILE_LIMIT = 4_000_000
@@ -57,7 +59,7 @@ EXACT_NEEDS: dict[str, set[str]] = {
 # per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
 EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9, "stationary_per_bead3": 6e-9}
 
-CALIBRATED_UPDATES_PER_S = 8e8
+CALIBRATED_UPDATES_PER_S = 1.1e9
 """Kernel throughput per worker assumed for task sizing (measured: `bench engine`)."""
 
 
@@ -68,8 +70,12 @@ class Point:
     lattice: str
     L: int
     boundary: tuple[str, ...]
-    q_dist: QDist
+    q_dist: QDist | Noise  # a Noise: the continuum model of eq. 7 on this lattice's geometry
     w0: float
+
+    @property
+    def continuum(self) -> bool:
+        return isinstance(self.q_dist, Noise)
 
     @property
     def boundary_label(self) -> str:
@@ -81,10 +87,16 @@ class Point:
 
     def key(self) -> tuple:
         """Canonical identity (streams, hashes): everything that defines the model."""
+        if self.continuum:
+            return ("continuum", self.lattice, self.L, self.boundary, self.q_dist.kind,
+                    self.q_dist.alpha, float(self.w0))
         return ("qmodel", self.lattice, self.L, self.boundary, self.q_dist.name,
                 self.q_dist.alpha, float(self.w0))
 
     def build_lattice(self) -> Lattice:
+        """The q-model lattice, or for a continuum point its grid (one parity, see continuum.py)."""
+        if self.continuum:
+            return continuum_lattice(self.lattice, self.L, self.boundary)
         return make_lattice(self.lattice, self.L, self.boundary)
 
 
@@ -244,7 +256,12 @@ def window_for(sweep: Sweep, point: Point) -> tuple[int, int]:
     """
     w = sweep.window
     if w.start == "auto":
-        tau = make_lattice(point.lattice, point.L, "absorbing").relaxation_depth
+        lat = make_lattice(point.lattice, point.L, "absorbing")
+        tau = lat.relaxation_depth
+        if point.continuum and point.q_dist.gamma is not None:  # rates scale with Gamma/lambda
+            tau *= lat.gamma * point.q_dist.lam / point.q_dist.gamma
+        elif point.continuum:
+            tau *= point.q_dist.lam
         start = tau * math.log(1.0 / w.transient_tolerance)
     else:
         start = _layers(w.start, w.unit, point.L)
@@ -291,10 +308,11 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
     for s in scenes:
         opt = sweep.scenes[s]
         method = opt.method if opt is not None else "auto"
-        available = s in EXACT_NEEDS and lat.n_sites <= MAX_EXACT_SITES and (
-            point.is_absorbing or "stationary" not in EXACT_NEEDS[s])
+        available = (s in EXACT_NEEDS and not point.continuum and lat.n_sites <= MAX_EXACT_SITES
+                     and (point.is_absorbing or "stationary" not in EXACT_NEEDS[s]))
         if method == "exact" and not available:
-            why = ("P(v) needs Monte Carlo" if s not in EXACT_NEEDS else
+            why = ("the exact moments are the q-model's; continuum points are simulated" if point.continuum
+                   else "P(v) needs Monte Carlo" if s not in EXACT_NEEDS else
                    f"the {lat.n_sites}-bead layers exceed the exact method's {MAX_EXACT_SITES}")
             raise PlanError(f"scenes.{s}.method: exact is not available for {point.lattice} L = {point.L} "
                             f"{point.boundary_label} ({why})")

@@ -15,12 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .model.continuum import simulate_continuum
 from .model.engine import Statistics, simulate, stream_key
+from .model.lattice import make_lattice
 from .plan import Plan, PlanError, Task, plan_sweep
 from .spec import load_sweep
 from .store import TaskFileInvalid, read_task, write_netcdf, write_task
 
-EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY = 0, 1, 2, 3
+EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO = 0, 1, 2, 3, 4
 
 
 class SweepBusy(RuntimeError):
@@ -59,11 +61,16 @@ def execute_task(task: Task, path: str) -> dict:
         except TaskFileInvalid:
             p.unlink(missing_ok=True)
     t0, c0 = time.perf_counter(), time.process_time()
-    st = simulate(task.point.build_lattice(), task.point.q_dist, task.point.w0, task.observables,
-                  range(task.start, task.stop), seed=task.seed, key=stream_key(*task.point.key()),
-                  dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
-    cpu = time.process_time() - c0
     pt = task.point
+    key = stream_key(*pt.key())
+    if pt.continuum:  # eq. 7 on the lattice's geometry, float64 always
+        st = simulate_continuum(make_lattice(pt.lattice, pt.L, pt.boundary), pt.q_dist, pt.w0,
+                                task.observables, range(task.start, task.stop), seed=task.seed, key=key)
+    else:
+        st = simulate(pt.build_lattice(), pt.q_dist, pt.w0, task.observables,
+                      range(task.start, task.stop), seed=task.seed, key=key,
+                      dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
+    cpu = time.process_time() - c0
     write_task(p, task.hash, task.identity(), st,
                {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu,
                 "realisation_start": task.start, "realisation_stop": task.stop},
@@ -139,10 +146,12 @@ def read_exact(path: Path, expected_hash: str) -> dict:
 def warm_kernels(plan: Plan) -> None:
     """Compile (or load from Numba's cache) every kernel specialisation the plan uses, once, here,
     so that worker processes only load cached machine code."""
-    from .model import Observables, make_lattice
+    from .model import Observables
 
     seen = set()
     for pp in plan.points:
+        if pp.point.continuum:  # NumPy, nothing to compile
+            continue
         lat = pp.point.build_lattice()
         k = (pp.point.q_dist.code, lat.N, plan.sweep.precision, pp.observables.histogram is not None)
         if k in seen:
@@ -354,12 +363,13 @@ def describe_plan(plan: Plan, rate: float | None = None) -> str:
 
 def calibrate(plan: Plan, seconds: float = 0.3) -> float:
     """Measured kernel throughput (site-updates/s, one core) on a small lattice of the plan."""
-    from .model import Observables, make_lattice
+    from .model import Observables
 
-    if not plan.points:
+    qmodel = [pp for pp in plan.points if not pp.point.continuum]
+    if not qmodel:
         return math.nan
     warm_kernels(plan)
-    pp = max(plan.points, key=lambda p: p.site_updates)
+    pp = max(qmodel, key=lambda p: p.site_updates)
     lat = make_lattice(pp.point.lattice, min(pp.point.L, 64), pp.point.boundary)
     depth = max(8, int(seconds * 5e8 / (lat.sites_per_layer * 32)))
     t0 = time.perf_counter()
@@ -394,7 +404,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         return EXIT_BUSY
     except OSError as e:
         print(f"error: cannot write the sweep's output under {out}: {e}", file=sys.stderr)
-        return EXIT_BUSY
+        return EXIT_IO
     print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
           f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
     status = EXIT_OK

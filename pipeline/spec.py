@@ -11,6 +11,7 @@ weights in units of the grain weight ``w0``.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -19,11 +20,25 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_valid
                       model_validator)
 
 from .model.lattice import LATTICE_SHAPE
+from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import Q_DISTS, QDist
 
-SCENES = ("fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations",
+SCENES = ("fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations", "continuum_vs_qmodel",
           "fig5_distribution", "table_scaling")
 MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
+MAX_POINTS = 10_000  # parameter points in one sweep; more is a typo or several sweeps
+BYTES_PER_BEAD = 32 * 8 * 12
+"""Memory of one block of 32 realisations per bead of a layer, for the up-front check: two
+layers of state plus the window sums (4 arrays x 2 parities), with slack for the lattice tables
+(measured: ~700 B per bead without a window, see tests/stress/test_numerics.py)."""
+
+
+def machine_memory_bytes() -> int | None:
+    """Physical memory of this machine, or None where the OS does not say."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 class SpecError(ValueError):
@@ -56,6 +71,7 @@ class LatticeSpec(_Model):
 class QDistSpec(_Model):
     """A q-distribution with its parameter: ``{name: dirichlet, alpha: 3}``."""
 
+    model: Literal["qmodel"] = "qmodel"
     name: Literal[Q_DISTS]  # type: ignore[valid-type]
     alpha: FiniteFloat | None = Field(None, description="Dirichlet parameter, > 0")
 
@@ -68,6 +84,32 @@ class QDistSpec(_Model):
         return self
 
 
+class ContinuumSpec(_Model):
+    """The continuum model of eq. 7 in place of a q-distribution (``pipeline/model/continuum.py``):
+    ``{model: continuum, noise: frozen, sigma: 0.05}``; ``gamma``/``lambda`` default to the
+    lattice's (``Gamma = 1/8, lambda = 1`` for the chain), ``t_c`` for ``ou`` only, ``step`` (layers)
+    for the multiplicative noises only (default 1)."""
+
+    model: Literal["continuum"]
+    noise: Literal[NOISE_KINDS]  # type: ignore[valid-type]
+    sigma: FiniteFloat = Field(description="noise strength, > 0")
+    t_c: FiniteFloat | None = Field(None, description="correlation depth of ou noise, > 0")
+    gamma: FiniteFloat | None = Field(None, description="Gamma of eq. 7; default: the lattice's")
+    lam: FiniteFloat = Field(1.0, alias="lambda", description="lambda of eq. 7")
+    step: FiniteFloat | None = Field(None, description="Euler step of multiplicative noise, layers")
+
+    @model_validator(mode="after")
+    def _check(self):
+        try:
+            self.to_noise()
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+        return self
+
+    def to_noise(self) -> Noise:
+        return Noise(self.noise, self.sigma, self.t_c, self.gamma, self.lam, self.step)
+
+
 class Axes(_Model):
     """Axes of the sweep; the sweep is their cartesian product (see ``Sweep.zip``)."""
 
@@ -78,7 +120,7 @@ class Axes(_Model):
     boundary: list[Union[Literal["periodic", "absorbing"], list[Literal["periodic", "absorbing"]]]] = Field(
         default_factory=lambda: ["absorbing"], min_length=1,
         description="periodic or absorbing walls; d = 2: one per axis allowed (a channel)")
-    q_dist: list[Union[Literal[Q_DISTS], QDistSpec]] = Field(  # type: ignore[valid-type]
+    q_dist: list[Union[Literal[Q_DISTS], QDistSpec, ContinuumSpec]] = Field(  # type: ignore[valid-type]
         default_factory=lambda: ["uniform"], min_length=1)
     w0: list[FiniteFloat] = Field(default_factory=lambda: [1.0], min_length=1,
                                   description="grain weight, > 0")
@@ -207,14 +249,32 @@ class Sweep(_Model):
                 if lat == "disk" and "periodic" in (b if isinstance(b, list) else [b]):
                     raise ValueError("the disk silo has an absorbing wall only; sweep it separately "
                                      "from periodic boundaries")
+            ram = machine_memory_bytes()
             for L in self.axes.L:
                 sites = L**d if lat != "disk" else math.pi * L * L
-                if sites > MAX_SITES:
+                need = sites * BYTES_PER_BEAD
+                if sites > MAX_SITES or (ram is not None and need > 0.8 * ram):
+                    have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
                     raise ValueError(
                         f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
-                        f"32 realisations would need ~{sites * 32 * 8 * 8 / 2**30:.1f} GiB "
+                        f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
                         f"(limit {MAX_SITES} beads)")
+        n_points = self.n_points()
+        if n_points > MAX_POINTS:
+            raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
+                             f"split it into several sweeps")
         return self
+
+    def n_points(self) -> int:
+        """Parameter points of the sweep: the product of the axes, a zip group counting once."""
+        zipped = {a for g in self.zip for a in g}
+        n = 1
+        for name in Axes.model_fields:
+            if name not in zipped:
+                n *= len(getattr(self.axes, name))
+        for g in self.zip:
+            n *= len(getattr(self.axes, g[0]))
+        return n
 
     def realisations_for(self, L: int) -> int:
         return self.realisations[L] if isinstance(self.realisations, dict) else self.realisations
@@ -278,10 +338,12 @@ def load_sweep(path: str | Path) -> tuple[Sweep, str]:
     return parse_sweep(data, path), text
 
 
-def q_dist_of(value) -> QDist:
-    """The :class:`QDist` of an axis entry."""
+def q_dist_of(value) -> QDist | Noise:
+    """The :class:`QDist` of an axis entry (a continuum entry: its :class:`Noise`)."""
     if isinstance(value, str):
         return QDist(value)
+    if isinstance(value, ContinuumSpec):
+        return value.to_noise()
     return QDist(value.name, value.alpha)
 
 

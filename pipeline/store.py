@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -51,10 +52,24 @@ def _encoding(ds: xr.Dataset) -> dict:
     return enc
 
 
+class OutputWriteError(OSError):
+    """A file could not be written (full disk, quota, permissions); nothing was left under its name."""
+
+
 def write_netcdf(ds: xr.Dataset, path: Path) -> None:
-    """Write ``ds`` atomically with checksums."""
-    with atomic_path(path) as tmp:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+    """Write ``ds`` atomically with checksums; :class:`OutputWriteError` if the write fails
+    (HDF5 reports a full disk only as "HDF error", so the free space is added to the message)."""
+    path = Path(path)
+    try:
+        with atomic_path(path) as tmp:
+            ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+    except (OSError, RuntimeError) as e:
+        try:
+            free = f"{shutil.disk_usage(path.parent).free / 2**20:.0f} MiB free there"
+        except OSError:
+            free = "free space unknown"
+        raise OutputWriteError(f"cannot write {path}: {type(e).__name__}: {e} ({free}; a full disk, "
+                               f"a quota or a file-size limit?)") from e
 
 
 def stats_to_dataset(stats: Statistics, attrs: dict, point_coords: dict | None = None) -> xr.Dataset:
@@ -79,6 +94,8 @@ def stats_to_dataset(stats: Statistics, attrs: dict, point_coords: dict | None =
     if rp is None:  # written empty, so that every task file has the same variables
         rp = np.zeros((stats.realisations.size, stats.window_layers.size, 0))
     data["realisation_profile"] = (("realisation", "parity", "site"), rp)
+    ms = stats.realisation_mean_sq
+    data["realisation_mean_sq"] = ("realisation", ms if ms is not None else np.full(stats.realisations.size, np.nan))
     coords["site"] = np.arange(rp.shape[2])
     for name in _SUMS:
         levels, ks, values = getattr(stats, name).as_arrays()
@@ -113,6 +130,7 @@ def dataset_to_stats(ds: xr.Dataset) -> Statistics:
         sums["window_w"], sums["window_w2"], sums["window_rmean2"],
         ds["histogram"].values.astype(np.int64), None, int(ds["site_updates"].values),
         ds["realisation_profile"].values if ds.sizes.get("site", 0) else None,
+        ds["realisation_mean_sq"].values if ds.sizes.get("site", 0) else None,
     )
 
 

@@ -33,6 +33,7 @@ VARIABLES: dict[str, Var] = {
     "realisation_weight": Var(("realisation", "depth_index"), "spatial mean weight of one realisation (eq. c1 before the average)", "w0", "W_r(t)"),
     "realisation_absorbed": Var(("realisation", "depth_index"), "cumulative weight absorbed by the walls, one realisation", "w0", "A_r(t)"),
     "realisation_profile": Var(("realisation", "parity", "site"), "window-averaged weight profile of one realisation", "w0", "<w_i>_r"),
+    "realisation_mean_sq": Var(("realisation",), "window average of the bead mean of w^2, one realisation (for the width)", "w0^2", "<(1/n) sum_i w_i^2>_r"),
     # derived over realisations
     "mean_weight": Var(("depth_index",), "global mean weight (eq. c1)", "w0", "W(t)"),
     "mean_weight_se": Var(("depth_index",), "standard error of the global mean weight", "w0", "se W(t)"),

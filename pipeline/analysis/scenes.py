@@ -8,6 +8,7 @@ realisations (``B`` resamples, fixed seed) where per-realisation data exist.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -569,9 +570,153 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
     return r
 
 
+# ------------------------------------------------------------------ continuum against the q-model
+def width2(p: PointData, B: int = BOOTSTRAP) -> dict[str, float]:
+    """Stationary width ``<(1/n) sum_i (w_i - <w_i>)^2>`` over the window (the mean-square
+    deviation from the mean profile; the paper's ``Delta w^2``, eq. b0), with a bootstrap error
+    over realisations.  Needs each realisation's window profile and window mean of ``w^2``."""
+    R = int(p.ds.n_realisations)
+    if R < 2 or "realisation_mean_sq" not in p.ds or "realisation_profile" not in p.ds:
+        return {}
+    msq = p.ds.realisation_mean_sq.values[:R]
+    rp = p.ds.realisation_profile.values[:R]
+    layers = p.ds.window_layers.values if "window_layers" in p.ds else np.ones(rp.shape[1])
+    sites = np.isfinite(rp).all(axis=0) & (np.asarray(layers) > 0)[:, None]
+    if not np.isfinite(msq).all() or not sites.any():
+        return {}
+    m = rp[:, sites]  # (R, beads)
+
+    def est(idx):
+        return float(msq[idx].mean() - (m[idx].mean(axis=0) ** 2).mean())
+
+    value = est(np.arange(R))
+    bs = np.array([est(i) for i in _bootstrap_indices(R, B)])
+    return {"width2": value, "width2_err": float(bs.std(ddof=1))}
+
+
+def _noise_of(p: PointData):
+    from ..model.continuum import Noise
+
+    text = str(p.ds.continuum_noise.values) if "continuum_noise" in p.ds.coords else ""
+    return Noise(**json.loads(text)) if text else None
+
+
+def _mode_sums(p: PointData, noise) -> dict[str, float] | None:
+    """Analytic stationary ``Delta W^2`` and width of an additive continuum noise at ``p``."""
+    from ..model.continuum import grid, stationary_variances
+    from ..model.lattice import make_lattice
+
+    if noise is None or not noise.additive or p.boundary != "absorbing":
+        return None
+    return stationary_variances(grid(make_lattice(p.lattice, p.L, p.boundary)), noise, p.w0)
+
+
+def scene_continuum(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("continuum_vs_qmodel",
+                    "Continuum noise hypotheses (eq. 7) against the q-model: stationary Delta W^2 and width")
+    pts = _points_with(ds, ("weight_variance",), r,
+                       "no absorbing point with stationary Delta W^2 in this dataset")
+    if pts is None:
+        return r
+    fams = _families(pts)
+    summary: dict[tuple, dict] = {}
+    curves_v, curves_w = [], []
+    for key, fam in fams.items():
+        if len(fam) < 2:
+            r.notes.append(f"{_fam_label(key)}: one size only; no exponent")
+            continue
+        noise = _noise_of(fam[0])
+        Ls, v, dv, w, dw, pv, pw = [], [], [], [], [], [], []
+        for p in fam:
+            st, wd = stationary(p), width2(p)
+            if not st or not wd:
+                continue
+            Ls.append(p.L), v.append(st["dW2"]), dv.append(st["dW2_err"])
+            w.append(wd["width2"]), dw.append(wd["width2_err"])
+            ms = _mode_sums(p, noise)
+            pv.append(ms["dW2"] if ms else math.nan), pw.append(ms["width2"] if ms else math.nan)
+            if ms:
+                r.rows.append(Row(f"Delta W^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
+                                  st["dW2"], st["dW2_err"], ms["dW2"]))
+                r.rows.append(Row(f"width^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
+                                  wd["width2"], wd["width2_err"], ms["width2"]))
+        if len(Ls) < 2:
+            continue
+        Ls_a = np.array(Ls, dtype=float)
+        zv = fit_power_law(Ls_a, np.array(v), np.array(dv))
+        zw = fit_power_law(Ls_a, np.array(w), np.array(dw))
+        d = int(fam[0].ds.dimension)
+        is_q = noise is None
+        if is_q:
+            pred_v, pred_w, paper = 1.5 if d == 1 else None, 2.0, "1.50 ± 0.05" if key[0] == "chain" else ""
+            note_w = "2 if P(v), v = w/L^2, has an L-independent shape (fig. 5)"
+        elif np.all(np.isfinite(pv)):
+            pred_v = fit_power_law(Ls_a, np.array(pv), 1e-9 * np.array(pv))["p"] / 2
+            pred_w = fit_power_law(Ls_a, np.array(pw), 1e-9 * np.array(pw))["p"] / 2
+            paper, note_w = "", "slope of the mode sums over these sizes"
+        else:
+            pred_v = pred_w = None
+            paper, note_w = "", "no closed form (multiplicative noise)"
+        lab = _fam_label(key)
+        r.rows.append(Row(f"zeta from Delta W^2 ~ L^(2 zeta) [{lab}]", zv["p"] / 2, zv.err("p") / 2,
+                          pred_v, paper))
+        r.rows.append(Row(f"zeta from the width^2 ~ L^(2 zeta) [{lab}]", zw["p"] / 2, zw.err("p") / 2,
+                          pred_w, "", note_w))
+        summary[key] = {"L": Ls, "v": np.array(v), "dv": np.array(dv), "w": np.array(w), "dw": np.array(dw),
+                        "zv": zv, "zw": zw, "q": is_q, "label": lab}
+        short = key[2]
+        curves_v.append(Curve(short, Ls_a, np.array(v), np.array(dv)))
+        curves_w.append(Curve(short, Ls_a, np.array(w), np.array(dw)))
+        if np.all(np.isfinite(pv)):
+            curves_v.append(Curve(f"{short}: mode sum", Ls_a, np.array(pv), style="theory"))
+            curves_w.append(Curve(f"{short}: mode sum", Ls_a, np.array(pw), style="theory"))
+    # amplitudes against the q-model of the same lattice, boundary and w0
+    verdict = []
+    for key, s in summary.items():
+        if s["q"]:
+            continue
+        ref = next((t for k, t in summary.items() if t["q"] and (k[0], k[1], k[3]) == (key[0], key[1], key[3])), None)
+        if ref is None:
+            continue
+        common = sorted(set(s["L"]) & set(ref["L"]))
+        if not common:
+            continue
+        L = common[-1]
+        i, j = s["L"].index(L), ref["L"].index(L)
+        ok = True
+        for name, a, da, b, db in (("Delta W^2", s["v"][i], s["dv"][i], ref["v"][j], ref["dv"][j]),
+                                   ("width^2", s["w"][i], s["dw"][i], ref["w"][j], ref["dw"][j])):
+            ratio = a / b
+            err = abs(ratio) * math.hypot(da / a, db / b)
+            row = Row(f"{name} ratio to the q-model at L = {L} [{s['label']}]", ratio, err, 1.0)
+            r.rows.append(row)
+            ok &= not row.flagged
+        for z in ("zv", "zw"):
+            diff = s[z]["p"] / 2 - ref[z]["p"] / 2
+            err = math.hypot(s[z].err("p"), ref[z].err("p")) / 2
+            ok &= math.isfinite(diff) and abs(diff) <= FLAG_SIGMAS * err
+        verdict.append((s["label"], ok))
+    if curves_v:
+        r.panels.append({"title": "stationary Delta W^2 (variance of the spatial mean)", "xlabel": "L",
+                         "ylabel": "Delta W^2 [w0^2]", "xscale": "log", "yscale": "log", "curves": curves_v})
+        r.panels.append({"title": "stationary width^2 (mean-square deviation from the mean profile)", "xlabel": "L",
+                         "ylabel": "width^2 [w0^2]", "xscale": "log", "yscale": "log", "curves": curves_w})
+    good = [lab for lab, ok in verdict if ok]
+    bad = [lab for lab, ok in verdict if not ok]
+    r.reading = (("Reproduce the q-model's exponents and amplitudes (both observables, within 3 sigma): "
+                  + "; ".join(good) + ". ") if good else "No continuum hypothesis here reproduces both the q-model's "
+                 "exponents and its amplitudes within 3 sigma. ") + (("Do not: " + "; ".join(bad) + ".") if bad else "")
+    r.notes.append("Delta W^2: variance over realisations of the spatial mean in the stationary window; width^2: "
+                   "window mean over beads of the variance of w_i about the mean profile. Errors: bootstrap over "
+                   f"realisations ({BOOTSTRAP} resamples); exponents: weighted log-log fits. Mode sums: the exact "
+                   "stationary variances of the additive noises on the same grid (pipeline.model.continuum).")
+    return r
+
+
 SCENE_FUNCS = {
     "fig1_mean_weight": scene_fig1, "fig2_profile": scene_fig2, "fig3_transient": scene_fig3,
     "fig4_fluctuations": scene_fig4, "fig5_distribution": scene_fig5, "table_scaling": scene_table,
+    "continuum_vs_qmodel": scene_continuum,
 }
 
 

@@ -121,6 +121,7 @@ class Statistics:
     final_weights: np.ndarray | None = None
     site_updates: int = 0
     realisation_profile: np.ndarray | None = None  # (R, parity, n_sites) window averages, if kept
+    realisation_mean_sq: np.ndarray | None = None  # (R,) window average of the site mean of w^2, if kept
 
     @property
     def n_realisations(self) -> int:
@@ -140,11 +141,13 @@ class Statistics:
         def cat(a, b):
             return np.concatenate([a, b])[order]
 
-        fw = rp = None
+        fw = rp = ms = None
         if self.final_weights is not None and other.final_weights is not None:
             fw = cat(self.final_weights, other.final_weights)
         if self.realisation_profile is not None and other.realisation_profile is not None:
             rp = cat(self.realisation_profile, other.realisation_profile)
+        if self.realisation_mean_sq is not None and other.realisation_mean_sq is not None:
+            ms = cat(self.realisation_mean_sq, other.realisation_mean_sq)
         return Statistics(
             r[order], self.depths, cat(self.mean_weight, other.mean_weight),
             cat(self.absorbed, other.absorbed), cat(self.residual, other.residual),
@@ -152,7 +155,7 @@ class Statistics:
             self.profile_w2.merge(other.profile_w2), self.window_layers,
             self.window_w.merge(other.window_w), self.window_w2.merge(other.window_w2),
             self.window_rmean2.merge(other.window_rmean2), self.histogram + other.histogram, fw,
-            self.site_updates + other.site_updates, rp,
+            self.site_updates + other.site_updates, rp, ms,
         )
 
 
@@ -254,6 +257,7 @@ def simulate(
     hist_total = np.zeros(n_bins + 2, dtype=np.int64)
     final = np.empty((R, n), dtype=dtype) if keep_final else None
     rprof = np.empty((R, P, n)) if keep_realisation_profiles and obs.window else None
+    rmsq = np.empty(R) if rprof is not None else None
     win_layers = np.zeros(P, dtype=np.int64)
     w0c = dtype.type(w0)
 
@@ -316,6 +320,7 @@ def simulate(
                 win_rm2.add_leaf(r, (win_sum[:, :, l] / layers) ** 2)
                 if rprof is not None:
                     rprof[b0 + l] = win_sum[:, :, l] / layers
+                    rmsq[b0 + l] = site_mean(win_sum2[:, :, l] / layers, lattice.n_active, wc)
         hist_total += hc[:, :lanes].sum(axis=1)
         win_layers = wc
         if final is not None:
@@ -325,4 +330,14 @@ def simulate(
 
     site_updates = int(round(lattice.sites_per_layer * depth_max * R))
     return Statistics(realisations, rec, mean_w, absorbed, residual, prof, prof_w, prof_w2,
-                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates, rprof)
+                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates, rprof, rmsq)
+
+
+def site_mean(values: np.ndarray, n_active: np.ndarray, layers: np.ndarray) -> float:
+    """Mean over the beads of the sampled parities (``layers[p] > 0``) of ``values`` (P x n)."""
+    tot, cnt = 0.0, 0
+    for p in range(values.shape[0]):
+        if layers[p] > 0:
+            tot += float(values[p, : int(n_active[p])].sum())
+            cnt += int(n_active[p])
+    return tot / cnt if cnt else math.nan

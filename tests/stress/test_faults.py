@@ -1,0 +1,219 @@
+"""Faults survived, nothing lost (issue: reliability).
+
+Each test breaks a real sweep (process killed, worker killed, task files damaged, two sweeps
+at once, a file-size limit standing in for a full disk) and then checks the invariant the
+user relies on: a rerun completes, its dataset equals an undisturbed run's bit for bit, and no
+half-written file is ever taken for a finished one.  The ``stress``-marked variant repeats the
+kill many times; the default run keeps short versions of each.
+"""
+
+import json
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+import yaml
+
+from pipeline.plan import plan_sweep
+from pipeline.run import EXIT_BUSY, EXIT_OK, sweep_command
+from pipeline.spec import load_sweep
+from pipeline.store import TaskFileInvalid, read_task
+
+ROOT = Path(__file__).parents[2]
+TINY = ROOT / "tests" / "data" / "tiny.yaml"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def _spec(tmp_path, name, L=160, blocks=16, **changes):
+    d = yaml.safe_load(TINY.read_text())
+    d.update(name=name, axes={"lattice": ["chain"], "L": [L], "boundary": ["absorbing"]},
+             realisations=32 * blocks, task_seconds=1e-6,
+             scenes={"fig3_transient": {"method": "monte_carlo"}, "fig2_profile": {"method": "monte_carlo"}})
+    d.update(changes)
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(yaml.safe_dump(d))
+    return f
+
+
+def _cmd(spec, out, *extra):
+    return [sys.executable, "-m", "pipeline", "sweep", str(spec), "--out", str(out), "--no-report",
+            "--no-progress", *extra]
+
+
+def _data(path):
+    with xr.open_dataset(path) as ds:
+        return ds.load().drop_attrs()
+
+
+def _reference(tmp_path, spec):
+    out = tmp_path / "reference"
+    assert sweep_command(str(spec), out=str(out), workers=2, report=False, progress=False) == EXIT_OK
+    return _data(out / load_sweep(spec)[0].name / "dataset.nc")
+
+
+def _finished_files_are_whole(spec, out):
+    """Every task file present under its final name opens, passes its checksums and carries
+    its own task's hash; returns how many there are."""
+    plan = plan_sweep(load_sweep(spec)[0])
+    task_dir = Path(out) / plan.sweep.name / "tasks"
+    n = 0
+    for t in plan.tasks:
+        path = task_dir / t.filename
+        if path.exists():
+            read_task(path, t.hash)  # raises TaskFileInvalid otherwise
+            n += 1
+    return n, len(plan.tasks)
+
+
+def _wait_for_files(task_dir, at_least, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if len(list(task_dir.glob("task-*.nc"))) >= at_least:
+            return True
+        time.sleep(0.02)
+    return False
+
+
+@pytest.mark.stress  # the default run keeps one kill: tests/test_run.py::test_resume_after_sigkill_is_bit_identical
+@pytest.mark.parametrize("kills", [8])
+def test_sigkill_at_random_moments_loses_nothing(tmp_path, kills):
+    spec = _spec(tmp_path, "killed")
+    out = tmp_path / "a"
+    task_dir = out / "killed" / "tasks"
+    rng = np.random.default_rng(2026)
+    history = []
+    for k in range(kills):
+        before = len(list(task_dir.glob("task-*.nc"))) if task_dir.exists() else 0
+        proc = subprocess.Popen(_cmd(spec, out, "--workers", "2"), env=ENV, start_new_session=True,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _wait_for_files(task_dir, before + 1)
+        time.sleep(float(rng.uniform(0.0, 1.5)))
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        done, total = _finished_files_are_whole(spec, out)
+        history.append(done)
+        if done == total:
+            break
+        assert not (out / "killed" / "dataset.nc").exists()
+    assert subprocess.run(_cmd(spec, out, "--workers", "2"), env=ENV, capture_output=True).returncode == 0
+    assert not list(out.rglob("*.tmp")), "a temporary file survived the rerun"
+    assert history[0] < _finished_files_are_whole(spec, out)[1], "no kill landed mid-sweep"
+    xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "killed" / "dataset.nc"))
+
+
+def test_a_worker_killed_mid_task_is_rescheduled(tmp_path):
+    spec = _spec(tmp_path, "workerdeath", L=120, blocks=8)
+    sched_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
+                              env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.time() + 60
+        while not sched_file.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                     str(sched_file), "--nworkers", "1", "--nthreads", "1", "--no-nanny",
+                                     "--no-dashboard"], env=ENV, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL) for _ in range(2)]
+        procs += workers
+        address = json.loads(sched_file.read_text())["address"]
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        status = {}
+        out = tmp_path / "d"
+        th = threading.Thread(target=lambda: status.setdefault(
+            "rc", sweep_command(str(spec), out=str(out), scheduler=address, report=False, progress=False)))
+        th.start()
+        assert _wait_for_files(out / "workerdeath" / "tasks", 2)
+        workers[0].send_signal(signal.SIGKILL)
+        workers[0].wait()
+        th.join(timeout=300)
+        assert status.get("rc") == EXIT_OK
+        done, total = _finished_files_are_whole(spec, out)
+        assert done == total
+        xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "workerdeath" / "dataset.nc"))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def _first_task(spec, out):
+    plan = plan_sweep(load_sweep(spec)[0])
+    return plan, Path(out) / plan.sweep.name / "tasks"
+
+
+def test_damaged_or_misplaced_task_files_are_recomputed_never_merged(tmp_path, capsys):
+    spec = _spec(tmp_path, "damaged", L=24, blocks=4)
+    out = tmp_path / "d"
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    ref = _data(out / "damaged" / "dataset.nc")
+    plan, task_dir = _first_task(spec, out)
+    a, b, c = (task_dir / t.filename for t in plan.tasks[:3])
+    raw = bytearray(a.read_bytes())
+    noise = np.random.default_rng(1).integers(0, 256, len(raw) // 2, dtype=np.uint8).tobytes()
+    raw[len(raw) // 4: len(raw) // 4 + len(noise)] = noise  # scribble over the middle half
+    a.write_bytes(bytes(raw))
+    shutil.copyfile(c, b)  # a whole, valid file under another task's name
+    for path, t in ((a, plan.tasks[0]), (b, plan.tasks[1])):
+        with pytest.raises(TaskFileInvalid):
+            read_task(path, t.hash)
+    capsys.readouterr()
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    text = capsys.readouterr().out
+    assert "2 to run" in text and "does not match" in text
+    xr.testing.assert_equal(ref, _data(out / "damaged" / "dataset.nc"))
+
+
+def test_two_sweeps_at_once_never_interleave(tmp_path):
+    spec = _spec(tmp_path, "twice", L=64, blocks=4)
+    out = tmp_path / "d"
+    procs = [subprocess.Popen(_cmd(spec, out, "--workers", "1"), env=ENV, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    codes = sorted(rc for rc, _ in results)
+    assert codes == [EXIT_OK, EXIT_BUSY], results
+    assert any("another sweep is writing" in err for rc, err in results if rc == EXIT_BUSY)
+    xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "twice" / "dataset.nc"))
+
+
+def _limit_file_size(limit):
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit then fails (EFBIG)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return apply
+
+
+def test_a_full_disk_is_a_clear_error_and_leaves_nothing_that_looks_complete(tmp_path):
+    """A file-size limit (RLIMIT_FSIZE) makes every write past it fail as a full disk does."""
+    spec = _spec(tmp_path, "full", L=24, blocks=4)
+    out = tmp_path / "d"
+    r = subprocess.run(_cmd(spec, out, "--workers", "1"), env=ENV, capture_output=True, text=True,
+                       preexec_fn=_limit_file_size(4096), timeout=300)
+    assert r.returncode != 0
+    assert "cannot write" in r.stderr and "dataset.nc" in r.stderr, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr.split("error: cannot write")[-1]
+    assert not list(out.rglob("*.tmp"))
+    ds_path = out / "full" / "dataset.nc"
+    if ds_path.exists():
+        with xr.open_dataset(ds_path) as ds:
+            assert ds.attrs["complete"] == "false"
+    assert _finished_files_are_whole(spec, out)[0] == 0
+    assert subprocess.run(_cmd(spec, out, "--workers", "1"), env=ENV, capture_output=True).returncode == 0
+    xr.testing.assert_equal(_reference(tmp_path, spec), _data(ds_path))
