@@ -160,6 +160,7 @@ class Task:
     seed: int
     precision: str
     keep_realisation_profiles: bool = False
+    seconds: float = field(default=0.0, compare=False)  # estimated CPU-seconds (scheduling only)
 
     def identity(self) -> dict:
         o = self.observables
@@ -372,17 +373,38 @@ def plan_sweep(sweep: Sweep) -> Plan:
     return Plan(sweep, plans, skipped)
 
 
+CONTINUUM_SECONDS = {"site_step": 3e-8, "mode_event": 2e-9, "site_event": 5e-8}
+"""Measured costs of the continuum integrators (NumPy, one core): per bead and Euler step of the
+multiplicative scheme; per bead^2 and per bead of one recorded depth of the exact mode one."""
+
+
+def seconds_per_realisation(pp: PointPlan) -> float:
+    """Estimated CPU-seconds of one realisation of the point (q-model: the calibrated kernel rate)."""
+    depth = max(pp.observables.depth_max, 1)
+    p = pp.point
+    if not p.continuum:
+        return pp.sites * depth / CALIBRATED_UPDATES_PER_S
+    c = CONTINUUM_SECONDS
+    if p.q_dist.additive:
+        o = pp.observables
+        events = len(o.depths) + len(o.profile_depths)
+        if o.window:
+            events += (o.window[1] - o.window[0]) // o.window_stride + 1
+        return events * (pp.sites**2 * c["mode_event"] + pp.sites * c["site_event"])
+    return pp.sites * depth / (p.q_dist.step or 1.0) * c["site_step"]
+
+
 def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
     """Blocks of realisations sized to run ~``task_seconds`` each, in multiples of the SIMD block.
 
     Block boundaries depend on the point and its observables only, not on the total count, so
     raising ``realisations`` later reuses every complete block already on disk.
     """
-    per_realisation = pp.sites * max(pp.observables.depth_max, 1)
-    n = math.ceil(sweep.task_seconds * CALIBRATED_UPDATES_PER_S / per_realisation / BLOCK)
+    n = math.ceil(sweep.task_seconds / seconds_per_realisation(pp) / BLOCK)
     size = BLOCK * max(1, min(n, 64))
     out = []
     for a in range(0, pp.realisations, size):
-        out.append(Task(pp.point, pp.observables, a, min(a + size, pp.realisations),
-                        sweep.seed, sweep.precision, pp.keep_realisation_profiles))
+        b = min(a + size, pp.realisations)
+        out.append(Task(pp.point, pp.observables, a, b, sweep.seed, sweep.precision,
+                        pp.keep_realisation_profiles, (b - a) * seconds_per_realisation(pp)))
     return out

@@ -249,7 +249,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                 # longest first, so that the last tasks to finish are short ones
                 futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
                                          retries=2, key=f"qmodel-{t.hash[:24]}",
-                                         priority=int(t.site_updates // 1e6)): t for t in todo}
+                                         priority=int(t.seconds * 1000)): t for t in todo}
                 futures.update({client.submit(execute_exact, t, str(task_dir / t.filename), pure=False,
                                               retries=2, key=f"exact-{t.hash[:24]}", priority=10**9): t
                                 for t in exact_todo})
@@ -355,9 +355,14 @@ def describe_plan(plan: Plan, rate: float | None = None) -> str:
                      + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
-    if rate:
-        lines.append(f"estimated run time: {plan.site_updates / rate:.1f} CPU-seconds at the "
+    q_updates = sum(t.site_updates for t in tasks if not t.point.continuum)
+    c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
+    if rate and math.isfinite(rate):
+        lines.append(f"estimated run time: {q_updates / rate:.1f} CPU-seconds at the "
                      f"calibrated {rate:.3g} site-updates/s per worker")
+    if c_seconds:
+        lines.append(f"estimated run time of the continuum points: {c_seconds:.1f} CPU-seconds "
+                     f"(plan.CONTINUUM_SECONDS)")
     return "\n".join(lines)
 
 

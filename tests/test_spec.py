@@ -47,6 +47,11 @@ def test_the_shipped_sweeps_are_valid():
     ({"seed": "abc"}, "seed"),
     ({"scenes": {}}, "scenes"),
     ({"zip": [["L", "w0"]]}, "different lengths"),
+    ({"axes__q_dist": [{"model": "continuum", "noise": "ou", "sigma": 1.0}]}, "t_c is required for ou"),
+    ({"axes__q_dist": [{"model": "continuum", "noise": "white", "sigma": 1.0, "step": 0.5}]},
+     "integrated exactly"),
+    ({"axes__q_dist": [{"model": "continuum", "noise": "pink", "sigma": 1.0}]}, "axes.q_dist.0"),
+    ({"axes__q_dist": [{"model": "continuum", "noise": "white", "sigma": 0.0}]}, "sigma must be"),
 ])
 def test_invalid_specs_are_refused_with_the_field_and_value(changes, fragment):
     with pytest.raises(SpecError) as e:

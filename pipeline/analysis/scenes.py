@@ -33,6 +33,7 @@ class Curve:
     err: np.ndarray | None = None
     L: int | None = None
     style: str = "data"  # data | fit | theory
+    group: str | None = None  # colour key where not L (e.g. the model of a comparison)
 
 
 @dataclass
@@ -665,11 +666,11 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
         summary[key] = {"L": Ls, "v": np.array(v), "dv": np.array(dv), "w": np.array(w), "dw": np.array(dw),
                         "zv": zv, "zw": zw, "q": is_q, "label": lab}
         short = key[2]
-        curves_v.append(Curve(short, Ls_a, np.array(v), np.array(dv)))
-        curves_w.append(Curve(short, Ls_a, np.array(w), np.array(dw)))
+        curves_v.append(Curve(short, Ls_a, np.array(v), np.array(dv), group=short))
+        curves_w.append(Curve(short, Ls_a, np.array(w), np.array(dw), group=short))
         if np.all(np.isfinite(pv)):
-            curves_v.append(Curve(f"{short}: mode sum", Ls_a, np.array(pv), style="theory"))
-            curves_w.append(Curve(f"{short}: mode sum", Ls_a, np.array(pw), style="theory"))
+            curves_v.append(Curve(f"{short}: mode sum", Ls_a, np.array(pv), style="theory", group=short))
+            curves_w.append(Curve(f"{short}: mode sum", Ls_a, np.array(pw), style="theory", group=short))
     # amplitudes against the q-model of the same lattice, boundary and w0
     verdict = []
     for key, s in summary.items():

@@ -409,56 +409,58 @@ def stable_step(g: Grid, noise: Noise) -> float:
 
 
 def _run_multiplicative(g, noise, w0, events, gens, w, record):
+    from scipy import sparse
+
     gam = (noise.gamma or g.gamma) / noise.lam
     tau = noise.step if noise.step is not None else 1.0
     if tau > stable_step(g, noise) * (1 + 1e-12):
         raise ValueError(f"step {tau:g} is above the Euler stability limit {stable_step(g, noise):g} "
                          f"for Gamma = {gam * noise.lam:g} on this grid")
     R, n = w.shape
-    nb, wt = g.nb, g.nb_weight
-    deg = wt.sum(axis=1)
+    A = sparse.csr_matrix(gam * g.laplacian())  # the drift is src - A w
     src = w0 / noise.lam
     sig = noise.sigma / noise.lam
-    # bonds for the conserved flux: each (i, k) with i < neighbour, plus every wall bond once
     if noise.kind == "conserved":
-        ii = np.repeat(np.arange(n), nb.shape[1])
-        jj = nb.ravel()
-        ww = wt.ravel()
+        # bonds: each (i, k) with i < neighbour, and every wall bond once; a bond's transfer J
+        # leaves its first end and arrives at the second (or the wall, which counts 0)
+        ii = np.repeat(np.arange(n), g.nb.shape[1])
+        jj = g.nb.ravel()
         keep = (jj == n) | (ii < jj)
         bi, bj = ii[keep], jj[keep]
+        nbond = bi.size
+        rows = np.concatenate([np.arange(nbond), np.arange(nbond)])
+        cols = np.concatenate([bi, bj])
+        inside = cols < n
+        D = sparse.csr_matrix((np.concatenate([-np.ones(nbond), np.ones(nbond)])[inside],
+                               (rows[inside], cols[inside])), shape=(nbond, n))
+        M = sparse.csr_matrix((np.full(inside.sum(), 0.5), (rows[inside], cols[inside])), shape=(nbond, n))
+        DT = sparse.csr_matrix(D.T)
+        width = nbond
+    else:
+        width = n
+    W = np.ascontiguousarray(w.T)  # (n, R): realisations along rows, for the sparse products
     t = 0.0
-    chunk = 256
+    chunk = 128
     for t_next in events:
         t_next = int(t_next)
         if t_next == 0:
             continue
         steps = max(1, int(math.ceil((t_next - t) / tau - 1e-9)))
         dt = (t_next - t) / steps
+        amp = sig * math.sqrt(dt)
         done = 0
         while done < steps:
             c = min(chunk, steps - done)
-            if noise.kind == "multiplicative":
-                Z = np.stack([gen.standard_normal((c, n)) for gen in gens], axis=1)  # (c, R, n)
-            else:
-                Z = np.stack([gen.standard_normal((c, bi.size)) for gen in gens], axis=1)
+            Z = np.stack([gen.standard_normal((c, width)) for gen in gens], axis=-1)  # (c, width, R)
             for k in range(c):
-                wp = np.concatenate([w, np.zeros((R, 1))], axis=1)
-                lap = (wp[:, nb] * wt).sum(axis=2) - deg * w
-                drift = gam * lap + src
                 if noise.kind == "multiplicative":
-                    kick = sig * w * Z[k] * math.sqrt(dt)
+                    kick = amp * W * Z[k]
                 else:
-                    wb = 0.5 * (wp[:, bi] + wp[:, bj])
-                    # weight moved across each bond in dt (grid units, as the q-model's Q w)
-                    J = sig * wb * Z[k] * math.sqrt(dt)
-                    kick = np.zeros((R, n + 1))
-                    np.add.at(kick, (slice(None), bi), -J)
-                    np.add.at(kick, (slice(None), bj), J)
-                    kick = kick[:, :n]
-                w = w + drift * dt + kick
+                    kick = DT @ (amp * (M @ W) * Z[k])
+                W = W + dt * (src - A @ W) + kick
             done += c
         t = t_next
-        record(t_next, w)
+        record(t_next, W.T)
 
 
 def stationary_mean(g: Grid, noise: Noise, w0: float) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Matplotlib figures of scene panels: one colour per L (Okabe-Ito, colour-blind safe)."""
+"""Matplotlib figures of scene panels: one colour per L, or per ``group`` where curves have one
+(Okabe-Ito, colour-blind safe)."""
 
 from __future__ import annotations
 
@@ -24,9 +25,13 @@ def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 4.4 * rows), squeeze=False)
     for ax, panel in zip(axes.ravel(), panels):
-        sizes = sorted({c.L for c in panel["curves"] if c.L is not None})
+        grouped = any(getattr(c, "group", None) is not None for c in panel["curves"])
+        if grouped:  # one colour per group (e.g. model), in order of appearance
+            sizes = list(dict.fromkeys(c.group for c in panel["curves"] if c.group is not None))
+        else:  # one colour per L
+            sizes = sorted({c.L for c in panel["curves"] if c.L is not None})
         for c in panel["curves"]:
-            col = _colour(c.L, sizes)
+            col = _colour(c.group if grouped else c.L, sizes)
             if c.style == "data":
                 if c.err is not None and len(c.x) > 60:
                     ax.plot(c.x, c.y, "-", color=col, lw=1.3, label=c.label)
@@ -38,7 +43,7 @@ def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
             elif c.style == "fit":
                 ax.plot(c.x, c.y, "--", color=col if c.L is not None else "#000000", lw=1.2, label=c.label)
             else:
-                ax.plot(c.x, c.y, ":", color="#000000", lw=2.0, label=c.label)
+                ax.plot(c.x, c.y, ":", color=col if grouped else "#000000", lw=2.0, label=c.label)
         ax.set_xscale(panel.get("xscale", "linear"))
         ax.set_yscale(panel.get("yscale", "linear"))
         ax.set_xlabel(panel["xlabel"])
