@@ -684,29 +684,40 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             continue
         L = common[-1]
         i, j = s["L"].index(L), ref["L"].index(L)
-        ok = True
+        amp_ok, precise, ratios = True, True, []
         for name, a, da, b, db in (("Delta W^2", s["v"][i], s["dv"][i], ref["v"][j], ref["dv"][j]),
                                    ("width^2", s["w"][i], s["dw"][i], ref["w"][j], ref["dw"][j])):
             ratio = a / b
             err = abs(ratio) * math.hypot(da / a, db / b)
             row = Row(f"{name} ratio to the q-model at L = {L} [{s['label']}]", ratio, err, 1.0)
             r.rows.append(row)
-            ok &= not row.flagged
+            amp_ok &= not row.flagged
+            precise &= err <= 0.25 * abs(ratio)
+            ratios.append(f"{name} x{ratio:.3g}")
+        exp_ok = True
         for z in ("zv", "zw"):
             diff = s[z]["p"] / 2 - ref[z]["p"] / 2
             err = math.hypot(s[z].err("p"), ref[z].err("p")) / 2
-            ok &= math.isfinite(diff) and abs(diff) <= FLAG_SIGMAS * err
-        verdict.append((s["label"], ok))
+            exp_ok &= math.isfinite(diff) and abs(diff) <= FLAG_SIGMAS * err
+            precise &= math.isfinite(err) and s[z].err("p") / 2 <= 0.1
+        if not precise:
+            kind = "undetermined (errors too large to tell)"
+        elif exp_ok and amp_ok:
+            kind = "reproduces exponents and amplitudes"
+        elif exp_ok:
+            kind = "reproduces the exponents, not the amplitudes (" + ", ".join(ratios) + ")"
+        else:
+            kind = "does not reproduce the exponents"
+        verdict.append((s["label"], kind))
     if curves_v:
         r.panels.append({"title": "stationary Delta W^2 (variance of the spatial mean)", "xlabel": "L",
                          "ylabel": "Delta W^2 [w0^2]", "xscale": "log", "yscale": "log", "curves": curves_v})
         r.panels.append({"title": "stationary width^2 (mean-square deviation from the mean profile)", "xlabel": "L",
                          "ylabel": "width^2 [w0^2]", "xscale": "log", "yscale": "log", "curves": curves_w})
-    good = [lab for lab, ok in verdict if ok]
-    bad = [lab for lab, ok in verdict if not ok]
-    r.reading = (("Reproduce the q-model's exponents and amplitudes (both observables, within 3 sigma): "
-                  + "; ".join(good) + ". ") if good else "No continuum hypothesis here reproduces both the q-model's "
-                 "exponents and its amplitudes within 3 sigma. ") + (("Do not: " + "; ".join(bad) + ".") if bad else "")
+    r.reading = " ".join(f"{lab}: {kind}." for lab, kind in verdict) or "No continuum family to compare."
+    r.notes.append("Verdict per hypothesis against the q-model of the same lattice: exponents of Delta W^2 and of "
+                   "the width within 3 sigma, amplitude ratios at the largest common L within 3 sigma of 1; "
+                   "undetermined when a ratio is known to worse than 25 % or an exponent to worse than 0.1.")
     r.notes.append("Delta W^2: variance over realisations of the spatial mean in the stationary window; width^2: "
                    "window mean over beads of the variance of w_i about the mean profile. Errors: bootstrap over "
                    f"realisations ({BOOTSTRAP} resamples); exponents: weighted log-log fits. Mode sums: the exact "

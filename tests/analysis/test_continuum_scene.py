@@ -50,7 +50,7 @@ def test_continuum_and_qmodel_share_one_dataset_and_the_comparison_scene(tmp_pat
     checks = [row for row in r.rows if "mode sum" in row.quantity]
     assert checks and all(abs(row.deviation) < 4 for row in checks)
     assert any("ratio to the q-model" in n for n in names)
-    assert "q-model" in r.reading
+    assert "EW-white(sigma=1)" in r.reading and "EW-conserved" in r.reading
     assert (tmp_path / "rep" / "continuum_vs_qmodel.png").exists()
 
 
