@@ -38,10 +38,11 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--depths", help="comma-separated depths, e.g. 100,1000 (march the recursion)")
     e.add_argument("--json", metavar="FILE")
 
-    b = sub.add_parser("bench", help="benchmarks (kernel throughput)")
-    b.add_argument("target", nargs="?", default="engine", choices=["engine", "all"])
+    b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost")
+    b.add_argument("target", nargs="?", default="engine", choices=["engine", "accuracy", "all"])
     b.add_argument("--quick", action="store_true", help="tiny sizes, seconds")
-    b.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    b.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    b.add_argument("--out", default="reports/bench", help="folder of the HTML page (default reports/bench)")
 
     d = sub.add_parser("demo", help="run the engine once and print W(t) (no sweep file needed)")
     d.add_argument("--L", type=int, default=50)
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "bench":
         from .bench import main as bench_main
 
-        return bench_main(args.target, args.quick, args.json)
+        return bench_main(args.target, args.quick, args.json, args.out)
     if args.command == "demo":
         from .demo import main as demo_main
 

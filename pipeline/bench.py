@@ -15,6 +15,7 @@ import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -105,12 +106,63 @@ def bench_engine(quick: bool = False, repeats: int | None = None, log=print) -> 
     return rows
 
 
-def main(argv_target: str, quick: bool, json_path: str | None) -> int:
-    if argv_target not in ("engine", "all"):
-        raise SystemExit(f"bench: unknown target {argv_target!r} (known: engine, all)")
+def bench_scaling(quick: bool = False, log=print) -> dict:
+    """Run time against work: chain (float64, one process) at several ``L`` (fixed layers x
+    realisations) and several depths (fixed ``L``); the log-log slope of seconds against
+    site-updates should be 1 (run time linear in ``L^d x depth x realisations``)."""
+    from .model import Observables, QDist, make_lattice, simulate
+
+    Ls = (50, 100, 200) if quick else (100, 200, 400, 800)
+    depths = (500, 1000, 2000) if quick else (2000, 4000, 8000, 16000)
+    q = QDist("uniform")
+    simulate(make_lattice("chain", 8, "absorbing"), q, 1.0, Observables(depths=(2,)), range(32))
+    rows = []
+    for kind, values in (("L", Ls), ("depth", depths)):
+        for v in values:
+            L = v if kind == "L" else Ls[1]
+            depth = v if kind == "depth" else (2000 if quick else 8000)
+            lat = make_lattice("chain", L, "absorbing")
+            t0 = time.perf_counter()
+            st = simulate(lat, q, 1.0, Observables(depths=(depth,)), range(32))
+            dt = time.perf_counter() - t0
+            rows.append({"vary": kind, "L": L, "depth": depth, "realisations": 32, "seconds": dt,
+                         "site_updates": st.site_updates})
+    out = {"rows": rows}
+    for kind in ("L", "depth"):
+        r = [x for x in rows if x["vary"] == kind]
+        slope = float(np.polyfit(np.log([x["site_updates"] for x in r]), np.log([x["seconds"] for x in r]), 1)[0])
+        out[f"slope_vs_{kind}"] = slope
+        log(f"run time ~ (site-updates)^{slope:.3f} varying {kind} (1 = linear)")
+    return out
+
+
+def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "reports/bench") -> int:
+    if argv_target not in ("engine", "accuracy", "all"):
+        raise SystemExit(f"bench: unknown target {argv_target!r} (known: engine, accuracy, all)")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    rows = bench_engine(quick=quick)
+    result: dict = {}
+    if argv_target in ("engine", "all"):
+        result["engine"] = [asdict(r) for r in bench_engine(quick=quick)]
+        result["scaling"] = bench_scaling(quick=quick)
+    if argv_target in ("accuracy", "all"):
+        from .bench_accuracy import bench_accuracy, paper_protocol
+
+        result["accuracy"] = bench_accuracy(quick=quick)
+        rate = next((r["site_updates_per_s_per_core"] for r in result.get("engine", [])
+                     if r["lattice"] == "chain" and r["dtype"] == "float64" and r["workers"] == 1), None)
+        if rate is None:
+            from .run import calibrate
+            from .plan import plan_sweep
+            from .spec import load_sweep
+
+            rate = calibrate(plan_sweep(load_sweep(Path(__file__).parents[1] / "sweeps" / "smoke.yaml")[0]))
+        result["paper_protocol"] = paper_protocol(rate)
     if json_path:
+        payload = result["engine"] if argv_target == "engine" else result
         with open(json_path, "w") as f:
-            json.dump([asdict(r) for r in rows], f, indent=1)
+            json.dump(payload, f, indent=1)
+    from .report.bench_page import write_bench_page
+
+    index = write_bench_page(result, Path(out_dir))
+    print(f"report: {index}")
     return 0

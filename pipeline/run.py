@@ -5,6 +5,7 @@ missing; a file that fails to read is reported and recomputed, never merged.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -18,6 +19,7 @@ import numpy as np
 from .model.continuum import simulate_continuum
 from .model.engine import Statistics, simulate, stream_key
 from .model.lattice import make_lattice
+from .model.kernel import BLOCK
 from .plan import Plan, PlanError, Task, plan_sweep
 from .spec import load_sweep
 from .store import TaskFileInvalid, read_task, write_netcdf, write_task
@@ -192,8 +194,9 @@ def _client(workers: int | None, scheduler: str | None, log):
 
 def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = None,
              scheduler: str | None = None, progress: bool = True, log=print,
-             command: str = "python -m pipeline sweep") -> SweepResult:
-    """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc``."""
+             command: str = "python -m pipeline sweep", locked: bool = False) -> SweepResult:
+    """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc`` (``locked``:
+    the caller holds the folder's lock)."""
     from tqdm import tqdm
 
     from . import provenance
@@ -202,7 +205,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     sweep = plan.sweep
     out = Path(out_dir) / sweep.name
     task_dir = out / "tasks"
-    lock = _lock(out)
+    lock = None if locked else _lock(out)
     t_start = time.perf_counter()
     try:
         task_dir.mkdir(parents=True, exist_ok=True)
@@ -324,7 +327,92 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         result.wall_seconds = time.perf_counter() - t_start
         return result
     finally:
+        if lock is not None:
+            lock.release()
+
+
+def _scaled_realisations(sweep, factor: float, capped: bool):
+    """The sweep's realisations times ``factor`` in whole blocks of the kernel: rounded up, or
+    down when a budget caps the factor (then possibly unchanged: nothing more fits)."""
+    def scale(R):
+        x = R * factor / BLOCK
+        return max(R, int(math.floor(x)) * BLOCK) if capped else max(R + BLOCK, int(math.ceil(x)) * BLOCK)
+    R = sweep.realisations
+    return {L: scale(v) for L, v in R.items()} if isinstance(R, dict) else scale(R)
+
+
+def run_to_targets(plan: Plan, out_dir: Path, sweep_text: str, log=print, **kw) -> SweepResult:
+    """An accuracy-driven sweep: run, merge, refit; while a scene's target standard error is not
+    met and the budget allows, add realisations and run again (the finished blocks are reused).
+
+    The next round's size follows the ``R^(-1/2)`` law of the worst unmet target (times 1.2,
+    between 1.25x and 4x), cut to what the budget leaves (cost grows with the realisations).
+    The rounds, achieved errors and the outcome (``targets met`` or ``budget exhausted``) are
+    stored in the dataset's ``accuracy`` attribute and shown by the report.
+    """
+    sweep = plan.sweep
+    lock = _lock(Path(out_dir) / sweep.name)
+    try:
+        return _rounds(plan, out_dir, sweep_text, log, kw)
+    finally:
         lock.release()
+
+
+def _rounds(plan: Plan, out_dir: Path, sweep_text: str, log, kw) -> SweepResult:
+    import xarray as xr
+
+    from .analysis.scenes import achieved_errors
+
+    sweep = plan.sweep
+    targets = sweep.targets()
+    budget = sweep.budget
+    rounds = []
+    status = "budget exhausted"
+    for k in range(1, (budget.max_rounds if budget else 8) + 1):
+        res = run_plan(plan, out_dir, sweep_text, log=log, locked=True, **kw)
+        with xr.open_dataset(res.dataset_path) as ds:
+            ds.load()
+            achieved = achieved_errors(ds, targets)
+            spent = {"cpu_seconds": float(ds.attrs.get("cpu_seconds_total", 0.0)),
+                     "site_updates": float(ds.attrs.get("site_updates_total", 0.0))}
+        R = sweep.realisations
+        rounds.append({"round": k, "realisations": R, **spent, "achieved": achieved})
+        ratios = [achieved[s][q] / t for s, tq in targets.items() for q, t in tq.items()]
+        worst = max(ratios)
+        log(f"accuracy round {k}: realisations {R}, " + ", ".join(
+            f"{s}.{q} {achieved[s][q]:.3g} (target {t:g})" for s, tq in targets.items() for q, t in tq.items()))
+        if worst <= 1.0:
+            status = "targets met"
+            break
+        factor = min(4.0, max(1.25, 1.2 * worst**2)) if math.isfinite(worst) else 2.0
+        capped = False
+        if budget is not None:
+            key = "cpu_seconds" if budget.cpu_seconds is not None else "site_updates"
+            limit = budget.cpu_seconds if budget.cpu_seconds is not None else budget.site_updates
+            if spent[key] <= 0:
+                break
+            if limit / spent[key] < factor:
+                factor, capped = limit / spent[key], True
+        if k == (budget.max_rounds if budget else 8):
+            status = "round limit reached"
+            break
+        new_R = _scaled_realisations(sweep, factor, capped)
+        if _counts(new_R) == _counts(R):
+            break  # not one more block fits in the budget
+        sweep = sweep.model_copy(update={"realisations": new_R})
+        plan = plan_sweep(sweep)
+    summary = {"status": status, "targets": targets, "budget": budget.model_dump() if budget else None,
+               "rounds": rounds}
+    log(f"accuracy: {status} after {len(rounds)} round(s)")
+    with xr.open_dataset(res.dataset_path) as ds:
+        ds = ds.load()
+    ds.attrs["accuracy"] = json.dumps(summary)
+    write_netcdf(ds, res.dataset_path)
+    return res
+
+
+def _counts(R) -> list[int]:
+    return list(R.values()) if isinstance(R, dict) else [R]
 
 
 def _task_cpu(path: Path) -> float:
@@ -402,8 +490,12 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         print(describe_plan(plan, calibrate(plan)))
         return EXIT_OK
     try:
-        res = run_plan(plan, Path(out), text, workers=workers, scheduler=scheduler,
-                       progress=progress, command=f"python -m pipeline sweep {path}")
+        if sweep.targets():
+            res = run_to_targets(plan, Path(out), text, workers=workers, scheduler=scheduler,
+                                 progress=progress, command=f"python -m pipeline sweep {path}")
+        else:
+            res = run_plan(plan, Path(out), text, workers=workers, scheduler=scheduler,
+                           progress=progress, command=f"python -m pipeline sweep {path}")
     except SweepBusy as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BUSY

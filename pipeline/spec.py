@@ -195,12 +195,40 @@ class HistogramSpec(_Model):
     v_max: FiniteFloat = Field(4.0, gt=0, description="upper edge of the last bin, in units of v")
 
 
+TARGET_KEYS = {
+    "fig2_profile": ("a", "b", "c"),
+    "fig3_transient": ("W_s", "t_s"),
+    "fig4_fluctuations": ("zeta",),
+    "fig5_distribution": ("tail_rate",),
+    "table_scaling": ("zeta", "W_s", "t_s"),
+    "continuum_vs_qmodel": ("zeta", "width_zeta"),
+}
+"""Quantities a scene may set target standard errors for (see ``analysis.scenes.TARGET_ROWS``)."""
+
+
 class SceneOptions(_Model):
     """Per-scene options (all optional)."""
 
     method: Literal["exact", "monte_carlo", "auto"] = Field(
         "auto", description="exact (noise-free moments), monte_carlo, or auto: exact wherever it "
                             "exists and is estimated to cost less than the Monte Carlo run")
+    targets: dict[str, FiniteFloat] | None = Field(
+        None, description="target standard errors, e.g. {zeta: 0.02}: realisations are added in "
+                          "rounds until every one is met or the sweep's budget is spent")
+
+
+class Budget(_Model):
+    """What an accuracy-driven sweep may spend in all: CPU-seconds or site-updates (one of them)."""
+
+    cpu_seconds: FiniteFloat | None = Field(None, gt=0)
+    site_updates: FiniteFloat | None = Field(None, gt=0)
+    max_rounds: int = Field(8, ge=1, le=100)
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.cpu_seconds is None) == (self.site_updates is None):
+            raise ValueError("give exactly one of cpu_seconds and site_updates")
+        return self
 
 
 class Sweep(_Model):
@@ -221,6 +249,7 @@ class Sweep(_Model):
     histogram: HistogramSpec = Field(default_factory=HistogramSpec)
     scenes: dict[Literal[SCENES], SceneOptions | None] = Field(min_length=1)  # type: ignore[valid-type]
     task_seconds: FiniteFloat = Field(3.0, gt=0, description="target run time of one task")
+    budget: Budget | None = Field(None, description="spending limit of an accuracy-driven sweep")
 
     @model_validator(mode="after")
     def _check(self):
@@ -259,11 +288,29 @@ class Sweep(_Model):
                         f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
                         f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
                         f"(limit {MAX_SITES} beads)")
+        for scene, opt in self.scenes.items():
+            if opt is None or opt.targets is None:
+                continue
+            for key, value in opt.targets.items():
+                if key not in TARGET_KEYS.get(scene, ()):
+                    raise ValueError(f"scenes.{scene}.targets: unknown quantity {key!r}; this scene "
+                                     f"reports {list(TARGET_KEYS.get(scene, ()))}")
+                if not value > 0:
+                    raise ValueError(f"scenes.{scene}.targets.{key} must be > 0, got {value}")
+            if opt.method == "exact":
+                raise ValueError(f"scenes.{scene}: targets need Monte Carlo (the exact method has no "
+                                 f"statistical error)")
+        if self.budget is not None and not self.targets():
+            raise ValueError("budget is given but no scene has targets")
         n_points = self.n_points()
         if n_points > MAX_POINTS:
             raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
                              f"split it into several sweeps")
         return self
+
+    def targets(self) -> dict[str, dict[str, float]]:
+        """``{scene: {quantity: target standard error}}`` of the scenes that set any."""
+        return {s: dict(o.targets) for s, o in self.scenes.items() if o is not None and o.targets}
 
     def n_points(self) -> int:
         """Parameter points of the sweep: the product of the axes, a zip group counting once."""

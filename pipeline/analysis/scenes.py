@@ -725,6 +725,36 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
     return r
 
 
+TARGET_ROWS: dict[str, dict[str, tuple[str, ...]]] = {
+    "fig2_profile": {"a": ("a (all L", "a (L ="), "b": ("b (all L", "b (L ="), "c": ("c (all L", "c (L =")},
+    "fig3_transient": {"W_s": ("W_s / L^2",), "t_s": ("t_s / L^2",)},
+    "fig4_fluctuations": {"zeta": ("zeta (collapse)",)},
+    "fig5_distribution": {"tail_rate": ("tail rate lambda",)},
+    "table_scaling": {"zeta": ("zeta from Delta W^2",), "W_s": ("exponent of W_s",), "t_s": ("exponent of t_s",)},
+    "continuum_vs_qmodel": {"zeta": ("zeta from Delta W^2",), "width_zeta": ("zeta from the width",)},
+}
+"""Rows of each scene whose errors a target constrains (first prefix that matches any row; the
+achieved error is the largest over the matching rows, i.e. over families and sizes)."""
+
+
+def achieved_errors(ds: xr.Dataset, targets: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """The standard error each target quantity has reached in ``ds`` (inf where not measurable)."""
+    out: dict[str, dict[str, float]] = {}
+    for res in analyse(ds, list(targets)):
+        errs = {}
+        for key in targets[res.name]:
+            value = math.inf
+            for prefix in TARGET_ROWS[res.name][key]:
+                rows = [row for row in res.rows if row.quantity.startswith(prefix)]
+                if rows:
+                    e = [row.error for row in rows]
+                    value = max(e) if all(math.isfinite(x) for x in e) else math.inf
+                    break
+            errs[key] = value
+        out[res.name] = errs
+    return out
+
+
 SCENE_FUNCS = {
     "fig1_mean_weight": scene_fig1, "fig2_profile": scene_fig2, "fig3_transient": scene_fig3,
     "fig4_fluctuations": scene_fig4, "fig5_distribution": scene_fig5, "table_scaling": scene_table,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import html
+import json
 import math
 import sys
 from pathlib import Path
@@ -34,6 +35,24 @@ def _fmt(x: float, err: float | None = None) -> str:
         digits = max(0, 1 - int(math.floor(math.log10(err))))
         return f"{x:.{digits}f} ± {err:.{digits}f}"
     return f"{x:.5g}"
+
+
+def _accuracy_html(acc: dict) -> str:
+    """The rounds of an accuracy-driven sweep: realisations, spending, achieved errors."""
+    keys = [(s, q) for s, tq in acc["targets"].items() for q in tq]
+    head = "".join(f"<th>{html.escape(s)}.{html.escape(q)} (target {acc['targets'][s][q]:g})</th>" for s, q in keys)
+    rows = []
+    for r in acc["rounds"]:
+        cells = "".join(f"<td>{r['achieved'][s][q]:.3g}</td>" for s, q in keys)
+        rows.append(f"<tr><td>{r['round']}</td><td>{html.escape(str(r['realisations']))}</td>"
+                    f"<td>{r['cpu_seconds']:.1f}</td><td>{r['site_updates']:.3g}</td>{cells}</tr>")
+    budget = acc.get("budget") or {}
+    limit = ", ".join(f"{k} {v:g}" for k, v in budget.items() if v is not None and k != "max_rounds")
+    cls = "reading" if acc["status"] == "targets met" else "missing"
+    return (f"<h2 id='accuracy'>Accuracy-driven run</h2><p class={cls}>Outcome: {html.escape(acc['status'])}"
+            f"{' (budget: ' + html.escape(limit) + ')' if limit else ''}.</p>"
+            f"<table><tr><th>round</th><th>realisations</th><th>CPU-s</th><th>site-updates</th>{head}</tr>"
+            + "".join(rows) + "</table>")
 
 
 def _rows_html(res: SceneResult) -> str:
@@ -74,6 +93,8 @@ def make_report(dataset_path: str | Path, out_dir: str | Path) -> Path:
     if ds.attrs.get("complete") == "false":
         parts.append(f"<p class=missing>This dataset is incomplete: {html.escape(ds.attrs.get('incomplete_points', ''))}</p>")
     parts.append("<p>Contents: " + ", ".join(f"<a href='#{r.name}'>{r.name}</a>" for r in results) + ", <a href='#provenance'>provenance</a></p>")
+    if ds.attrs.get("accuracy"):
+        parts.append(_accuracy_html(json.loads(ds.attrs["accuracy"])))
     all_rows = []
     for res in results:
         parts.append(f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>")

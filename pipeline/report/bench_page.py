@@ -1,0 +1,103 @@
+"""``reports/bench/index.html``: the benchmark's tables and the error-against-cost figure."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis.scenes import Curve
+from ..store import atomic_path
+from .build import _CSS
+from .figures import draw_panels
+
+
+def _table(head: list[str], rows: list[list]) -> str:
+    h = "".join(f"<th>{html.escape(str(x))}</th>" for x in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>" for r in rows)
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def _g(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.3g}"
+
+
+def accuracy_panels(acc: dict) -> list[dict]:
+    panels = []
+    for q, d in acc["quantities"].items():
+        curves = []
+        first = None
+        for s in d["strategies"]:
+            pts = np.array([p for p in s["points"] if p[1] > 0], dtype=float)
+            if pts.size == 0:
+                continue
+            curves.append(Curve(s["strategy"], pts[:, 0], pts[:, 1], group=s["strategy"]))
+            if first is None:
+                first = pts
+        if first is not None:
+            c = np.geomspace(first[:, 0].min(), first[:, 0].max(), 20)
+            curves.append(Curve("cost^(-1/2)", c, first[0, 1] * (c / first[0, 0]) ** -0.5, style="theory"))
+        panels.append({"title": f"{q} ({'reference' if q == 'tail_rate' else 'exact'} {d['exact']:.5g})", "xlabel": "CPU-seconds", "ylabel": "RMS error",
+                       "xscale": "log", "yscale": "log", "curves": curves})
+    return panels
+
+
+def write_bench_page(result: dict, out: Path) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>qmodel benchmarks</title>"
+             f"<style>{_CSS}</style></head><body><h1>Benchmarks</h1>"]
+    if "engine" in result:
+        rows = [[r["lattice"], r["d"], r["N"], r["boundary"], r["L"], r["dtype"], r["workers"],
+                 _g(r["site_updates_per_s"]), _g(r["site_updates_per_s_per_core"]), f"{r['ns_per_update']:.2f}",
+                 _g(r["numpy_site_updates_per_s"]), f"{r['ratio_to_numpy_per_core']:.1f}"] for r in result["engine"]]
+        parts.append("<h2>Engine throughput</h2><p class='note'>site-updates per second (L^d x realisations x "
+                     "layers over wall time), medians; the ratio to the NumPy implementation measured in the same run "
+                     "is the headline.</p>")
+        parts.append(_table(["lattice", "d", "N", "boundary", "L", "dtype", "workers", "site-updates/s",
+                             "per core", "ns/update/core", "NumPy per core", "ratio"], rows))
+    if "scaling" in result:
+        sc = result["scaling"]
+        parts.append("<h2>Run time against work</h2>")
+        parts.append(_table(["vary", "L", "depth", "realisations", "seconds", "site-updates"],
+                            [[r["vary"], r["L"], r["depth"], r["realisations"], f"{r['seconds']:.3f}",
+                              _g(float(r["site_updates"]))] for r in sc["rows"]]))
+        parts.append(f"<p>log-log slope of run time against site-updates: {sc['slope_vs_L']:.3f} varying L, "
+                     f"{sc['slope_vs_depth']:.3f} varying depth (1 = linear).</p>")
+    if "accuracy" in result:
+        acc = result["accuracy"]
+        paths = draw_panels(accuracy_panels(acc), out / "accuracy")
+        parts.append(f"<h2>Error against cost</h2><p class='note'>chain, absorbing, uniform q, L = {acc['sizes']}; "
+                     f"each point: RMS error of {acc['replicas']} independent replicas against the exact value "
+                     f"(exact-moment method; tail rate: against a run with "
+                     f"{acc['tail_reference']['realisations']} realisations), at their mean CPU-seconds. "
+                     f"The exact method computes every quantity but the tail rate in "
+                     f"{acc['exact_cpu_seconds']:.3g} CPU-s with no statistical error.</p>")
+        parts.append(f"<img src='{paths[0].name}' alt='error against cost'>")
+        rows = []
+        for q, d in acc["quantities"].items():
+            for s in d["strategies"]:
+                if s["slope"] is None:
+                    continue
+                rows.append([q, s["strategy"], _g(s["slope"]), _g(s["slope_se"]), _g(s["slope_cpu"]),
+                             _g(s["points"][-1][0]), _g(s["points"][-1][1])])
+        parts.append(_table(["quantity", "strategy", "slope vs site-updates", "± (fit)", "slope vs CPU-s",
+                             "CPU-s (last)", "error (last)"], rows))
+    if "paper_protocol" in result:
+        pp = result["paper_protocol"]
+        parts.append("<h2>The paper's protocol against ours</h2>")
+        parts.append(_table(["", "CPU-seconds", "ratio to the paper's"], [
+            ["paper: L = 50, 100, 200, 400 with 1000, 1000, 1000, 100 realisations", _g(pp["paper_cpu_seconds"]), "1"],
+            [f"cheapest Monte Carlo reaching b, c ± 0.1 and zeta ± 0.05: L = {pp['cheapest']['sizes']}, "
+             f"{pp['cheapest']['realisations']} realisations", _g(pp["cheapest"]["cpu_seconds"]),
+             _g(pp["ratio_cheapest_to_paper"])],
+            ["exact method at the same sizes (no statistical error; finite-size zeta "
+             f"{pp['exact_method']['zeta_at_these_sizes']:.3f})", _g(pp["exact_method"]["cpu_seconds"]),
+             _g(pp["exact_method"]["ratio_to_paper"])]]))
+    parts.append(f"<h2>Raw results</h2><pre>{html.escape(json.dumps(result, indent=1)[:20000])}</pre></body></html>")
+    index = out / "index.html"
+    with atomic_path(index) as tmp:
+        tmp.write_text("".join(parts))
+    return index

@@ -1,0 +1,56 @@
+"""``python -m pipeline bench`` (issue: run time against error): quick modes, JSON fields, and the
+cost^(-1/2) law of the accuracy curves."""
+
+import json
+import math
+
+import pytest
+
+from pipeline.bench import EngineRow, main as bench_main
+
+ENGINE_FIELDS = {"lattice", "d", "N", "boundary", "dtype", "workers", "site_updates_per_s",
+                 "numpy_site_updates_per_s"}
+
+
+@pytest.fixture(scope="module")
+def accuracy(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bench")
+    assert bench_main("accuracy", True, str(d / "acc.json"), str(d / "page")) == 0
+    return json.loads((d / "acc.json").read_text()), d
+
+
+def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
+    assert bench_main("engine", True, str(tmp_path / "e.json"), str(tmp_path / "page")) == 0
+    rows = json.loads((tmp_path / "e.json").read_text())
+    assert {r["lattice"] for r in rows} == {"chain", "chain3", "box", "disk"}
+    assert {(r["dtype"], r["workers"]) for r in rows} == {(t, w) for t in ("float64", "float32") for w in (1, 2)}
+    for r in rows:
+        assert ENGINE_FIELDS <= set(r) and set(r) == set(EngineRow.__dataclass_fields__)
+        assert r["site_updates_per_s"] > 0 and r["numpy_site_updates_per_s"] > 0
+    assert (tmp_path / "page" / "index.html").exists()
+
+
+def test_accuracy_quick_writes_points_and_slopes_per_quantity(accuracy):
+    res, d = accuracy
+    q = res["accuracy"]["quantities"]
+    assert set(q) == {"W_s", "dW2", "b", "c", "t_s", "zeta", "tail_rate"}
+    for name, entry in q.items():
+        strategies = {s["strategy"]: s for s in entry["strategies"]}
+        assert "realisations (float64)" in strategies and "deeper window" in strategies
+        for s in entry["strategies"]:
+            assert s["points"] and all(len(p) == 2 and p[0] > 0 for p in s["points"])
+            assert "slope" in s
+    pp = res["paper_protocol"]
+    assert pp["paper_cpu_seconds"] > 0 and pp["cheapest"]["cpu_seconds"] > 0
+    assert (d / "page" / "index.html").exists() and (d / "page" / "accuracy.png").exists()
+
+
+def test_errors_fall_as_the_inverse_square_root_of_cost(accuracy):
+    """More realisations: the log-log slope of RMS error against the work (site-updates, which
+    CPU-seconds follow linearly) is -1/2 within 3 standard errors of the fit (each point: 8
+    replicas; fixed seeds, so the test is deterministic)."""
+    res, _ = accuracy
+    for name, entry in res["accuracy"]["quantities"].items():
+        s = next(x for x in entry["strategies"] if x["strategy"] == "realisations (float64)")
+        assert math.isfinite(s["slope"]) and s["slope_se"] > 0
+        assert abs(s["slope"] + 0.5) < 3 * s["slope_se"], (name, s["slope"], s["slope_se"])
