@@ -112,15 +112,17 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
     site-updates should be 1 (run time linear in ``L^d x depth x realisations``)."""
     from .model import Observables, QDist, make_lattice, simulate
 
+    # long enough runs (0.1-1 s) that the fixed cost of a call (~4 ms: Numba's dispatch on
+    # literal arguments, the block set-up) does not bend the line
     Ls = (50, 100, 200) if quick else (100, 200, 400, 800)
-    depths = (500, 1000, 2000) if quick else (2000, 4000, 8000, 16000)
+    depths = (500, 1000, 2000) if quick else (20_000, 40_000, 80_000, 160_000)
     q = QDist("uniform")
     simulate(make_lattice("chain", 8, "absorbing"), q, 1.0, Observables(depths=(2,)), range(32))
     rows = []
     for kind, values in (("L", Ls), ("depth", depths)):
         for v in values:
             L = v if kind == "L" else Ls[1]
-            depth = v if kind == "depth" else (2000 if quick else 8000)
+            depth = v if kind == "depth" else (2000 if quick else 60_000)
             lat = make_lattice("chain", L, "absorbing")
             t0 = time.perf_counter()
             st = simulate(lat, q, 1.0, Observables(depths=(depth,)), range(32))

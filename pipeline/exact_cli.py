@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from .model import QDist, make_lattice, parse_q_dist
+from .model import make_lattice, parse_q_dist
 from .model.exact import stationary, transient
 from .spec import LatticeSpec
 

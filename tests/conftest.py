@@ -1,5 +1,11 @@
 """Shared fixtures.  Statistical tests use fixed seeds and state their tolerance in standard errors."""
 
+import contextlib
+import json
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 
@@ -35,3 +41,38 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("stress") is not None:
             item.add_marker(skip)
+
+
+@contextlib.contextmanager
+def dask_processes(tmp_path, env, workers: int = 1, nanny: bool = True):
+    """A ``dask scheduler`` and ``workers`` single-threaded ``dask worker`` processes on
+    loopback; yields ``(address, worker_processes)`` and stops them all afterwards."""
+    sched_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.time() + 60
+        while not sched_file.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        extra = [] if nanny else ["--no-nanny"]
+        worker_procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                          str(sched_file), "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                                          *extra], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                        for _ in range(workers)]
+        procs += worker_procs
+        address = json.loads(sched_file.read_text())["address"]
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(workers, timeout=60)
+        yield address, worker_procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()

@@ -1,6 +1,5 @@
 """The sweep command end to end on real Dask clusters: resume, determinism, failures, locks."""
 
-import json
 import os
 import signal
 import subprocess
@@ -9,11 +8,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 import xarray as xr
 import yaml
 
 from pipeline.run import EXIT_BUSY, EXIT_INVALID, EXIT_OK, EXIT_TASKS_FAILED, sweep_command
+from tests.conftest import dask_processes
 
 TINY = Path(__file__).parent / "data" / "tiny.yaml"
 ROOT = Path(__file__).parents[1]
@@ -158,34 +157,11 @@ def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path, capsys):
 
 
 def test_external_scheduler_and_worker(tmp_path):
-    sched_file = tmp_path / "scheduler.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                               "--port", "0", "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    try:
-        deadline = time.time() + 60
-        while not sched_file.exists() and time.time() < deadline:
-            time.sleep(0.1)
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
-                                       str(sched_file), "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
-                                      env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        address = json.loads(sched_file.read_text())["address"]
-        from dask.distributed import Client
-
-        with Client(address, timeout="30s") as c:
-            c.wait_for_workers(1, timeout=60)
+    with dask_processes(tmp_path, env) as (address, _):
         assert sweep_command(str(TINY), out=str(tmp_path / "d"), scheduler=address, report=False, progress=False) == 0
         assert sweep_command(str(TINY), out=str(tmp_path / "e"), workers=1, report=False, progress=False) == 0
         xr.testing.assert_equal(_data_vars(tmp_path / "d/tiny/dataset.nc"), _data_vars(tmp_path / "e/tiny/dataset.nc"))
-    finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
 
 
 def test_exact_scenes_end_to_end(tmp_path):

@@ -45,7 +45,7 @@ def test_continuum_and_qmodel_share_one_dataset_and_the_comparison_scene(tmp_pat
     assert r.missing is None
     names = [row.quantity for row in r.rows]
     for lab in labels:
-        assert any(f"zeta from the width^2" in n and lab in n for n in names)
+        assert any("zeta from the width^2" in n and lab in n for n in names)
     # the additive noise's simulated variances agree with its mode sums
     checks = [row for row in r.rows if "mode sum" in row.quantity]
     assert checks and all(abs(row.deviation) < 4 for row in checks)

@@ -77,8 +77,6 @@ def test_stationary_mean_profile_is_eq_b6_for_every_noise(noise):
 
 @pytest.mark.parametrize("noise", ADDITIVE, ids=lambda n: n.kind)
 def test_additive_stationary_variances_match_the_mode_sums(noise):
-    from pipeline.analysis.scenes import BOOTSTRAP  # noqa: F401  (same resampling as the report)
-
     L, R = 12, 400
     lat, obs = _window_obs(L, length=6.0, stride=L, points=60)
     st = simulate_continuum(lat, noise, 1.0, obs, range(R), seed=2, key=(1, noise.kind.__hash__() % 97))

@@ -7,7 +7,6 @@ half-written file is ever taken for a finished one.  The ``stress``-marked varia
 kill many times; the default run keeps short versions of each.
 """
 
-import json
 import os
 import resource
 import shutil
@@ -27,6 +26,7 @@ from pipeline.plan import plan_sweep
 from pipeline.run import EXIT_BUSY, EXIT_OK, sweep_command
 from pipeline.spec import load_sweep
 from pipeline.store import TaskFileInvalid, read_task
+from tests.conftest import dask_processes
 
 ROOT = Path(__file__).parents[2]
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
@@ -112,24 +112,8 @@ def test_sigkill_at_random_moments_loses_nothing(tmp_path, kills):
 
 def test_a_worker_killed_mid_task_is_rescheduled(tmp_path):
     spec = _spec(tmp_path, "workerdeath", L=120, blocks=8)
-    sched_file = tmp_path / "scheduler.json"
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                               "--port", "0", "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
-                              env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    try:
-        deadline = time.time() + 60
-        while not sched_file.exists() and time.time() < deadline:
-            time.sleep(0.1)
-        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
-                                     str(sched_file), "--nworkers", "1", "--nthreads", "1", "--no-nanny",
-                                     "--no-dashboard"], env=ENV, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL) for _ in range(2)]
-        procs += workers
-        address = json.loads(sched_file.read_text())["address"]
-        from dask.distributed import Client
-
-        with Client(address, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=60)
+    # no nanny: a killed worker stays dead, so its task must move to the other one
+    with dask_processes(tmp_path, ENV, workers=2, nanny=False) as (address, workers):
         status = {}
         out = tmp_path / "d"
         th = threading.Thread(target=lambda: status.setdefault(
@@ -143,15 +127,6 @@ def test_a_worker_killed_mid_task_is_rescheduled(tmp_path):
         done, total = _finished_files_are_whole(spec, out)
         assert done == total
         xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "workerdeath" / "dataset.nc"))
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
 
 
 def _first_task(spec, out):
