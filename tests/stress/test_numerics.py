@@ -43,8 +43,9 @@ def test_periodic_weight_and_window_sums_at_great_depth(depth, dtype):
     """Periodic walls: ``W(t) = t + 1`` exactly by conservation, and the window sum of all
     weights equals ``L sum_t (t + 1)``.  float64: relative error below ``1e-12``; float32 state:
     the spatial mean drifts like ``u32 sqrt(t)`` (bounded here by ``8 u32 sqrt(t)``), while the
-    float64 (Kahan) window accumulators add nothing measurable on top of that drift.  Summing the
-    same window in a float32 accumulator instead loses ~1e-2 or worse (shown for contrast)."""
+    float64 (Kahan) window accumulators add nothing measurable on top of that drift.  For
+    contrast the output also shows the same window summed in a plain float32 accumulator (at
+    depth 1e7: ~7e-5, comparable to the float32 state's own drift, so not asserted)."""
     lat, depths, win, st = _periodic_run(depth, dtype)
     exact_W = depths + 1.0
     err_W = np.abs(st.mean_weight / exact_W - 1).max()
@@ -65,8 +66,6 @@ def test_periodic_weight_and_window_sums_at_great_depth(depth, dtype):
         bound = 8 * U32 * np.sqrt(depth)
         assert err_W < bound and resid < bound
         assert err_win < bound
-        if depth >= 10**7:
-            assert err_naive > 100 * err_win  # why the accumulators are float64
 
 
 @pytest.mark.parametrize("depth", [2 * 10**5, pytest.param(10**7, marks=pytest.mark.stress)])
