@@ -124,9 +124,12 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
             L = v if kind == "L" else Ls[1]
             depth = v if kind == "depth" else (2000 if quick else 60_000)
             lat = make_lattice("chain", L, "absorbing")
-            t0 = time.perf_counter()
-            st = simulate(lat, q, 1.0, Observables(depths=(depth,)), range(32))
-            dt = time.perf_counter() - t0
+            times = []
+            for _ in range(3):  # the fastest of three: the machine is shared and noisy
+                t0 = time.perf_counter()
+                st = simulate(lat, q, 1.0, Observables(depths=(depth,)), range(32))
+                times.append(time.perf_counter() - t0)
+            dt = min(times)
             rows.append({"vary": kind, "L": L, "depth": depth, "realisations": 32, "seconds": dt,
                          "site_updates": st.site_updates})
     out = {"rows": rows}

@@ -373,8 +373,8 @@ def plan_sweep(sweep: Sweep) -> Plan:
     return Plan(sweep, plans, skipped)
 
 
-CONTINUUM_SECONDS = {"site_step": 3e-8, "mode_event": 2e-9, "site_event": 5e-8}
-"""Measured costs of the continuum integrators (NumPy, one core): per bead and Euler step of the
+CONTINUUM_SECONDS = {"site_step": 7e-9, "mode_event": 2e-9, "site_event": 5e-8}
+"""Measured costs of the continuum integrators (one core): per bead and Euler step of the (Numba)
 multiplicative scheme; per bead^2 and per bead of one recorded depth of the exact mode one."""
 
 

@@ -34,9 +34,9 @@ Integration.  Additive noises (``white``, ``ou``, ``frozen``) are linear: each e
 grid Laplacian (rate ``gamma_k = Gamma mu_k / lambda``) is advanced *exactly* over any depth step
 (its Gaussian transition: exponential decay, source, and the exact noise covariance; for ``ou``
 the joint transition of mode and noise), so the result does not depend on the step and is
-unconditionally stable.  Multiplicative noises use Euler-Maruyama in real space with step
-``step`` (Ito; weak order 1, strong order 1/2; stable for ``Gamma step/h^2 <= 1/(2d)``, checked),
-and its step-size convergence is tested.
+unconditionally stable.  Multiplicative noises use the simplified weak Euler scheme in real space
+with step ``step`` (Ito; two-point increments, weak order 1; stable for
+``Gamma step sum_k 1/h_k^2 <= lambda``, checked), and its step-size convergence is tested.
 """
 
 from __future__ import annotations
@@ -46,7 +46,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .engine import Observables, Statistics, stream_key
+from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
+
+from numba import njit
+
+from .engine import Observables, Statistics, seed_states, stream_key
 from .lattice import Lattice, make_lattice
 from .stats import DyadicSum
 
@@ -279,8 +283,9 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
                        realisations, seed: int = 0, key=(0, 0)) -> Statistics:
     """Realisations of eq. 7 on ``lattice``'s grid; the same :class:`Statistics` as the q-model.
 
-    Realisation ``r`` draws from ``Generator(PCG64(SeedSequence(seed, spawn_key=(*key, r))))``
-    in a fixed order, so any grouping of realisations gives identical results.  Recorded per
+    Realisation ``r`` draws from its own stream of ``SeedSequence(seed, spawn_key=(*key, r))``
+    (additive noises: NumPy's PCG64; multiplicative: xoshiro256+ as the q-model) in a fixed
+    order, so any grouping of realisations gives identical results.  Recorded per
     realisation: the spatial mean ``W_r(t)``; ``absorbed`` is what left through the walls,
     ``w0 n t / lambda + w0 n - sum_i w_i`` (periodic: 0 up to rounding), residual 0 (the balance is
     the definition here).  Profiles, window sums and histogram as in the q-model (one parity).
@@ -297,8 +302,11 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
     events, win = event_depths(obs)
     rec = np.array(obs.depths, dtype=np.int64)
     prof = np.array(obs.profile_depths, dtype=np.int64)
-    gens = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(*map(int, key), int(r)))))
-            for r in realisations]
+    if noise.additive:  # NumPy streams, one per realisation
+        gens = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(*map(int, key), int(r)))))
+                for r in realisations]
+    else:  # xoshiro256+ states for the Numba integrator, seeded exactly as the q-model's
+        gens = seed_states(seed, key, realisations)
     hist = obs.histogram
     hist_counts = np.zeros((hist.n_bins if hist else 0) + 2, dtype=np.int64)
     mean_w = np.zeros((R, rec.size))
@@ -408,59 +416,103 @@ def stable_step(g: Grid, noise: Noise) -> float:
     return 1.0 / (gam * float(g.nb_weight.sum(axis=1).max()))
 
 
-def _run_multiplicative(g, noise, w0, events, gens, w, record):
-    from scipy import sparse
-
+def _run_multiplicative(g, noise, w0, events, seeds, w, record):
+    """Ito simplified weak Euler in real space (Numba, :func:`_euler_segment`); one xoshiro256+
+    stream per realisation, seeded as the q-model's (``seeds``: ``(4, R)`` states)."""
     gam = (noise.gamma or g.gamma) / noise.lam
     tau = noise.step if noise.step is not None else 1.0
     if tau > stable_step(g, noise) * (1 + 1e-12):
         raise ValueError(f"step {tau:g} is above the Euler stability limit {stable_step(g, noise):g} "
                          f"for Gamma = {gam * noise.lam:g} on this grid")
     R, n = w.shape
-    A = sparse.csr_matrix(gam * g.laplacian())  # the drift is src - A w
-    src = w0 / noise.lam
-    sig = noise.sigma / noise.lam
+    A = gam * g.laplacian()  # the drift is src - A w
+    rows, cols = np.nonzero(A)
+    order = np.lexsort((cols, rows))
+    rows, cols = rows[order], cols[order]
+    indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int64)
+    data = A[rows, cols].copy()
     if noise.kind == "conserved":
-        # bonds: each (i, k) with i < neighbour, and every wall bond once; a bond's transfer J
-        # leaves its first end and arrives at the second (or the wall, which counts 0)
+        # bonds: each (i, k) with i < neighbour, and every wall bond once; a bond's transfer
+        # leaves its first end and arrives at the second (or the wall, index n, which counts 0)
         ii = np.repeat(np.arange(n), g.nb.shape[1])
         jj = g.nb.ravel()
         keep = (jj == n) | (ii < jj)
-        bi, bj = ii[keep], jj[keep]
-        nbond = bi.size
-        rows = np.concatenate([np.arange(nbond), np.arange(nbond)])
-        cols = np.concatenate([bi, bj])
-        inside = cols < n
-        D = sparse.csr_matrix((np.concatenate([-np.ones(nbond), np.ones(nbond)])[inside],
-                               (rows[inside], cols[inside])), shape=(nbond, n))
-        M = sparse.csr_matrix((np.full(inside.sum(), 0.5), (rows[inside], cols[inside])), shape=(nbond, n))
-        DT = sparse.csr_matrix(D.T)
-        width = nbond
+        bi, bj = ii[keep].astype(np.int64), jj[keep].astype(np.int64)
     else:
-        width = n
-    W = np.ascontiguousarray(w.T)  # (n, R): realisations along rows, for the sparse products
-    t = 0.0
-    chunk = 128
+        bi = bj = np.zeros(0, dtype=np.int64)
+    conserved = noise.kind == "conserved"
+    W = np.ascontiguousarray(w)
+    S = np.ascontiguousarray(seeds.T)  # (R, 4)
+    t = 0
     for t_next in events:
         t_next = int(t_next)
         if t_next == 0:
             continue
         steps = max(1, int(math.ceil((t_next - t) / tau - 1e-9)))
-        dt = (t_next - t) / steps
-        amp = sig * math.sqrt(dt)
-        done = 0
-        while done < steps:
-            c = min(chunk, steps - done)
-            Z = np.stack([gen.standard_normal((c, width)) for gen in gens], axis=-1)  # (c, width, R)
-            for k in range(c):
-                if noise.kind == "multiplicative":
-                    kick = amp * W * Z[k]
-                else:
-                    kick = DT @ (amp * (M @ W) * Z[k])
-                W = W + dt * (src - A @ W) + kick
-            done += c
+        _euler_segment(W, S, indptr, cols.astype(np.int64), data, w0 / noise.lam, noise.sigma / noise.lam,
+                       conserved, bi, bj, steps, (t_next - t) / steps)
         t = t_next
-        record(t_next, W.T)
+        record(t_next, W)
+
+
+@njit(inline="always")
+def _xo_bits(S, r):
+    """One xoshiro256+ step of realisation ``r``'s state ``S[r]``: the raw 64-bit output."""
+    s0, s1, s2, s3 = S[r, 0], S[r, 1], S[r, 2], S[r, 3]
+    result = s0 + s3
+    t = s1 << np.uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = (s3 << np.uint64(45)) | (s3 >> np.uint64(19))
+    S[r, 0], S[r, 1], S[r, 2], S[r, 3] = s0, s1, s2, s3
+    return result
+
+
+@njit(cache=True, nogil=True)
+def _euler_segment(W, S, indptr, indices, data, src, sig, conserved, bi, bj, steps, dt):
+    """``steps`` Ito Euler steps of ``dt`` for every realisation (rows of ``W``, in place):
+    ``w += dt (src - A w) + kick``, ``kick_i = sig w_i sqrt(dt) z_i`` (multiplicative) or the
+    bond transfers ``J_b = sig w_b sqrt(dt) z_b`` moved from ``bi`` to ``bj`` (conserved).
+
+    ``z = +-1`` with probability 1/2 each (the simplified weak Euler scheme, Kloeden & Platen
+    1992 sec. 14.1: the two-point increments match the Gaussian's first moments, so the weak
+    order stays 1), 32 signs from the upper half of each generator output.  A multiplicative
+    step ``w (1 +- sig sqrt(dt))`` then never turns a weight negative while ``sig sqrt(dt) < 1``.
+    """
+    R, n = W.shape
+    sq = math.sqrt(dt)
+    nz = bi.size if conserved else n
+    z = np.empty(nz)
+    new = np.empty(n)
+    for r in range(R):
+        w = W[r]
+        for _ in range(steps):
+            for k0 in range(0, nz, 32):
+                bits = _xo_bits(S, r) >> np.uint64(32)
+                for k in range(k0, min(k0 + 32, nz)):
+                    z[k] = 1.0 if (bits & np.uint64(1)) else -1.0
+                    bits >>= np.uint64(1)
+            for i in range(n):
+                acc = 0.0
+                for k in range(indptr[i], indptr[i + 1]):
+                    acc += data[k] * w[indices[k]]
+                new[i] = w[i] + dt * (src - acc)
+            if conserved:
+                for b in range(nz):
+                    i, j = bi[b], bj[b]
+                    wj = w[j] if j < n else 0.0
+                    J = sig * 0.5 * (w[i] + wj) * sq * z[b]
+                    new[i] -= J
+                    if j < n:
+                        new[j] += J
+            else:
+                for i in range(n):
+                    new[i] += sig * w[i] * sq * z[i]
+            for i in range(n):
+                w[i] = new[i]
 
 
 def stationary_mean(g: Grid, noise: Noise, w0: float) -> np.ndarray:

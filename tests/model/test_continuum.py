@@ -189,12 +189,13 @@ def test_multiplicative_scheme_mean_and_weak_order(kind):
     g = grid(lat)
     depth = 60
     noise = Noise(kind, 0.3, step=1.0)
+    R = 4000  # multiplicative weights are heavy-tailed: enough realisations for the SE to hold
     st = simulate_continuum(lat, noise, 1.0, Observables(depths=(depth,), profile_depths=(depth,)),
-                            range(400), seed=8, key=(4, 4))
-    mean = st.profile_w.total()[0] / 400
-    sd = np.sqrt(st.profile_w2.total()[0] / 400 - mean**2)
+                            range(R), seed=8, key=(4, 4))
+    mean = st.profile_w.total()[0] / R
+    sd = np.sqrt(st.profile_w2.total()[0] / R - mean**2)
     expect = _euler_mean(g, noise, 1.0, depth, 1.0)
-    assert np.all(np.abs(mean - expect) < 4 * sd / math.sqrt(400))
+    assert np.all(np.abs(mean - expect) < 4 * sd / math.sqrt(R))
     m = modes(g, noise, 1.0)
     a0 = np.full(g.n, 1.0) @ m.vectors
     exact = m.vectors @ (np.exp(-m.rates * depth) * a0 + m.source * (-np.expm1(-m.rates * depth)) / m.rates)
