@@ -42,7 +42,7 @@ with step ``step`` (Ito; two-point increments, weak order 1; stable for
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -419,18 +419,15 @@ def stable_step(g: Grid, noise: Noise) -> float:
 def _run_multiplicative(g, noise, w0, events, seeds, w, record):
     """Ito simplified weak Euler in real space (Numba, :func:`_euler_segment`); one xoshiro256+
     stream per realisation, seeded as the q-model's (``seeds``: ``(4, R)`` states)."""
+    from scipy import sparse
+
     gam = (noise.gamma or g.gamma) / noise.lam
     tau = noise.step if noise.step is not None else 1.0
     if tau > stable_step(g, noise) * (1 + 1e-12):
         raise ValueError(f"step {tau:g} is above the Euler stability limit {stable_step(g, noise):g} "
                          f"for Gamma = {gam * noise.lam:g} on this grid")
     R, n = w.shape
-    A = gam * g.laplacian()  # the drift is src - A w
-    rows, cols = np.nonzero(A)
-    order = np.lexsort((cols, rows))
-    rows, cols = rows[order], cols[order]
-    indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int64)
-    data = A[rows, cols].copy()
+    A = sparse.csr_matrix(gam * g.laplacian())  # the drift is src - A w
     if noise.kind == "conserved":
         # bonds: each (i, k) with i < neighbour, and every wall bond once; a bond's transfer
         # leaves its first end and arrives at the second (or the wall, index n, which counts 0)
@@ -449,8 +446,8 @@ def _run_multiplicative(g, noise, w0, events, seeds, w, record):
         if t_next == 0:
             continue
         steps = max(1, int(math.ceil((t_next - t) / tau - 1e-9)))
-        _euler_segment(W, S, indptr, cols.astype(np.int64), data, w0 / noise.lam, noise.sigma / noise.lam,
-                       conserved, bi, bj, steps, (t_next - t) / steps)
+        _euler_segment(W, S, A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data,
+                       w0 / noise.lam, noise.sigma / noise.lam, conserved, bi, bj, steps, (t_next - t) / steps)
         t = t_next
         record(t_next, W)
 
@@ -545,6 +542,3 @@ def stationary_variances(g: Grid, noise: Noise, w0: float = 1.0) -> dict[str, fl
     c = m.vectors.sum(axis=0) / g.n
     return {"width2": float(var.sum() / g.n), "dW2": float((var * c**2).sum())}
 
-
-def with_step(noise: Noise, step: float) -> Noise:
-    return replace(noise, step=step)

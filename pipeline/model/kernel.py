@@ -740,6 +740,19 @@ def chained_parities(targets, n_active, sink):
     return out
 
 
+@njit(inline="always")
+def _init_rows(nxt, rows, w0):
+    """Set the rows a carry loop does not store: ``rows[0]`` of them, listed from ``rows[1]`` on;
+    beads below get ``w0``, the wall row 0."""
+    sink = nxt.shape[0] // BLOCK - 1
+    for k in range(rows[0]):
+        r = rows[1 + k]
+        v = 0.0 if r == sink else w0
+        rb = _U(r) * UB
+        for l0 in range(BLOCK):
+            nxt[rb + _U(l0)] = v
+
+
 def _chain_scatter(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):  # pragma: no cover
     raise NotImplementedError
 
@@ -753,13 +766,7 @@ def _chain_scatter_impl(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0,
             r, init = runs
             if r[0, 0] == 0:
                 return False
-            sink = nxt.shape[0] // BLOCK - 1
-            for k in range(init[0]):
-                row = init[1 + k]
-                v = 0.0 if row == sink else w0
-                rb = _U(row) * UB
-                for l0 in range(BLOCK):
-                    nxt[rb + _U(l0)] = v
+            _init_rows(nxt, init, w0)
             _scatter4_paired(w, nxt, targets, p, r, s, dist, alpha, lg, q, w0)
             return True
         return paired
@@ -771,13 +778,7 @@ def _chain_scatter_impl(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0,
     def impl(N, chain, runs, w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, lg):
         if chain[0] == 0:
             return False
-        sink = nxt.shape[0] // BLOCK - 1
-        for k in range(chain[1]):
-            r = chain[2 + k]
-            v = 0.0 if r == sink else w0
-            rb = _U(r) * UB
-            for l0 in range(BLOCK):
-                nxt[rb + _U(l0)] = v
+        _init_rows(nxt, chain[1:], w0)
         _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, q, w0)
         return True
 
