@@ -133,13 +133,27 @@ def exact_values(sizes: tuple[int, int]) -> tuple[dict[str, float], float]:
     return out, time.process_time() - c0
 
 
-def _slope(cost: np.ndarray, err: np.ndarray) -> tuple[float, float]:
-    ok = np.isfinite(err) & (err > 0) & (cost > 0)
+def _slope(cost: np.ndarray, err: np.ndarray, log_se: np.ndarray) -> tuple[float, float]:
+    """Log-log slope of error against cost and its standard error, weighted least squares with
+    each point's own sampling error of ``log(err)`` (``log_se``, from its replicas): a residual
+    standard error from three to five points would itself be too uncertain to test against."""
+    ok = np.isfinite(err) & (err > 0) & (cost > 0) & np.isfinite(log_se) & (log_se > 0)
     if ok.sum() < 3:
         return math.nan, math.nan
     x, y = np.log(cost[ok]), np.log(err[ok])
-    (s, c), cov = np.polyfit(x, y, 1, cov=True)
+    (s, c), cov = np.polyfit(x, y, 1, w=1.0 / log_se[ok], cov="unscaled")
     return float(s), float(math.sqrt(cov[0, 0]))
+
+
+def _rms_and_log_se(dev: np.ndarray) -> tuple[float, float]:
+    """RMS of the replicas' deviations and the standard error of its logarithm (delta method:
+    ``SE(log rms) = SE(mean dev^2) / (2 mean dev^2)``, so heavy tails count)."""
+    dev = dev[np.isfinite(dev)]
+    if dev.size < 2:
+        return (float(np.sqrt(np.mean(dev**2))) if dev.size else math.nan), math.nan
+    sq = dev**2
+    m = float(sq.mean())
+    return math.sqrt(m), float(sq.std(ddof=1) / math.sqrt(sq.size) / (2 * m)) if m > 0 else math.nan
 
 
 def strategies(quick: bool) -> dict[str, list[Config]]:
@@ -156,8 +170,10 @@ def strategies(quick: bool) -> dict[str, list[Config]]:
 
 
 def bench_accuracy(quick: bool = False, replicas: int | None = None, log=print) -> dict:
-    """Every strategy's (CPU-seconds, error) points and fitted log-log slope, per quantity."""
-    K = replicas or 8
+    """Every strategy's (CPU-seconds, error) points and fitted log-log slope, per quantity.
+    ``replicas`` per rung: 8, or 24 with ``quick`` (cheap rungs; enough for the slope's standard
+    error, about 0.1, to test the ``-1/2`` law)."""
+    K = replicas or (24 if quick else 8)
     plan = strategies(quick)
     sizes = plan["realisations (float64)"][0].sizes
     exact, exact_cpu = exact_values(sizes)
@@ -177,14 +193,13 @@ def bench_accuracy(quick: bool = False, replicas: int | None = None, log=print) 
             for k in range(K):
                 e, c = estimate(cfg, seed=1000 * (i + 1) + k, work=work)
                 ests.append(e), cpus.append(c)
-            err = {}
+            err, err_log_se = {}, {}
             for qn in QUANTITIES:
                 dev = np.array([e.get(qn, math.nan) - exact_all[qn] for e in ests])
-                dev = dev[np.isfinite(dev)]
-                err[qn] = float(np.sqrt(np.mean(dev**2))) if dev.size else math.nan
+                err[qn], err_log_se[qn] = _rms_and_log_se(dev)
             rungs.append({"config": cfg.__dict__ | {"sizes": list(cfg.sizes)},
                           "cpu_seconds": float(np.mean(cpus)), "site_updates": float(sum(work)) / K,
-                          "error": err})
+                          "error": err, "error_log_se": err_log_se})
             log(f"  {name:24s} R={cfg.realisations:5d} window={cfg.window_L2:4g} L^2  "
                 f"{np.mean(cpus):8.3f} CPU-s  " + " ".join(f"{q}={err[q]:.3g}" for q in ("b", "W_s", "zeta")))
         results.append({"strategy": name, "rungs": rungs})
@@ -195,12 +210,13 @@ def bench_accuracy(quick: bool = False, replicas: int | None = None, log=print) 
             cost = np.array([r["cpu_seconds"] for r in res["rungs"]])
             updates = np.array([r["site_updates"] for r in res["rungs"]])
             err = np.array([r["error"][qn] for r in res["rungs"]])
+            log_se = np.array([r["error_log_se"][qn] for r in res["rungs"]])
             if qn == "tail_rate" and res["strategy"] == "single depth":
                 continue  # no histogram without a window
             # the slope against the work (deterministic; CPU time follows it linearly, see the
             # scaling benchmark), and against the measured CPU-seconds (noisy on short runs)
-            s, se = _slope(updates, err)
-            sc, sce = _slope(cost, err)
+            s, se = _slope(updates, err, log_se)
+            sc, sce = _slope(cost, err, log_se)
             rows.append({"strategy": res["strategy"], "points": [[float(a), float(b)] for a, b in zip(cost, err)],
                          "site_updates": [float(u) for u in updates],
                          "slope": s, "slope_se": se, "slope_cpu": sc, "slope_cpu_se": sce})

@@ -24,7 +24,7 @@ from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 """Bump when a task file's content would change for the same task (kernel, statistics, layout)."""
 
 # What each scene reads.  "depths": every realisation's W(t) on the depth schedule; "stationary":

@@ -47,8 +47,9 @@ def test_accuracy_quick_writes_points_and_slopes_per_quantity(accuracy):
 
 def test_errors_fall_as_the_inverse_square_root_of_cost(accuracy):
     """More realisations: the log-log slope of RMS error against the work (site-updates, which
-    CPU-seconds follow linearly) is -1/2 within 3 standard errors of the fit (each point: 8
-    replicas; fixed seeds, so the test is deterministic)."""
+    CPU-seconds follow linearly) is -1/2 within 3 standard errors (each point: 24 replicas, the
+    slope's standard error from their spread, about 0.1; fixed seeds, so the test is
+    deterministic).  An error floor (a bias, a stale reference) would flatten the slope."""
     res, _ = accuracy
     for name, entry in res["accuracy"]["quantities"].items():
         s = next(x for x in entry["strategies"] if x["strategy"] == "realisations (float64)")

@@ -285,7 +285,7 @@ def simulate(
         ww, wwc, ww2, ww2c = (np.zeros((P, nw)) for _ in range(4))
         wc = np.zeros(P, dtype=np.int64)
         hc = np.zeros((n_bins + 2, BLOCK), dtype=np.int64)
-        status, depth = kernel.run_block(
+        status, depth = kernel.call_run_block(
             w, nxt, lattice.targets, lattice.n_active, w0c, q_dist.code, q_dist.kernel_alpha,
             lattice.N, s, depth_max, rec, rm, ra, rr, prof, pw, pw2, win[0], win[1],
             int(obs.window_stride), ww, wwc, ww2, ww2c, wc, hist is not None, hist.lo if hist else 0.0,

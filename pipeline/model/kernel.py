@@ -8,8 +8,16 @@ realisation (lane) owns one xoshiro256+ generator (Blackman & Vigna 2018; double
 lattice runs the same loop: bead ``j`` scatters ``q_k w_j`` onto ``targets[p, j, k]``; the row
 ``n_sites`` is the wall, whose content is the load absorbed in that layer.
 
-The last of a bead's ``N`` shares is ``w_j`` minus the others, so each bead passes on exactly its
-load up to one rounding per share and the total weight is conserved to rounding.
+A bead's ``N`` shares sum to its load up to one rounding per share (the last is ``w_j`` minus the
+others, or, for uniform fractions, the spacings of cumulative shares), so the total weight is
+conserved to rounding.
+
+Where the time goes (``python -m pipeline bench engine``): the loops are bound by vector
+arithmetic, so the fast paths save operations: carry loops that store each bead below once
+(:func:`_scatter2_chained`, :func:`_scatter4_paired`); several uniforms from one generator
+output, made by bit placement rather than conversion (:func:`_units2`, :func:`_units3`); shares
+as single FMAs; and, for N = 2, two beads' fractions from one output.  Results depend on FMA
+contraction (``_CONTRACT``): bit for bit reproducible on one CPU type, equal to rounding across.
 """
 
 from __future__ import annotations
@@ -17,8 +25,9 @@ from __future__ import annotations
 from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
 
 import numpy as np
-from numba import literally, njit, types
-from numba.extending import overload
+from llvmlite import ir as llvm_ir
+from numba import literally, njit, typeof, types
+from numba.extending import intrinsic, overload
 
 from .qdist import DIRICHLET, FIXED, SINGULAR, UNIFORM
 
@@ -64,32 +73,68 @@ def _next_double(s, l):
     return np.float64(_next_bits(s, l) >> _U(11)) * _TWO_M53
 
 
-_TWO_M26 = 1.0 / 67108864.0
-_TWO_M21 = 1.0 / 2097152.0
+@intrinsic
+def _bits_as_double(typingctx, bits):
+    """The float64 whose IEEE-754 bit pattern is the uint64 ``bits`` (a reinterpretation, no
+    conversion instruction)."""
+    if bits != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.DoubleType())
+
+    return types.float64(types.uint64), codegen
+
+
+# A *unit draw* is ``m = 1 + u`` in [1, 2): bits of a generator output placed in the mantissa under
+# the exponent of 1.0, with the cell's midpoint bit set, so ``u = m - 1 = (k + 1/2) 2^-b`` exactly
+# (``u`` and ``1 - u`` have the same law).  Two integer operations per uniform (a shift, and one
+# AND-OR that AVX-512 does in one instruction) instead of a conversion and a multiply; a share is
+# then ``u w = fma(m, w, -w)``, exactly the rounded product ``(m - 1) w`` (the scatter loops are
+# compiled with FMA contraction, ``_CONTRACT``).  Upper output bits only: xoshiro256+'s lowest
+# bits are its weak ones.
+_ONE = 0x3FF0000000000000
+_MASK26 = _U(((1 << 26) - 1) << 26)
+_ONE_MID26 = _U(_ONE | (1 << 25))
+_MASK21 = _U(((1 << 21) - 1) << 31)
+_ONE_MID21 = _U(_ONE | (1 << 30))
+
+_CONTRACT = {"contract"}
+"""LLVM fast-math flag of the scatter loops: fuse ``m w - w`` into one FMA (single-use products
+only, so a share that is also subtracted from the remainder is never fused on one side only)."""
+
+
+@njit(inline="always")
+def _units2(s, l):
+    """Two unit draws from one output: bits 63-38 and 37-12, a 2^26 grid, which moves the
+    moments of the fractions by O(2^-52), below float64 resolution of any estimate."""
+    r = _next_bits(s, l)
+    return (_bits_as_double(((r >> _U(12)) & _MASK26) | _ONE_MID26),
+            _bits_as_double(((r << _U(14)) & _MASK26) | _ONE_MID26))
+
+
+@njit(inline="always")
+def _units3(s, l):
+    """Three unit draws from one output: bits 63-43, 42-22, 21-1, a 2^21 grid (moments moved
+    by O(2^-42), far below any statistical error)."""
+    r = _next_bits(s, l)
+    return (_bits_as_double(((r >> _U(12)) & _MASK21) | _ONE_MID21),
+            _bits_as_double(((r << _U(9)) & _MASK21) | _ONE_MID21),
+            _bits_as_double(((r << _U(30)) & _MASK21) | _ONE_MID21))
 
 
 @njit(inline="always")
 def _split2(s, l):
-    """Two uniforms from one draw: bits 63-38 and 37-12 (the upper bits; xoshiro256+'s lowest
-    bits are its weak ones), each the midpoint ``(k + 1/2) 2^-26`` of its cell, so ``u`` and
-    ``1 - u`` have the same law.  A grid of 2^26 cells moves the moments of the fractions
-    by O(2^-52), below float64 resolution of any estimate; it halves the generator's cost."""
-    r = _next_bits(s, l)
-    a = np.float64(r >> _U(38)) + 0.5
-    b = np.float64((r >> _U(12)) & _U(0x3FFFFFF)) + 0.5
-    return a * _TWO_M26, b * _TWO_M26
+    """Two uniforms ``(k + 1/2) 2^-26`` from one draw (see :func:`_units2`)."""
+    a, b = _units2(s, l)
+    return a - 1.0, b - 1.0
 
 
 @njit(inline="always")
 def _split3(s, l):
-    """Three uniforms from one draw: bits 63-43, 42-22, 21-1, cell midpoints of a 2^21 grid
-    (moments moved by O(2^-42), far below any statistical error; a third of the generator's
-    cost).  Used for N = 4, where three uniforms per bead made the generator half the time."""
-    r = _next_bits(s, l)
-    a = np.float64(r >> _U(43)) + 0.5
-    b = np.float64((r >> _U(22)) & _U(0x1FFFFF)) + 0.5
-    c = np.float64((r >> _U(1)) & _U(0x1FFFFF)) + 0.5
-    return a * _TWO_M21, b * _TWO_M21, c * _TWO_M21
+    """Three uniforms ``(k + 1/2) 2^-21`` from one draw (see :func:`_units3`)."""
+    a, b, c = _units3(s, l)
+    return a - 1.0, b - 1.0, c - 1.0
 
 
 @njit
@@ -290,7 +335,105 @@ def _fractions_impl(dist, N, s, l, alpha, lg):
     return impl
 
 
+def _shares(dist, N, s, l, alpha, lg, wj):  # pragma: no cover - resolved at compile time
+    raise NotImplementedError
+
+
 @njit
+def _exchange(a, b):
+    """``(min, max)`` of two unit draws from one comparison (draws are never NaN).  Left to
+    LLVM to inline (a conditional expression inlined by Numba upsets its IR checks)."""
+    k = a < b
+    return (a if k else b), (b if k else a)
+
+
+@njit(inline="always")
+def _uniform_shares3(s, l, wj):
+    # spacings of two sorted uniforms, from cumulative shares (one FMA each, see _units2)
+    a, b = _units2(s, l)
+    lo, hi = _exchange(a, b)
+    c1 = lo * wj - wj
+    c2 = hi * wj - wj
+    return c1, c2 - c1, wj - c2
+
+
+@njit(inline="always")
+def _uniform_shares4(s, l, wj):
+    # spacings of three sorted uniforms (three compare-exchanges), from cumulative shares
+    a, b, c = _units3(s, l)
+    lo, hi = _exchange(a, b)
+    x1, t = _exchange(lo, c)
+    mid, top = _exchange(t, hi)
+    c1 = x1 * wj - wj
+    c2 = mid * wj - wj
+    c3 = top * wj - wj
+    return c1, c2 - c1, c3 - c2, wj - c3
+
+
+@overload(_shares, inline="always")
+def _shares_impl(dist, N, s, l, alpha, lg, wj):
+    """The ``N`` shares ``q_k w_j`` a bead passes on (lane ``l``), summing to ``w_j`` up to one
+    rounding per share (eq. 2): the last is ``w_j`` minus the others, or for uniform fractions
+    the spacings of the cumulative shares ``c_k = u_(k) w_j`` of sorted unit draws, each one FMA
+    (so ``c_k`` is the exactly rounded ``u_(k) w_j`` and every share is >= 0)."""
+    if not isinstance(dist, types.IntegerLiteral) or not isinstance(N, types.IntegerLiteral):
+        return None
+    d, n = dist.literal_value, N.literal_value
+    if d == UNIFORM and n == 3:
+        return lambda dist, N, s, l, alpha, lg, wj: _uniform_shares3(s, l, wj)
+    if d == UNIFORM and n == 4:
+        return lambda dist, N, s, l, alpha, lg, wj: _uniform_shares4(s, l, wj)
+    f = _FRACTIONS[(d, n)]
+    if n == 2:
+        def shares2(dist, N, s, l, alpha, lg, wj):
+            a = f(s, l, alpha, lg) * wj
+            return a, wj - a
+        return shares2
+    if n == 3:
+        def shares3(dist, N, s, l, alpha, lg, wj):
+            q0, q1 = f(s, l, alpha, lg)
+            a0 = q0 * wj
+            a1 = q1 * wj
+            return a0, a1, (wj - a0) - a1
+        return shares3
+
+    def shares4(dist, N, s, l, alpha, lg, wj):
+        q0, q1, q2 = f(s, l, alpha, lg)
+        a0 = q0 * wj
+        a1 = q1 * wj
+        a2 = q2 * wj
+        return a0, a1, a2, ((wj - a0) - a1) - a2
+    return shares4
+
+
+def _shares_pair(dist, s, l, alpha, lg, wa, wb):  # pragma: no cover - resolved at compile time
+    raise NotImplementedError
+
+
+@njit(inline="always")
+def _uniform_shares_pair(s, l, wa, wb):
+    a, b = _units2(s, l)
+    return a * wa - wa, b * wb - wb
+
+
+@overload(_shares_pair, inline="always")
+def _shares_pair_impl(dist, s, l, alpha, lg, wa, wb):
+    """First shares of two N = 2 beads (loads ``wa``, ``wb``): uniform ``q`` takes both fractions
+    from one generator output (:func:`_units2`, half the generator's cost per bead); any other
+    distribution draws for each bead in turn."""
+    if not isinstance(dist, types.IntegerLiteral):
+        return None
+    if dist.literal_value == UNIFORM:
+        return lambda dist, s, l, alpha, lg, wa, wb: _uniform_shares_pair(s, l, wa, wb)
+    f = _FRACTIONS[(dist.literal_value, 2)]
+
+    def pair(dist, s, l, alpha, lg, wa, wb):
+        a = f(s, l, alpha, lg) * wa
+        return a, f(s, l, alpha, lg) * wb
+    return pair
+
+
+@njit(fastmath=_CONTRACT)
 def _scatter2(w, nxt, targets, p, n_src, s, dist, alpha, lg):
     for j in range(n_src):
         jb = _U(j) * UB
@@ -298,38 +441,51 @@ def _scatter2(w, nxt, targets, p, n_src, s, dist, alpha, lg):
         t1 = _U(targets[p, j, 1]) * UB
         for l0 in range(BLOCK):
             l = _U(l0)
-            u = _fractions(dist, 2, s, l, alpha, lg)
-            wj = w[jb + l]
-            a = u * wj
+            a, b = _shares(dist, 2, s, l, alpha, lg, w[jb + l])
             nxt[t0 + l] += a
-            nxt[t1 + l] += wj - a
+            nxt[t1 + l] += b
 
 
-@njit
+@njit(fastmath=_CONTRACT)
 def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
     """N = 2 when bead ``j``'s second target is bead ``j + 1``'s first (a chain; see
     :func:`chained_parities`).  Bead ``t0(j)``, ``j >= 1``, then receives exactly
     ``w0 + (w_{j-1} - a_{j-1}) + a_j``, so it is *stored* once (no read-modify-write and no
-    initialisation pass; the carry stays in registers).  Bead 0's first share and the last
-    bead's second share are added at the end; the caller has initialised the other rows."""
+    initialisation pass).  Beads go in pairs, ``(0, 1), (2, 3), ...`` (the last alone when the
+    layer is odd), whose first shares come from one draw (:func:`_shares_pair`); within a pair
+    the carry stays in registers.  Bead 0's first share and the last bead's second share are
+    added at the end; the caller has initialised the other rows."""
     first = carry[UB:]
+    t1 = _U(targets[p, 1, 0]) * UB
     for l0 in range(BLOCK):
         l = _U(l0)
-        u = _fractions(dist, 2, s, l, alpha, lg)
-        wj = w[l]
-        a = u * wj
+        wa = w[l]
+        wb = w[UB + l]
+        a, b = _shares_pair(dist, s, l, alpha, lg, wa, wb)
         first[l] = a
-        carry[l] = wj - a
-    for j in range(1, n_src):
-        jb = _U(j) * UB
-        t0 = _U(targets[p, j, 0]) * UB
+        nxt[t1 + l] = (w0 + (wa - a)) + b
+        carry[l] = wb - b
+    n_pairs = n_src // 2
+    for k in range(1, n_pairs):
+        jb = _U(2 * k) * UB
+        ta = _U(targets[p, 2 * k, 0]) * UB
+        tb = _U(targets[p, 2 * k + 1, 0]) * UB
         for l0 in range(BLOCK):
             l = _U(l0)
-            u = _fractions(dist, 2, s, l, alpha, lg)
-            wj = w[jb + l]
-            a = u * wj
-            nxt[t0 + l] = (w0 + carry[l]) + a
-            carry[l] = wj - a
+            wa = w[jb + l]
+            wb = w[jb + UB + l]
+            a, b = _shares_pair(dist, s, l, alpha, lg, wa, wb)
+            nxt[ta + l] = (w0 + carry[l]) + a
+            nxt[tb + l] = (w0 + (wa - a)) + b
+            carry[l] = wb - b
+    if n_src % 2 == 1:
+        jb = _U(n_src - 1) * UB
+        ta = _U(targets[p, n_src - 1, 0]) * UB
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            a, b = _shares(dist, 2, s, l, alpha, lg, w[jb + l])
+            nxt[ta + l] = (w0 + carry[l]) + a
+            carry[l] = b
     t0 = _U(targets[p, 0, 0]) * UB
     t1 = _U(targets[p, n_src - 1, 1]) * UB
     for l0 in range(BLOCK):
@@ -344,11 +500,7 @@ def _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, store_a, stor
     below with ``carry + share``, stored (with ``w0``) where this is its first touch, else added."""
     for l0 in range(BLOCK):
         l = _U(l0)
-        q0, q1, q2 = _fractions(dist, 4, s, l, alpha, lg)
-        wj = w[jb + l]
-        a0 = q0 * wj
-        a1 = q1 * wj
-        a2 = q2 * wj
+        a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
         if store_a:
             nxt[ta + l] = (w0 + ca[l]) + a0
         else:
@@ -358,10 +510,10 @@ def _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, store_a, stor
         else:
             nxt[tb + l] += cb[l] + a2
         ca[l] = a1
-        cb[l] = ((wj - a0) - a1) - a2
+        cb[l] = a3
 
 
-@njit
+@njit(fastmath=_CONTRACT)
 def _scatter4_paired(w, nxt, targets, p, runs, s, dist, alpha, lg, carry, w0):
     """N = 4 (the body-centred box and disk) along runs of beads ``j`` whose targets 0, 1 and
     2, 3 are chained pairs, ``t0(j) = t1(j - 1)`` and ``t2(j) = t3(j - 1)`` (one row of the
@@ -380,15 +532,11 @@ def _scatter4_paired(w, nxt, targets, p, runs, s, dist, alpha, lg, carry, w0):
         t2 = _U(targets[p, j0, 2]) * UB
         for l0 in range(BLOCK):
             l = _U(l0)
-            q0, q1, q2 = _fractions(dist, 4, s, l, alpha, lg)
-            wj = w[jb + l]
-            a0 = q0 * wj
-            a1 = q1 * wj
-            a2 = q2 * wj
+            a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
             nxt[t0 + l] += a0
             nxt[t2 + l] += a2
             ca[l] = a1
-            cb[l] = ((wj - a0) - a1) - a2
+            cb[l] = a3
         # four copies of the loop, so that each is branch-free (vectorised)
         for j in range(j0 + 1, j1):
             jb = _U(j) * UB
@@ -410,7 +558,7 @@ def _scatter4_paired(w, nxt, targets, p, runs, s, dist, alpha, lg, carry, w0):
             nxt[t3 + l] += cb[l]
 
 
-@njit
+@njit(fastmath=_CONTRACT)
 def _scatter3(w, nxt, targets, p, n_src, s, dist, alpha, lg):
     for j in range(n_src):
         jb = _U(j) * UB
@@ -419,16 +567,13 @@ def _scatter3(w, nxt, targets, p, n_src, s, dist, alpha, lg):
         t2 = _U(targets[p, j, 2]) * UB
         for l0 in range(BLOCK):
             l = _U(l0)
-            q0, q1 = _fractions(dist, 3, s, l, alpha, lg)
-            wj = w[jb + l]
-            a0 = q0 * wj
-            a1 = q1 * wj
+            a0, a1, a2 = _shares(dist, 3, s, l, alpha, lg, w[jb + l])
             nxt[t0 + l] += a0
             nxt[t1 + l] += a1
-            nxt[t2 + l] += (wj - a0) - a1
+            nxt[t2 + l] += a2
 
 
-@njit
+@njit(fastmath=_CONTRACT)
 def _scatter4(w, nxt, targets, p, n_src, s, dist, alpha, lg):
     for j in range(n_src):
         jb = _U(j) * UB
@@ -438,15 +583,11 @@ def _scatter4(w, nxt, targets, p, n_src, s, dist, alpha, lg):
         t3 = _U(targets[p, j, 3]) * UB
         for l0 in range(BLOCK):
             l = _U(l0)
-            q0, q1, q2 = _fractions(dist, 4, s, l, alpha, lg)
-            wj = w[jb + l]
-            a0 = q0 * wj
-            a1 = q1 * wj
-            a2 = q2 * wj
+            a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
             nxt[t0 + l] += a0
             nxt[t1 + l] += a1
             nxt[t2 + l] += a2
-            nxt[t3 + l] += ((wj - a0) - a1) - a2
+            nxt[t3 + l] += a3
 
 
 def _scatter(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):  # pragma: no cover
@@ -522,6 +663,30 @@ def run_block(
         rec_depths, rec_mean, rec_absorbed, rec_residual, prof_depths, prof_w, prof_w2,
         win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
         hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts)
+
+
+_SPECIALISED: dict = {}
+
+
+def call_run_block(*args):
+    """Call :func:`run_block` (same arguments, same result) through its compiled specialisation.
+
+    ``run_block`` specialises on ``dist`` and ``N`` (``numba.literally``), and Numba's dispatcher
+    finds that specialisation only after re-running its front end on every call (~5 ms, longer than
+    a small block's whole run).  So the first call per argument types goes through the dispatcher,
+    and later ones straight to the specialisation it compiled (or loaded from the cache)."""
+    key = tuple(typeof(a) for a in args) + (args[5], args[7])
+    entry = _SPECIALISED.get(key)
+    if entry is not None:
+        return entry(*args)
+    result = run_block(*args)
+    found = [cres.entry_point for sig, cres in run_block.overloads.items()
+             if len(sig) == len(args) and sig[5] == types.literal(args[5])
+             and sig[7] == types.literal(args[7])
+             and all(types.unliteral(t) == k for t, k in zip(sig, key))]
+    if len(found) == 1:
+        _SPECIALISED[key] = found[0]
+    return result
 
 
 @njit(nogil=True)

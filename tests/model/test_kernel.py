@@ -105,3 +105,80 @@ def test_split_draws_are_uniform_and_uncorrelated(three):
     assert np.all(np.abs(off) < 4 / np.sqrt(n))
     # symmetric cells: u and 1 - u have the same law, to the grid
     assert abs(np.mean(u < 0.25) - np.mean(u > 0.75)) < 4 * np.sqrt(2 * 0.25 * 0.75 / (n * u.shape[1]))
+
+
+@njit(fastmath=K._CONTRACT)
+def _uniform_shares(n, seed_state, weights, N):
+    """Shares from the kernel's uniform N = 3, 4 and paired N = 2 paths (compiled with the scatter
+    loops' flags), beside the sorted unit draws taken from an identical copy of the stream."""
+    s = seed_state.copy()
+    t = seed_state.copy()
+    shares = np.zeros((n, 4))
+    units = np.zeros((n, 3))
+    for i in range(n):
+        l = np.uint64(i % K.BLOCK)
+        w = weights[i]
+        if N == 2:
+            a, b = K._uniform_shares_pair(s, l, w, 2.0 * w)
+            shares[i, 0] = a
+            shares[i, 1] = b
+            units[i, 0], units[i, 1] = K._units2(t, l)
+        elif N == 3:
+            shares[i, 0], shares[i, 1], shares[i, 2] = K._uniform_shares3(s, l, w)
+            x, y = K._units2(t, l)
+            units[i, 0], units[i, 1] = min(x, y), max(x, y)
+        else:
+            shares[i, 0], shares[i, 1], shares[i, 2], shares[i, 3] = K._uniform_shares4(s, l, w)
+            x, y, z = K._units3(t, l)
+            units[i, 0] = min(x, y, z)
+            units[i, 2] = max(x, y, z)
+            units[i, 1] = x + y + z - units[i, 0] - units[i, 2]  # exact on the unit grid
+    return shares, units
+
+
+@pytest.mark.parametrize("N", [2, 3, 4])
+def test_uniform_shares_are_exact_products_of_the_sorted_draws(N):
+    """Every cumulative share is the exactly rounded ``u_(k) w`` (one FMA: ``m w - w`` with
+    ``m = 1 + u``), every share is >= 0 and a bead passes on its load to within one rounding
+    per share.  Fails if the FMA is not fused (then ``m w`` is rounded first) or a draw is
+    sorted wrongly."""
+    from pipeline.model.engine import seed_states
+
+    n = 20_000
+    rng = np.random.default_rng(3)
+    w = rng.gamma(2.0, 1.0, n) * 10.0 ** rng.uniform(-30, 30, n)
+    s = np.ascontiguousarray(seed_states(5, (2,), range(K.BLOCK))).ravel()
+    shares, units = _uniform_shares(n, s, w, N)
+    u = units - 1.0  # exact: m in [1, 2)
+    if N == 2:
+        assert np.array_equal(shares[:, 0], u[:, 0] * w)
+        assert np.array_equal(shares[:, 1], u[:, 1] * (2.0 * w))
+        return
+    k = N - 1
+    cumulative = np.cumsum(shares[:, :k], axis=1)
+    first = shares[:, 0]
+    assert np.array_equal(first, u[:, 0] * w)
+    assert (shares[:, :N] >= 0).all()
+    # cumulative shares telescope: c_k = u_(k) w up to the roundings of the differences
+    np.testing.assert_allclose(cumulative, u[:, :k] * w[:, None], rtol=4 * 2.0**-52 * k, atol=0)
+    np.testing.assert_allclose(shares[:, :N].sum(axis=1), w, rtol=2 * N * 2.0**-52, atol=0)
+
+
+def test_specialised_entry_gives_the_dispatchers_result():
+    """``call_run_block`` reaches the same compiled specialisation as Numba's dispatcher (same
+    weights, bit for bit, every block after the first) and keeps one per argument types."""
+    lat = make_lattice("box", 5, "absorbing")
+    obs = Observables(depths=(1, 30))
+    a = simulate(lat, QDist("uniform"), 1.0, obs, range(70), keep_final=True)  # 3 blocks
+    key_count = len(K._SPECIALISED)
+    assert key_count >= 1
+    original = K.call_run_block
+    try:
+        K.call_run_block = K.run_block  # the dispatcher, every call
+        b = simulate(lat, QDist("uniform"), 1.0, obs, range(70), keep_final=True)
+    finally:
+        K.call_run_block = original
+    assert np.array_equal(a.final_weights, b.final_weights)
+    assert np.array_equal(a.mean_weight, b.mean_weight)
+    simulate(make_lattice("chain", 6, "periodic"), QDist("fixed"), 1.0, obs, range(3))
+    assert any(key[-2:] == (QDist("fixed").code, 2) for key in K._SPECIALISED)
