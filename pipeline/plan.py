@@ -20,7 +20,7 @@ import numpy as np
 from .model.continuum import Noise, continuum_lattice
 from .model.engine import Histogram, Observables
 from .model.kernel import BLOCK
-from .model.lattice import Lattice, make_lattice
+from .model.lattice import LATTICE_SHAPE, Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of
 
@@ -59,8 +59,20 @@ EXACT_NEEDS: dict[str, set[str]] = {
 # per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
 EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9, "stationary_per_bead3": 6e-9}
 
-CALIBRATED_UPDATES_PER_S = 1.1e9
-"""Kernel throughput per worker assumed for task sizing (measured: `bench engine`)."""
+KERNEL_UPDATES_PER_S = {2: 1.5e9, 3: 7e8, 4: 7e8}
+"""Kernel throughput per worker by ``N`` (site-updates/s, uniform q, float64), assumed for task
+sizing and for choosing between the exact method and Monte Carlo: a little below the medians of
+``bench engine`` on this machine (chain 1.8-2.2e9, chain3 7.3-8.2e8, box 7.3-8.8e8, disk
+7.3-9.3e8)."""
+Q_DIST_COST = {"uniform": 1.0, "fixed": 0.6, "singular": 1.1, "dirichlet": 150.0}
+"""Cost of a site-update relative to uniform q (measured: fixed draws nothing; Dirichlet draws
+``N`` Gamma variates per bead, scalar code with logarithms)."""
+
+
+def kernel_rate(lattice: str, q_dist: QDist) -> float:
+    """Assumed site-updates per second of one worker for this lattice and q-distribution."""
+    _, N = LATTICE_SHAPE[lattice]
+    return KERNEL_UPDATES_PER_S.get(N, 3e8) / Q_DIST_COST.get(q_dist.name, 1.0)
 
 
 @dataclass(frozen=True)
@@ -325,7 +337,7 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
         layers = float(depth_schedule(sweep, point).max())
         if s == "table_scaling":
             layers = max(layers, window_for(sweep, point)[1])
-        mc = lat.sites_per_layer * layers * R / CALIBRATED_UPDATES_PER_S
+        mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist)
         if _exact_cost(EXACT_NEEDS[s], lat.n_sites, layers) < mc:
             exact.append(s)
     return tuple(exact)
@@ -383,7 +395,7 @@ def seconds_per_realisation(pp: PointPlan) -> float:
     depth = max(pp.observables.depth_max, 1)
     p = pp.point
     if not p.continuum:
-        return pp.sites * depth / CALIBRATED_UPDATES_PER_S
+        return pp.sites * depth / kernel_rate(p.lattice, p.q_dist)
     c = CONTINUUM_SECONDS
     if p.q_dist.additive:
         o = pp.observables

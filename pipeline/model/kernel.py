@@ -138,48 +138,53 @@ def _split3(s, l):
 
 
 @njit
-def _std_normal(s, l):
-    # Box-Muller on (0, 1]: 1 - U avoids log(0).
-    u1 = 1.0 - _next_double(s, l)
-    u2 = _next_double(s, l)
-    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+def _normal_pair(s, l):
+    """Two independent standard normal variates (Marsaglia's polar method: one logarithm and one
+    square root per pair, no trigonometric function; 21 % of the point pairs are rejected)."""
+    while True:
+        u = 2.0 * _next_double(s, l) - 1.0
+        v = 2.0 * _next_double(s, l) - 1.0
+        r2 = u * u + v * v
+        if 0.0 < r2 < 1.0:
+            f = np.sqrt(-2.0 * np.log(r2) / r2)
+            return u * f, v * f
 
 
 @njit
-def _gamma_core(s, l, a):
-    """Marsaglia & Tsang (2000) for shape ``a >= 1``: returns ``(d, v)`` with ``G = d v``."""
+def _gamma_variates(s, l, alpha, N, lg, in_logs):
+    """``N`` independent Gamma(alpha, 1) variates of lane ``l`` into ``lg[:N]`` (their logarithms
+    if ``in_logs``, for tiny alpha where a variate underflows).  Marsaglia & Tsang (2000) for
+    shape ``a = alpha >= 1``, else ``a = alpha + 1`` and the boost ``G(alpha) = G(a) U^(1/alpha)``;
+    the normals come in pairs from :func:`_normal_pair`, a spare kept for the next attempt."""
+    a = alpha if alpha >= 1.0 else alpha + 1.0
     dd = a - 1.0 / 3.0
     c = 1.0 / np.sqrt(9.0 * dd)
-    while True:
-        x = _std_normal(s, l)
-        v = 1.0 + c * x
-        if v <= 0.0:
-            continue
-        v = v * v * v
-        u = 1.0 - _next_double(s, l)
-        x2 = x * x
-        if u < 1.0 - 0.0331 * x2 * x2:  # the squeeze: no logarithm in ~98 % of draws
-            return dd, v
-        if np.log(u) < 0.5 * x2 + dd - dd * v + dd * np.log(v):
-            return dd, v
-
-
-@njit
-def _gamma_variate(s, l, alpha):
-    """A Gamma(alpha, 1) variate for ``alpha >= 0.05`` (below 1 by the boost
-    ``G(a) = G(a + 1) U^(1/a)``, which cannot underflow at these shapes)."""
-    if alpha >= 1.0:
-        dd, v = _gamma_core(s, l, alpha)
-        return dd * v
-    dd, v = _gamma_core(s, l, alpha + 1.0)
-    return dd * v * (1.0 - _next_double(s, l)) ** (1.0 / alpha)
-
-
-@njit
-def _log_gamma_variate(s, l, alpha):
-    """log of a Gamma(alpha, 1) variate, for tiny ``alpha`` where the variate itself underflows."""
-    dd, v = _gamma_core(s, l, alpha + 1.0)
-    return np.log(dd * v) + np.log(1.0 - _next_double(s, l)) / alpha
+    spare = 0.0
+    have = False
+    for k in range(N):
+        while True:
+            if have:
+                x = spare
+                have = False
+            else:
+                x, spare = _normal_pair(s, l)
+                have = True
+            v = 1.0 + c * x
+            if v <= 0.0:
+                continue
+            v = v * v * v
+            u = 1.0 - _next_double(s, l)
+            x2 = x * x
+            if u < 1.0 - 0.0331 * x2 * x2:  # the squeeze: no logarithm in ~98 % of draws
+                break
+            if np.log(u) < 0.5 * x2 + dd - dd * v + dd * np.log(v):
+                break
+        if in_logs:
+            lg[k] = np.log(dd * v) + np.log(1.0 - _next_double(s, l)) / alpha
+        elif alpha < 1.0:
+            lg[k] = dd * v * (1.0 - _next_double(s, l)) ** (1.0 / alpha)
+        else:
+            lg[k] = dd * v
 
 
 LOG_GAMMA_BELOW = 0.05
@@ -210,19 +215,19 @@ def _draw_fractions(q, s, dist, alpha, N, lg):
                 q[_U(k) * UB + l] = lg[k]
 
 
-@njit(inline="always")
+@njit
 def _dirichlet_lane(s, l, alpha, N, lg):
     """Dirichlet(alpha) fractions of one lane into ``lg[:N]`` (normalised Gamma variates; in logs
     for tiny alpha, so that the fractions never become 0/0)."""
     tot = 0.0
     if alpha >= LOG_GAMMA_BELOW:
+        _gamma_variates(s, l, alpha, N, lg, False)
         for k in range(N):
-            lg[k] = _gamma_variate(s, l, alpha)
             tot += lg[k]
     else:
+        _gamma_variates(s, l, alpha, N, lg, True)
         m = -np.inf
         for k in range(N):
-            lg[k] = _log_gamma_variate(s, l, alpha)
             m = max(m, lg[k])
         for k in range(N):
             lg[k] = np.exp(lg[k] - m)

@@ -182,3 +182,62 @@ def test_specialised_entry_gives_the_dispatchers_result():
     assert np.array_equal(a.mean_weight, b.mean_weight)
     simulate(make_lattice("chain", 6, "periodic"), QDist("fixed"), 1.0, obs, range(3))
     assert any(key[-2:] == (QDist("fixed").code, 2) for key in K._SPECIALISED)
+
+
+@njit
+def _gamma_sample(n, seed_state, alpha, in_logs):
+    s = seed_state.copy()
+    lg = np.empty(3)
+    out = np.empty(3 * n)
+    for i in range(n):
+        K._gamma_variates(s, np.uint64(i % K.BLOCK), alpha, 3, lg, in_logs)
+        out[3 * i:3 * i + 3] = lg
+    return out
+
+
+@njit
+def _normal_sample(n, seed_state):
+    s = seed_state.copy()
+    out = np.empty((n, 2))
+    for i in range(n):
+        out[i, 0], out[i, 1] = K._normal_pair(s, np.uint64(i % K.BLOCK))
+    return out
+
+
+def test_normal_pairs_are_independent_standard_normals():
+    from scipy import stats
+
+    from pipeline.model.engine import seed_states
+
+    n = 200_000
+    z = _normal_sample(n, np.ascontiguousarray(seed_states(11, (3,), range(K.BLOCK))).ravel())
+    assert np.all(np.abs(z.mean(axis=0)) < 4 / np.sqrt(n))
+    assert np.all(np.abs(z.var(axis=0) - 1) < 4 * np.sqrt(2 / n))
+    assert abs(np.corrcoef(z.T)[0, 1]) < 4 / np.sqrt(n)
+    assert abs(np.corrcoef(z[:, 0] ** 2, z[:, 1] ** 2)[0, 1]) < 4 / np.sqrt(n)  # not just uncorrelated
+    assert stats.kstest(z.ravel(), "norm").pvalue > 1e-4
+
+
+@pytest.mark.parametrize("alpha,in_logs", [(0.3, False), (1.0, False), (3.0, False), (0.02, True)])
+def test_gamma_variates_follow_the_gamma_law(alpha, in_logs):
+    """Mean and variance alpha within 4 SE; KS against Gamma(alpha) passes at p > 1e-4 (about
+    4 sigma, as the moment checks; for tiny alpha the logs against the log-Gamma law, whose CDF is
+    ``P(alpha, e^y)``), and a shape 5 % (logs: 30 %) wrong fails it."""
+    from scipy import stats
+
+    from pipeline.model.engine import seed_states
+
+    n = 60_000
+    g = _gamma_sample(n, np.ascontiguousarray(seed_states(12, (4,), range(K.BLOCK))).ravel(),
+                      alpha, in_logs)
+    if in_logs:
+        from scipy.special import gammainc
+
+        assert stats.kstest(g, lambda y: gammainc(alpha, np.exp(y))).pvalue > 1e-4
+        assert stats.kstest(g, lambda y: gammainc(1.3 * alpha, np.exp(y))).pvalue < 1e-4
+        return
+    m = 3 * n
+    assert abs(g.mean() - alpha) < 4 * np.sqrt(alpha / m)
+    assert abs(g.var() - alpha) < 4 * np.sqrt((6 * alpha + 2 * alpha**2) / m)  # Var of (G - a)^2
+    assert stats.kstest(g, stats.gamma(alpha).cdf).pvalue > 1e-4
+    assert stats.kstest(g, stats.gamma(1.05 * alpha).cdf).pvalue < 1e-4
