@@ -215,7 +215,7 @@ def _draw_fractions(q, s, dist, alpha, N, lg):
                 q[_U(k) * UB + l] = lg[k]
 
 
-@njit
+@njit(inline="always")
 def _dirichlet_lane(s, l, alpha, N, lg):
     """Dirichlet(alpha) fractions of one lane into ``lg[:N]`` (normalised Gamma variates; in logs
     for tiny alpha, so that the fractions never become 0/0)."""
@@ -258,10 +258,9 @@ def _singular2(s, l, alpha, lg):
     return np.float64(_next_double(s, l) < 0.5)
 
 
-@njit
+@njit(inline="always")
 def _dirichlet2(s, l, alpha, lg):
-    _dirichlet_lane(s, l, alpha, 2, lg)
-    return lg[0]
+    return lg[l]
 
 
 @njit(inline="always")
@@ -283,10 +282,9 @@ def _singular3(s, l, alpha, lg):
     return np.float64(pick == 0), np.float64(pick == 1)
 
 
-@njit
+@njit(inline="always")
 def _dirichlet3(s, l, alpha, lg):
-    _dirichlet_lane(s, l, alpha, 3, lg)
-    return lg[0], lg[1]
+    return lg[l], lg[UB + l]
 
 
 @njit(inline="always")
@@ -311,10 +309,40 @@ def _singular4(s, l, alpha, lg):
     return np.float64(pick == 0), np.float64(pick == 1), np.float64(pick == 2)
 
 
-@njit
+@njit(inline="always")
 def _dirichlet4(s, l, alpha, lg):
-    _dirichlet_lane(s, l, alpha, 4, lg)
-    return lg[0], lg[1], lg[2]
+    return lg[l], lg[UB + l], lg[_U(2) * UB + l]
+
+
+@njit
+def _dirichlet_block(s, alpha, N, lg, slot):
+    """Dirichlet(alpha) fractions of one bead for every lane into ``lg[(slot N + k) B + l]``
+    (``slot`` 0, or 1 for the second bead of an N = 2 pair), ``lg[2 N B:]`` being the lanes'
+    scratch.  Rejection sampling does not vectorise, so the draws run lane by lane here, one call
+    per bead (one call per lane cost twice as much), and the loops read them."""
+    tmp = lg[2 * N * BLOCK:]
+    base = slot * N * BLOCK
+    for l0 in range(BLOCK):
+        l = _U(l0)
+        _dirichlet_lane(s, l, alpha, N, tmp)
+        for k in range(N):
+            lg[base + k * BLOCK + l0] = tmp[k]
+
+
+def _prepare(dist, N, s, alpha, lg, slot):  # pragma: no cover - resolved at compile time
+    raise NotImplementedError
+
+
+@overload(_prepare, inline="always")
+def _prepare_impl(dist, N, s, alpha, lg, slot):
+    """Per-bead work before a lane loop: Dirichlet draws its fractions here (see
+    :func:`_dirichlet_block`); every other distribution draws inside the loop (nothing here)."""
+    if not isinstance(dist, types.IntegerLiteral) or not isinstance(N, types.IntegerLiteral):
+        return None
+    if dist.literal_value == DIRICHLET:
+        n = N.literal_value
+        return lambda dist, N, s, alpha, lg, slot: _dirichlet_block(s, alpha, n, lg, slot)
+    return lambda dist, N, s, alpha, lg, slot: None
 
 
 _FRACTIONS = {
@@ -430,6 +458,8 @@ def _shares_pair_impl(dist, s, l, alpha, lg, wa, wb):
         return None
     if dist.literal_value == UNIFORM:
         return lambda dist, s, l, alpha, lg, wa, wb: _uniform_shares_pair(s, l, wa, wb)
+    if dist.literal_value == DIRICHLET:  # drawn by _prepare, slots 0 and 1
+        return lambda dist, s, l, alpha, lg, wa, wb: (lg[l] * wa, lg[_U(2) * UB + l] * wb)
     f = _FRACTIONS[(dist.literal_value, 2)]
 
     def pair(dist, s, l, alpha, lg, wa, wb):
@@ -444,6 +474,7 @@ def _scatter2(w, nxt, targets, p, n_src, s, dist, alpha, lg):
         jb = _U(j) * UB
         t0 = _U(targets[p, j, 0]) * UB
         t1 = _U(targets[p, j, 1]) * UB
+        _prepare(dist, 2, s, alpha, lg, 0)
         for l0 in range(BLOCK):
             l = _U(l0)
             a, b = _shares(dist, 2, s, l, alpha, lg, w[jb + l])
@@ -462,6 +493,8 @@ def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
     added at the end; the caller has initialised the other rows."""
     first = carry[UB:]
     t1 = _U(targets[p, 1, 0]) * UB
+    _prepare(dist, 2, s, alpha, lg, 0)
+    _prepare(dist, 2, s, alpha, lg, 1)
     for l0 in range(BLOCK):
         l = _U(l0)
         wa = w[l]
@@ -475,6 +508,8 @@ def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
         jb = _U(2 * k) * UB
         ta = _U(targets[p, 2 * k, 0]) * UB
         tb = _U(targets[p, 2 * k + 1, 0]) * UB
+        _prepare(dist, 2, s, alpha, lg, 0)
+        _prepare(dist, 2, s, alpha, lg, 1)
         for l0 in range(BLOCK):
             l = _U(l0)
             wa = w[jb + l]
@@ -486,6 +521,7 @@ def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
     if n_src % 2 == 1:
         jb = _U(n_src - 1) * UB
         ta = _U(targets[p, n_src - 1, 0]) * UB
+        _prepare(dist, 2, s, alpha, lg, 0)
         for l0 in range(BLOCK):
             l = _U(l0)
             a, b = _shares(dist, 2, s, l, alpha, lg, w[jb + l])
@@ -503,6 +539,7 @@ def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
 def _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, store_a, store_b):
     """Bead ``j`` of a paired run: stream A (targets 0, 1) and B (2, 3) each finish one bead
     below with ``carry + share``, stored (with ``w0``) where this is its first touch, else added."""
+    _prepare(dist, 4, s, alpha, lg, 0)
     for l0 in range(BLOCK):
         l = _U(l0)
         a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
@@ -535,6 +572,7 @@ def _scatter4_paired(w, nxt, targets, p, runs, s, dist, alpha, lg, carry, w0):
         jb = _U(j0) * UB
         t0 = _U(targets[p, j0, 0]) * UB
         t2 = _U(targets[p, j0, 2]) * UB
+        _prepare(dist, 4, s, alpha, lg, 0)
         for l0 in range(BLOCK):
             l = _U(l0)
             a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
@@ -570,6 +608,7 @@ def _scatter3(w, nxt, targets, p, n_src, s, dist, alpha, lg):
         t0 = _U(targets[p, j, 0]) * UB
         t1 = _U(targets[p, j, 1]) * UB
         t2 = _U(targets[p, j, 2]) * UB
+        _prepare(dist, 3, s, alpha, lg, 0)
         for l0 in range(BLOCK):
             l = _U(l0)
             a0, a1, a2 = _shares(dist, 3, s, l, alpha, lg, w[jb + l])
@@ -586,6 +625,7 @@ def _scatter4(w, nxt, targets, p, n_src, s, dist, alpha, lg):
         t1 = _U(targets[p, j, 1]) * UB
         t2 = _U(targets[p, j, 2]) * UB
         t3 = _U(targets[p, j, 3]) * UB
+        _prepare(dist, 4, s, alpha, lg, 0)
         for l0 in range(BLOCK):
             l = _U(l0)
             a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
@@ -728,7 +768,7 @@ def _run_block(
     n_par = targets.shape[0]
     n_bins = hist_counts.shape[0] - 2
     q = np.empty(N * BLOCK, dtype=w.dtype)
-    scratch = np.empty(N)
+    scratch = np.empty(2 * N * BLOCK + N)  # see _dirichlet_block
     chain = chained_parities(targets, n_active, w.shape[0] // BLOCK - 1)
     runs, runs_init = paired_runs(targets, n_active, w.shape[0] // BLOCK - 1)
     swapped = False

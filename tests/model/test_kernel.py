@@ -241,3 +241,50 @@ def test_gamma_variates_follow_the_gamma_law(alpha, in_logs):
     assert abs(g.var() - alpha) < 4 * np.sqrt((6 * alpha + 2 * alpha**2) / m)  # Var of (G - a)^2
     assert stats.kstest(g, stats.gamma(alpha).cdf).pvalue > 1e-4
     assert stats.kstest(g, stats.gamma(1.05 * alpha).cdf).pvalue < 1e-4
+
+
+@njit
+def _dirichlet_blocks(n, seed_state, alpha, N):
+    s = seed_state.copy()
+    lg = np.full(2 * N * K.BLOCK + N, -1.0)
+    out = np.empty((n, 2, N, K.BLOCK))
+    for i in range(n):
+        K._dirichlet_block(s, alpha, N, lg, 0)
+        K._dirichlet_block(s, alpha, N, lg, 1)
+        for slot in range(2):
+            for k in range(N):
+                for l in range(K.BLOCK):
+                    out[i, slot, k, l] = lg[(slot * N + k) * K.BLOCK + l]
+    return out
+
+
+@pytest.mark.parametrize("alpha,N", [(0.7, 3), (2.5, 2), (0.02, 4)])
+def test_dirichlet_blocks_hold_each_lanes_fractions(alpha, N):
+    """The per-bead Dirichlet draw (``_dirichlet_block``, read by the loops) fills both slots for
+    every lane with fractions that sum to 1 and whose marginal is Beta(alpha, (N - 1) alpha): the
+    empirical CDF on a grid of quantiles within 4 binomial SE of it (a 20 % wrong shape is
+    outside), and KS p > 1e-4 where alpha is not tiny (for alpha = 0.02, 3 % of fractions round
+    to exactly 1.0 in float64, a step KS reads as a misfit); the two slots are independent."""
+    from scipy import stats
+
+    from pipeline.model.engine import seed_states
+
+    q = _dirichlet_blocks(2000, np.ascontiguousarray(seed_states(21, (5,), range(K.BLOCK))).ravel(), alpha, N)
+    assert (q >= 0).all()
+    np.testing.assert_allclose(q.sum(axis=2), 1.0, rtol=0, atol=4 * N * 2.0**-52)
+    first = q[:, :, 0, :].ravel()
+    law = stats.beta(alpha, (N - 1) * alpha)
+    wrong = stats.beta(1.2 * alpha, (N - 1) * 1.2 * alpha)
+    x = law.ppf(np.linspace(0.05, 0.95, 19))
+    emp = (first[:, None] <= x[None, :]).mean(axis=0)
+    n = first.size
+
+    def z(dist):
+        F = dist.cdf(x)
+        return np.max(np.abs(emp - F) / np.sqrt(F * (1 - F) / n))
+
+    assert z(law) < 4 and z(wrong) > 4
+    if alpha >= K.LOG_GAMMA_BELOW:
+        assert stats.kstest(first, law.cdf).pvalue > 1e-4
+    a, b = q[:, 0, 0, :].ravel(), q[:, 1, 0, :].ravel()
+    assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(a.size)
