@@ -112,8 +112,8 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
     site-updates should be 1 (run time linear in ``L^d x depth x realisations``)."""
     from .model import Observables, QDist, make_lattice, simulate
 
-    # long enough runs (0.1-1 s) that the fixed cost of a call (~4 ms: Numba's dispatch on
-    # literal arguments, the block set-up) does not bend the line
+    # long enough runs (0.1-1 s) that the fixed cost of a call (~1 ms: the block set-up and
+    # the first dispatch) does not bend the line
     Ls = (50, 100, 200) if quick else (100, 200, 400, 800)
     depths = (500, 1000, 2000) if quick else (20_000, 40_000, 80_000, 160_000)
     q = QDist("uniform")

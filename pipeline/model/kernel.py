@@ -123,20 +123,6 @@ def _units3(s, l):
             _bits_as_double(((r << _U(30)) & _MASK21) | _ONE_MID21))
 
 
-@njit(inline="always")
-def _split2(s, l):
-    """Two uniforms ``(k + 1/2) 2^-26`` from one draw (see :func:`_units2`)."""
-    a, b = _units2(s, l)
-    return a - 1.0, b - 1.0
-
-
-@njit(inline="always")
-def _split3(s, l):
-    """Three uniforms ``(k + 1/2) 2^-21`` from one draw (see :func:`_units3`)."""
-    a, b, c = _units3(s, l)
-    return a - 1.0, b - 1.0, c - 1.0
-
-
 @njit
 def _normal_pair(s, l):
     """Two independent standard normal variates (Marsaglia's polar method: one logarithm and one
@@ -219,28 +205,27 @@ def _draw_fractions(q, s, dist, alpha, N, lg):
 def _dirichlet_lane(s, l, alpha, N, lg):
     """Dirichlet(alpha) fractions of one lane into ``lg[:N]`` (normalised Gamma variates; in logs
     for tiny alpha, so that the fractions never become 0/0)."""
-    tot = 0.0
-    if alpha >= LOG_GAMMA_BELOW:
-        _gamma_variates(s, l, alpha, N, lg, False)
-        for k in range(N):
-            tot += lg[k]
-    else:
-        _gamma_variates(s, l, alpha, N, lg, True)
+    in_logs = alpha < LOG_GAMMA_BELOW
+    _gamma_variates(s, l, alpha, N, lg, in_logs)
+    if in_logs:
         m = -np.inf
         for k in range(N):
             m = max(m, lg[k])
         for k in range(N):
             lg[k] = np.exp(lg[k] - m)
-            tot += lg[k]
+    tot = 0.0
+    for k in range(N):
+        tot += lg[k]
     for k in range(N):
         lg[k] /= tot
 
 
 # Fractions of one bead for lane ``l``: one small function per (distribution, N), each returning
-# the first N - 1 fractions (the last share is the remainder).  ``dist`` and ``N`` reach the
-# kernel as compile-time literals (``numba.literally``), and :func:`_fractions` resolves to one of
-# these at compile time, so every combination compiles to its own branch-free, vectorisable loop
-# (a run-time branch on ``dist`` inside the lane loop would stop vectorisation).
+# the first N - 1 fractions (the last share is the remainder; uniform N = 3, 4 have their own
+# share functions below).  ``dist`` and ``N`` reach the kernel as compile-time literals
+# (``numba.literally``), and :func:`_shares` resolves to one of these at compile time, so every
+# combination compiles to its own branch-free, vectorisable loop (a run-time branch on ``dist``
+# inside the lane loop would stop vectorisation).
 
 
 @njit(inline="always")
@@ -264,14 +249,6 @@ def _dirichlet2(s, l, alpha, lg):
 
 
 @njit(inline="always")
-def _uniform3(s, l, alpha, lg):
-    # spacings of two sorted uniforms: uniform on the simplex (both from one draw, see _split2)
-    a, b = _split2(s, l)
-    lo = min(a, b)
-    return lo, max(a, b) - lo
-
-
-@njit(inline="always")
 def _fixed3(s, l, alpha, lg):
     return 1.0 / 3.0, 1.0 / 3.0
 
@@ -285,17 +262,6 @@ def _singular3(s, l, alpha, lg):
 @njit(inline="always")
 def _dirichlet3(s, l, alpha, lg):
     return lg[l], lg[UB + l]
-
-
-@njit(inline="always")
-def _uniform4(s, l, alpha, lg):
-    # spacings of three sorted uniforms: uniform on the simplex (all from one draw, see _split3)
-    a, b, c = _split3(s, l)
-    lo = min(a, b)
-    hi = max(a, b)
-    x1 = min(lo, c)
-    mid = max(lo, min(hi, c))
-    return x1, mid - x1, max(hi, c) - mid
 
 
 @njit(inline="always")
@@ -347,25 +313,9 @@ def _prepare_impl(dist, N, s, alpha, lg, slot):
 
 _FRACTIONS = {
     (UNIFORM, 2): _uniform2, (FIXED, 2): _fixed2, (SINGULAR, 2): _singular2, (DIRICHLET, 2): _dirichlet2,
-    (UNIFORM, 3): _uniform3, (FIXED, 3): _fixed3, (SINGULAR, 3): _singular3, (DIRICHLET, 3): _dirichlet3,
-    (UNIFORM, 4): _uniform4, (FIXED, 4): _fixed4, (SINGULAR, 4): _singular4, (DIRICHLET, 4): _dirichlet4,
+    (FIXED, 3): _fixed3, (SINGULAR, 3): _singular3, (DIRICHLET, 3): _dirichlet3,
+    (FIXED, 4): _fixed4, (SINGULAR, 4): _singular4, (DIRICHLET, 4): _dirichlet4,
 }
-
-
-def _fractions(dist, N, s, l, alpha, lg):  # pragma: no cover - resolved at compile time
-    raise NotImplementedError
-
-
-@overload(_fractions, inline="always")
-def _fractions_impl(dist, N, s, l, alpha, lg):
-    if not isinstance(dist, types.IntegerLiteral) or not isinstance(N, types.IntegerLiteral):
-        return None
-    f = _FRACTIONS[(dist.literal_value, N.literal_value)]
-
-    def impl(dist, N, s, l, alpha, lg):
-        return f(s, l, alpha, lg)
-
-    return impl
 
 
 def _shares(dist, N, s, l, alpha, lg, wj):  # pragma: no cover - resolved at compile time

@@ -78,13 +78,13 @@ def _draw_split(n, seed_state, three):
     out = np.empty((n, 3))
     for i in range(n):
         if three:
-            a, b, c = K._split3(s, np.uint64(i % K.BLOCK))
+            a, b, c = K._units3(s, np.uint64(i % K.BLOCK))
         else:
-            a, b = K._split2(s, np.uint64(i % K.BLOCK))
-            c = 0.5
-        out[i, 0] = a
-        out[i, 1] = b
-        out[i, 2] = c
+            a, b = K._units2(s, np.uint64(i % K.BLOCK))
+            c = 1.5
+        out[i, 0] = a - 1.0  # u = m - 1, exact
+        out[i, 1] = b - 1.0
+        out[i, 2] = c - 1.0
     return out
 
 
