@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis.fits import fit_exponential_tail, fit_janssen, fit_profile
+from .analysis.fits import fit_janssen, fit_profile, fit_tail
 from .model import Histogram, Observables, QDist, make_lattice, simulate
 from .model import exact as exact_mod
 
@@ -95,13 +95,8 @@ def estimate(cfg: Config, seed: int, work: list | None = None) -> tuple[dict[str
             if cfg.mode == "window":
                 counts = st.histogram[1:-1].astype(float)
                 edges = hist.edges
-                width = np.diff(edges)
-                total = st.histogram.sum()
-                pdf = counts / (total * width)
-                se = np.sqrt(np.maximum(counts, 1.0)) / (total * width)
                 try:
-                    est["tail_rate"] = fit_exponential_tail(0.5 * (edges[1:] + edges[:-1]), pdf, se,
-                                                            *TAIL_RANGE)["lambda"]
+                    est["tail_rate"] = fit_tail(0.5 * (edges[1:] + edges[:-1]), counts, *TAIL_RANGE)["lambda"]
                 except ValueError:
                     est["tail_rate"] = math.nan
         dW2[L] = float(Wr[:, inside].var(axis=0, ddof=1).mean())

@@ -78,6 +78,22 @@ def derived(st: Statistics) -> dict[str, np.ndarray]:
     return out
 
 
+def _geometry(arr, ix, lat, pp: PointPlan) -> None:
+    """The point's lattice constants, bead positions and window."""
+    arr("continuum_gamma")[ix] = lat.gamma
+    arr("wall_span")[ix] = lat.wall_span
+    arr("scale_length")[ix] = lat.scale_length
+    arr("dimension", dtype=np.int64, fill=0)[ix] = lat.d
+    arr("neighbours", dtype=np.int64, fill=0)[ix] = lat.N
+    P, n = lat.n_parity, lat.n_sites
+    arr("position")[ix][:P, :n, : lat.d] = lat.positions
+    arr("scaled_position")[ix][:P, :n, : lat.d] = lat.positions / lat.scale_length
+    if pp.window is not None:
+        arr("window_stride")[ix] = pp.observables.window_stride
+        arr("window_start")[ix] = pp.window[0]
+        arr("window_stop")[ix] = pp.window[1]
+
+
 def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
                   exact: dict[int, dict] | None = None) -> xr.Dataset:
     """One dataset for the sweep; ``merged[i]`` holds the Monte Carlo statistics of
@@ -133,19 +149,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
             else:
                 P, n = val.shape
                 a[ix][:P, :n] = val
-        arr("continuum_gamma")[ix] = lat.gamma
-        arr("wall_span")[ix] = lat.wall_span
-        arr("dimension", dtype=np.int64, fill=0)[ix] = lat.d
-        arr("neighbours", dtype=np.int64, fill=0)[ix] = lat.N
-        P, n = lat.n_parity, lat.n_sites
-        pos = lat.positions
-        arr("position")[ix][:P, :n, : lat.d] = pos
-        scale = lat.wall_span / 2 if lat.name == "disk" else lat.wall_span
-        arr("scaled_position")[ix][:P, :n, : lat.d] = pos / scale
-        if pp.window is not None:
-            arr("window_stride")[ix] = pp.observables.window_stride
-            arr("window_start")[ix] = pp.window[0]
-            arr("window_stop")[ix] = pp.window[1]
+        _geometry(arr, ix, lat, pp)
+        P = lat.n_parity
         if st.window_layers.sum():
             arr("window_layers", dtype=np.int64, fill=0)[ix][:P] = st.window_layers
         h = pp.observables.histogram
@@ -158,6 +163,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
             arr("pdf")[ix] = c[1:-1] / (total * width)
             arr("pdf_se")[ix] = np.sqrt(c[1:-1]) / (total * width)
             arr("v_scale")[ix] = h.scale
+            if st.realisation_histogram is not None:
+                arr("realisation_histogram", dtype=np.int64, fill=0)[ix][:R] = st.realisation_histogram[:, 1:-1]
 
     methods = np.full(shape, "", dtype=object)
     arr("n_realisations", dtype=np.int64, fill=0)  # 0 where nothing was simulated
@@ -182,18 +189,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
             else:
                 P, n = val.shape
                 a[ix][:P, :n] = val
-        lat = pp.point.build_lattice()
-        arr("continuum_gamma")[ix] = lat.gamma
-        arr("wall_span")[ix] = lat.wall_span
-        arr("dimension", dtype=np.int64, fill=0)[ix] = lat.d
-        arr("neighbours", dtype=np.int64, fill=0)[ix] = lat.N
-        P, n = lat.n_parity, lat.n_sites
-        arr("position")[ix][:P, :n, : lat.d] = lat.positions
-        scale = lat.wall_span / 2 if lat.name == "disk" else lat.wall_span
-        arr("scaled_position")[ix][:P, :n, : lat.d] = lat.positions / scale
-        if pp.window is not None:
-            arr("window_start")[ix] = pp.window[0]
-            arr("window_stop")[ix] = pp.window[1]
+        _geometry(arr, ix, pp.point.build_lattice(), pp)
 
     data_vars, coord_vars = {}, {}
     coordinate_names = {"depth", "scaled_depth", "position", "scaled_position"}

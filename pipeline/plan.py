@@ -24,7 +24,7 @@ from .model.lattice import LATTICE_SHAPE, Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 """Bump when a task file's content would change for the same task (kernel, statistics, layout)."""
 
 # What each scene reads.  "depths": every realisation's W(t) on the depth schedule; "stationary":
@@ -35,9 +35,9 @@ SCENE_NEEDS: dict[str, dict] = {
     "fig1_mean_weight": {"observables": {"depths"}, "boundaries": {"absorbing"}},
     "fig2_profile": {"observables": {"profile"}, "boundaries": {"absorbing"}},
     "fig3_transient": {"observables": {"depths"}, "boundaries": {"absorbing"}},
-    "fig4_fluctuations": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
+    "fig4_fluctuations": {"observables": {"depths", "stationary", "profile"}, "boundaries": {"absorbing"}},
     "fig5_distribution": {"observables": {"histogram"}, "boundaries": {"absorbing", "periodic"}},
-    "table_scaling": {"observables": {"depths", "stationary"}, "boundaries": {"absorbing"}},
+    "table_scaling": {"observables": {"depths", "stationary", "profile"}, "boundaries": {"absorbing"}},
     "continuum_vs_qmodel": {"observables": {"stationary", "profile"}, "boundaries": {"absorbing"}},
 }
 
@@ -124,6 +124,8 @@ class PointPlan:
     exact_needs: frozenset = frozenset()
     exact_scenes: tuple[str, ...] = ()
     schedule: tuple[int, ...] = ()  # depths of depth-resolved scenes, whatever the method
+    reference_needs: frozenset = frozenset()  # exact values the Monte Carlo scenes are compared with
+    covariance_depth: int = 0  # the covariance march stops at this depth (cost)
 
     @property
     def site_updates(self) -> float:
@@ -142,15 +144,23 @@ class PlanError(ValueError):
 
 @dataclass(frozen=True)
 class ExactTask:
-    """The exact moments one point needs (see ``EXACT_NEEDS``)."""
+    """The exact moments one point needs: for the scenes served by the exact method
+    (``EXACT_NEEDS``) and as the predictions its Monte Carlo scenes are compared with
+    (:func:`reference_needs`).  ``window``/``stride``: the sampled window layers (periodic
+    ``v`` variance); ``covariance_depth``: the covariance march stops there."""
 
     point: Point
     needs: frozenset
     depths: tuple[int, ...]
+    window: tuple[int, int] | None = None
+    stride: int = 1
+    covariance_depth: int = 0
 
     def identity(self) -> dict:
         return {"schema": SCHEMA_VERSION, "kind": "exact", "point": list(map(_jsonable, self.point.key())),
-                "needs": sorted(self.needs), "depths": list(self.depths)}
+                "needs": sorted(self.needs), "depths": list(self.depths),
+                "window": list(self.window) if self.window else None, "stride": self.stride,
+                "covariance_depth": self.covariance_depth}
 
     @property
     def hash(self) -> str:
@@ -212,7 +222,9 @@ class Plan:
 
     @property
     def exact_tasks(self) -> list[ExactTask]:
-        return [ExactTask(pp.point, pp.exact_needs, pp.schedule) for pp in self.points if pp.exact_needs]
+        return [ExactTask(pp.point, pp.exact_needs | pp.reference_needs, pp.schedule, pp.window,
+                          pp.observables.window_stride, pp.covariance_depth)
+                for pp in self.points if pp.exact_needs or pp.reference_needs]
 
     @property
     def site_updates(self) -> float:
@@ -343,6 +355,45 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
     return tuple(exact)
 
 
+REFERENCE_SECONDS = 30.0
+"""Most CPU-seconds one point's covariance march may cost as a reference for a Monte Carlo scene
+(beyond it the scene's collapse has no exact prediction and says so)."""
+COLLAPSE_DEPTH = 2.0
+"""Deepest ``t / L_s^2`` the collapse of ``Delta W^2`` reads (``fits.fit_collapse``'s range)."""
+_DEPTH_SCENES = {"fig1_mean_weight", "fig3_transient", "fig4_fluctuations", "table_scaling"}
+_STATIONARY_SCENES = {"fig2_profile", "fig4_fluctuations", "table_scaling", "continuum_vs_qmodel"}
+
+
+def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[frozenset, int]:
+    """The exact values that the Monte Carlo ``scenes`` of ``point`` are compared with, and the
+    depth the covariance march stops at: means on the schedule, the stationary state, the
+    transient ``Delta W^2`` (if the march is affordable) and, with periodic walls, the variance of
+    ``v`` for P(v).  A flag in the report compares a measurement with these exact values at the
+    point's own size and protocol, never with an asymptotic law only."""
+    from .model.exact import MAX_EXACT_SITES, translation_invariant
+
+    if point.continuum:
+        return frozenset(), 0
+    scenes = set(scenes)
+    needs = set()
+    depth = 0
+    if point.is_absorbing:
+        if scenes & _DEPTH_SCENES and schedule:
+            needs.add("means")
+        if scenes & _STATIONARY_SCENES and lat.n_sites <= MAX_EXACT_SITES:
+            needs.add("stationary")
+        if "fig4_fluctuations" in scenes and schedule and lat.n_sites <= MAX_EXACT_SITES:
+            depth = min(max(schedule), int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2)) + 1)
+            if _exact_cost({"covariance"}, lat.n_sites, depth) <= REFERENCE_SECONDS:
+                needs.add("covariance")
+            else:
+                depth = 0
+    elif ("fig5_distribution" in scenes and translation_invariant(lat)
+          and point.q_dist.name in ("uniform", "dirichlet")):
+        needs.add("periodic_v")
+    return frozenset(needs), depth
+
+
 def plan_sweep(sweep: Sweep) -> Plan:
     """Which points to run with which observables and methods, derived from the scenes."""
     plans, skipped = [], []
@@ -380,8 +431,12 @@ def plan_sweep(sweep: Sweep) -> Plan:
                           histogram=hist, window_stride=window_stride(sweep, point))
         R = sweep.realisations_for(point.L)
         keep = "profile" in needs and lat.n_sites * lat.n_parity * R <= REALISATION_PROFILE_LIMIT
+        full_schedule = tuple(sorted(schedule | depths))
+        ref, cov_depth = reference_needs(point, lat, mc_scenes, full_schedule)
+        if "covariance" in exact_needs:
+            cov_depth = max(full_schedule, default=0)
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
-                               exact_needs, exact_scenes, tuple(sorted(schedule | depths))))
+                               exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth))
     return Plan(sweep, plans, skipped)
 
 

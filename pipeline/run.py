@@ -50,6 +50,41 @@ class SweepResult:
     site_updates: float = 0.0
 
 
+def compute_task(task: Task) -> Statistics:
+    """The Monte Carlo statistics of one task, in memory (no files)."""
+    pt = task.point
+    key = stream_key(*pt.key())
+    if pt.continuum:  # eq. 7 on the lattice's geometry, float64 always
+        return simulate_continuum(make_lattice(pt.lattice, pt.L, pt.boundary), pt.q_dist, pt.w0,
+                                  task.observables, range(task.start, task.stop), seed=task.seed, key=key)
+    return simulate(pt.build_lattice(), pt.q_dist, pt.w0, task.observables,
+                    range(task.start, task.stop), seed=task.seed, key=key,
+                    dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
+
+
+def run_in_memory(plan: Plan, attrs: dict | None = None):
+    """Run ``plan`` in this process, with no files and no Dask: the merged dataset (for tests,
+    notebooks and small sweeps).  Same tasks, streams and merge as :func:`run_plan`, so the same
+    numbers."""
+    from .dataset import build_dataset
+
+    merged: dict[int, Statistics] = {}
+    tasks = plan.tasks
+    for i, pp in enumerate(plan.points):
+        for t in (t for t in tasks if t.point == pp.point):
+            s = compute_task(t)
+            merged[i] = s if i not in merged else merged[i].merge(s)
+    exact_results = {}
+    for i, pp in enumerate(plan.points):
+        et = next((e for e in plan.exact_tasks if e.point == pp.point), None)
+        if et is not None:
+            ds = compute_exact(et)
+            exact_results[i] = {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
+    base = {"sweep_name": plan.sweep.name, "seed": str(plan.sweep.seed), "precision": plan.sweep.precision,
+            "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true"}
+    return build_dataset(plan, merged, base | (attrs or {}), exact_results)
+
+
 def execute_task(task: Task, path: str) -> dict:
     """Run one task and write its file (idempotent: a valid existing file is kept).
 
@@ -64,14 +99,7 @@ def execute_task(task: Task, path: str) -> dict:
             p.unlink(missing_ok=True)
     t0, c0 = time.perf_counter(), time.process_time()
     pt = task.point
-    key = stream_key(*pt.key())
-    if pt.continuum:  # eq. 7 on the lattice's geometry, float64 always
-        st = simulate_continuum(make_lattice(pt.lattice, pt.L, pt.boundary), pt.q_dist, pt.w0,
-                                task.observables, range(task.start, task.stop), seed=task.seed, key=key)
-    else:
-        st = simulate(pt.build_lattice(), pt.q_dist, pt.w0, task.observables,
-                      range(task.start, task.stop), seed=task.seed, key=key,
-                      dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
+    st = compute_task(task)
     cpu = time.process_time() - c0
     write_task(p, task.hash, task.identity(), st,
                {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu,
@@ -81,36 +109,35 @@ def execute_task(task: Task, path: str) -> dict:
     return {"hash": task.hash, "skipped": False, "cpu_seconds": cpu, "site_updates": st.site_updates}
 
 
-def execute_exact(task, path: str) -> dict:
-    """Compute one point's exact moments (:mod:`pipeline.model.exact`) and write them to ``path``."""
+def compute_exact(task) -> "xr.Dataset":
+    """One point's exact moments (:mod:`pipeline.model.exact`) as a small dataset over ``depth``.
+
+    ``means``: W(t) and the absorbed load on the task's depths; ``covariance``: Delta W^2(t) and the
+    mean local variance up to ``covariance_depth``; ``stationary``: the stationary state;
+    ``periodic_v``: the window average of ``Var v``, ``v = w / (w0 (t + 1))``, periodic walls.
+    """
     import xarray as xr
 
     from .model import exact
 
-    p = Path(path)
-    if p.exists():
-        try:
-            with xr.open_dataset(p) as ds:
-                if ds.attrs.get("task_hash") == task.hash:
-                    return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0}
-        except Exception:
-            pass
-        p.unlink(missing_ok=True)
-    c0 = time.process_time()
     lat = task.point.build_lattice()
     q, w0 = task.point.q_dist, task.point.w0
     data: dict = {}
     depths = np.array(task.depths, dtype=np.int64)
-    if "covariance" in task.needs and depths.size:
-        res = exact.transient(lat, q, w0, depths)
-        data["exact_mean_weight"] = ("depth", np.array([m.mean_weight for m in res]))
-        data["exact_weight_variance"] = ("depth", np.array([m.weight_variance for m in res]))
-        data["exact_mean_local_variance_t"] = ("depth", np.array([m.mean_local_variance for m in res]))
-        data["exact_absorbed"] = ("depth", np.array([m.absorbed for m in res]))
-    elif "means" in task.needs and depths.size:
-        res = exact.mean_transient(lat, w0, depths)
+    if task.needs & {"means", "covariance"} and depths.size:
+        res = exact.mean_at_depths(lat, w0, depths)
         data["exact_mean_weight"] = ("depth", np.array([m.mean() for _, m, _ in res]))
         data["exact_absorbed"] = ("depth", np.array([a for _, _, a in res]))
+    if "covariance" in task.needs and depths.size:
+        upto = depths[depths <= task.covariance_depth]
+        var = np.full(depths.size, np.nan)
+        loc = np.full(depths.size, np.nan)
+        if upto.size:
+            res = exact.transient(lat, q, w0, upto)
+            var[: upto.size] = [m.weight_variance for m in res]
+            loc[: upto.size] = [m.mean_local_variance for m in res]
+        data["exact_weight_variance"] = ("depth", var)
+        data["exact_mean_local_variance_t"] = ("depth", loc)
     if "stationary" in task.needs:
         st = exact.stationary(lat, q, w0)
         n = lat.n_sites
@@ -125,8 +152,33 @@ def execute_exact(task, path: str) -> dict:
         data["exact_stationary_weight_variance"] = ((), float(np.mean([m.weight_variance for m in st])))
         data["exact_mean_local_variance"] = ((), float(np.mean([m.mean_local_variance for m in st])))
         data["exact_nn_correlation"] = ((), float(np.mean([m.nn_correlation for m in st])))
+    if lat.absorbing and task.needs & {"means", "covariance", "stationary"}:
+        data["exact_slowest_mode_depth"] = ((), exact.slowest_mode_depth(lat))
+    if "periodic_v" in task.needs and task.window is not None:
+        t = np.arange(task.window[0], task.window[1], task.stride)
+        var = exact.periodic_local_variance(lat, q, w0, t) / (w0 * (t + 1.0)) ** 2
+        data["exact_periodic_v_variance"] = ((), float(var.mean()))
     ds = xr.Dataset(data, coords={"depth": depths})
-    ds.attrs.update(task_hash=task.hash, method="exact", cpu_seconds=time.process_time() - c0)
+    ds.attrs.update(task_hash=task.hash, method="exact")
+    return ds
+
+
+def execute_exact(task, path: str) -> dict:
+    """Compute one point's exact moments (:func:`compute_exact`) and write them to ``path``."""
+    import xarray as xr
+
+    p = Path(path)
+    if p.exists():
+        try:
+            with xr.open_dataset(p) as ds:
+                if ds.attrs.get("task_hash") == task.hash:
+                    return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0}
+        except Exception:
+            pass
+        p.unlink(missing_ok=True)
+    c0 = time.process_time()
+    ds = compute_exact(task)
+    ds.attrs["cpu_seconds"] = time.process_time() - c0
     write_netcdf(ds, p)
     return {"hash": task.hash, "skipped": False, "cpu_seconds": time.process_time() - c0}
 

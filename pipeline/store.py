@@ -85,6 +85,9 @@ def stats_to_dataset(stats: Statistics, attrs: dict, point_coords: dict | None =
         "realisation_residual": (("realisation", "depth"), stats.residual),
         "window_layers": ("parity", stats.window_layers),
         "histogram": ("hist_bin", stats.histogram),
+        "realisation_histogram": (("realisation", "hist_bin"), stats.realisation_histogram
+                                  if stats.realisation_histogram is not None
+                                  else np.zeros((stats.realisations.size, stats.histogram.size), np.int64)),
         "site_updates": ((), np.int64(stats.site_updates)),
     }
     coords = {"realisation": stats.realisations, "depth": stats.depths,
@@ -131,6 +134,7 @@ def dataset_to_stats(ds: xr.Dataset) -> Statistics:
         ds["histogram"].values.astype(np.int64), None, int(ds["site_updates"].values),
         ds["realisation_profile"].values if ds.sizes.get("site", 0) else None,
         ds["realisation_mean_sq"].values if ds.sizes.get("site", 0) else None,
+        ds["realisation_histogram"].values.astype(np.int64),
     )
 
 

@@ -27,12 +27,13 @@ VARIABLES: dict[str, Var] = {
     "depth": Var(("depth_index",), "depth below the top layer", "layers", "t"),
     "scaled_depth": Var(("depth_index",), "depth in units of L^2", "1", "t/L^2"),
     "position": Var(("parity", "site", "axis"), "bead position (walls at 0 and wall_span)", "bead spacings", "x"),
-    "scaled_position": Var(("parity", "site", "axis"), "bead position over the wall span (disk: over R, from the axis)", "1", "x/L"),
+    "scaled_position": Var(("parity", "site", "axis"), "bead position over the scale length L_s (wall span; disk: over R_eff, from the axis)", "1", "x/L_s"),
     "v_edge": Var(("v_edge",), "histogram bin edge of the normalised weight", "1", "v"),
     # per realisation
     "realisation_weight": Var(("realisation", "depth_index"), "spatial mean weight of one realisation (eq. c1 before the average)", "w0", "W_r(t)"),
     "realisation_absorbed": Var(("realisation", "depth_index"), "cumulative weight absorbed by the walls, one realisation", "w0", "A_r(t)"),
     "realisation_profile": Var(("realisation", "parity", "site"), "window-averaged weight profile of one realisation", "w0", "<w_i>_r"),
+    "realisation_histogram": Var(("realisation", "v_bin"), "counts of the normalised weight v over the window, one realisation", "1"),
     "realisation_mean_sq": Var(("realisation",), "window average of the bead mean of w^2, one realisation (for the width)", "w0^2", "<(1/n) sum_i w_i^2>_r"),
     # derived over realisations
     "mean_weight": Var(("depth_index",), "global mean weight (eq. c1)", "w0", "W(t)"),
@@ -64,6 +65,8 @@ VARIABLES: dict[str, Var] = {
     "exact_stationary_weight_variance": Var((), "stationary Delta W^2 (parity average), exact", "w0^2", "Delta W_s^2"),
     "exact_mean_local_variance": Var((), "stationary mean local variance, exact", "w0^2"),
     "exact_mean_local_variance_t": Var(("depth_index",), "mean local variance at depth t, exact", "w0^2"),
+    "exact_slowest_mode_depth": Var((), "layers per e-fold of the slowest mode of the mean (period map's leading eigenvalue), exact", "layers", "tau_1"),
+    "exact_periodic_v_variance": Var((), "window average of Var v, v = w / (w0 (t + 1)), periodic walls, exact", "1", "Var v"),
     "exact_nn_correlation": Var((), "stationary correlation coefficient of neighbouring beads of a layer, exact", "1"),
     # distribution
     "histogram_counts": Var(("v_bin",), "counts of the normalised weight v over the window", "1"),
@@ -72,6 +75,7 @@ VARIABLES: dict[str, Var] = {
     "pdf_se": Var(("v_bin",), "standard error of P(v) (Poisson, ignoring correlations between layers)", "1"),
     "continuum_gamma": Var((), "Gamma of the coarse-grained eq. 7 (lambda = 1), per axis", "bead spacings^2 per layer", "Gamma"),
     "wall_span": Var((), "distance between opposite walls (disk: diameter)", "bead spacings", "L_w"),
+    "scale_length": Var((), "the length scenes scale by: wall span L_w (chain, box), effective radius R_eff = sqrt(n/pi) + 1/2 (disk)", "bead spacings", "L_s"),
     "dimension": Var((), "horizontal dimension of the lattice", "1", "d"),
     "neighbours": Var((), "beads below each bead", "1", "N"),
     "v_scale": Var((), "v = w * v_scale (absorbing), or w * v_scale / (t + 1) (periodic)", "1/w0"),

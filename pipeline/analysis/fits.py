@@ -129,35 +129,160 @@ def fit_collapse(curves: list[tuple[np.ndarray, np.ndarray, float]], tau_range=(
     return float(res.x), grid
 
 
-def fit_exponential_tail(v: np.ndarray, pdf: np.ndarray, se: np.ndarray, v_min: float,
-                         v_max: float | None = None) -> Fit:
-    """``P(v) = A exp(-lambda v)`` on ``v_min <= v <= v_max`` (weighted, in log)."""
-    ok = (v >= v_min) & (pdf > 0) & (se > 0)
+def _poisson_glm(x: np.ndarray, counts: np.ndarray, iterations: int = 50) -> np.ndarray:
+    """Poisson maximum likelihood of ``log mu_k = c - s x_k`` for each row of ``counts`` (``B x K``).
+
+    Newton's method on the exact log-likelihood, vectorised over rows; returns ``(B, 2)`` of
+    ``(s, c)``.  The start is the weighted line through ``log(counts + 1/2)``.
+    """
+    y = np.atleast_2d(np.asarray(counts, dtype=float))
+    xc = x - x.mean()  # centred: the Hessian stays well conditioned
+    X = np.stack([np.ones_like(xc), -xc], axis=1)  # columns (c', s)
+    ly = np.log(y + 0.5)
+    w = y + 0.5
+    XtW = np.einsum("bk,ki,kj->bij", w, X, X)
+    beta = np.linalg.solve(XtW, np.einsum("bk,ki->bi", w * ly, X)[..., None])[..., 0]
+    for _ in range(iterations):
+        mu = np.exp(np.clip(beta @ X.T, -700, 700))
+        grad = np.einsum("bk,ki->bi", y - mu, X)
+        H = np.einsum("bk,ki,kj->bij", mu, X, X)
+        step = np.linalg.solve(H, grad[..., None])[..., 0]
+        beta = beta + step
+        if np.all(np.abs(step) <= 1e-12 * (1.0 + np.abs(beta))):
+            break
+    s_ = beta[:, 1]
+    c = beta[:, 0] + s_ * x.mean()
+    return np.stack([s_, c], axis=1)
+
+
+def _tail_bins(v: np.ndarray, counts: np.ndarray, v_min: float, v_max: float | None, log: bool):
+    ok = (v >= v_min) & (v > 0)
     if v_max is not None:
         ok &= v <= v_max
-    if ok.sum() < 3:
+    if np.count_nonzero(ok & (np.asarray(counts) > 0)) < 3:
         raise ValueError(f"fewer than 3 populated bins in the tail range [{v_min}, {v_max}]")
-    f = _curve_fit(lambda x, lam, c: c - lam * x, v[ok], np.log(pdf[ok]), se[ok] / pdf[ok],
-                   (1.0, 0.0), ("lambda", "c"))
-    f.extra.update(v_min=float(v_min), v_max=float(np.max(v[ok])))
+    x = np.log(v[ok]) if log else v[ok]
+    return ok, x
+
+
+def fit_tail(v: np.ndarray, counts: np.ndarray, v_min: float, v_max: float | None = None,
+             law: str = "exponential") -> Fit:
+    """Tail of a histogram by Poisson maximum likelihood over the bins in ``[v_min, v_max]``.
+
+    ``law = "exponential"``: ``P(v) ~ exp(c - lambda v)`` (the q-model's tail, fig. 5);
+    ``law = "power"``: ``P(v) ~ exp(c) v^(-tau)`` (singular q: a river network, Coppersmith et al.
+    1996).  ``counts``: bin counts at bin centres ``v`` (expected counts are accepted too, which
+    gives the law's own best fit at the same protocol).  A likelihood fit, not least squares on
+    ``log counts`` (biased by about ``-1/(2n)`` per bin).  The error in ``errors`` is the Poisson
+    (Fisher) one, which assumes independent counts; :func:`tail_with_bootstrap` replaces it by a
+    bootstrap over realisations.
+    """
+    name = "lambda" if law == "exponential" else "tau"
+    counts = np.asarray(counts, dtype=float)
+    ok, x = _tail_bins(v, counts, v_min, v_max, law == "power")
+    s_, c = _poisson_glm(x, counts[ok])[0]
+    mu = np.exp(c - s_ * x)
+    X = np.stack([np.ones_like(x), -x], axis=1)
+    cov = np.linalg.inv(X.T @ (mu[:, None] * X))
+    return Fit({name: float(s_), "c": float(c)}, {name: float(np.sqrt(cov[1, 1])), "c": float(np.sqrt(cov[0, 0]))},
+               {"v_min": float(v_min), "v_max": float(np.max(v[ok])), "law": law, "n_bins": int(ok.sum()),
+                "error_method": "Poisson (independent counts)"})
+
+
+def bootstrap_weights(R: int, B: int, seed: int) -> np.ndarray:
+    """``(B, R)`` multiplicities of a bootstrap over ``R`` realisations (each row sums to ``R``)."""
+    idx = np.random.default_rng(seed).integers(0, R, size=(B, R))
+    return np.stack([np.bincount(i, minlength=R) for i in idx]).astype(float)
+
+
+def tail_with_bootstrap(v: np.ndarray, realisation_counts: np.ndarray, v_min: float, v_max: float | None,
+                        B: int, seed: int, law: str = "exponential") -> Fit:
+    """:func:`fit_tail` of the summed histogram, error from ``B`` bootstrap resamples of the
+    realisations (``realisation_counts``: ``R x K``).  Bins of one realisation are correlated (its
+    beads and layers share the fractions above them), so the Poisson error is too small; this one
+    is not.  The fit range is kept fixed across resamples."""
+    rc = np.asarray(realisation_counts, dtype=float)
+    f = fit_tail(v, rc.sum(axis=0), v_min, v_max, law)
+    name = "lambda" if law == "exponential" else "tau"
+    ok, x = _tail_bins(v, rc.sum(axis=0), v_min, v_max, law == "power")
+    boot = bootstrap_weights(rc.shape[0], B, seed) @ rc[:, ok]
+    est = _poisson_glm(x, boot)[:, 0]
+    f.extra["poisson_error"] = f.errors[name]
+    f.errors = {name: float(np.std(est, ddof=1)), "c": math.nan}
+    f.extra["error_method"] = f"bootstrap over {rc.shape[0]} realisations ({B} resamples)"
     return f
+
+
+def _gauss_newton(model, t: np.ndarray, Y: np.ndarray, p0: np.ndarray, iterations: int = 60) -> np.ndarray:
+    """Least squares of ``model(t, params) -> (values, jacobian)`` for each row of ``Y`` (``B x T``),
+    all rows at once (Levenberg-Marquardt steps on ``(B, k)`` parameters from ``p0``)."""
+    P = np.array(np.broadcast_to(p0, (Y.shape[0], len(p0))), dtype=float)
+    mu = np.full(Y.shape[0], 1e-3)
+    f, J = model(t, P)
+    cost = np.sum((Y - f) ** 2, axis=1)
+    for _ in range(iterations):
+        r = Y - f
+        JtJ = np.einsum("btk,btl->bkl", J, J)
+        g = np.einsum("btk,bt->bk", J, r)
+        D = np.einsum("bkk->bk", JtJ)
+        A = JtJ + (mu[:, None] * np.maximum(D, 1e-300))[:, :, None] * np.eye(P.shape[1])
+        step = np.linalg.solve(A, g[..., None])[..., 0]
+        trial = P + step
+        f2, J2 = model(t, trial)
+        c2 = np.sum((Y - f2) ** 2, axis=1)
+        better = np.isfinite(c2) & (c2 <= cost)
+        P = np.where(better[:, None], trial, P)
+        f = np.where(better[:, None], f2, f)
+        J = np.where(better[:, None, None], J2, J)
+        done = better & (np.abs(cost - c2) <= 1e-14 * np.maximum(cost, 1e-300))
+        cost = np.where(better, c2, cost)
+        mu = np.where(better, mu / 3, mu * 4)
+        if np.all(done | (mu > 1e12)):
+            break
+    return P
+
+
+def _janssen_model(t, P):
+    W, ts = P[:, :1], P[:, 1:2]
+    e = np.exp(-t[None, :] / ts)
+    return W * (1 - e), np.stack([1 - e, -W * e * t[None, :] / ts**2], axis=2)
+
+
+def _late_model(t, P):
+    """``W(t) = W_s - A exp(-t / tau_1)``: the slowest mode alone."""
+    W, A, tau = P[:, :1], P[:, 1:2], P[:, 2:3]
+    e = np.exp(-t[None, :] / tau)
+    return W - A * e, np.stack([np.ones_like(e), -e, -A * e * t[None, :] / tau**2], axis=2)
 
 
 def janssen_with_bootstrap(t: np.ndarray, Wr: np.ndarray, B: int, seed: int) -> Fit:
     """Janssen fit of the mean of per-realisation curves ``Wr`` (``R x len(t)``); parameter errors
-    from ``B`` bootstrap resamples of the realisations (depths within one are correlated)."""
+    from ``B`` bootstrap resamples of the realisations (depths within one are correlated), all
+    resamples fitted at once from the full data's optimum."""
     f = fit_janssen(t, Wr.mean(axis=0))
-    rng = np.random.default_rng(seed)
-    bs = []
-    for _ in range(B):
-        i = rng.integers(0, Wr.shape[0], Wr.shape[0])
-        try:
-            bs.append([fit_janssen(t, Wr[i].mean(axis=0)).params[k] for k in ("W_s", "t_s")])
-        except RuntimeError:
-            continue
-    bs = np.array(bs)
+    Y = bootstrap_weights(Wr.shape[0], B, seed) @ Wr / Wr.shape[0]
+    bs = _gauss_newton(_janssen_model, t, Y, np.array([f["W_s"], f["t_s"]]))
     f.errors = {"W_s": float(bs[:, 0].std(ddof=1)), "t_s": float(bs[:, 1].std(ddof=1))}
     f.extra["fit_window"] = (float(np.min(t)), float(np.max(t)))
+    return f
+
+
+def fit_slowest_mode(t: np.ndarray, W: np.ndarray, tau0: float) -> Fit:
+    """``W(t) = W_s - A exp(-t / tau_1)`` by least squares (start ``tau0``): the slowest mode's
+    relaxation depth from the late transient, where the faster modes have died out."""
+    p0 = np.array([float(W[-1]), float(W[-1] - W[0]) * math.exp(t[0] / tau0), tau0])
+    P = _gauss_newton(_late_model, t, W[None, :], p0)[0]
+    return Fit({"W_s": float(P[0]), "A": float(P[1]), "tau_1": float(P[2])}, {"tau_1": math.nan},
+               {"fit_window": (float(t.min()), float(t.max()))})
+
+
+def slowest_mode_with_bootstrap(t: np.ndarray, Wr: np.ndarray, tau0: float, B: int, seed: int) -> Fit:
+    """:func:`fit_slowest_mode` of the mean curve, error from ``B`` bootstrap resamples of the
+    realisations (``Wr``: ``R x len(t)``)."""
+    f = fit_slowest_mode(t, Wr.mean(axis=0), tau0)
+    Y = bootstrap_weights(Wr.shape[0], B, seed) @ Wr / Wr.shape[0]
+    bs = _gauss_newton(_late_model, t, Y, np.array([f["W_s"], f["A"], f["tau_1"]]))
+    f.errors = {"tau_1": float(np.std(bs[:, 2], ddof=1))}
     return f
 
 

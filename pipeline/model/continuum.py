@@ -308,7 +308,7 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
     else:  # xoshiro256+ states for the Numba integrator, seeded exactly as the q-model's
         gens = seed_states(seed, key, realisations)
     hist = obs.histogram
-    hist_counts = np.zeros((hist.n_bins if hist else 0) + 2, dtype=np.int64)
+    hist_counts = np.zeros((R, (hist.n_bins if hist else 0) + 2), dtype=np.int64)  # per realisation
     mean_w = np.zeros((R, rec.size))
     absorbed = np.zeros((R, rec.size))
     prof_w = np.zeros((R, prof.size, n))
@@ -335,12 +335,13 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
             if hist is not None:
                 sc = hist.scale / (t + 1.0) if hist.per_depth else hist.scale
                 nbins = hist.n_bins
-                v = (w.ravel() * sc - hist.lo) * (nbins / (hist.hi - hist.lo))
+                v = (w * sc - hist.lo) * (nbins / (hist.hi - hist.lo))
                 b = np.full(v.shape, nbins + 1, dtype=np.int64)  # overflow
                 b[v < 0] = 0
                 ok = (v >= 0) & (v < nbins)
                 b[ok] = v[ok].astype(np.int64) + 1
-                hist_counts[:] += np.bincount(b, minlength=nbins + 2)
+                rows = np.repeat(np.arange(R), n).reshape(R, n)
+                np.add.at(hist_counts, (rows, b), 1)
 
     w = np.full((R, n), float(w0))
     if 0 in events:
@@ -369,7 +370,7 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
     return Statistics(realisations, rec.astype(np.int64), mean_w, absorbed, np.zeros_like(mean_w), prof,
                       dyadic(prof_w, (prof.size, n)), dyadic(prof_w2, (prof.size, n)), win_layers,
                       dyadic(win_w, (1, n)), dyadic(win_w2, (1, n)), dyadic(win_rm2, (1, n)),
-                      hist_counts, None, updates, rprof, rmsq)
+                      hist_counts.sum(axis=0), None, updates, rprof, rmsq, hist_counts)
 
 
 def _run_additive(g, noise, w0, events, gens, w, record):

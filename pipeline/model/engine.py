@@ -122,6 +122,7 @@ class Statistics:
     site_updates: int = 0
     realisation_profile: np.ndarray | None = None  # (R, parity, n_sites) window averages, if kept
     realisation_mean_sq: np.ndarray | None = None  # (R,) window average of the site mean of w^2, if kept
+    realisation_histogram: np.ndarray | None = None  # (R, n_bins + 2) each realisation's counts
 
     @property
     def n_realisations(self) -> int:
@@ -141,13 +142,15 @@ class Statistics:
         def cat(a, b):
             return np.concatenate([a, b])[order]
 
-        fw = rp = ms = None
+        fw = rp = ms = rh = None
         if self.final_weights is not None and other.final_weights is not None:
             fw = cat(self.final_weights, other.final_weights)
         if self.realisation_profile is not None and other.realisation_profile is not None:
             rp = cat(self.realisation_profile, other.realisation_profile)
         if self.realisation_mean_sq is not None and other.realisation_mean_sq is not None:
             ms = cat(self.realisation_mean_sq, other.realisation_mean_sq)
+        if self.realisation_histogram is not None and other.realisation_histogram is not None:
+            rh = cat(self.realisation_histogram, other.realisation_histogram)
         return Statistics(
             r[order], self.depths, cat(self.mean_weight, other.mean_weight),
             cat(self.absorbed, other.absorbed), cat(self.residual, other.residual),
@@ -155,7 +158,7 @@ class Statistics:
             self.profile_w2.merge(other.profile_w2), self.window_layers,
             self.window_w.merge(other.window_w), self.window_w2.merge(other.window_w2),
             self.window_rmean2.merge(other.window_rmean2), self.histogram + other.histogram, fw,
-            self.site_updates + other.site_updates, rp, ms,
+            self.site_updates + other.site_updates, rp, ms, rh,
         )
 
 
@@ -255,6 +258,7 @@ def simulate(
     win_w2 = DyadicSum((P, n))
     win_rm2 = DyadicSum((P, n))
     hist_total = np.zeros(n_bins + 2, dtype=np.int64)
+    rhist = np.zeros((R, n_bins + 2), dtype=np.int64)  # per realisation: errors resample realisations
     final = np.empty((R, n), dtype=dtype) if keep_final else None
     rprof = np.empty((R, P, n)) if keep_realisation_profiles and obs.window else None
     rmsq = np.empty(R) if rprof is not None else None
@@ -322,6 +326,7 @@ def simulate(
                     rprof[b0 + l] = win_sum[:, :, l] / layers
                     rmsq[b0 + l] = site_mean(win_sum2[:, :, l] / layers, lattice.n_active, wc)
         hist_total += hc[:, :lanes].sum(axis=1)
+        rhist[b0:b0 + lanes] = hc[:, :lanes].T
         win_layers = wc
         if final is not None:
             final[b0:b0 + lanes] = w[:n, :lanes].T
@@ -330,7 +335,8 @@ def simulate(
 
     site_updates = int(round(lattice.sites_per_layer * depth_max * R))
     return Statistics(realisations, rec, mean_w, absorbed, residual, prof, prof_w, prof_w2,
-                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates, rprof, rmsq)
+                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates, rprof, rmsq,
+                      rhist)
 
 
 def site_mean(values: np.ndarray, n_active: np.ndarray, layers: np.ndarray) -> float:

@@ -335,3 +335,129 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
         absorbed = float(means[p].sum() + w0 * layers.n[q] - means[q].sum())
         res.append(Moments(p, means[p], out[p], absorbed))
     return res
+
+
+def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -> list[tuple[int, np.ndarray, float]]:
+    """:func:`mean_transient` at any depths in ``O(n^2)`` each, from the eigenbasis of the period map.
+
+    With absorbing walls the means over one period of the parities obey
+    ``m(P k) = m_s + B^k (m(0) - m_s)`` (``B = A_{P-1} .. A_0`` symmetric, ``m_s`` its fixed point),
+    so a depth costs one product with ``V diag(lambda^k) V^T`` instead of ``t`` layers.  Periodic
+    lattices and layers of more than ``max_dense`` beads go through the layer march instead.
+    """
+    depths = sorted(set(int(t) for t in depths))
+    n0 = int(lattice.n_active[0])
+    if not lattice.absorbing or n0 > max_dense or not depths:
+        return mean_transient(lattice, w0, depths)
+    A = mean_maps(lattice)
+    P = lattice.n_parity
+    B = sparse.identity(n0, format="csr")
+    c = np.zeros(n0)
+    for p in range(P):
+        B = A[p] @ B
+        c = w0 + A[p] @ c
+    Bd = B.toarray()
+    lam, V = np.linalg.eigh(0.5 * (Bd + Bd.T))
+    m_s = V @ ((V.T @ c) / (1.0 - lam))
+    m0 = np.full(n0, float(w0))
+    coef = V.T @ (m0 - m_s)
+    injected_per_period = w0 * sum(int(lattice.n_active[(p + 1) % P]) for p in range(P))
+    out = []
+    for t in depths:
+        k, r = divmod(t, P)
+        m = m_s + V @ (lam**k * coef)
+        injected = m0.sum() + k * injected_per_period
+        for p in range(r):
+            m = w0 + A[p] @ m
+            injected += w0 * m.size
+        out.append((t, m, float(injected - m.sum())))
+    return out
+
+
+def slowest_mode_depth(lattice: Lattice) -> float:
+    """``tau_1``: layers per e-fold of the slowest mode of the mean with absorbing walls, exact
+    for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``)."""
+    if not lattice.absorbing:
+        return math.inf
+    A = mean_maps(lattice)
+    n0 = int(lattice.n_active[0])
+    B = sparse.identity(n0, format="csr")
+    for p in range(lattice.n_parity):
+        B = A[p] @ B
+    if n0 <= 2500:
+        lam = float(np.max(np.linalg.eigvalsh(B.toarray())))
+    else:
+        lam = float(spla.eigsh(B, k=1, which="LA", return_eigenvectors=False)[0])
+    return -lattice.n_parity / math.log(lam)
+
+
+def translation_invariant(lattice: Lattice) -> bool:
+    """Periodic on every axis with every bead alike (chain, chain3, box): the covariance is
+    circulant and :func:`periodic_local_variance` applies."""
+    return lattice.name in ("chain", "chain3", "box") and all(b == "periodic" for b in lattice.boundary)
+
+
+@njit(cache=True)
+def _circulant_march(gain, noise, w0, n, t_stop, record, out):
+    """March the symbol ``k`` of the circulant covariance: ``k' = |a_p|^2 k + (K_jj + m^2) s_p``
+    (``gain[p]``, ``noise[p]``), ``K_jj = mean(k)``, ``m = w0 (t + 1)``; ``out[i] = K_jj`` at
+    depth ``record[i]`` (ascending)."""
+    P = gain.shape[0]
+    M = gain.shape[1]
+    k = np.zeros(M)
+    i = 0
+    for t in range(t_stop + 1):
+        c0 = 0.0
+        for l in range(M):
+            c0 += k[l]
+        c0 /= M
+        while i < record.shape[0] and record[i] == t:
+            out[i] = c0
+            i += 1
+        if t == t_stop:
+            break
+        m = w0 * (t + 1.0)
+        src = c0 + m * m
+        g = gain[t % P]
+        s = noise[t % P]
+        for l in range(M):
+            k[l] = g[l] * k[l] + src * s[l]
+
+
+def periodic_local_variance(lattice: Lattice, q_dist: QDist, w0: float, depths) -> np.ndarray:
+    """Exact ``Var w_i`` (the same for every bead) at each of ``depths``, periodic walls.
+
+    Translation invariance makes the centred covariance circulant, so the recursion of the module
+    doc is diagonal in Fourier space: one multiply-add per wave vector and layer (``O(n t)``, any
+    size), with ``Delta W^2 = 0`` exactly (the k = 0 mode carries no noise: ``sum_i w_i`` is
+    conserved).  Returns an array in the order of ``depths``.
+    """
+    if not translation_invariant(lattice):
+        raise ValueError(f"{lattice.name} with boundary {lattice.boundary} is not translation invariant")
+    n = lattice.n_sites
+    shape = (lattice.L,) * lattice.d
+    N = lattice.N
+    s2, s11 = q_dist.second_moments(N)
+    d_diag, d_off = s2 - 1.0 / N**2, s11 - 1.0 / N**2
+    A = mean_maps(lattice)
+    gain, noise = [], []
+    for p in range(lattice.n_parity):
+        col = A[p][:, 0].toarray().ravel()  # A_p e_0: circulant's first column
+        gain.append(np.abs(np.fft.fftn(col.reshape(shape))).ravel() ** 2)
+        # first column of sum_j D_j: what bead 0 gets from every bead resting on it
+        s = np.zeros(n)
+        for j in range(n):
+            tg = [int(x) for x in lattice.targets[p, j] if x < n]
+            if 0 in tg:
+                for b in tg:
+                    s[b] += d_diag if b == 0 else d_off
+        noise.append(np.real(np.fft.fftn(s.reshape(shape))).ravel())
+    depths = np.asarray(depths, dtype=np.int64)
+    order = np.argsort(depths, kind="stable")
+    rec = depths[order]
+    out = np.empty(rec.size)
+    if rec.size:
+        _circulant_march(np.array(gain), np.array(noise), float(w0), n, int(rec[-1]), rec, out)
+    res = np.empty(rec.size)
+    res[order] = out
+    return res

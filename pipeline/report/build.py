@@ -58,17 +58,20 @@ def _accuracy_html(acc: dict) -> str:
 def _rows_html(res: SceneResult) -> str:
     if not res.rows:
         return ""
-    out = ["<table><tr><th>quantity</th><th>measured or exact</th><th>prediction</th><th>paper</th>"
-           "<th>deviation [σ]</th><th>note</th></tr>"]
+    out = ["<table><tr><th>quantity</th><th>measured or exact</th><th>exact at this size and protocol</th>"
+           "<th>L → ∞ law</th><th>paper</th><th>deviation from exact [σ]</th><th>systematic</th><th>note</th></tr>"]
     for r in res.rows:
         dev = r.deviation
         cls = ' class="flag"' if r.flagged else ""
         flag = f" ⚠ &gt; {FLAG_SIGMAS:g}σ" if r.flagged else ""
-        if r.error == 0 and r.prediction is not None and abs(r.value - r.prediction) > 1e-9 * max(1.0, abs(r.prediction)):
-            r.note = (r.note + "; " if r.note else "") + "exact at these sizes: the gap to the asymptotic prediction is a finite-size correction"
+        if dev is not None and not r.flaggable:
+            flag = " (error is a lower bound: not flagged)"
+        sysd = "-" if r.systematic is None else f"{r.systematic:.2g}"
         out.append(f"<tr{cls}><td class=q>{html.escape(r.quantity)}</td><td>{_fmt(r.value, r.error)}</td>"
-                   f"<td>{'-' if r.prediction is None else _fmt(r.prediction)}</td><td>{html.escape(r.paper)}</td>"
-                   f"<td>{'-' if dev is None else f'{dev:+.1f}'}{flag}</td><td class=q>{html.escape(r.note)}</td></tr>")
+                   f"<td>{'-' if r.prediction is None else _fmt(r.prediction)}</td>"
+                   f"<td>{'-' if r.asymptotic is None else _fmt(r.asymptotic)}</td><td>{html.escape(r.paper)}</td>"
+                   f"<td>{'-' if dev is None else f'{dev:+.1f}'}{flag}</td><td>{sysd}</td>"
+                   f"<td class=q>{html.escape(r.note)}</td></tr>")
     out.append("</table>")
     return "\n".join(out)
 
@@ -110,9 +113,9 @@ def make_report(dataset_path: str | Path, out_dir: str | Path) -> Path:
         parts.append(_rows_html(res))
         for n in res.notes:
             parts.append(f"<p class=note>{html.escape(n)}</p>")
-        extra = getattr(res, "extra_table", None)
+        extra = res.per_L
         if extra:
-            hdr = ["family", "L", "R", "W_s", "W_s_err", "t_s", "t_s_err", "dW2", "dW2_err"]
+            hdr = ["family", "L", "L_s", "R", "W_s", "W_s_err", "t_s", "t_s_err", "dW2", "dW2_err"]
             _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra])
             parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
                          "<th>ΔW² [w0²]</th></tr>")
@@ -122,10 +125,11 @@ def make_report(dataset_path: str | Path, out_dir: str | Path) -> Path:
                              f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
             parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
         for r in res.rows:
-            all_rows.append([res.name, r.quantity, r.value, r.error, r.prediction, r.paper,
-                             r.deviation, r.flagged])
-    _write_csv(out / "tables.csv", ["scene", "quantity", "value", "error", "prediction", "paper",
-                                    "deviation_sigma", "flagged"], all_rows)
+            all_rows.append([res.name, r.key, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
+                             r.paper, r.systematic, r.deviation, r.flagged, r.note])
+    _write_csv(out / "tables.csv", ["scene", "key", "quantity", "value", "error", "prediction_exact",
+                                    "asymptotic", "paper", "systematic", "deviation_sigma", "flagged", "note"],
+               all_rows)
     prov = ["<h2 id=provenance>Provenance</h2><table>"]
     for k in ("source", "history", "git_commit", "seed", "precision", "library_versions", "host",
               "site_updates_total", "cpu_seconds_total", "method"):

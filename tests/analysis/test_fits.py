@@ -4,7 +4,7 @@ uncertainties match the scatter of repeated experiments (neither too small nor a
 import numpy as np
 import pytest
 
-from pipeline.analysis.fits import (fit_collapse, fit_exponential_tail, fit_power_law, fit_profile,
+from pipeline.analysis.fits import (fit_collapse, fit_tail, fit_power_law, fit_profile,
                                     janssen, janssen_with_bootstrap, zeta_with_bootstrap)
 
 
@@ -73,12 +73,44 @@ def test_exponential_tail_rate():
         v = rng.exponential(1 / lam, 200_000)
         edges = np.linspace(0, 5, 51)
         c, _ = np.histogram(v, edges)
-        width = edges[1] - edges[0]
-        pdf, se = c / (v.size * width), np.sqrt(c) / (v.size * width)
-        f = fit_exponential_tail(0.5 * (edges[1:] + edges[:-1]), pdf, se, 1.0, 4.0)
+        f = fit_tail(0.5 * (edges[1:] + edges[:-1]), c, 1.0, 4.0)
         ests.append(f["lambda"]), errs.append(f.err("lambda"))
     bias_z, ratio, _ = _calibration(ests, errs, lam)
     assert bias_z < 4 and 0.7 < ratio < 1.4
+
+
+def test_tail_fit_is_the_poisson_likelihood_not_least_squares_on_log_counts():
+    """Sparse tail bins: the likelihood fit is unbiased where a fit to log counts is biased by
+    about -1/(2n) per bin (tolerance: 4 standard errors of the mean over 400 experiments)."""
+    rng = np.random.default_rng(7)
+    lam, edges = 2.0, np.linspace(0, 6, 61)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    p = np.diff(-np.exp(-lam * edges))
+    # the law's own best exponential over the same bins (binning moves it from lam slightly)
+    exact = fit_tail(centres, 2000 * p, 1.0, 4.0)["lambda"]
+    est = np.array([fit_tail(centres, rng.poisson(2000 * p), 1.0, 4.0)["lambda"] for _ in range(400)])
+    assert abs(est.mean() - exact) < 4 * est.std(ddof=1) / np.sqrt(est.size)
+
+
+def test_tail_bootstrap_error_sees_correlated_counts():
+    """Counts that come in correlated clumps (each realisation's beads share one scale factor):
+    the bootstrap over realisations matches the scatter over experiments, the Poisson error does not."""
+    from pipeline.analysis.fits import tail_with_bootstrap
+
+    rng = np.random.default_rng(8)
+    edges = np.linspace(0, 5, 51)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    ests, errs, perrs = [], [], []
+    for _ in range(40):
+        rc = []
+        for _ in range(200):  # 200 realisations, 400 correlated samples each
+            lam = 1.8 * rng.gamma(10, 1 / 10)
+            rc.append(np.histogram(rng.exponential(1 / lam, 400), edges)[0])
+        f = tail_with_bootstrap(centres, np.array(rc), 1.0, 4.0, B=100, seed=int(rng.integers(1 << 30)))
+        ests.append(f["lambda"]), errs.append(f.err("lambda")), perrs.append(f.extra["poisson_error"])
+    scatter = np.std(ests, ddof=1)
+    assert 0.75 < scatter / np.mean(errs) < 1.33
+    assert scatter / np.mean(perrs) > 1.5
 
 
 def test_power_law_exponent():
