@@ -1,0 +1,75 @@
+"""Coverage of the report's error bars: over 30 seeds, the deviations of the measured quantities
+from their exact values at the same size and protocol must have unit variance.
+
+For every row with an exact prediction (W_s, Delta W^2, t_s, tau_1, b, c, a, zeta from the
+collapse and from the slope, the width and its exponent, the periodic tail rate against the finite
+layer's Beta law), ``sum z^2`` over the seeds is a chi^2 with 30 degrees of freedom if the errors
+are honest.  The band [chi^2_30(0.0005), chi^2_30(0.9995)] = [11.6, 63.4] holds it with
+probability 0.999 per quantity; errors 2x too small put the sum near 120, errors 2x too large near
+7.5, both outside (asserted below too, so the test keeps its power).  The sweep runs in memory
+(``run_in_memory``: same tasks and streams as the Dask runner) at small sizes.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from pipeline.analysis.scenes import analyse
+from pipeline.plan import plan_sweep
+from pipeline.run import run_in_memory
+from pipeline.spec import parse_sweep
+
+SEEDS = 30
+SPEC = {
+    "name": "coverage", "seed": 0,
+    "axes": {"lattice": ["chain"], "L": [8, 12, 16], "boundary": ["periodic", "absorbing"],
+             "q_dist": ["uniform"], "w0": [1.0]},
+    "realisations": 64,
+    "depths": {"max": 8, "unit": "L2", "spacing": "log", "points": 30},
+    "window": {"start": "auto", "length": 2, "unit": "L2", "points": 12},
+    "histogram": {"bins": 40, "v_max": 3.0},
+    "scenes": {s: {"method": "monte_carlo"} for s in
+               ("fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling")},
+}
+LO, HI = stats.chi2.ppf([0.0005, 0.9995], SEEDS)
+
+
+@pytest.fixture(scope="module")
+def deviations():
+    z: dict[str, list[float]] = {}
+    for seed in range(SEEDS):
+        spec = copy.deepcopy(SPEC)
+        spec["seed"] = 1000 + seed
+        ds = run_in_memory(plan_sweep(parse_sweep(spec, "coverage.yaml")))
+        for res in analyse(ds):
+            assert res.missing is None, (res.name, res.missing)
+            for row in res.rows:
+                if row.deviation is not None and row.flaggable:
+                    z.setdefault(f"{res.name}: {row.quantity}", []).append(row.deviation)
+    return z
+
+
+def test_every_exact_quantity_is_covered(deviations):
+    kinds = {k.split(": ", 1)[1].split(" (")[0].split(" [")[0] for k in deviations}
+    for q in ("b", "c", "a", "W_s / L_s^2", "t_s / L_s^2", "tau_1 / L_s^2, slowest mode", "zeta", "tail rate lambda",
+              "W_s", "Delta W^2", "width^2 / L_s^4", "zeta_width", "exponent of W_s ~ L_s^a",
+              "exponent of t_s ~ L_s^b", "zeta from Delta W^2 ~ L_s^(2 zeta)"):
+        assert q in kinds, (q, sorted(kinds))
+    assert all(len(v) == SEEDS for v in deviations.values())
+
+
+def test_errors_have_unit_variance_over_seeds(deviations):
+    bad = {}
+    for name, zs in deviations.items():
+        s = float(np.sum(np.square(zs)))
+        if not LO < s < HI:
+            bad[name] = round(s, 1)
+    assert not bad, f"sum z^2 outside [{LO:.1f}, {HI:.1f}] over {SEEDS} seeds: {bad}"
+
+
+def test_the_band_rejects_errors_scaled_by_two_or_by_half(deviations):
+    for factor in (2.0, 0.5):
+        rejected = [not LO < float(np.sum(np.square(np.array(zs) / factor))) < HI for zs in deviations.values()]
+        assert np.mean(rejected) > 0.9, factor
