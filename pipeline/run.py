@@ -262,7 +262,9 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     try:
         task_dir.mkdir(parents=True, exist_ok=True)
         # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
-        for stale in list(task_dir.glob(".*.tmp")) + list(out.glob(".*.tmp")):
+        exact_dir = out / "exact"  # apart from the task files, which open together as one dataset
+        exact_dir.mkdir(parents=True, exist_ok=True)
+        for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")) + list(out.glob(".*.tmp")):
             stale.unlink(missing_ok=True)
         tasks = plan.tasks
         result = SweepResult(None)
@@ -283,7 +285,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         exact_todo = []
         for et in exact_tasks:
             try:
-                read_exact(task_dir / et.filename, et.hash)
+                read_exact(exact_dir / et.filename, et.hash)
             except (TaskFileInvalid, FileNotFoundError, OSError):
                 exact_todo.append(et)
         if exact_tasks:
@@ -305,7 +307,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                 futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
                                          retries=2, key=f"qmodel-{t.hash[:24]}",
                                          priority=int(t.seconds * 1000)): t for t in todo}
-                futures.update({client.submit(execute_exact, t, str(task_dir / t.filename), pure=False,
+                futures.update({client.submit(execute_exact, t, str(exact_dir / t.filename), pure=False,
                                               retries=2, key=f"exact-{t.hash[:24]}", priority=10**9): t
                                 for t in exact_todo})
                 bar = tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
@@ -339,12 +341,12 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         cpu_total = 0.0
         exact_results: dict[int, dict] = {}
         for i, pp in enumerate(plan.points):
-            if pp.exact_needs:
+            if pp.exact_needs or pp.reference_needs:
                 et = next(e for e in exact_tasks if e.point == pp.point)
                 if et.hash in failed_hashes:
                     incomplete.append(f"exact moments of {pp.point.lattice} L={pp.point.L}")
                 else:
-                    exact_results[i] = read_exact(task_dir / et.filename, et.hash)
+                    exact_results[i] = read_exact(exact_dir / et.filename, et.hash)
             if not pp.mc_scenes:
                 continue
             st = None

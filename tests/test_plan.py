@@ -80,4 +80,7 @@ def test_auto_takes_the_cheap_exact_stationary_state_and_keeps_monte_carlo_for_t
     assert all(pp.exact_scenes == ("fig2_profile",) for pp in absorbing)
     assert all(pp.mc_scenes == ("fig5_distribution",) for pp in absorbing)
     forced = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}})))
-    assert not forced.exact_tasks and forced.tasks
+    assert forced.tasks and all(pp.exact_scenes == () for pp in forced.points)
+    # the exact stationary state is still computed, as the prediction the Monte Carlo is judged by
+    refs = [pp for pp in forced.points if pp.reference_needs]
+    assert refs and all(pp.reference_needs == {"stationary"} and pp.point.is_absorbing for pp in refs)

@@ -906,6 +906,20 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
 
 
 # ------------------------------------------------------------------ continuum against the q-model
+def _window_growth(p: PointData) -> tuple[float, float] | None:
+    """``(rate, layers)``: the least-squares growth rate per layer of ``log Delta W^2(t)`` over the
+    window's recorded depths, and the window's span in layers (None without data)."""
+    t, Wr = p.mc()
+    m = p.window_mask(t)
+    if m.sum() < 3 or Wr.shape[0] < 2:
+        return None
+    v = Wr[:, m].var(axis=0, ddof=1)
+    if not np.all(v > 0):
+        return None
+    rate = float(np.polyfit(t[m], np.log(v), 1)[0])
+    return rate, float(t[m].max() - t[m].min())
+
+
 def _noise_of(p: PointData):
     from ..model.continuum import Noise
 
@@ -982,7 +996,7 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
         r.rows.append(Row(f"zeta from the width^2 ~ L^(2 zeta) [{lab}]", zw["p"] / 2, zw.err("p") / 2,
                           pred_w, "", note_w, asymptotic=asym_w, key="width_zeta"))
         summary[key] = {"L": Ls, "v": np.array(v), "dv": np.array(dv), "w": np.array(w), "dw": np.array(dw),
-                        "zv": zv, "zw": zw, "q": is_q, "label": lab}
+                        "zv": zv, "zw": zw, "q": is_q, "label": lab, "growth": _window_growth(fam[-1])}
         short = key[2]
         curves_v.append(Curve(short, Ls_a, np.array(v), np.array(dv), group=short))
         curves_w.append(Curve(short, Ls_a, np.array(w), np.array(dw), group=short))
@@ -1018,7 +1032,12 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             err = math.hypot(s[z].err("p"), ref[z].err("p")) / 2
             exp_ok &= math.isfinite(diff) and abs(diff) <= FLAG_SIGMAS * err
             precise &= math.isfinite(err) and s[z].err("p") / 2 <= 0.1
-        if not precise:
+        g = s["growth"]
+        if g is not None and g[0] * g[1] > math.log(2.0):
+            kind = (f"no stationary second moment: Delta W^2 grows by {100 * math.expm1(g[0]):.2g} % per layer "
+                    f"across the window at L = {s['L'][-1]} (x{math.exp(g[0] * g[1]):.3g} over it), so there is no "
+                    f"stationary amplitude or exponent to compare")
+        elif not precise:
             kind = "undetermined (errors too large to tell)"
         elif exp_ok and amp_ok:
             kind = "reproduces exponents and amplitudes"
