@@ -256,7 +256,10 @@ def width2(p: PointData, B: int | None = None) -> dict[str, float]:
     each bead; it is added back.
     """
     R = int(p.ds.n_realisations)
-    exact = p.scalar("exact_mean_local_variance")
+    beads = np.isfinite(p.ds.position.values[..., 0])  # (parity, site): beads that exist
+    exact = None
+    if "exact_local_variance" in p.ds and np.isfinite(p.ds.exact_local_variance.values[beads]).all():
+        exact = float(p.ds.exact_local_variance.values[beads].mean())  # pooled over beads, as below
     if p.method("fig4_fluctuations") == "exact" and exact is not None:
         return {"width2": exact, "width2_err": 0.0, "exact": True}
     if R < 2 or "realisation_mean_sq" not in p.ds or "realisation_profile" not in p.ds:
@@ -264,7 +267,7 @@ def width2(p: PointData, B: int | None = None) -> dict[str, float]:
     msq = p.ds.realisation_mean_sq.values[:R]
     rp = p.ds.realisation_profile.values[:R]
     layers = p.ds.window_layers.values if "window_layers" in p.ds else np.ones(rp.shape[1])
-    sites = np.isfinite(rp).all(axis=0) & (np.asarray(layers) > 0)[:, None]
+    sites = np.isfinite(rp).all(axis=0) & (np.asarray(layers) > 0)[:, None] & beads[:, : rp.shape[2]]
     if not np.isfinite(msq).all() or not sites.any():
         return {}
     m = rp[:, sites]  # (R, beads)
