@@ -289,8 +289,10 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             except (TaskFileInvalid, FileNotFoundError, OSError):
                 exact_todo.append(et)
         if exact_tasks:
+            served = sorted({s for pp in plan.points for s in pp.exact_scenes})
             log(f"exact moments for {len(exact_tasks)} point(s) ({len(exact_todo)} to compute): "
-                + ", ".join(sorted({s for pp in plan.points for s in pp.exact_scenes})))
+                + (f"scenes {', '.join(served)}; " if served else "")
+                + "references for the Monte Carlo scenes' predictions")
         log(f"sweep {sweep.name}: {len(plan.points)} points, {len(tasks)} tasks "
             f"({result.reused} already done, {len(todo)} to run), "
             f"{sum(t.site_updates for t in todo):.3g} site-updates to go")

@@ -182,3 +182,17 @@ def test_exact_scenes_end_to_end(tmp_path):
         assert -1 < float(p.exact_nn_correlation) < 1 and float(p.exact_mean_local_variance) > 0
     html = (rep / "index.html").read_text()
     assert "(exact)" in html and "No result" not in html
+
+
+def test_in_memory_run_equals_the_dask_run(tmp_path):
+    """``run_in_memory`` (no files, no Dask) gives the Dask runner's dataset: same tasks, streams
+    and merge, so the same numbers bit for bit."""
+    from pipeline.plan import plan_sweep
+    from pipeline.run import run_in_memory
+    from pipeline.spec import load_sweep
+
+    assert sweep_command(str(TINY), out=str(tmp_path), workers=1, report=False, progress=False) == 0
+    mem = run_in_memory(plan_sweep(load_sweep(TINY)[0]))
+    disk = xr.open_dataset(tmp_path / "tiny" / "dataset.nc").load()
+    for name in disk.data_vars:
+        np.testing.assert_array_equal(mem[name].values, disk[name].values, err_msg=name)

@@ -228,7 +228,8 @@ def stationary(p: PointData, B: int | None = None) -> dict[str, float]:
     prefer_exact = "exact" in (p.method("table_scaling"), p.method("fig4_fluctuations"))
     ex_W, ex_v = p.scalar("exact_saturation_weight"), p.scalar("exact_stationary_weight_variance")
     if ex_W is not None and ex_v is not None and (prefer_exact or not p.mc()[0].size):
-        return {"W_s": ex_W, "W_s_err": 0.0, "dW2": ex_v, "dW2_err": 0.0, "exact": True}
+        return {"W_s": ex_W, "W_s_err": 0.0, "dW2": ex_v, "dW2_err": 0.0, "exact": True,
+                "W_s_exact": ex_W, "dW2_exact": ex_v}
     t, Wr = p.mc()
     m = p.window_mask(t)
     if not m.any() or Wr.shape[0] < 2:

@@ -93,8 +93,8 @@ class Lattice:
         walls where the mean profile vanishes), or for the disk, whose staircase wall has no single
         radius, ``R_eff = sqrt(n / pi) + 1/2``: the radius of a disk of the layer's area (``n`` beads,
         one per unit area) plus half a spacing, the gap between the outermost beads and the wall
-        (as for the chain).  With it eq. b7's ``W_s = w0 R_eff^2`` is within 0.4 % of the exact W_s at
-        R = 16 and 2.5 % at R = 4 (``sqrt(n / pi)`` alone: 7 % and 30 %)."""
+        (as for the chain).  With it eq. b7's ``W_s = w0 R_eff^2`` is within 0.5 % of the exact W_s for
+        R = 8 ... 24 (0.18, 0.42, 0.28 %) and 2.6 % at R = 4 (``sqrt(n / pi)`` alone: 7 % and 30 %)."""
         if self.name == "disk":
             return math.sqrt(self.sites_per_layer / math.pi) + 0.5
         return self.wall_span

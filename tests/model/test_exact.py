@@ -129,3 +129,47 @@ def test_chain_saturation_weight_is_exact():
 def test_stationary_refuses_periodic():
     with pytest.raises(ValueError, match="periodic"):
         stationary(make_lattice("chain", 8, "periodic"), QDist("uniform"), 1.0)
+
+
+@pytest.mark.parametrize("name,L", [("chain", 12), ("chain3", 9), ("box", 5)])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.3), QDist("singular")])
+def test_periodic_variance_by_fourier_equals_the_covariance_march(name, L, q):
+    """The circulant march (O(n) per layer) gives the full covariance march's Var w_i to rounding,
+    and Delta W^2 is zero exactly with periodic walls (conservation)."""
+    from pipeline.model.exact import periodic_local_variance
+
+    lat = make_lattice(name, L, "periodic")
+    depths = [0, 1, 2, 5, 40, 301]
+    march = transient(lat, q, 1.7, depths)
+    fourier = periodic_local_variance(lat, q, 1.7, depths[::-1])[::-1]
+    ref = np.array([np.diag(m.cov).mean() for m in march])
+    assert np.allclose(fourier, ref, rtol=1e-12, atol=1e-12)
+    assert all(np.ptp(np.diag(m.cov)) <= 1e-9 * max(1.0, np.diag(m.cov).max()) for m in march)
+    assert all(abs(m.weight_variance) <= 1e-9 * max(1.0, np.diag(m.cov).max()) for m in march)
+
+
+@pytest.mark.parametrize("name,L", [("chain", 13), ("chain3", 9), ("box", 5), ("disk", 5)])
+def test_means_from_the_eigenbasis_equal_the_layer_march(name, L):
+    from pipeline.model.exact import mean_at_depths, mean_transient
+
+    lat = make_lattice(name, L, "absorbing")
+    depths = [0, 1, 2, 3, 17, 250, 1001]
+    for (t1, m1, a1), (t2, m2, a2) in zip(mean_transient(lat, 2.0, depths), mean_at_depths(lat, 2.0, depths)):
+        assert t1 == t2 and np.allclose(m1, m2, rtol=1e-11, atol=1e-9) and abs(a1 - a2) <= 1e-9 * max(1, abs(a1))
+
+
+def test_slowest_mode_depth_of_the_chain_is_closed_form():
+    from pipeline.model.exact import slowest_mode_depth
+
+    for L in (5, 12, 40):
+        assert slowest_mode_depth(make_lattice("chain", L, "absorbing")) == pytest.approx(
+            -1 / np.log(np.cos(np.pi / (2 * L + 1))), rel=1e-10)
+
+
+def test_disk_effective_radius_matches_eq_b7():
+    """R_eff = sqrt(n / pi) + 1/2 makes eq. b7's W_s = w0 R_eff^2 (Gamma = 1/8) within the bounds
+    the lattice documents: 0.5 % for R = 8 ... 24, 2.6 % at R = 4."""
+    for R, tol in ((4, 0.026), (8, 0.005), (16, 0.005), (24, 0.005)):
+        lat = make_lattice("disk", R, "absorbing")
+        W_s = np.mean([m.mean_weight for m in stationary(lat, QDist("uniform"), 1.0)])
+        assert abs(W_s / lat.scale_length**2 - 1) < tol
