@@ -216,6 +216,11 @@ def tail_with_bootstrap(v: np.ndarray, realisation_counts: np.ndarray, v_min: fl
 def _gauss_newton(model, t: np.ndarray, Y: np.ndarray, p0: np.ndarray, iterations: int = 60) -> np.ndarray:
     """Least squares of ``model(t, params) -> (values, jacobian)`` for each row of ``Y`` (``B x T``),
     all rows at once (Levenberg-Marquardt steps on ``(B, k)`` parameters from ``p0``)."""
+    with np.errstate(over="ignore", invalid="ignore"):  # a rejected trial step may overflow
+        return _gauss_newton_steps(model, t, Y, p0, iterations)
+
+
+def _gauss_newton_steps(model, t, Y, p0, iterations):
     P = np.array(np.broadcast_to(p0, (Y.shape[0], len(p0))), dtype=float)
     mu = np.full(Y.shape[0], 1e-3)
     f, J = model(t, P)

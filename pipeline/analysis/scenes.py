@@ -1000,7 +1000,9 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
         r.rows.append(Row(f"zeta from the width^2 ~ L^(2 zeta) [{lab}]", zw["p"] / 2, zw.err("p") / 2,
                           pred_w, "", note_w, asymptotic=asym_w, key="width_zeta"))
         summary[key] = {"L": Ls, "v": np.array(v), "dv": np.array(dv), "w": np.array(w), "dw": np.array(dw),
-                        "zv": zv, "zw": zw, "q": is_q, "label": lab, "growth": _window_growth(fam[-1])}
+                        "zv": zv, "zw": zw, "q": is_q, "label": lab,
+                        "growth": max(((g, p.L) for p in fam if (g := _window_growth(p)) is not None),
+                                      key=lambda x: x[0][0] * x[0][1], default=None)}
         short = key[2]
         curves_v.append(Curve(short, Ls_a, np.array(v), np.array(dv), group=short))
         curves_w.append(Curve(short, Ls_a, np.array(w), np.array(dw), group=short))
@@ -1025,9 +1027,11 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
                                    ("width^2", s["w"][i], s["dw"][i], ref["w"][j], ref["dw"][j])):
             ratio = a / b
             err = abs(ratio) * math.hypot(da / a, db / b)
-            row = Row(f"{name} ratio to the q-model at L = {L} [{s['label']}]", ratio, err, 1.0)
-            r.rows.append(row)
-            amp_ok &= not row.flagged
+            # a test of the hypothesis, not of the measurement: no exact value to flag against
+            z = (ratio - 1.0) / err if err > 0 else math.nan
+            r.rows.append(Row(f"{name} ratio to the q-model at L = {L} [{s['label']}]", ratio, err,
+                              note=f"1 if the hypothesis holds; {z:+.1f} sigma from it", flaggable=False))
+            amp_ok &= math.isfinite(z) and abs(z) <= FLAG_SIGMAS
             precise &= err <= 0.25 * abs(ratio)
             ratios.append(f"{name} x{ratio:.3g}")
         exp_ok = True
@@ -1037,9 +1041,10 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             exp_ok &= math.isfinite(diff) and abs(diff) <= FLAG_SIGMAS * err
             precise &= math.isfinite(err) and s[z].err("p") / 2 <= 0.1
         g = s["growth"]
-        if g is not None and g[0] * g[1] > math.log(2.0):
-            kind = (f"no stationary second moment: Delta W^2 grows by {100 * math.expm1(g[0]):.2g} % per layer "
-                    f"across the window at L = {s['L'][-1]} (x{math.exp(g[0] * g[1]):.3g} over it), so there is no "
+        if g is not None and g[0][0] * g[0][1] > math.log(2.0):
+            (rate, span), Lg = g
+            kind = (f"no stationary second moment: Delta W^2 grows by {100 * math.expm1(rate):.2g} % per layer "
+                    f"across the window at L = {Lg} (x{math.exp(rate * span):.3g} over it), so there is no "
                     f"stationary amplitude or exponent to compare")
         elif not precise:
             kind = "undetermined (errors too large to tell)"
