@@ -331,13 +331,11 @@ def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int | None = Non
     f.extra["fit_window"] = (float(t[keep].min()), float(t[keep].max()))
     curve = ref if ref is not None else Wr.mean(axis=0)
     Ls2 = p.scale_length**2
-    alt = [f]
+    alt = [f.extra.get("exact", f)]  # the standard window's fit to the same curve as the others
     for k in JANSSEN_WINDOWS:
         sel = t < min(k * Ls2, stop)
         if sel.sum() >= 4 and sel.sum() < keep.sum():
             alt.append(_janssen_fit_exact(t[sel], curve[sel]))
-    if ref is not None:
-        alt[0] = _janssen_fit_exact(t[keep], ref[keep])
     f.extra["systematic"] = {q: 0.5 * (max(a[q] for a in alt) - min(a[q] for a in alt)) for q in ("W_s", "t_s")}
     f.extra["systematic_source"] = "exact W(t)" if ref is not None else "the data's mean W(t)"
     _JANSSEN_CACHE[key] = f
@@ -594,7 +592,7 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
                        f"depth from 0 to the end of the stationary window; errors: bootstrap over realisations "
                        f"({BOOTSTRAP} resamples). Systematic: half the spread of the same fit over the windows "
                        f"t < {', '.join(f'{k:g}' for k in JANSSEN_WINDOWS)} L_s^2 and the standard one (of "
-                       f"{fam[0] and janssen_fit(fam[0], 'fig3_transient').extra['systematic_source']}): the "
+                       f"{janssen_fit(fam[0], 'fig3_transient').extra['systematic_source']}): the "
                        f"single exponential is not the transient's law, so t_s depends on the window. Prediction: "
                        f"the same fit to the exact W(t) on the same depths. {_scale_words(key[0])}.")
     r.reading = ("In scaled variables the transients of all sizes collapse: t_s ~ L^2 and W_s ~ L^2. Janssen's "
