@@ -1,4 +1,9 @@
-"""Command line: ``python -m pipeline {sweep,report,bench,demo} ...``."""
+"""Command line: ``python -m pipeline {sweep,report,exact,bench,demo} ...``.
+
+Exit statuses are the same for every command (:mod:`pipeline.exit_status`): 0 success, 1 some
+tasks failed, 2 invalid input, 3 output folder busy, 4 cannot write, 5 scheduler lost,
+130 SIGINT, 143 SIGTERM.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +24,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--no-report", action="store_true", help="do not build the report afterwards")
     s.add_argument("--report-dir", default=None, help="report folder (default: reports/<name>/)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--worker-memory", default=None, metavar="SIZE",
+                   help="memory limit of each local worker, e.g. 4GiB (default: the machine's memory / workers)")
+    s.add_argument("--lost-timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="give up after this long with no worker (default 60)")
 
     r = sub.add_parser("report", help="build the HTML/PNG report of a dataset (or of a sweep file's dataset)")
     r.add_argument("source", help="dataset.nc, or the sweep YAML whose dataset is under --data")
@@ -51,13 +60,35 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .exit_status import ExitStatus, Terminated, install_terminate_handler
+
     args = _parser().parse_args(argv)
+    install_terminate_handler()
+    try:
+        return int(_dispatch(args))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return ExitStatus.SIGINT
+    except Terminated as e:
+        print("terminated", file=sys.stderr)
+        return 128 + e.signum
+    except BaseException as e:
+        from .run import SweepInterrupted
+
+        if isinstance(e, SweepInterrupted):
+            print(f"interrupted: {e.kept} of {e.total} tasks kept; rerun to resume", file=sys.stderr)
+            return 128 + e.signum
+        raise
+
+
+def _dispatch(args) -> int:
     if args.command == "sweep":
         from .run import sweep_command
 
         return sweep_command(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
                              dry_run=args.dry_run, report=not args.no_report,
-                             report_dir=args.report_dir, progress=not args.no_progress)
+                             report_dir=args.report_dir, progress=not args.no_progress,
+                             memory_limit=args.worker_memory, lost_timeout=args.lost_timeout)
     if args.command == "report":
         from .report import report_command
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -142,8 +143,18 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
 
 
 def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "reports/bench") -> int:
-    if argv_target not in ("engine", "accuracy", "all"):
-        raise SystemExit(f"bench: unknown target {argv_target!r} (known: engine, accuracy, all)")
+    from .exit_status import ExitStatus
+    from .inputs import InputError, writable_dir, writable_file
+
+    try:
+        if argv_target not in ("engine", "accuracy", "all"):
+            raise InputError(f"bench: unknown target {argv_target!r} (known: engine, accuracy, all)")
+        if json_path:
+            writable_file(json_path, "--json")
+        writable_dir(out_dir, "--out")
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return ExitStatus.INVALID
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     result: dict = {}
     if argv_target in ("engine", "all"):
@@ -162,12 +173,17 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
 
             rate = calibrate(plan_sweep(load_sweep(Path(__file__).parents[1] / "sweeps" / "smoke.yaml")[0]))
         result["paper_protocol"] = paper_protocol(rate)
-    if json_path:
-        payload = result["engine"] if argv_target == "engine" else result
-        with open(json_path, "w") as f:
-            json.dump(payload, f, indent=1)
     from .report.bench_page import write_bench_page
+    from .store import atomic_path
 
-    index = write_bench_page(result, Path(out_dir))
+    try:
+        if json_path:
+            payload = result["engine"] if argv_target == "engine" else result
+            with atomic_path(Path(json_path)) as tmp:
+                tmp.write_text(json.dumps(payload, indent=1))
+        index = write_bench_page(result, Path(out_dir))
+    except OSError as e:
+        print(f"error: cannot write the benchmark's output: {e}", file=sys.stderr)
+        return ExitStatus.IO
     print(f"report: {index}")
-    return 0
+    return ExitStatus.OK

@@ -24,9 +24,10 @@ import numpy as np
 import xarray as xr
 
 from .model.engine import Statistics
-from .plan import Plan, PointPlan
+from .inputs import InputError, readable_file
+from .plan import SCHEMA_VERSION, Plan, PointPlan
 from .model.continuum import Noise
-from .spec import boundary_label, q_dist_label, q_dist_of
+from .spec import boundary_label, q_dist_label, q_dist_of, sweep_hash
 from .variables import POINT_DIMS, VARIABLES, attrs_for
 
 
@@ -220,7 +221,51 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     ds["scene_methods"] = xr.Variable(POINT_DIMS, methods.astype(str), attrs={
         "long_name": "method of each scene at this point (scene:method, comma separated)"})
     ds.attrs.update(attrs)
+    ds.attrs["schema_version"] = SCHEMA_VERSION
+    ds.attrs.setdefault("sweep_hash", sweep_hash(plan.sweep))
     ds.attrs["method"] = ("mixed" if exact and merged else "exact" if exact else "monte_carlo")
     ds.attrs["scenes"] = json.dumps({pp.point.lattice + "/" + str(pp.point.L) + "/" + pp.point.boundary_label
                                      + "/" + pp.point.q_dist.label: list(pp.scenes) for pp in plan.points})
     return ds
+
+
+_NETCDF_MAGIC = (b"\x89HDF\r\n\x1a\n", b"CDF\x01", b"CDF\x02", b"CDF\x05")
+REQUIRED = ("n_realisations", "scene_methods")  # what every sweep dataset has, whatever its scenes
+
+
+def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
+    """Open, check and load a sweep's ``dataset.nc``.
+
+    Refused with :class:`~pipeline.inputs.InputError` (one line naming the file and the
+    reason): not a regular readable file, not netCDF, a netCDF file that is not a sweep
+    dataset, a schema other than this version's (``SCHEMA_VERSION``), another sweep's dataset
+    (``expected_sweep_hash``), or a checksum failure while reading (corrupted data).
+    """
+    path = readable_file(path, "dataset")
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if not any(head.startswith(m) for m in _NETCDF_MAGIC):
+        raise InputError(f"{path}: not a netCDF dataset (the file does not start with a netCDF/HDF5 signature)")
+    try:
+        ds = xr.open_dataset(path, engine="netcdf4")
+    except Exception as e:  # noqa: BLE001 - any failure to open is the same answer to the user
+        raise InputError(f"{path}: not a readable netCDF dataset ({type(e).__name__}: {e})") from None
+    with ds:
+        missing = [a for a in ("sweep_name", "schema_version") if a not in ds.attrs]
+        missing += [v for v in REQUIRED if v not in ds.variables]
+        missing += [d for d in POINT_DIMS if d not in ds.dims]
+        if missing:
+            raise InputError(f"{path}: not a q-model sweep dataset (missing {', '.join(missing)})")
+        version = ds.attrs["schema_version"]
+        if int(np.asarray(version).ravel()[0]) != SCHEMA_VERSION:
+            raise InputError(f"{path}: written with dataset schema {version}, this version reads schema "
+                             f"{SCHEMA_VERSION}; rerun the sweep to rebuild it")
+        if expected_sweep_hash is not None and ds.attrs.get("sweep_hash") != expected_sweep_hash:
+            raise InputError(f"{path}: made from another version of sweep {ds.attrs['sweep_name']!r} "
+                             f"(sweep hash {ds.attrs.get('sweep_hash')!r}, the sweep file's is "
+                             f"{expected_sweep_hash!r}); rerun the sweep")
+        try:
+            return ds.load()  # every chunk's Fletcher-32 checksum is verified here
+        except Exception as e:  # noqa: BLE001
+            raise InputError(f"{path}: corrupted dataset ({type(e).__name__}: {e}); rerun the sweep "
+                             f"to rebuild it from its task files") from None

@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
+from .exit_status import ExitStatus
+from .inputs import InputError, positive_int
 from .model import Observables, QDist, make_lattice, simulate
+
+MAX_L, MAX_REALISATIONS = 200, 10_000  # a look at the engine in seconds; larger runs are sweeps
 
 
 def main(L: int = 50, realisations: int = 64) -> int:
+    try:
+        positive_int(L, "--L", MAX_L)
+        positive_int(realisations, "--realisations", MAX_REALISATIONS)
+        if L < 3:
+            raise InputError(f"--L must be >= 3, got {L}")
+    except InputError as e:
+        print(f"error: {e} (the demo is a quick look; use a sweep file for more)", file=sys.stderr)
+        return ExitStatus.INVALID
     depths = tuple(int(x) for x in np.unique(np.geomspace(1, 3 * L * L, 12).astype(int)))
     print(f"q-model, d = 1, N = 2, uniform q, w0 = 1, L = {L}, {realisations} realisations")
     print(f"{'t':>8} {'W periodic':>12} {'W absorbing':>12} {'+- s.e.':>9}")
@@ -22,4 +36,4 @@ def main(L: int = 50, realisations: int = 64) -> int:
               f"{a.std(ddof=1) / np.sqrt(len(a)):9.2f}")
     print(f"stationary prediction (eq. b6): W_s = 4 w0 <x (L + 1/2 - x)> = "
           f"{np.mean(4 * (np.arange(L) + 1.0) * (L + 0.5 - np.arange(L) - 1.0)):.1f}")
-    return 0
+    return ExitStatus.OK

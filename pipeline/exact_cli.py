@@ -5,28 +5,91 @@ from __future__ import annotations
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+from .exit_status import ExitStatus
+from .inputs import InputError, positive_float, positive_int, writable_file
 from .model import make_lattice, parse_q_dist
-from .model.exact import stationary, transient
+from .model.exact import MAX_EXACT_SITES, stationary, transient
 from .spec import LatticeSpec
+from .store import atomic_path
+
+
+MAX_SECONDS = 3600.0  # refuse a march estimated longer than this, rather than start it
+_SECONDS_PER_ENTRY_LAYER = 4e-9  # covariance march, measured: 0.57 ms per layer at n = 400
 
 
 def _lattice_name(d: int, N: int, geometry: str) -> str:
     return LatticeSpec(d=d, N=N, geometry=geometry).name()
 
 
+def _parse_depths(depths: str) -> list[int]:
+    out = []
+    for x in depths.split(","):
+        if not x.strip():
+            continue
+        try:
+            t = int(x)
+        except ValueError:
+            raise InputError(f"--depths: {x.strip()!r} is not an integer depth (layers)") from None
+        if t < 0:
+            raise InputError(f"--depths: depth {t} is negative")
+        out.append(t)
+    if not out:
+        raise InputError(f"--depths {depths!r}: no depth given (e.g. --depths 100,1000)")
+    return out
+
+
+def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
+    """The validated options: (lattice name, lattice, q, depths or None); :class:`InputError`
+    naming the option otherwise."""
+    positive_int(L, "--L")
+    positive_float(w0, "--w0")
+    N = N if N is not None else (2 if d == 1 else 4)
+    try:
+        name = _lattice_name(d, N, geometry)
+    except ValueError as e:
+        raise InputError(f"--d {d} --N {N} --geometry {geometry}: {str(e).splitlines()[-1]}") from None
+    try:
+        lat = make_lattice(name, L, boundary)
+    except ValueError as e:
+        raise InputError(f"--L {L}: {e}") from None
+    if lat.n_sites > MAX_EXACT_SITES:
+        raise InputError(f"--L {L}: {name} has {lat.n_sites} beads per layer; the exact method stores an "
+                         f"n x n covariance and stops at {MAX_EXACT_SITES} beads")
+    try:
+        q = parse_q_dist(q_dist)
+    except ValueError as e:
+        raise InputError(f"--q-dist {q_dist!r}: {e}") from None
+    ds = _parse_depths(depths) if depths is not None else None
+    if ds is None and not lat.absorbing:
+        raise InputError("--stationary: no stationary state with periodic boundaries "
+                         "(W grows as w0 (t + 1)); give --depths")
+    if ds is not None:
+        seconds = max(ds) * lat.n_sites**2 * _SECONDS_PER_ENTRY_LAYER
+        if seconds > MAX_SECONDS:
+            raise InputError(f"--depths: marching the covariance to depth {max(ds)} on {lat.n_sites} beads "
+                             f"would take ~{seconds / 3600:.2g} h (the limit is {MAX_SECONDS / 3600:g} h); "
+                             f"use --stationary or Monte Carlo")
+    if json_path:
+        writable_file(json_path, "--json")
+    return name, lat, q, ds
+
+
 def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None = None,
                   geometry: str = "box", w0: float = 1.0, stationary_only: bool = False,
                   depths: str | None = None, json_path: str | None = None) -> int:
+    """``python -m pipeline exact``; returns the exit status (:mod:`pipeline.exit_status`)."""
     try:
-        N = N if N is not None else (2 if d == 1 else 4)
-        name = _lattice_name(d, N, geometry)
-        lat = make_lattice(name, L, boundary)
-        q = parse_q_dist(q_dist)
+        name, lat, q, ds = _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return ExitStatus.INVALID
+    try:
         t0 = time.perf_counter()
-        if stationary_only or depths is None:
+        if ds is None:
             res = stationary(lat, q, w0)
             rows = [{"parity": m.depth, "saturation_weight": m.mean_weight, "weight_variance": m.weight_variance,
                      "mean_local_variance": m.mean_local_variance, "nn_covariance": m.nn_covariance,
@@ -36,7 +99,6 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
                    ("saturation_weight", "weight_variance", "mean_local_variance", "absorbed")}
             out.update(profile=rows[0]["profile"], per_parity=rows)
         else:
-            ds = [int(x) for x in depths.split(",") if x.strip()]
             res = transient(lat, q, w0, ds)
             out = {"depths": [m.depth for m in res],
                    "mean_weight": [m.mean_weight for m in res],
@@ -48,9 +110,9 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
             if lat.absorbing:
                 out["saturation_weight"] = None
         seconds = time.perf_counter() - t0
-    except (ValueError, RuntimeError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except (ValueError, RuntimeError) as e:  # a solver that did not converge: not the user's input
+        print(f"error: exact moments of {name} L={L} {boundary} q={q.label}: {e}", file=sys.stderr)
+        return ExitStatus.TASKS_FAILED
     out.update(lattice=name, L=L, boundary=boundary, q_dist=q.label, w0=w0, seconds=seconds)
     print(f"exact moments: {name} L={L} {boundary} q={q.label} w0={w0:g} ({seconds:.2f} s)")
     if "depths" in out:
@@ -64,6 +126,10 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
         print(f"  mean local variance    = {out['mean_local_variance']:.12g}")
         print(f"  absorbed per layer     = {out['absorbed']:.12g}")
     if json_path:
-        with open(json_path, "w") as f:
-            json.dump(out, f, indent=1)
-    return 0
+        try:
+            with atomic_path(Path(json_path)) as tmp:
+                tmp.write_text(json.dumps(out, indent=1))
+        except OSError as e:
+            print(f"error: cannot write --json {json_path}: {e}", file=sys.stderr)
+            return ExitStatus.IO
+    return ExitStatus.OK

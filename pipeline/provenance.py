@@ -18,11 +18,13 @@ LIBRARIES = ("numpy", "numba", "scipy", "xarray", "dask", "distributed", "netCDF
 def git_commit() -> str:
     """Commit of the source tree this package runs from ("unknown" outside a checkout)."""
     here = Path(__file__).resolve().parent
+    # --no-optional-locks: `git status` otherwise refreshes .git/index under index.lock, and a
+    # run under a file-size limit (or killed) would leave a truncated lock that blocks git
+    git = ["git", "--no-optional-locks", "-C", str(here)]
     try:
-        out = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
+        out = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
         commit = out.stdout.strip() if out.returncode == 0 else "unknown"
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "."],
+        dirty = subprocess.run([*git, "status", "--porcelain", "--", "."],
                                capture_output=True, text=True, timeout=5)
         if commit != "unknown" and dirty.stdout.strip():
             commit += "-dirty"

@@ -5,10 +5,13 @@ missing; a file that fails to read is reported and recomputed, never merged.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -21,10 +24,12 @@ from .model.engine import Statistics, simulate, stream_key
 from .model.lattice import make_lattice
 from .model.kernel import BLOCK
 from .plan import Plan, PlanError, Task, plan_sweep
+from .exit_status import ExitStatus, Terminated
 from .spec import load_sweep
 from .store import TaskFileInvalid, read_task, write_netcdf, write_task
 
-EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO = 0, 1, 2, 3, 4
+EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
+    ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
 
 
 class SweepBusy(RuntimeError):
@@ -229,28 +234,166 @@ def _lock(out: Path):
     return lock
 
 
-def _client(workers: int | None, scheduler: str | None, log):
+class SchedulerLost(RuntimeError):
+    """The Dask scheduler could not be reached, or went away (or every worker did) mid-sweep."""
+
+
+class SweepInterrupted(BaseException):
+    """SIGINT/SIGTERM during a sweep, after the workers were shut down: ``kept`` of ``total``
+    task files are complete and stay; a rerun resumes from them."""
+
+    def __init__(self, signum: int, kept: int, total: int):
+        super().__init__(f"interrupted by signal {signum}: {kept} of {total} tasks kept")
+        self.signum, self.kept, self.total = signum, kept, total
+
+
+CONNECT_TIMEOUT = 20.0  # seconds to reach a --scheduler
+LOST_TIMEOUT = 60.0  # seconds a sweep waits with no worker before it gives up
+POLL_SECONDS = 1.0
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored (inherited by the worker processes started inside, so that a
+    Ctrl-C, which the terminal sends to every process of the group, reaches only this one, which
+    then shuts the workers down in order; and so that a second Ctrl-C cannot break a cleanup)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT):
+    """A Dask client of the scheduler at ``address``: :class:`~pipeline.inputs.InputError` if
+    that is not an address, :class:`SchedulerLost` if nothing answers within ``timeout`` s."""
+    from dask.distributed import Client
+
+    from .inputs import InputError
+
+    try:
+        return Client(address, timeout=f"{timeout}s")
+    except (ValueError, TypeError) as e:
+        raise InputError(f"--scheduler {address!r}: not a scheduler address ({e}); "
+                         f"e.g. tcp://127.0.0.1:8786") from None
+    except OSError as e:  # TimeoutError is an OSError
+        raise SchedulerLost(f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
+                            f"({type(e).__name__}: {e})") from None
+
+
+def _client(workers: int | None, scheduler: str | None, log, memory_limit: str | None = None):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        client = Client(scheduler, timeout="20s")
+        client = connect(scheduler)
         log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
         return client, None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=40)
+    with _signals_ignored():
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address="127.0.0.1:0", silence_logs=40,
+                               memory_limit=memory_limit if memory_limit is not None else "auto")
     client = Client(cluster)
     log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
     return client, cluster
 
 
+def _memory_limits(client) -> str:
+    try:
+        limits = {w.get("memory_limit") for w in client.scheduler_info()["workers"].values()}
+    except Exception:  # noqa: BLE001 - only for a message
+        return "unknown"
+    return ", ".join(f"{x / 2**30:.3g} GiB" if x else "none" for x in sorted(limits, key=lambda v: v or 0)) or "unknown"
+
+
+def _completed(client, futures, address: str, lost_timeout: float):
+    """Yield the futures as they finish; :class:`SchedulerLost` when the scheduler goes away
+    (its futures are cancelled at once) or no worker is left for ``lost_timeout`` seconds."""
+    from concurrent.futures import CancelledError
+
+    from distributed import wait
+    from distributed.client import FuturesCancelledError
+
+    pending = set(futures)
+    idle_since = None
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=POLL_SECONDS, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        except FuturesCancelledError:  # the client cancels every future when the scheduler goes
+            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address}: "
+                                f"its running tasks are gone") from None
+        for fut in done:
+            info = None
+            try:
+                if fut.status == "finished":
+                    # a bounded wait: the result may live on a worker that has just died
+                    info = fut.result(timeout=lost_timeout)
+                elif fut.status == "cancelled":
+                    raise CancelledError
+            except TimeoutError:
+                raise SchedulerLost(f"no worker of the Dask scheduler at {address} delivered a finished "
+                                    f"task's result within {lost_timeout:g} s (its worker died?)") from None
+            except CancelledError:
+                raise SchedulerLost(f"lost the connection to the Dask scheduler at {address}: "
+                                    f"its running tasks are gone") from None
+            yield fut, info
+        if done:
+            idle_since = None
+            continue
+        try:
+            n_workers = len(client.nthreads())
+        except (OSError, TimeoutError, RuntimeError) as e:
+            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
+                                f"({type(e).__name__}: {e})") from None
+        if n_workers:
+            idle_since = None
+        elif idle_since is None:
+            idle_since = time.monotonic()
+        elif time.monotonic() - idle_since > lost_timeout:
+            raise SchedulerLost(f"the Dask scheduler at {address} has had no worker for {lost_timeout:g} s")
+
+
+def _shutdown(client, cluster, futures) -> None:
+    """Cancel what is left and stop the workers, quietly: after an interrupt or a lost scheduler
+    the connection may already be half closed (and distributed would log the failed
+    reconnection as an error with a traceback; the sweep reports what happened itself)."""
+    import logging
+
+    quiet = logging.getLogger("distributed")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        _close(client, cluster, futures)
+    finally:
+        quiet.setLevel(level)
+
+
+def _close(client, cluster, futures) -> None:
+    with contextlib.suppress(Exception):
+        client.cancel(list(futures), force=True)
+    with contextlib.suppress(Exception):
+        client.close(timeout=10)
+    if cluster is not None:
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=20)
+
+
 def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = None,
              scheduler: str | None = None, progress: bool = True, log=print,
-             command: str = "python -m pipeline sweep", locked: bool = False) -> SweepResult:
+             command: str = "python -m pipeline sweep", locked: bool = False,
+             memory_limit: str | None = None, lost_timeout: float = LOST_TIMEOUT) -> SweepResult:
     """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc`` (``locked``:
-    the caller holds the folder's lock)."""
-    from tqdm import tqdm
+    the caller holds the folder's lock; ``memory_limit``: per local worker, in Dask's syntax).
 
+    Raises :class:`SweepInterrupted` on SIGINT/SIGTERM and :class:`SchedulerLost` when the
+    scheduler cannot be reached or goes away; in both cases the workers are stopped first and
+    every finished task file stays (a rerun resumes from them)."""
     from . import provenance
     from .dataset import build_dataset
 
@@ -301,41 +444,9 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         if todo or exact_todo:
             if todo:
                 warm_kernels(plan)
-            client, cluster = _client(workers, scheduler, log)
-            try:
-                from dask.distributed import as_completed
-
-                # longest first, so that the last tasks to finish are short ones
-                futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
-                                         retries=2, key=f"qmodel-{t.hash[:24]}",
-                                         priority=int(t.seconds * 1000)): t for t in todo}
-                futures.update({client.submit(execute_exact, t, str(exact_dir / t.filename), pure=False,
-                                              retries=2, key=f"exact-{t.hash[:24]}", priority=10**9): t
-                                for t in exact_todo})
-                bar = tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
-                           dynamic_ncols=True, mininterval=0.5)
-                done_updates = 0.0
-                t0 = time.perf_counter()
-                for fut in as_completed(futures):
-                    task = futures[fut]
-                    if fut.status == "error":
-                        exc = fut.exception()
-                        tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
-                        result.failures.append(Failure(task, f"{type(exc).__name__}: {exc}", tb))
-                    else:
-                        info = fut.result()
-                        result.ran += 1
-                        result.cpu_seconds += info["cpu_seconds"]
-                        done_updates += info.get("site_updates", 0)
-                        result.site_updates += info.get("site_updates", 0)
-                    rate = done_updates / max(time.perf_counter() - t0, 1e-9)
-                    bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
-                    bar.update(1)
-                bar.close()
-            finally:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+            _compute(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
+                     lost_timeout, progress, log,
+                     [task_dir / t.filename for t in tasks] + [exact_dir / t.filename for t in exact_tasks])
         # merge, point by point, reading every task file of the plan
         merged: dict[int, Statistics] = {}
         failed_hashes = {f.task.hash for f in result.failures}
@@ -370,6 +481,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         attrs = provenance.attrs(f"q-model sweep {sweep.name}", command)
         attrs.update({
             "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": str(sweep.seed),
+            "sweep_hash": _text_hash(sweep_text, sweep),
             "precision": sweep.precision, "sweep_scenes": ",".join(sweep.scenes),
             "complete": "true" if not incomplete else "false",
             "incomplete_points": "; ".join(incomplete),
@@ -385,6 +497,83 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     finally:
         if lock is not None:
             lock.release()
+
+
+def _text_hash(sweep_text: str, sweep) -> str:
+    """The sweep hash of the file the user ran (an accuracy-driven run changes the
+    realisations between rounds; the dataset still belongs to that file)."""
+    import yaml
+
+    from .spec import SpecError, parse_sweep, sweep_hash
+
+    try:
+        return sweep_hash(parse_sweep(yaml.safe_load(sweep_text)))
+    except (SpecError, yaml.YAMLError, TypeError):
+        return sweep_hash(sweep)
+
+
+def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
+             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
+    """Run the tasks on Dask, recording each outcome in ``result`` (``files``: every file of
+    the plan, to count what an interrupt keeps)."""
+    from tqdm import tqdm
+
+    import logging
+
+    client, cluster = _client(workers, scheduler, log, memory_limit)
+    limits = _memory_limits(client)  # now, while every worker is up
+    futures: dict = {}
+    stopped_by = None
+    # the client logs a lost connection as an error with a traceback; the sweep says itself
+    # what was lost and what is kept
+    client_log = logging.getLogger("distributed.client")
+    client_level = client_log.level
+    client_log.setLevel(logging.CRITICAL)
+    try:
+        # longest first, so that the last tasks to finish are short ones
+        futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
+                                 retries=2, key=f"qmodel-{t.hash[:24]}",
+                                 priority=int(t.seconds * 1000)): t for t in todo}
+        futures.update({client.submit(execute_exact, t, str(exact_dir / t.filename), pure=False,
+                                      retries=2, key=f"exact-{t.hash[:24]}", priority=10**9): t
+                        for t in exact_todo})
+        with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
+                  dynamic_ncols=True, mininterval=0.5) as bar:
+            done_updates = 0.0
+            t0 = time.perf_counter()
+            for fut, info in _completed(client, futures, scheduler or "the local cluster", lost_timeout):
+                task = futures[fut]
+                if fut.status == "error":
+                    exc = fut.exception()
+                    tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
+                    msg = f"{type(exc).__name__}: {exc}"
+                    if type(exc).__name__ == "KilledWorker":
+                        msg = (f"every worker that ran it died (memory limit per worker: {limits}): the "
+                               f"task needs more memory than that, or crashed; try --worker-memory, "
+                               f"fewer --workers or a smaller task_seconds")
+                        tb = ""
+                    result.failures.append(Failure(task, msg, tb))
+                else:
+                    result.ran += 1
+                    result.cpu_seconds += info["cpu_seconds"]
+                    done_updates += info.get("site_updates", 0)
+                    result.site_updates += info.get("site_updates", 0)
+                rate = done_updates / max(time.perf_counter() - t0, 1e-9)
+                bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
+                bar.update(1)
+    except KeyboardInterrupt:
+        stopped_by = signal.SIGINT
+    except Terminated as e:
+        stopped_by = e.signum
+    finally:
+        with _signals_ignored():
+            _shutdown(client, cluster, futures)
+            if cluster is not None:  # its workers are gone: any temporary file is an orphan
+                for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")):
+                    stale.unlink(missing_ok=True)
+        client_log.setLevel(client_level)
+    if stopped_by is not None:
+        raise SweepInterrupted(int(stopped_by), sum(f.exists() for f in files), len(files))
 
 
 def _scaled_realisations(sweep, factor: float, capped: bool):
@@ -529,32 +718,45 @@ def calibrate(plan: Plan, seconds: float = 0.3) -> float:
 
 def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   scheduler: str | None = None, dry_run: bool = False, report: bool = True,
-                  report_dir: str | None = None, progress: bool = True) -> int:
-    """``python -m pipeline sweep``; returns the exit status."""
-    from .spec import SpecError
+                  report_dir: str | None = None, progress: bool = True, memory_limit: str | None = None,
+                  lost_timeout: float = LOST_TIMEOUT) -> int:
+    """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.exit_status`).
+    Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
+    from .inputs import InputError, positive_float, positive_int, writable_dir
 
     try:
         sweep, text = load_sweep(path)
         plan = plan_sweep(sweep)
-    except (SpecError, PlanError) as e:
+        if workers is not None:
+            positive_int(workers, "--workers", maximum=1024)
+        if memory_limit is not None:
+            _check_memory_limit(memory_limit)
+        positive_float(lost_timeout, "--lost-timeout")
+        writable_dir(out, "--out")
+        if report and not dry_run:
+            writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
+        if scheduler and not dry_run:  # before anything is written
+            connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
+    except (InputError, PlanError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INVALID
-    if workers is not None and workers < 1:
-        print(f"error: --workers must be >= 1, got {workers}", file=sys.stderr)
-        return EXIT_INVALID
+    except SchedulerLost as e:
+        print(f"error: {e}; nothing was run or written", file=sys.stderr)
+        return EXIT_SCHEDULER
     if dry_run:
         print(describe_plan(plan, calibrate(plan)))
         return EXIT_OK
+    kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
+              lost_timeout=lost_timeout, command=f"python -m pipeline sweep {path}")
     try:
-        if sweep.targets():
-            res = run_to_targets(plan, Path(out), text, workers=workers, scheduler=scheduler,
-                                 progress=progress, command=f"python -m pipeline sweep {path}")
-        else:
-            res = run_plan(plan, Path(out), text, workers=workers, scheduler=scheduler,
-                           progress=progress, command=f"python -m pipeline sweep {path}")
+        res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
     except SweepBusy as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BUSY
+    except SchedulerLost as e:
+        print(f"error: {e}; the finished task files under {Path(out) / sweep.name} are kept, and a rerun "
+              f"(with a reachable scheduler) resumes from them", file=sys.stderr)
+        return EXIT_SCHEDULER
     except OSError as e:
         print(f"error: cannot write the sweep's output under {out}: {e}", file=sys.stderr)
         return EXIT_IO
@@ -562,18 +764,36 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
           f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
     status = EXIT_OK
     if res.failures:
-        print(f"error: {len(res.failures)} task(s) failed after retries:", file=sys.stderr)
+        print(f"error: {len(res.failures)} task(s) failed after retries (nothing of them is in the dataset):",
+              file=sys.stderr)
         for f in res.failures:
             p = f.task.point
             what = (f"realisations [{f.task.start}, {f.task.stop})" if hasattr(f.task, "start")
                     else "exact moments")
             print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
-                  f"{what}: {f.error}\n{f.traceback}", file=sys.stderr)
+                  f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
         status = EXIT_TASKS_FAILED
     if report:
         from .report import make_report
 
         rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
-        index = make_report(res.dataset_path, rdir)
+        try:
+            index = make_report(res.dataset_path, rdir)
+        except OSError as e:
+            print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
+            return EXIT_IO
         print(f"report: {index}")
     return status
+
+
+def _check_memory_limit(value: str) -> None:
+    from dask.utils import parse_bytes
+
+    from .inputs import InputError
+
+    try:
+        n = parse_bytes(value)
+    except (ValueError, TypeError):
+        raise InputError(f"--worker-memory {value!r}: not a size (e.g. 4GiB, 500MB)") from None
+    if n < 2**27:
+        raise InputError(f"--worker-memory {value!r}: below 128 MiB, too small for a worker process")

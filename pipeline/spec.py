@@ -19,6 +19,7 @@ import yaml
 from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
                       model_validator)
 
+from .inputs import InputError, read_text_file
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import Q_DISTS, QDist
@@ -41,7 +42,7 @@ def machine_memory_bytes() -> int | None:
         return None
 
 
-class SpecError(ValueError):
+class SpecError(InputError):
     """An invalid sweep file; ``str()`` is the message shown to the user."""
 
 
@@ -65,7 +66,7 @@ class LatticeSpec(_Model):
                 return name
         have = sorted(f"d={d}, N={N}" + (" (disk)" if n == "disk" else "") for n, (d, N) in LATTICE_SHAPE.items())
         raise ValueError(f"no lattice has d = {self.d}, N = {self.N}, geometry = {self.geometry!r}; "
-                         f"available: {', '.join(have)}")
+                         f"available: {'; '.join(have)}")
 
 
 class QDistSpec(_Model):
@@ -372,9 +373,9 @@ def load_sweep(path: str | Path) -> tuple[Sweep, str]:
     """Read and validate a sweep file; returns the model and the file's text (for provenance)."""
     path = str(path)
     try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise SpecError(f"{path}: cannot read sweep file ({e.strerror})") from None
+        text = read_text_file(path, "sweep file")
+    except InputError as e:
+        raise SpecError(str(e)) from None
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
@@ -382,7 +383,44 @@ def load_sweep(path: str | Path) -> tuple[Sweep, str]:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(e, "problem", None) or str(e)
         raise SpecError(f"{path}: YAML syntax error{where}: {problem}") from None
+    except RecursionError:
+        raise SpecError(f"{path}: YAML nested too deeply to be a sweep file") from None
+    if _expanded_size(data) > MAX_NODES:
+        raise SpecError(f"{path}: YAML aliases expand to more than {MAX_NODES} values; "
+                        f"a sweep file is a page of settings") from None
     return parse_sweep(data, path), text
+
+
+MAX_NODES = 100_000
+
+
+def sweep_hash(sweep: "Sweep") -> str:
+    """Hash of the validated sweep (defaults filled in; comments and layout of the file do not
+    count): stored in the dataset, so that a report of ``X.yaml`` refuses a dataset made from
+    another version of it."""
+    import hashlib
+
+    return hashlib.sha256(sweep.model_dump_json().encode()).hexdigest()[:32]
+
+
+def _expanded_size(data) -> int:
+    """Number of values ``data`` has with every YAML alias expanded (counted without expanding:
+    a "billion laughs" file is a few lines that alias lists of aliases)."""
+    memo: dict[int, int] = {}
+
+    def size(x) -> int:
+        if not isinstance(x, (list, dict)):
+            return 1
+        if id(x) not in memo:
+            memo[id(x)] = 0  # a recursive alias counts once
+            items = list(x.items()) if isinstance(x, dict) else [(None, v) for v in x]
+            memo[id(x)] = min(1 + sum(size(k) + size(v) for k, v in items), 10 * MAX_NODES)
+        return memo[id(x)]
+
+    try:
+        return size(data)
+    except RecursionError:
+        return 10 * MAX_NODES
 
 
 def q_dist_of(value) -> QDist | Noise:

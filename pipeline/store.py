@@ -59,9 +59,14 @@ class OutputWriteError(OSError):
 def write_netcdf(ds: xr.Dataset, path: Path) -> None:
     """Write ``ds`` atomically with checksums; :class:`OutputWriteError` if the write fails
     (HDF5 reports a full disk only as "HDF error", so the free space is added to the message)."""
+    import dask
+
     path = Path(path)
     try:
-        with atomic_path(path) as tmp:
+        # the "synchronous" scheduler: on a Dask worker xarray would otherwise take a
+        # cluster-wide lock through the scheduler for a file no other task touches, and a write
+        # would then depend on the scheduler staying up (and log errors when it goes)
+        with atomic_path(path) as tmp, dask.config.set(scheduler="synchronous"):
             ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
     except (OSError, RuntimeError) as e:
         try:

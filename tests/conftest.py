@@ -43,10 +43,15 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip)
 
 
+class _Procs(list):
+    scheduler: subprocess.Popen
+
+
 @contextlib.contextmanager
 def dask_processes(tmp_path, env, workers: int = 1, nanny: bool = True):
     """A ``dask scheduler`` and ``workers`` single-threaded ``dask worker`` processes on
-    loopback; yields ``(address, worker_processes)`` and stops them all afterwards."""
+    loopback; yields ``(address, worker_processes)`` and stops them all afterwards (the
+    scheduler's process is ``worker_processes.scheduler``)."""
     sched_file = tmp_path / "scheduler.json"
     procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                                "--port", "0", "--dashboard-address", ":0", "--scheduler-file", str(sched_file)],
@@ -66,6 +71,8 @@ def dask_processes(tmp_path, env, workers: int = 1, nanny: bool = True):
 
         with Client(address, timeout="30s") as c:
             c.wait_for_workers(workers, timeout=60)
+        worker_procs = _Procs(worker_procs)
+        worker_procs.scheduler = procs[0]
         yield address, worker_procs
     finally:
         for p in procs:

@@ -145,8 +145,11 @@ def test_invalid_spec_exits_2_and_writes_nothing(tmp_path):
 def test_unwritable_output_is_a_clear_error(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert sweep_command(str(TINY), out=str(blocker / "sub"), report=False, progress=False) != 0
-    assert "cannot write" in capsys.readouterr().err
+    # refused before any work starts, naming the option
+    assert sweep_command(str(TINY), out=str(blocker / "sub"), report=False, progress=False) == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert "--out" in err and "is a file, not a folder" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
 def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path, capsys):

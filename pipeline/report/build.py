@@ -83,12 +83,16 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
         w.writerows(rows)
 
 
-def make_report(dataset_path: str | Path, out_dir: str | Path) -> Path:
-    """Analyse ``dataset_path`` and write ``out_dir/index.html``; returns its path."""
+def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
+    """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
+    ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with xr.open_dataset(dataset_path) as ds:
-        ds = ds.load()
+    if isinstance(dataset, xr.Dataset):
+        ds = dataset
+    else:
+        with xr.open_dataset(dataset) as ds:
+            ds = ds.load()
     results = analyse(ds)
     parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
              f"<style>{_CSS}</style></head><body>",
@@ -149,31 +153,34 @@ def make_report(dataset_path: str | Path, out_dir: str | Path) -> Path:
 
 
 def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
-    """``python -m pipeline report``; returns the exit status."""
-    src = Path(source)
-    if src.suffix in (".yaml", ".yml"):
-        from ..spec import SpecError, load_sweep
+    """``python -m pipeline report``; returns the exit status (:mod:`pipeline.exit_status`)."""
+    from ..dataset import load_dataset
+    from ..exit_status import ExitStatus
+    from ..inputs import InputError, writable_dir
 
-        try:
+    try:
+        src = Path(source)
+        expected_hash = None
+        if src.suffix in (".yaml", ".yml"):
+            from ..spec import load_sweep, sweep_hash
+
             sweep, _ = load_sweep(src)
-        except SpecError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        dataset = Path(data_dir) / sweep.name / "dataset.nc"
-        name = sweep.name
-    else:
-        dataset = src
-        name = None
-    if not dataset.exists():
-        print(f"error: no dataset at {dataset} (run the sweep first)", file=sys.stderr)
-        return 2
-    if name is None:
-        try:
-            with xr.open_dataset(dataset) as ds:
-                name = ds.attrs.get("sweep_name", dataset.parent.name)
-        except Exception as e:
-            print(f"error: cannot open {dataset}: {e}", file=sys.stderr)
-            return 2
-    index = make_report(dataset, Path(out) if out else Path("reports") / name)
+            dataset = Path(data_dir) / sweep.name / "dataset.nc"
+            if not dataset.exists():
+                raise InputError(f"{src}: no dataset at {dataset} (run `python -m pipeline sweep {src}` first)")
+            expected_hash = sweep_hash(sweep)
+        else:
+            dataset = src
+        ds = load_dataset(dataset, expected_hash)
+        rdir = Path(out) if out else Path("reports") / ds.attrs["sweep_name"]
+        writable_dir(rdir, "--out")
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return ExitStatus.INVALID
+    try:
+        index = make_report(ds, rdir)
+    except OSError as e:
+        print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
+        return ExitStatus.IO
     print(f"report: {index}")
-    return 0
+    return ExitStatus.OK

@@ -185,6 +185,8 @@ def test_a_full_disk_is_a_clear_error_and_leaves_nothing_that_looks_complete(tmp
     assert "cannot write" in r.stderr and "dataset.nc" in r.stderr, r.stderr[-2000:]
     assert "Traceback" not in r.stderr.split("error: cannot write")[-1]
     assert not list(out.rglob("*.tmp"))
+    # provenance runs `git status` under the same limit: it must not leave a truncated lock
+    assert not (ROOT / ".git" / "index.lock").exists(), "git's index.lock left in the repository"
     ds_path = out / "full" / "dataset.nc"
     if ds_path.exists():
         with xr.open_dataset(ds_path) as ds:
