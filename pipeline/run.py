@@ -325,9 +325,10 @@ def _completed(client, futures, address: str, lost_timeout: float):
             done, pending = wait(pending, timeout=POLL_SECONDS, return_when="FIRST_COMPLETED")
         except TimeoutError:
             done = set()
-        except FuturesCancelledError:  # the client cancels every future when the scheduler goes
-            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address}: "
-                                f"its running tasks are gone") from None
+        except (FuturesCancelledError, OSError) as e:  # the client cancels every future when the
+            # scheduler goes (CommClosedError is an OSError)
+            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
+                                f"({type(e).__name__}): its running tasks are gone") from None
         for fut in done:
             info = None
             try:
@@ -339,9 +340,9 @@ def _completed(client, futures, address: str, lost_timeout: float):
             except TimeoutError:
                 raise SchedulerLost(f"no worker of the Dask scheduler at {address} delivered a finished "
                                     f"task's result within {lost_timeout:g} s (its worker died?)") from None
-            except CancelledError:
-                raise SchedulerLost(f"lost the connection to the Dask scheduler at {address}: "
-                                    f"its running tasks are gone") from None
+            except (CancelledError, OSError) as e:
+                raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
+                                    f"({type(e).__name__}): its running tasks are gone") from None
             yield fut, info
         if done:
             idle_since = None

@@ -23,7 +23,7 @@ import xarray as xr
 import yaml
 
 from pipeline.plan import plan_sweep
-from pipeline.run import EXIT_BUSY, EXIT_OK, sweep_command
+from pipeline.run import EXIT_BUSY, EXIT_OK, EXIT_SCHEDULER, EXIT_TASKS_FAILED, sweep_command
 from pipeline.spec import load_sweep
 from pipeline.store import TaskFileInvalid, read_task
 from tests.conftest import dask_processes
@@ -194,3 +194,101 @@ def test_a_full_disk_is_a_clear_error_and_leaves_nothing_that_looks_complete(tmp
     assert _finished_files_are_whole(spec, out)[0] == 0
     assert subprocess.run(_cmd(spec, out, "--workers", "1"), env=ENV, capture_output=True).returncode == 0
     xr.testing.assert_equal(_reference(tmp_path, spec), _data(ds_path))
+
+
+# --- second round: signals, a lost scheduler, a worker over its memory limit ------------------
+
+def _interrupt(spec, out, sig, group):
+    """Start the sweep, wait for two more finished task files, send ``sig`` (to the whole process
+    group, as a terminal's Ctrl-C does, or to the main process only); (status, stderr)."""
+    task_dir = out / load_sweep(spec)[0].name / "tasks"
+    before = len(list(task_dir.glob("task-*.nc"))) if task_dir.exists() else 0
+    proc = subprocess.Popen(_cmd(spec, out, "--workers", "2"), env=ENV, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    assert _wait_for_files(task_dir, before + 2)
+    (os.killpg if group else os.kill)(proc.pid, sig)
+    err = proc.communicate(timeout=120)[1]
+    return proc.returncode, err
+
+
+def test_interrupts_stop_cleanly_and_a_rerun_resumes_bit_for_bit(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it), then SIGTERM to the
+    sweep alone during the resumed run: each exits 130 / 143 with one line, no traceback, no
+    temporary file, no worker left; the third run completes equal to an undisturbed one."""
+    spec = _spec(tmp_path, "stopped", L=160, blocks=24)
+    out = tmp_path / "a"
+    kept_before = 0
+    for sig, group, status in [(signal.SIGINT, True, 130), (signal.SIGTERM, False, 143)]:
+        rc, err = _interrupt(spec, out, sig, group)
+        assert rc == status, err
+        assert "Traceback" not in err, err
+        assert err.strip().splitlines()[-1].startswith("interrupted: "), err
+        assert err.strip().endswith("tasks kept; rerun to resume"), err
+        kept, total = _finished_files_are_whole(spec, out)
+        assert kept_before < kept < total
+        kept_before = kept
+        assert not list(out.rglob("*.tmp")), "a temporary file survived the interrupt"
+        assert not (out / "stopped" / "dataset.nc").exists()
+        time.sleep(0.5)
+        orphans = subprocess.run(["pgrep", "-f", "distributed"], capture_output=True, text=True).stdout.split()
+        assert not orphans, "worker processes outlived the interrupted sweep"
+    r = subprocess.run(_cmd(spec, out, "--workers", "2"), env=ENV, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert f"({kept} already done" in r.stdout, r.stdout
+    xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "stopped" / "dataset.nc"))
+
+
+@pytest.mark.parametrize("lose", ["scheduler", "every-worker"])
+def test_a_lost_scheduler_or_cluster_ends_the_sweep_and_a_new_one_resumes(tmp_path, capsys, lose):
+    spec = _spec(tmp_path, "lost", L=160, blocks=16)
+    out = tmp_path / "d"
+    with dask_processes(tmp_path, ENV, workers=2, nanny=False) as (address, procs):
+        status = {}
+        th = threading.Thread(target=lambda: status.setdefault("rc", sweep_command(
+            str(spec), out=str(out), scheduler=address, report=False, progress=False, lost_timeout=4)))
+        th.start()
+        assert _wait_for_files(out / "lost" / "tasks", 2)
+        t0 = time.monotonic()
+        for p in ([procs.scheduler] if lose == "scheduler" else procs):
+            p.send_signal(signal.SIGKILL)
+            p.wait()
+        th.join(timeout=60)
+        assert not th.is_alive(), "the sweep did not give up within a bounded time"
+        waited = time.monotonic() - t0
+    assert status["rc"] == EXIT_SCHEDULER
+    err = capsys.readouterr().err
+    assert ("lost the connection" in err) if lose == "scheduler" else ("no worker for 4 s" in err), err
+    assert "are kept" in err and "Traceback" not in err
+    assert waited < (10 if lose == "scheduler" else 4 + 15), waited
+    kept, total = _finished_files_are_whole(spec, out)
+    assert kept < total
+    assert not (out / "lost" / "dataset.nc").exists()
+    (tmp_path / "new").mkdir()
+    with dask_processes(tmp_path / "new", ENV, workers=2) as (address, _):
+        assert sweep_command(str(spec), out=str(out), scheduler=address, report=False, progress=False) == EXIT_OK
+    assert not list(out.rglob("*.tmp"))
+    xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "lost" / "dataset.nc"))
+
+
+def test_a_task_over_the_worker_memory_limit_is_reported_and_the_rest_completes(tmp_path):
+    """L = 10^6 needs ~0.7 GB per block of 32 realisations; the workers get 400 MiB."""
+    d = yaml.safe_load(TINY.read_text())
+    d.update(name="oom", axes={"lattice": ["chain"], "L": [8, 1_000_000], "boundary": ["absorbing"]},
+             realisations=32, depths={"max": 40, "unit": "layers", "points": 4}, task_seconds=1e-6,
+             scenes={"fig3_transient": {"method": "monte_carlo"}})
+    d.pop("window", None)
+    spec = tmp_path / "oom.yaml"
+    spec.write_text(yaml.safe_dump(d))
+    out = tmp_path / "o"
+    r = subprocess.run(_cmd(spec, out, "--workers", "1", "--worker-memory", "400MiB"), env=ENV,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == EXIT_TASKS_FAILED, r.stderr[-3000:]
+    lines = [ln for ln in r.stderr.splitlines() if "L=1000000" in ln]
+    assert lines and all("every worker that ran it died (memory limit per worker: 0.391 GiB)" in ln
+                         for ln in lines), r.stderr[-3000:]
+    assert "realisations [0, 32)" in r.stderr
+    with xr.open_dataset(out / "oom" / "dataset.nc") as ds:
+        assert ds.attrs["complete"] == "false" and "L=1000000" in ds.attrs["incomplete_points"]
+        small = ds.sel(L=8).squeeze()
+        assert int(small.n_realisations) == 32 and np.isfinite(small.mean_weight).any()
+        assert int(ds.sel(L=1_000_000).squeeze().n_realisations) == 0
