@@ -39,11 +39,100 @@ def test_zip_varies_axes_together():
 
 
 def test_auto_window_starts_after_the_transient():
+    """Checked against the exact transient, not the planner's formula: at the window's start the
+    exact mean W(t) is within the tolerance of its stationary value (and was not, 20 % earlier)."""
+    from pipeline.model.exact import mean_at_depths, stationary
+
     s = parse_sweep(with_(window={"start": "auto", "transient_tolerance": 1e-3}))
     plan = plan_sweep(s)
     for pp in plan.points:
-        tau = 8 * (pp.point.L + 0.5) ** 2 / np.pi**2
-        assert abs(pp.window[0] - tau * np.log(1e3)) <= 1
+        if not pp.point.is_absorbing:
+            continue
+        lat = pp.point.build_lattice()
+        w_s = np.mean([m.mean_weight for m in stationary(lat, pp.point.q_dist, pp.point.w0)])
+        t0 = pp.window[0]
+        w_start, w_early = (mean_at_depths(lat, pp.point.w0, [t])[0][1].mean() for t in (t0, int(0.8 * t0)))
+        assert abs(w_start / w_s - 1) <= 1e-3, (pp.point.L, w_start, w_s)
+        assert abs(w_early / w_s - 1) > 1e-3 * 1.05, (pp.point.L, w_early, w_s)
+
+
+def test_the_task_identity_covers_every_field_that_changes_the_numbers():
+    """One field of each task changed at a time (seed, precision, per-realisation profiles, the
+    realisations, depths, profile depths, window, stride, histogram, each coordinate of the
+    point, the schema version): the changed task's hash is new, never one of the sweep's (a
+    rerun must never reuse another setting's file)."""
+    import dataclasses as dc
+
+    import pipeline.plan as plan_module
+    from pipeline.model import QDist
+
+    plan = plan_sweep(parse_sweep(with_(task_seconds=1e-6)))
+    base = {t.hash for t in plan.tasks}
+    obs, pt = (lambda t, **c: dc.replace(t, observables=dc.replace(t.observables, **c))), \
+              (lambda t, **c: dc.replace(t, point=dc.replace(t.point, **c)))
+    changes = {
+        "seed": lambda t: dc.replace(t, seed=t.seed + 1),
+        "precision": lambda t: dc.replace(t, precision="float32" if t.precision == "float64" else "float64"),
+        "realisation profiles": lambda t: dc.replace(t, keep_realisation_profiles=not t.keep_realisation_profiles),
+        "realisations": lambda t: dc.replace(t, start=t.start + 1),
+        "depths": lambda t: obs(t, depths=tuple(t.observables.depths) + (10**6,)),
+        "profile depths": lambda t: obs(t, profile_depths=tuple(t.observables.profile_depths) + (10**6,)),
+        "window": lambda t: obs(t, window=(1, 2) if t.observables.window != (1, 2) else (1, 3)),
+        "window stride": lambda t: obs(t, window_stride=t.observables.window_stride + 1),
+        "histogram": lambda t: obs(t, histogram=None if t.observables.histogram is not None else
+                                   plan.tasks[-1].observables.histogram),
+        "lattice": lambda t: pt(t, lattice="chain3"),
+        "L": lambda t: pt(t, L=t.point.L + 1),
+        "boundary": lambda t: pt(t, boundary=("periodic",) if t.point.boundary != ("periodic",) else ("absorbing",)),
+        "q_dist": lambda t: pt(t, q_dist=QDist("dirichlet", 2.0)),
+        "w0": lambda t: pt(t, w0=t.point.w0 * 2),
+    }
+    assert any(t.observables.histogram is not None for t in plan.tasks)
+    for field, change in changes.items():
+        for t in plan.tasks:
+            h = change(t).hash
+            assert h != t.hash and h not in base, f"{field} is not part of the task identity"
+    old = plan_module.SCHEMA_VERSION
+    exact_base = {t.hash for t in plan.exact_tasks}
+    assert exact_base
+    try:
+        plan_module.SCHEMA_VERSION = old + 1
+        assert not ({t.hash for t in plan.tasks} & base), "the schema version is not part of the identity"
+        assert not ({t.hash for t in plan_sweep(plan.sweep).exact_tasks} & exact_base)
+    finally:
+        plan_module.SCHEMA_VERSION = old
+
+
+def test_every_spec_model_forbids_unknown_keys():
+    """A misspelt key anywhere (window: {lenght: 3}) must be an error, not a silent default."""
+    import inspect
+
+    import pydantic
+
+    import pipeline.spec as spec
+
+    models = [m for _, m in inspect.getmembers(spec, inspect.isclass)
+              if issubclass(m, pydantic.BaseModel) and m.__module__ == spec.__name__]
+    assert len(models) >= 8
+    for m in models:
+        assert m.model_config.get("extra") == "forbid", m.__name__
+
+
+def test_a_misspelt_key_is_refused_in_every_section():
+    import pytest
+
+    from pipeline.spec import SpecError
+
+    cases = {"axes": with_(axes__lattise=["chain"]), "depths": with_(depths__pionts=3),
+             "window": with_(window__lenght=3), "histogram": with_(histogram__binz=3),
+             "q_dist mapping": with_(axes__q_dist=[{"name": "dirichlet", "alpah": 2}]),
+             "budget": with_(budget={"cpu_secnds": 10}),
+             "scene options": with_(scenes={"fig2_profile": {"methd": "exact"}})}
+    for section, d in cases.items():
+        with pytest.raises(SpecError) as e:
+            parse_sweep(d, "typo.yaml")
+        bad = next(k for k in ("lattise", "pionts", "lenght", "binz", "alpah", "cpu_secnds", "methd") if k in str(e.value))
+        assert bad, (section, str(e.value))
 
 
 def test_task_blocks_do_not_depend_on_the_total():

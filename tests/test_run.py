@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import xarray as xr
 import yaml
 
@@ -182,7 +183,14 @@ def test_exact_scenes_end_to_end(tmp_path):
         t = p.depth.values[np.isfinite(p.depth.values)]
         assert np.all(np.diff(t) > 0) and np.isfinite(p.exact_weight_variance.values[: t.size]).all()
         assert "fig2_profile:exact" in str(p.scene_methods.values)
-        assert -1 < float(p.exact_nn_correlation) < 1 and float(p.exact_mean_local_variance) > 0
+        from pipeline.model import QDist, make_lattice
+        from pipeline.model.exact import stationary
+
+        ref = stationary(make_lattice("chain", L, "absorbing"), QDist("uniform"), 1.0)
+        nn = np.mean([m.nn_correlation for m in ref])
+        assert 0.01 < abs(nn) < 1 and abs(float(p.exact_nn_correlation) - nn) < 1e-9 * abs(nn)
+        lv = np.mean([m.mean_local_variance for m in ref])
+        assert abs(float(p.exact_mean_local_variance) - lv) < 1e-9 * lv
     html = (rep / "index.html").read_text()
     assert "(exact)" in html and "No result" not in html
 
@@ -199,3 +207,32 @@ def test_in_memory_run_equals_the_dask_run(tmp_path):
     disk = xr.open_dataset(tmp_path / "tiny" / "dataset.nc").load()
     for name in disk.data_vars:
         np.testing.assert_array_equal(mem[name].values, disk[name].values, err_msg=name)
+
+
+def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
+    """Exact-moment files get the task files' misplaced-file check: another point's file under
+    this point's name is refused on read, and the sweep recomputes it (same dataset)."""
+    import shutil
+
+    from pipeline.plan import plan_sweep
+    from pipeline.run import execute_exact, read_exact
+    from pipeline.spec import load_sweep
+    from pipeline.store import TaskFileInvalid
+
+    plan = plan_sweep(load_sweep(TINY)[0])
+    a, b = plan.exact_tasks[:2]
+    pa, pb = tmp_path / a.filename, tmp_path / b.filename
+    execute_exact(a, str(pa))
+    shutil.copyfile(pa, pb)
+    with pytest.raises(TaskFileInvalid, match="does not match"):
+        read_exact(pb, b.hash)
+    assert read_exact(pa, a.hash)
+    # the same through a sweep: run, misplace, rerun -> recomputed, equal to the first dataset
+    out = tmp_path / "data"
+    assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    first = _data_vars(out / "tiny" / "dataset.nc")
+    exact_dir = out / "tiny" / "exact"
+    shutil.copyfile(exact_dir / a.filename, exact_dir / b.filename)
+    assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    read_exact(exact_dir / b.filename, b.hash)  # rewritten with its own hash
+    xr.testing.assert_equal(first, _data_vars(out / "tiny" / "dataset.nc"))

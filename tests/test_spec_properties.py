@@ -47,12 +47,16 @@ def test_any_single_field_value_is_accepted_or_refused_cleanly(field, value):
 @settings(max_examples=200, deadline=None)
 @given(text=st.text(max_size=200))
 def test_arbitrary_text_is_refused_with_a_spec_error(tmp_path_factory, text):
+    """Any short text is not a sweep (required sections are missing): a SpecError naming the
+    file, never another exception and never an accepted sweep."""
     f = Path(tmp_path_factory.mktemp("y")) / "x.yaml"
     f.write_text(text)
     try:
         load_sweep(f)
-    except SpecError:
-        pass
+    except SpecError as e:
+        assert str(e).startswith(str(f)), str(e)
+    else:
+        raise AssertionError(f"accepted as a sweep: {text!r}")
 
 
 def test_huge_systems_are_refused_with_the_memory_estimate():

@@ -26,12 +26,48 @@ def test_profile_fit_recovers_coefficients_with_calibrated_errors():
         assert np.mean(np.abs(z) < 2) > 0.9
 
 
+def test_profile_bootstrap_is_the_weighted_fit_of_each_resample():
+    """Each row of ``fit_profile_bootstrap`` is exactly ``fit_profile`` of that profile, with its
+    1/se^2 weights (errors that vary by a factor 20 along the profile, so weights matter)."""
+    from pipeline.analysis.fits import fit_profile_bootstrap
+
+    rng = np.random.default_rng(7)
+    x = np.linspace(0.02, 0.98, 40)
+    se = 0.002 * (1 + 19 * x**2)
+    rows = 0.01 + 3.9 * x - 3.95 * x * x + rng.normal(0, 1, (5, x.size)) * se
+    rows[:, 3] += 0.5 * se[3] * 40  # an outlier at a precise site moves a weighted fit more
+    boot = fit_profile_bootstrap(x, rows, se)
+    for k in range(rows.shape[0]):
+        f = fit_profile(x, rows[k], se)
+        np.testing.assert_allclose(boot[k], [f["a"], f["b"], f["c"]], rtol=1e-6, atol=1e-9)  # curve_fit stops at ~1e-8
+    unweighted = fit_profile(x, rows[0], np.full(x.size, se.mean()))
+    assert abs(unweighted["b"] - boot[0, 1]) > 1e-3  # the weights change the answer
+
+
+def test_profile_bootstrap_spread_is_the_fit_error():
+    """Over resamples of noisy profiles, the spread of the bootstrap's (a, b, c) equals the
+    weighted fit's reported errors (0.85-1.18 over 400 rows: ~4.5 standard errors of a ratio)."""
+    from pipeline.analysis.fits import fit_profile_bootstrap
+
+    rng = np.random.default_rng(8)
+    x = np.linspace(0.02, 0.98, 50)
+    se = 0.003 * (1 + 9 * x)
+    rows = 0.01 + 3.9 * x - 3.95 * x * x + rng.normal(0, 1, (400, x.size)) * se
+    boot = fit_profile_bootstrap(x, rows, se)
+    f = fit_profile(x, rows[0], se)
+    for k, name in enumerate("abc"):
+        ratio = boot[:, k].std(ddof=1) / f.err(name)
+        assert 0.85 < ratio < 1.18, (name, ratio)
+
+
 def test_janssen_bootstrap_recovers_parameters():
+    """Reported bootstrap errors equal the scatter of 100 repeated experiments within 0.8-1.25
+    (the ratio's own standard error is ~7 %: a doubled or sqrt(2) error fails)."""
     rng = np.random.default_rng(2)
     t = np.concatenate([np.geomspace(1, 3000, 40), np.linspace(3000, 6000, 20)])
     W_s, t_s, R = 500.0, 700.0, 400
     ests, errs = [], []
-    for _ in range(30):
+    for _ in range(100):
         Wr = janssen(t, W_s, t_s)[None, :] + rng.normal(0, 30.0, (R, 1)) * (t / t.max())[None, :] ** 0.5
         f = janssen_with_bootstrap(t, Wr, B=60, seed=int(rng.integers(1 << 30)))
         ests.append([f["W_s"], f["t_s"]])
@@ -40,7 +76,7 @@ def test_janssen_bootstrap_recovers_parameters():
     for k, true in enumerate((W_s, t_s)):
         bias_z, ratio, _ = _calibration(ests[:, k], errs[:, k], true)
         assert bias_z < 4
-        assert 0.6 < ratio < 1.6, ratio
+        assert 0.8 < ratio < 1.25, ratio
 
 
 @pytest.mark.parametrize("zeta", [0.5, 1.5])

@@ -97,8 +97,10 @@ def test_fixed_stationary_profile_is_exact_parabola(name, L):
 
 
 # ---------------------------------------------------------------- conservation
-@pytest.mark.parametrize("name,L,boundary", lattice_cases([("chain", 8), ("chain3", 8), ("box", 4), ("disk", 3)]))
+@pytest.mark.parametrize("name,L,boundary", lattice_cases([("chain", 8), ("chain", 9), ("chain3", 8), ("chain3", 9),
+                                                           ("box", 4), ("box", 5), ("disk", 3)]))
 def test_conservation_to_rounding_at_depth_1e5(name, L, boundary):
+    """Odd sizes included: an odd chain has an unchained bead that takes the generic N = 2 path."""
     lat = build(name, L, boundary)
     depths = (10, 1000, 100_000)
     st = simulate(lat, QDist("uniform"), 1.0, Observables(depths=depths), range(32), seed=3)
@@ -127,28 +129,36 @@ def test_weightless_model_with_zero_top_layer_stays_zero():
 
 
 # ---------------------------------------------------------------- statistics of the fractions
-@pytest.mark.parametrize("name", ["chain", "chain3", "box"])
+@pytest.mark.parametrize("name,L,boundary", [("chain", 6, "periodic"), ("chain", 7, "periodic"),
+                                             ("chain", 7, "absorbing"), ("chain3", 6, "periodic"),
+                                             ("box", 4, "periodic")])
 @pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("dirichlet", 3.0), QDist("singular"), QDist("fixed")])
-def test_one_layer_variance_matches_second_moments(name, q):
-    """w0 = 0, top layer 1: w_i(1) is a sum of N independent fractions, Var = N (E[q^2] - 1/N^2).
+def test_one_layer_variance_matches_second_moments(name, L, boundary, q):
+    """w0 = 0, top layer 1: w_i(1) is a sum of N independent fractions, Var = N (E[q^2] - 1/N^2)
+    (absorbing: a bead at the wall receives from fewer beads; its law is then the exact sum of
+    the shares it gets, checked through the mean only).
 
-    One site per realisation, so samples are independent; tolerance 4 standard errors."""
-    lat = make_lattice(name, 6, "periodic")
-    R = 4000
+    Each site is tested on its own over R = 50 000 independent realisations, so the variance is
+    known to ~0.6 % (a Dirichlet alpha off by 10 % moves it by 5-8 %); tolerance 4.5 standard
+    errors per site (Bonferroni over <= 16 sites)."""
+    lat = make_lattice(name, L, boundary)
+    R = 50_000
     st = simulate(lat, q, 0.0, Observables(depths=(1,)), range(R), seed=11,
                   initial_weights=np.ones((R, lat.n_sites)), keep_final=True)
-    x = st.final_weights[:, 0].astype(float)
     N = lat.N
     eq2, _ = q.second_moments(N)
     var_true = N * (eq2 - 1 / N**2)
-    assert abs(x.mean() - 1) < 4 * max(np.sqrt(var_true / R), 1e-15)
-    if var_true == 0:
-        assert np.allclose(x, 1.0, rtol=1e-14)
-        return
-    v = x.var(ddof=1)
-    m4 = np.mean((x - x.mean()) ** 4)
-    se = np.sqrt(max(m4 - v**2, 1e-30) / R)
-    assert abs(v - var_true) < 4 * se, (v, var_true, se)
+    inner = range(lat.n_sites) if boundary == "periodic" else range(1, lat.n_sites - 1)
+    for i in inner:
+        x = st.final_weights[:, i].astype(float)
+        assert abs(x.mean() - 1) < 4.5 * max(np.sqrt(var_true / R), 1e-15), i
+        if var_true == 0:
+            assert np.allclose(x, 1.0, rtol=1e-14)
+            continue
+        v = x.var(ddof=1)
+        m4 = np.mean((x - x.mean()) ** 4)
+        se = np.sqrt(max(m4 - v**2, 1e-30) / R)
+        assert abs(v - var_true) < 4.5 * se, (i, v, var_true, se)
 
 
 @pytest.mark.parametrize("name,L,boundary", [("chain", 12, "periodic"), ("chain", 12, "absorbing"),
@@ -226,11 +236,11 @@ def test_streams_depend_on_seed_and_key_only():
     b = simulate(lat, q, 1.0, o, range(40), seed=1, key=(1, 2))
     c = simulate(lat, q, 1.0, o, [5], seed=2, key=(1, 2))
     d = simulate(lat, q, 1.0, o, [5], seed=1, key=(1, 3))
-    sub = b.profile_w.nodes[(0, 5)] if (0, 5) in b.profile_w.nodes else None
-    # realisation 5 alone equals realisation 5 inside a block of 40 (recomputed alone as a leaf)
-    b5 = simulate(lat, q, 1.0, o, range(5, 6), seed=1, key=(1, 2))
-    assert np.array_equal(a.profile_w.total(), b5.profile_w.total())
-    assert sub is None  # node 5 has been merged into its parents inside the 40-block
+    # realisation 5 alone equals realisation 5 inside a block of 40: its final layer, bit for bit
+    a = simulate(lat, q, 1.0, o, [5], seed=1, key=(1, 2), keep_final=True)
+    b = simulate(lat, q, 1.0, o, range(40), seed=1, key=(1, 2), keep_final=True)
+    assert np.array_equal(a.final_weights[0], b.final_weights[5])
+    assert not np.array_equal(b.final_weights[5], b.final_weights[6])  # and realisations differ
     assert not np.array_equal(a.profile_w.total(), c.profile_w.total())
     assert not np.array_equal(a.profile_w.total(), d.profile_w.total())
 

@@ -58,6 +58,33 @@ def test_bad_inputs_are_refused():
 
 
 def test_channel_mixes_boundaries():
-    lat = make_lattice("box", 6, ("periodic", "absorbing"))
-    assert lat.boundary == ("periodic", "absorbing")
-    assert lat.absorbing
+    """Periodic along x, absorbing along y: the stationary fixed-q profile does not depend on x
+    (the load wraps) and is the chain's parabola in y (the load leaves through the y walls only)."""
+    from pipeline.model import Observables, QDist, simulate
+
+    L = 6
+    lat = make_lattice("box", L, ("periodic", "absorbing"))
+    assert lat.boundary == ("periodic", "absorbing") and lat.absorbing
+    sink = lat.n_sites
+    assert (lat.targets == sink).any()
+    depth = 60 * L * L
+    st = simulate(lat, QDist("fixed"), 1.0, Observables(profile_depths=(depth,)), range(1))
+    prof = st.profile_w.total()[0, : lat.n_active[depth % lat.n_parity]]
+    pos = lat.positions[depth % lat.n_parity, : prof.size]
+    x, y = pos[:, 0], pos[:, 1]
+    for yv in np.unique(y):
+        row = prof[y == yv]
+        np.testing.assert_allclose(row, row[0], rtol=1e-10)  # translation invariant along x
+    ys = np.unique(y)
+    by_y = np.array([prof[y == v][0] for v in ys])
+    assert by_y.max() / by_y.min() > 2  # and not along y: walls there
+    # the box's mean map is a product of two chain maps: with x wrapped, the y profile is the
+    # absorbing chain's of the same size and depth, bead for bead
+    chain = make_lattice("chain", L, "absorbing")
+    cs = simulate(chain, QDist("fixed"), 1.0, Observables(profile_depths=(depth,)), range(1))
+    p = depth % chain.n_parity
+    cprof = cs.profile_w.total()[0, : chain.n_active[p]]
+    cpos = chain.positions[p, : cprof.size, 0]
+    np.testing.assert_allclose(ys, np.sort(cpos))
+    np.testing.assert_allclose(by_y, cprof[np.argsort(cpos)], rtol=1e-9)
+    assert (x.max() - x.min()) > 0
