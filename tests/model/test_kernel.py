@@ -288,3 +288,38 @@ def test_dirichlet_blocks_hold_each_lanes_fractions(alpha, N):
         assert stats.kstest(first, law.cdf).pvalue > 1e-4
     a, b = q[:, 0, 0, :].ravel(), q[:, 1, 0, :].ravel()
     assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(a.size)
+
+
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5)], ids=["uniform", "dirichlet(0.5)"])
+@pytest.mark.parametrize("name,L,boundary,order", [
+    ("chain", 9, "periodic", [1, 0]), ("chain", 9, "absorbing", [1, 0]),
+    ("box", 5, "periodic", [1, 0, 3, 2]), ("disk", 4, "absorbing", [1, 0, 3, 2])])
+def test_the_plain_scatter_conserves_and_splits_with_the_right_variance(name, L, boundary, order, q):
+    """The generic per-bead path with random fractions (the carry loops' equality above uses
+    fixed q, which cannot tell a bead's second share ``w - first`` from a fresh draw): every
+    layer conserves the load to rounding, and one bead's split has Var = N (E q^2 - 1/N^2)
+    (w0 = 0, a top layer of ones; each inner site over R = 20 000 realisations, 4.5 SE)."""
+    plain = _unchained(make_lattice(name, L, boundary), order)
+    assert not K.chained_parities(plain.targets, plain.n_active, plain.n_sites)[:, 0].any()
+    st = simulate(plain, q, 1.0, Observables(depths=(1, 10, 200)), range(64), seed=4)
+    assert np.max(np.abs(st.residual)) < 1e-12
+    if boundary == "periodic":
+        np.testing.assert_allclose(st.mean_weight, np.broadcast_to([2.0, 11.0, 201.0], st.mean_weight.shape),
+                                   rtol=1e-12)
+    R = 20_000
+    one = simulate(plain, q, 0.0, Observables(depths=(1,)), range(R), seed=9,
+                   initial_weights=np.ones((R, plain.n_sites)), keep_final=True)
+    eq2, _ = q.second_moments(plain.N)
+    var_true = plain.N * (eq2 - 1 / plain.N**2)
+    n_in = plain.n_active[1 % plain.n_parity]
+    incoming = np.zeros(plain.n_sites + 1, dtype=int)
+    for t in plain.targets[0, : plain.n_active[0]].ravel():
+        incoming[t] += 1
+    full = [i for i in range(n_in) if incoming[i] == plain.N]  # beads fed by N beads above
+    assert full
+    for i in full:
+        x = one.final_weights[:, i]
+        v = x.var(ddof=1)
+        se = np.sqrt(max(np.mean((x - x.mean()) ** 4) - v**2, 1e-30) / R)
+        assert abs(x.mean() - 1) < 4.5 * np.sqrt(var_true / R), i
+        assert abs(v - var_true) < 4.5 * se, (i, v, var_true, se)
