@@ -166,9 +166,9 @@ def strategies(quick: bool) -> dict[str, list[Config]]:
 
 def bench_accuracy(quick: bool = False, replicas: int | None = None, log=print) -> dict:
     """Every strategy's (CPU-seconds, error) points and fitted log-log slope, per quantity.
-    ``replicas`` per rung: 8, or 24 with ``quick`` (cheap rungs; enough for the slope's standard
-    error, about 0.1, to test the ``-1/2`` law)."""
-    K = replicas or (24 if quick else 8)
+    ``replicas`` per rung: 8, or 40 with ``quick`` (cheap rungs; enough for the slope's standard
+    error, about 0.07, to tell the ``-1/2`` law from an error floor's flatter slope)."""
+    K = replicas or (40 if quick else 8)
     plan = strategies(quick)
     sizes = plan["realisations (float64)"][0].sizes
     exact, exact_cpu = exact_values(sizes)

@@ -27,7 +27,11 @@ def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
     for r in rows:
         assert ENGINE_FIELDS <= set(r) and set(r) == set(EngineRow.__dataclass_fields__)
         assert r["site_updates_per_s"] > 0 and r["numpy_site_updates_per_s"] > 0
-    assert (tmp_path / "page" / "index.html").exists()
+        # the compiled kernel beats the vectorised NumPy baseline on every lattice
+        assert r["site_updates_per_s"] > 1.5 * r["numpy_site_updates_per_s"], r
+    page = (tmp_path / "page" / "index.html").read_text()
+    for lattice in ("chain", "chain3", "box", "disk"):
+        assert lattice in page
 
 
 def test_accuracy_quick_writes_points_and_slopes_per_quantity(accuracy):
@@ -47,11 +51,12 @@ def test_accuracy_quick_writes_points_and_slopes_per_quantity(accuracy):
 
 def test_errors_fall_as_the_inverse_square_root_of_cost(accuracy):
     """More realisations: the log-log slope of RMS error against the work (site-updates, which
-    CPU-seconds follow linearly) is -1/2 within 3 standard errors (each point: 24 replicas, the
-    slope's standard error from their spread, about 0.1; fixed seeds, so the test is
-    deterministic).  An error floor (a bias, a stale reference) would flatten the slope."""
+    CPU-seconds follow linearly) is -1/2 within 3 standard errors (each point: 40 replicas, the
+    slope's standard error from their spread, about 0.07; fixed seeds, so the test is
+    deterministic).  An error floor (a bias, a stale reference) flattens the slope: -0.2 is
+    more than 4 standard errors away, so the test can tell."""
     res, _ = accuracy
     for name, entry in res["accuracy"]["quantities"].items():
         s = next(x for x in entry["strategies"] if x["strategy"] == "realisations (float64)")
-        assert math.isfinite(s["slope"]) and s["slope_se"] > 0
+        assert math.isfinite(s["slope"]) and 0 < s["slope_se"] < 0.075, (name, s["slope_se"])
         assert abs(s["slope"] + 0.5) < 3 * s["slope_se"], (name, s["slope"], s["slope_se"])

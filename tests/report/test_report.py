@@ -114,3 +114,37 @@ def test_report_renders_in_headless_chromium(smoke_report, tmp_path):
 
     img = mpimg.imread(shot)
     assert img.shape[0] > 500 and np.std(img[..., :3]) > 0.05  # not blank
+
+
+def test_the_report_tables_hold_the_scene_results(smoke_report):
+    """tables.csv is the analysis, number for number (value, error, exact prediction,
+    deviation, flag), and the HTML shows every row and every scene's figure."""
+    import csv
+
+    import xarray as xr
+
+    ds = xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc").load()
+    results = analyse(ds)
+    with open(smoke_report / "report" / "tables.csv") as f:
+        rows = list(csv.DictReader(f))
+    expected = [(s.name, r) for s in results for r in s.rows]
+    assert len(rows) == len(expected) > 20
+
+    def num(text):
+        return float(text) if text not in ("", "None") else None
+
+    for got, (scene, r) in zip(rows, expected):
+        assert got["scene"] == scene and got["quantity"] == r.quantity
+        for col, want in (("value", r.value), ("error", r.error), ("prediction_exact", r.prediction),
+                          ("deviation_sigma", r.deviation)):
+            g = num(got[col])
+            if want is None or (isinstance(want, float) and not np.isfinite(want)):
+                assert g is None or not np.isfinite(g), (scene, r.quantity, col, got[col])
+            else:
+                assert g is not None and np.isclose(g, want, rtol=1e-9, atol=1e-12), (scene, r.quantity, col, g, want)
+        assert got["flagged"] == str(r.flagged)
+    html = (smoke_report / "report" / "index.html").read_text()
+    import html as html_mod
+
+    for scene, r in expected:
+        assert html_mod.escape(r.quantity) in html, r.quantity
