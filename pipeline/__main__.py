@@ -1,6 +1,6 @@
 """Command line: ``python -m pipeline {sweep,report,exact,bench,demo} ...``.
 
-Exit statuses are the same for every command (:mod:`pipeline.exit_status`): 0 success, 1 some
+Exit statuses are the same for every command (:mod:`pipeline.errors`): 0 success, 1 some
 tasks failed, 2 invalid input, 3 output folder busy, 4 cannot write, 5 scheduler lost,
 130 SIGINT, 143 SIGTERM.
 """
@@ -60,7 +60,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .exit_status import ExitStatus, Terminated, install_terminate_handler
+    from .errors import ExitStatus, Terminated, install_terminate_handler
 
     args = _parser().parse_args(argv)
     install_terminate_handler()

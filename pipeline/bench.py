@@ -143,7 +143,7 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
 
 
 def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "reports/bench") -> int:
-    from .exit_status import ExitStatus
+    from .errors import ExitStatus
     from .inputs import InputError, writable_dir, writable_file
 
     try:

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from .exit_status import ExitStatus
+from .errors import ExitStatus
 from .inputs import InputError, positive_int
 from .model import Observables, QDist, make_lattice, simulate
 

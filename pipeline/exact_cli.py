@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .exit_status import ExitStatus
+from .errors import ExitStatus
 from .inputs import InputError, positive_float, positive_int, writable_file
 from .model import make_lattice, parse_q_dist
 from .model.exact import MAX_EXACT_SITES, stationary, transient
@@ -81,7 +81,7 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
 def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None = None,
                   geometry: str = "box", w0: float = 1.0, stationary_only: bool = False,
                   depths: str | None = None, json_path: str | None = None) -> int:
-    """``python -m pipeline exact``; returns the exit status (:mod:`pipeline.exit_status`)."""
+    """``python -m pipeline exact``; returns the exit status (:mod:`pipeline.errors`)."""
     try:
         name, lat, q, ds = _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path)
     except InputError as e:

@@ -2,7 +2,7 @@
 
 Every failure is an :class:`InputError` whose message names the file (or option) and says what
 is wrong with it in one line; the commands print it and exit with status 2
-(:mod:`pipeline.exit_status`).
+(:mod:`pipeline.errors`).
 """
 
 from __future__ import annotations
@@ -13,14 +13,12 @@ import os
 import stat
 from pathlib import Path
 
+from .errors import InputError
+
 MAX_TEXT_BYTES = 1 << 20  # a sweep file is a page of YAML; anything larger is not one
 
 _BOMS = ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
          (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16"))
-
-
-class InputError(ValueError):
-    """Bad input to a command: the message names the file or option and the offending value."""
 
 
 def _regular_file(path: Path, what: str) -> os.stat_result:

@@ -17,6 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .errors import PlanError
 from .model.continuum import Noise, continuum_lattice
 from .model.engine import Histogram, Observables
 from .model.kernel import BLOCK
@@ -136,10 +137,6 @@ class PointPlan:
     @property
     def mc_scenes(self) -> tuple[str, ...]:
         return tuple(s for s in self.scenes if s not in self.exact_scenes)
-
-
-class PlanError(ValueError):
-    """A sweep that validates but asks for something the planner cannot do."""
 
 
 @dataclass(frozen=True)

@@ -23,17 +23,14 @@ from .model.continuum import simulate_continuum
 from .model.engine import Statistics, simulate, stream_key
 from .model.lattice import make_lattice
 from .model.kernel import BLOCK
-from .plan import Plan, PlanError, Task, plan_sweep
-from .exit_status import ExitStatus, Terminated
+from .plan import Plan, Task, plan_sweep
+from .errors import (ExitStatus, PlanError, SchedulerLost, SweepBusy, SweepInterrupted, TaskFileInvalid,
+                     Terminated)
 from .spec import load_sweep
-from .store import TaskFileInvalid, read_task, write_netcdf, write_task
+from .store import read_task, write_netcdf, write_task
 
 EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
     ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
-
-
-class SweepBusy(RuntimeError):
-    """Another sweep holds the output folder's lock."""
 
 
 @dataclass
@@ -232,19 +229,6 @@ def _lock(out: Path):
         raise SweepBusy(f"{out}: another sweep is writing to this folder (lock {out / '.sweep.lock'} "
                         f"is held); wait for it to finish or use another --out") from None
     return lock
-
-
-class SchedulerLost(RuntimeError):
-    """The Dask scheduler could not be reached, or went away (or every worker did) mid-sweep."""
-
-
-class SweepInterrupted(BaseException):
-    """SIGINT/SIGTERM during a sweep, after the workers were shut down: ``kept`` of ``total``
-    task files are complete and stay; a rerun resumes from them."""
-
-    def __init__(self, signum: int, kept: int, total: int):
-        super().__init__(f"interrupted by signal {signum}: {kept} of {total} tasks kept")
-        self.signum, self.kept, self.total = signum, kept, total
 
 
 CONNECT_TIMEOUT = 20.0  # seconds to reach a --scheduler
@@ -721,7 +705,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   scheduler: str | None = None, dry_run: bool = False, report: bool = True,
                   report_dir: str | None = None, progress: bool = True, memory_limit: str | None = None,
                   lost_timeout: float = LOST_TIMEOUT) -> int:
-    """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.exit_status`).
+    """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
     from .inputs import InputError, positive_float, positive_int, writable_dir
 

@@ -19,7 +19,8 @@ import yaml
 from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
                       model_validator)
 
-from .inputs import InputError, read_text_file
+from .errors import InputError, SpecError
+from .inputs import read_text_file
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import Q_DISTS, QDist
@@ -40,10 +41,6 @@ def machine_memory_bytes() -> int | None:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
     except (ValueError, OSError, AttributeError):
         return None
-
-
-class SpecError(InputError):
-    """An invalid sweep file; ``str()`` is the message shown to the user."""
 
 
 class _Model(BaseModel):

@@ -16,14 +16,11 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .errors import OutputWriteError, TaskFileInvalid
 from .model.engine import Statistics
 from .model.stats import DyadicSum
 
 _SUMS = ("profile_w", "profile_w2", "window_w", "window_w2", "window_rmean2")
-
-
-class TaskFileInvalid(RuntimeError):
-    """A task file that cannot be used (unreadable, corrupted, or for another task)."""
 
 
 @contextlib.contextmanager
@@ -50,10 +47,6 @@ def _encoding(ds: xr.Dataset) -> dict:
         if var.dtype.kind in "fiu" and var.ndim > 0:
             enc[name] = {"zlib": True, "complevel": 1, "fletcher32": True}
     return enc
-
-
-class OutputWriteError(OSError):
-    """A file could not be written (full disk, quota, permissions); nothing was left under its name."""
 
 
 def write_netcdf(ds: xr.Dataset, path: Path) -> None:

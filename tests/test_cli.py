@@ -1,7 +1,7 @@
 """Every command refuses bad input the same way (issue: reliability, second round): exit status
 2, one ``error:`` line naming the option or file and the value, no traceback, nothing written.
 Property-based over argument lists and file contents; the exit statuses are those of
-:mod:`pipeline.exit_status`."""
+:mod:`pipeline.errors`."""
 
 import codecs
 import os
@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.__main__ import main
-from pipeline.exit_status import ExitStatus
+from pipeline.errors import ExitStatus
 from pipeline.run import run_in_memory
 from pipeline.plan import plan_sweep
 from pipeline.spec import load_sweep
@@ -308,7 +308,7 @@ def test_an_unreachable_scheduler_is_its_own_status_and_writes_nothing(tmp_path)
 
 
 def test_exit_statuses_are_documented_in_one_table():
-    from pipeline import exit_status
+    from pipeline import errors as exit_status
 
     readme = (ROOT / "README.md").read_text()
     for status in ExitStatus:

@@ -153,9 +153,9 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
 
 
 def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
-    """``python -m pipeline report``; returns the exit status (:mod:`pipeline.exit_status`)."""
+    """``python -m pipeline report``; returns the exit status (:mod:`pipeline.errors`)."""
     from ..dataset import load_dataset
-    from ..exit_status import ExitStatus
+    from ..errors import ExitStatus
     from ..inputs import InputError, writable_dir
 
     try:
