@@ -1,36 +1,31 @@
-"""Plan -> tasks on Dask -> task files -> merged dataset.  Resumable: a task whose file exists
+"""Plan -> tasks (:mod:`pipeline.execute`, on Dask: :mod:`pipeline.cluster`) -> task files ->
+merged dataset; the accuracy-driven rounds.  Resumable: a task whose file exists
 and whose stored hash matches is not run again; an interrupted sweep, rerun, runs only what is
 missing; a file that fails to read is reported and recomputed, never merged.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
 import signal
 import sys
-import threading
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from .model.continuum import simulate_continuum
-from .model.engine import Statistics, simulate, stream_key
-from .model.lattice import make_lattice
+from .cluster import (CONNECT_TIMEOUT, LOST_TIMEOUT, _client, _completed, _memory_limits, _shutdown,
+                      _signals_ignored, connect)
+from .errors import SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
+from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
+from .model.engine import Statistics
 from .model.kernel import BLOCK
 from .plan import Plan, Task, plan_sweep
-from .errors import (ExitStatus, PlanError, SchedulerLost, SweepBusy, SweepInterrupted, TaskFileInvalid,
-                     Terminated)
-from .spec import load_sweep
-from .store import read_task, write_netcdf, write_task
+from .store import read_task, write_netcdf
 
-EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
-    ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
+__all__ = ["CONNECT_TIMEOUT", "LOST_TIMEOUT", "connect", "run_in_memory", "run_plan", "run_to_targets",
+           "SweepResult", "Failure"]
 
 
 @dataclass
@@ -50,18 +45,6 @@ class SweepResult:
     wall_seconds: float = 0.0
     cpu_seconds: float = 0.0
     site_updates: float = 0.0
-
-
-def compute_task(task: Task) -> Statistics:
-    """The Monte Carlo statistics of one task, in memory (no files)."""
-    pt = task.point
-    key = stream_key(*pt.key())
-    if pt.continuum:  # eq. 7 on the lattice's geometry, float64 always
-        return simulate_continuum(make_lattice(pt.lattice, pt.L, pt.boundary), pt.q_dist, pt.w0,
-                                  task.observables, range(task.start, task.stop), seed=task.seed, key=key)
-    return simulate(pt.build_lattice(), pt.q_dist, pt.w0, task.observables,
-                    range(task.start, task.stop), seed=task.seed, key=key,
-                    dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
 
 
 def run_in_memory(plan: Plan, attrs: dict | None = None):
@@ -87,137 +70,6 @@ def run_in_memory(plan: Plan, attrs: dict | None = None):
     return build_dataset(plan, merged, base | (attrs or {}), exact_results)
 
 
-def execute_task(task: Task, path: str) -> dict:
-    """Run one task and write its file (idempotent: a valid existing file is kept).
-
-    Runs in a Dask worker; everything it needs is in ``task``.
-    """
-    p = Path(path)
-    if p.exists():
-        try:
-            read_task(p, task.hash)
-            return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0, "site_updates": 0}
-        except TaskFileInvalid:
-            p.unlink(missing_ok=True)
-    t0, c0 = time.perf_counter(), time.process_time()
-    pt = task.point
-    st = compute_task(task)
-    cpu = time.process_time() - c0
-    write_task(p, task.hash, task.identity(), st,
-               {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu,
-                "realisation_start": task.start, "realisation_stop": task.stop},
-               {"lattice": pt.lattice, "L": pt.L, "boundary": pt.boundary_label,
-                "q_dist": pt.q_dist.label, "w0": pt.w0})
-    return {"hash": task.hash, "skipped": False, "cpu_seconds": cpu, "site_updates": st.site_updates}
-
-
-def compute_exact(task) -> "xr.Dataset":
-    """One point's exact moments (:mod:`pipeline.model.exact`) as a small dataset over ``depth``.
-
-    ``means``: W(t) and the absorbed load on the task's depths; ``covariance``: Delta W^2(t) and the
-    mean local variance up to ``covariance_depth``; ``stationary``: the stationary state;
-    ``periodic_v``: the window average of ``Var v``, ``v = w / (w0 (t + 1))``, periodic walls.
-    """
-    import xarray as xr
-
-    from .model import exact
-
-    lat = task.point.build_lattice()
-    q, w0 = task.point.q_dist, task.point.w0
-    data: dict = {}
-    depths = np.array(task.depths, dtype=np.int64)
-    if task.needs & {"means", "covariance"} and depths.size:
-        res = exact.mean_at_depths(lat, w0, depths)
-        data["exact_mean_weight"] = ("depth", np.array([m.mean() for _, m, _ in res]))
-        data["exact_absorbed"] = ("depth", np.array([a for _, _, a in res]))
-    if "covariance" in task.needs and depths.size:
-        upto = depths[depths <= task.covariance_depth]
-        var = np.full(depths.size, np.nan)
-        loc = np.full(depths.size, np.nan)
-        if upto.size:
-            res = exact.transient(lat, q, w0, upto)
-            var[: upto.size] = [m.weight_variance for m in res]
-            loc[: upto.size] = [m.mean_local_variance for m in res]
-        data["exact_weight_variance"] = ("depth", var)
-        data["exact_mean_local_variance_t"] = ("depth", loc)
-    if "stationary" in task.needs:
-        st = exact.stationary(lat, q, w0)
-        n = lat.n_sites
-        prof = np.full((lat.n_parity, n), np.nan)
-        lvar = np.full((lat.n_parity, n), np.nan)
-        for k, m in enumerate(st):
-            prof[k, : m.mean.size] = m.mean
-            lvar[k, : m.mean.size] = m.local_variance
-        data["exact_profile"] = (("parity", "site"), prof)
-        data["exact_local_variance"] = (("parity", "site"), lvar)
-        data["exact_saturation_weight"] = ((), float(np.mean([m.mean_weight for m in st])))
-        data["exact_stationary_weight_variance"] = ((), float(np.mean([m.weight_variance for m in st])))
-        data["exact_mean_local_variance"] = ((), float(np.mean([m.mean_local_variance for m in st])))
-        data["exact_nn_correlation"] = ((), float(np.mean([m.nn_correlation for m in st])))
-    if lat.absorbing and task.needs & {"means", "covariance", "stationary"}:
-        data["exact_slowest_mode_depth"] = ((), exact.slowest_mode_depth(lat))
-    if "periodic_v" in task.needs and task.window is not None:
-        t = np.arange(task.window[0], task.window[1], task.stride)
-        var = exact.periodic_local_variance(lat, q, w0, t) / (w0 * (t + 1.0)) ** 2
-        data["exact_periodic_v_variance"] = ((), float(var.mean()))
-    ds = xr.Dataset(data, coords={"depth": depths})
-    ds.attrs.update(task_hash=task.hash, method="exact")
-    return ds
-
-
-def execute_exact(task, path: str) -> dict:
-    """Compute one point's exact moments (:func:`compute_exact`) and write them to ``path``."""
-    import xarray as xr
-
-    p = Path(path)
-    if p.exists():
-        try:
-            with xr.open_dataset(p) as ds:
-                if ds.attrs.get("task_hash") == task.hash:
-                    return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0}
-        except Exception:
-            pass
-        p.unlink(missing_ok=True)
-    c0 = time.process_time()
-    ds = compute_exact(task)
-    ds.attrs["cpu_seconds"] = time.process_time() - c0
-    write_netcdf(ds, p)
-    return {"hash": task.hash, "skipped": False, "cpu_seconds": time.process_time() - c0}
-
-
-def read_exact(path: Path, expected_hash: str) -> dict:
-    import xarray as xr
-
-    try:
-        with xr.open_dataset(path) as ds:
-            if ds.attrs.get("task_hash") != expected_hash:
-                raise TaskFileInvalid(f"{path}: stored hash does not match")
-            return {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
-    except TaskFileInvalid:
-        raise
-    except Exception as e:
-        raise TaskFileInvalid(f"{path}: unreadable exact-moment file ({type(e).__name__}: {e})") from e
-
-
-def warm_kernels(plan: Plan) -> None:
-    """Compile (or load from Numba's cache) every kernel specialisation the plan uses, once, here,
-    so that worker processes only load cached machine code."""
-    from .model import Observables
-
-    seen = set()
-    for pp in plan.points:
-        if pp.point.continuum:  # NumPy, nothing to compile
-            continue
-        lat = pp.point.build_lattice()
-        k = (pp.point.q_dist.code, lat.N, plan.sweep.precision, pp.observables.histogram is not None)
-        if k in seen:
-            continue
-        seen.add(k)
-        small = make_lattice(pp.point.lattice, 3, pp.point.boundary)
-        simulate(small, pp.point.q_dist, 1.0, Observables(depths=(2,)), range(1),
-                 dtype=np.dtype(plan.sweep.precision))
-
-
 def _lock(out: Path):
     from filelock import FileLock, Timeout
 
@@ -229,144 +81,6 @@ def _lock(out: Path):
         raise SweepBusy(f"{out}: another sweep is writing to this folder (lock {out / '.sweep.lock'} "
                         f"is held); wait for it to finish or use another --out") from None
     return lock
-
-
-CONNECT_TIMEOUT = 20.0  # seconds to reach a --scheduler
-LOST_TIMEOUT = 60.0  # seconds a sweep waits with no worker before it gives up
-POLL_SECONDS = 1.0
-
-
-@contextlib.contextmanager
-def _signals_ignored():
-    """SIGINT and SIGTERM ignored (inherited by the worker processes started inside, so that a
-    Ctrl-C, which the terminal sends to every process of the group, reaches only this one, which
-    then shuts the workers down in order; and so that a second Ctrl-C cannot break a cleanup)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
-def connect(address: str, timeout: float = CONNECT_TIMEOUT):
-    """A Dask client of the scheduler at ``address``: :class:`~pipeline.inputs.InputError` if
-    that is not an address, :class:`SchedulerLost` if nothing answers within ``timeout`` s."""
-    from dask.distributed import Client
-
-    from .inputs import InputError
-
-    try:
-        return Client(address, timeout=f"{timeout}s")
-    except (ValueError, TypeError) as e:
-        raise InputError(f"--scheduler {address!r}: not a scheduler address ({e}); "
-                         f"e.g. tcp://127.0.0.1:8786") from None
-    except OSError as e:  # TimeoutError is an OSError
-        raise SchedulerLost(f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
-                            f"({type(e).__name__}: {e})") from None
-
-
-def _client(workers: int | None, scheduler: str | None, log, memory_limit: str | None = None):
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        client = connect(scheduler)
-        log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
-        return client, None
-    n = workers or os.cpu_count() or 1
-    with _signals_ignored():
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address="127.0.0.1:0", silence_logs=40,
-                               memory_limit=memory_limit if memory_limit is not None else "auto")
-    client = Client(cluster)
-    log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
-    return client, cluster
-
-
-def _memory_limits(client) -> str:
-    try:
-        limits = {w.get("memory_limit") for w in client.scheduler_info()["workers"].values()}
-    except Exception:  # noqa: BLE001 - only for a message
-        return "unknown"
-    return ", ".join(f"{x / 2**30:.3g} GiB" if x else "none" for x in sorted(limits, key=lambda v: v or 0)) or "unknown"
-
-
-def _completed(client, futures, address: str, lost_timeout: float):
-    """Yield the futures as they finish; :class:`SchedulerLost` when the scheduler goes away
-    (its futures are cancelled at once) or no worker is left for ``lost_timeout`` seconds."""
-    from concurrent.futures import CancelledError
-
-    from distributed import wait
-    from distributed.client import FuturesCancelledError
-
-    pending = set(futures)
-    idle_since = None
-    while pending:
-        try:
-            done, pending = wait(pending, timeout=POLL_SECONDS, return_when="FIRST_COMPLETED")
-        except TimeoutError:
-            done = set()
-        except (FuturesCancelledError, OSError) as e:  # the client cancels every future when the
-            # scheduler goes (CommClosedError is an OSError)
-            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
-                                f"({type(e).__name__}): its running tasks are gone") from None
-        for fut in done:
-            info = None
-            try:
-                if fut.status == "finished":
-                    # a bounded wait: the result may live on a worker that has just died
-                    info = fut.result(timeout=lost_timeout)
-                elif fut.status == "cancelled":
-                    raise CancelledError
-            except TimeoutError:
-                raise SchedulerLost(f"no worker of the Dask scheduler at {address} delivered a finished "
-                                    f"task's result within {lost_timeout:g} s (its worker died?)") from None
-            except (CancelledError, OSError) as e:
-                raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
-                                    f"({type(e).__name__}): its running tasks are gone") from None
-            yield fut, info
-        if done:
-            idle_since = None
-            continue
-        try:
-            n_workers = len(client.nthreads())
-        except (OSError, TimeoutError, RuntimeError) as e:
-            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
-                                f"({type(e).__name__}: {e})") from None
-        if n_workers:
-            idle_since = None
-        elif idle_since is None:
-            idle_since = time.monotonic()
-        elif time.monotonic() - idle_since > lost_timeout:
-            raise SchedulerLost(f"the Dask scheduler at {address} has had no worker for {lost_timeout:g} s")
-
-
-def _shutdown(client, cluster, futures) -> None:
-    """Cancel what is left and stop the workers, quietly: after an interrupt or a lost scheduler
-    the connection may already be half closed (and distributed would log the failed
-    reconnection as an error with a traceback; the sweep reports what happened itself)."""
-    import logging
-
-    quiet = logging.getLogger("distributed")
-    level = quiet.level
-    quiet.setLevel(logging.CRITICAL)
-    try:
-        _close(client, cluster, futures)
-    finally:
-        quiet.setLevel(level)
-
-
-def _close(client, cluster, futures) -> None:
-    with contextlib.suppress(Exception):
-        client.cancel(list(futures), force=True)
-    with contextlib.suppress(Exception):
-        client.close(timeout=10)
-    if cluster is not None:
-        with contextlib.suppress(Exception):
-            cluster.close(timeout=20)
 
 
 def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = None,
@@ -653,132 +367,3 @@ def _task_cpu(path: Path) -> float:
             return float(getattr(nc, "cpu_seconds", 0.0))
     except OSError:
         return 0.0
-
-
-def describe_plan(plan: Plan, rate: float | None = None) -> str:
-    """The plan as a table (``--dry-run``)."""
-    tasks = plan.tasks
-    lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
-             f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
-    hdr = f"  {'lattice':7s} {'L':>5s} {'boundary':9s} {'q_dist':14s} {'w0':>5s} {'R':>5s} " \
-          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s}  scenes"
-    lines.append(hdr)
-    for pp in plan.points:
-        p = pp.point
-        w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
-        nt = sum(t.point == p for t in tasks)
-        lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
-                     f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
-                     f"{nt:5d} {pp.site_updates:12.3g}  "
-                     + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
-    for p, why in plan.skipped:
-        lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
-    q_updates = sum(t.site_updates for t in tasks if not t.point.continuum)
-    c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
-    if rate and math.isfinite(rate):
-        lines.append(f"estimated run time: {q_updates / rate:.1f} CPU-seconds at the "
-                     f"calibrated {rate:.3g} site-updates/s per worker")
-    if c_seconds:
-        lines.append(f"estimated run time of the continuum points: {c_seconds:.1f} CPU-seconds "
-                     f"(plan.CONTINUUM_SECONDS)")
-    return "\n".join(lines)
-
-
-def calibrate(plan: Plan, seconds: float = 0.3) -> float:
-    """Measured kernel throughput (site-updates/s, one core) on a small lattice of the plan."""
-    from .model import Observables
-
-    qmodel = [pp for pp in plan.points if not pp.point.continuum]
-    if not qmodel:
-        return math.nan
-    warm_kernels(plan)
-    pp = max(qmodel, key=lambda p: p.site_updates)
-    lat = make_lattice(pp.point.lattice, min(pp.point.L, 64), pp.point.boundary)
-    depth = max(8, int(seconds * 5e8 / (lat.sites_per_layer * 32)))
-    t0 = time.perf_counter()
-    st = simulate(lat, pp.point.q_dist, 1.0, Observables(depths=(depth,)), range(32),
-                  dtype=np.dtype(plan.sweep.precision))
-    return st.site_updates / (time.perf_counter() - t0)
-
-
-def sweep_command(path: str, out: str = "data", workers: int | None = None,
-                  scheduler: str | None = None, dry_run: bool = False, report: bool = True,
-                  report_dir: str | None = None, progress: bool = True, memory_limit: str | None = None,
-                  lost_timeout: float = LOST_TIMEOUT) -> int:
-    """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
-    Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
-    from .inputs import InputError, positive_float, positive_int, writable_dir
-
-    try:
-        sweep, text = load_sweep(path)
-        plan = plan_sweep(sweep)
-        if workers is not None:
-            positive_int(workers, "--workers", maximum=1024)
-        if memory_limit is not None:
-            _check_memory_limit(memory_limit)
-        positive_float(lost_timeout, "--lost-timeout")
-        writable_dir(out, "--out")
-        if report and not dry_run:
-            writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
-        if scheduler and not dry_run:  # before anything is written
-            connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
-    except (InputError, PlanError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_INVALID
-    except SchedulerLost as e:
-        print(f"error: {e}; nothing was run or written", file=sys.stderr)
-        return EXIT_SCHEDULER
-    if dry_run:
-        print(describe_plan(plan, calibrate(plan)))
-        return EXIT_OK
-    kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
-              lost_timeout=lost_timeout, command=f"python -m pipeline sweep {path}")
-    try:
-        res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
-    except SweepBusy as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_BUSY
-    except SchedulerLost as e:
-        print(f"error: {e}; the finished task files under {Path(out) / sweep.name} are kept, and a rerun "
-              f"(with a reachable scheduler) resumes from them", file=sys.stderr)
-        return EXIT_SCHEDULER
-    except OSError as e:
-        print(f"error: cannot write the sweep's output under {out}: {e}", file=sys.stderr)
-        return EXIT_IO
-    print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
-          f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
-    status = EXIT_OK
-    if res.failures:
-        print(f"error: {len(res.failures)} task(s) failed after retries (nothing of them is in the dataset):",
-              file=sys.stderr)
-        for f in res.failures:
-            p = f.task.point
-            what = (f"realisations [{f.task.start}, {f.task.stop})" if hasattr(f.task, "start")
-                    else "exact moments")
-            print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
-                  f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
-        status = EXIT_TASKS_FAILED
-    if report:
-        from .report import make_report
-
-        rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
-        try:
-            index = make_report(res.dataset_path, rdir)
-        except OSError as e:
-            print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
-            return EXIT_IO
-        print(f"report: {index}")
-    return status
-
-
-def _check_memory_limit(value: str) -> None:
-    from dask.utils import parse_bytes
-
-    from .inputs import InputError
-
-    try:
-        n = parse_bytes(value)
-    except (ValueError, TypeError):
-        raise InputError(f"--worker-memory {value!r}: not a size (e.g. 4GiB, 500MB)") from None
-    if n < 2**27:
-        raise InputError(f"--worker-memory {value!r}: below 128 MiB, too small for a worker process")

@@ -366,9 +366,28 @@ def parse_sweep(data: Any, path: str = "<sweep>") -> Sweep:
         raise SpecError(_format_validation(path, e)) from None
 
 
+def shipped_sweeps() -> dict[str, Path]:
+    """The sweep files installed with the package (``pipeline/sweeps/*.yaml``), by name."""
+    from importlib import resources
+
+    folder = resources.files("pipeline") / "sweeps"
+    return {f.name[:-5]: Path(str(f)) for f in folder.iterdir() if f.name.endswith(".yaml")}
+
+
+def sweep_path(path: str | Path) -> Path:
+    """``path`` itself if it exists; else, for a bare name (``smoke`` or ``smoke.yaml``), the
+    shipped sweep file of that name; else ``path`` (whose reading then fails with its reason)."""
+    p = Path(path)
+    if p.exists() or p.is_symlink() or len(p.parts) != 1:
+        return p
+    name = p.name[:-5] if p.name.endswith(".yaml") else p.name
+    return shipped_sweeps().get(name, p)
+
+
 def load_sweep(path: str | Path) -> tuple[Sweep, str]:
-    """Read and validate a sweep file; returns the model and the file's text (for provenance)."""
-    path = str(path)
+    """Read and validate a sweep file; returns the model and the file's text (for provenance).
+    A bare name (``"smoke"``) not found as a file names a shipped sweep (:func:`shipped_sweeps`)."""
+    path = str(sweep_path(path))
     try:
         text = read_text_file(path, "sweep file")
     except InputError as e:

@@ -7,7 +7,7 @@ from pathlib import Path
 import xarray as xr
 import yaml
 
-from pipeline.run import EXIT_OK, sweep_command
+from pipeline.cli.sweep import EXIT_OK, sweep_command
 from pipeline.spec import SpecError, parse_sweep
 
 TINY = Path(__file__).parent / "data" / "tiny.yaml"

@@ -12,7 +12,7 @@ import pytest
 import xarray as xr
 import yaml
 
-from pipeline.run import EXIT_BUSY, EXIT_INVALID, EXIT_OK, EXIT_TASKS_FAILED, sweep_command
+from pipeline.cli.sweep import EXIT_BUSY, EXIT_INVALID, EXIT_OK, EXIT_TASKS_FAILED, sweep_command
 from tests.conftest import dask_processes
 
 TINY = Path(__file__).parent / "data" / "tiny.yaml"
@@ -215,7 +215,7 @@ def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
     import shutil
 
     from pipeline.plan import plan_sweep
-    from pipeline.run import execute_exact, read_exact
+    from pipeline.execute import execute_exact, read_exact
     from pipeline.spec import load_sweep
     from pipeline.store import TaskFileInvalid
 

@@ -2,6 +2,6 @@
 
 Reads the dataset and its attributes only (:mod:`pipeline.analysis.scenes`)."""
 
-from .build import make_report, report_command
+from .build import make_report
 
-__all__ = ["make_report", "report_command"]
+__all__ = ["make_report"]

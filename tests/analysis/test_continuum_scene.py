@@ -11,7 +11,7 @@ import yaml
 
 from pipeline.analysis.scenes import analyse
 from pipeline.plan import PlanError, plan_sweep
-from pipeline.run import EXIT_OK, sweep_command
+from pipeline.cli.sweep import EXIT_OK, sweep_command
 from pipeline.spec import parse_sweep
 
 TINY = Path(__file__).parents[1] / "data" / "tiny.yaml"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.analysis.scenes import analyse
-from pipeline.run import sweep_command
+from pipeline.cli.sweep import sweep_command
 
 ROOT = Path(__file__).parents[2]
 SCENES = ["fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling"]

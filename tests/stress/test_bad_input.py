@@ -4,7 +4,7 @@ status 2, a message naming the file (and the field or line), and nothing written
 import pytest
 import yaml
 
-from pipeline.run import EXIT_INVALID, sweep_command
+from pipeline.cli.sweep import EXIT_INVALID, sweep_command
 from tests.test_spec import BASE
 
 TEXT = yaml.safe_dump(BASE)

@@ -23,7 +23,7 @@ import xarray as xr
 import yaml
 
 from pipeline.plan import plan_sweep
-from pipeline.run import EXIT_BUSY, EXIT_OK, EXIT_SCHEDULER, EXIT_TASKS_FAILED, sweep_command
+from pipeline.cli.sweep import EXIT_BUSY, EXIT_OK, EXIT_SCHEDULER, EXIT_TASKS_FAILED, sweep_command
 from pipeline.spec import load_sweep
 from pipeline.store import TaskFileInvalid, read_task
 from tests.conftest import dask_processes

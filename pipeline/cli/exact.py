@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ExitStatus
-from .inputs import InputError, positive_float, positive_int, writable_file
-from .model import make_lattice, parse_q_dist
-from .model.exact import MAX_EXACT_SITES, stationary, transient
-from .spec import LatticeSpec
-from .store import atomic_path
+from ..errors import ExitStatus
+from ..inputs import InputError, positive_float, positive_int, writable_file
+from ..model import make_lattice, parse_q_dist
+from ..model.exact import MAX_EXACT_SITES, stationary, transient
+from ..spec import LatticeSpec
+from ..store import atomic_path
 
 
 MAX_SECONDS = 3600.0  # refuse a march estimated longer than this, rather than start it

@@ -15,13 +15,13 @@ import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipeline.__main__ import main
+from pipeline.cli import main
 from pipeline.errors import ExitStatus
 from pipeline.run import run_in_memory
 from pipeline.plan import plan_sweep
 from pipeline.spec import load_sweep
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis.fits import fit_janssen, fit_profile, fit_tail
-from .model import Histogram, Observables, QDist, make_lattice, simulate
-from .model import exact as exact_mod
+from ..analysis.fits import fit_janssen, fit_profile, fit_tail
+from ..model import Histogram, Observables, QDist, make_lattice, simulate
+from ..model import exact as exact_mod
 
 QUANTITIES = ("W_s", "dW2", "b", "c", "t_s", "zeta", "tail_rate")
 TAIL_RANGE = (1.0, 2.4)  # v = w / (w0 L^2): the exponential tail of fig. 5 with walls
@@ -234,13 +234,10 @@ def paper_protocol(rate: float, log=print, replicas: int = 6) -> dict:
     the error per realisation; errors scale as ``R^(-1/2)``, so ``R = R_pilot (err/target)^2``.
     The exact method's finite-size zeta at the same sizes is reported beside it (bias).
     """
-    from pathlib import Path
+    from ..plan import plan_sweep
+    from ..spec import load_sweep, shipped_sweeps
 
-    from .plan import plan_sweep
-    from .spec import load_sweep
-
-    fig = Path(__file__).parents[1] / "sweeps" / "fig.yaml"
-    plan = plan_sweep(load_sweep(fig)[0])
+    plan = plan_sweep(load_sweep(shipped_sweeps()["fig"])[0])
     paper_cpu = plan.site_updates / rate
     pilot = Config((50, 100), 64)
     ests, cpus = [], []

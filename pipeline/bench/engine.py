@@ -46,7 +46,7 @@ class EngineRow:
 
 def _time_kernel(args) -> tuple[float, int]:
     """Run one simulate() in this process; return (wall seconds, site-updates)."""
-    from .model import Observables, QDist, make_lattice, simulate
+    from ..model import Observables, QDist, make_lattice, simulate
 
     name, boundary, L, depth, R, dtype, seed = args
     lat = make_lattice(name, L, boundary)
@@ -58,8 +58,8 @@ def _time_kernel(args) -> tuple[float, int]:
 
 
 def _time_numpy(name, boundary, L, depth, R, dtype) -> float:
-    from .model import QDist, make_lattice
-    from .model.numpy_reference import mean_weight
+    from ..model import QDist, make_lattice
+    from ..model.numpy_reference import mean_weight
 
     lat = make_lattice(name, L, boundary)
     rng = np.random.default_rng(0)
@@ -71,7 +71,7 @@ def _time_numpy(name, boundary, L, depth, R, dtype) -> float:
 
 def bench_engine(quick: bool = False, repeats: int | None = None, log=print) -> list[EngineRow]:
     """Measure every lattice x dtype x {1, 2} workers; returns one row each."""
-    from .model import LATTICE_SHAPE, make_lattice
+    from ..model import LATTICE_SHAPE, make_lattice
 
     repeats = repeats or (1 if quick else 3)
     target_updates = 2e6 if quick else 1.5e8
@@ -111,7 +111,7 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
     """Run time against work: chain (float64, one process) at several ``L`` (fixed layers x
     realisations) and several depths (fixed ``L``); the log-log slope of seconds against
     site-updates should be 1 (run time linear in ``L^d x depth x realisations``)."""
-    from .model import Observables, QDist, make_lattice, simulate
+    from ..model import Observables, QDist, make_lattice, simulate
 
     # long enough runs (0.1-1 s) that the fixed cost of a call (~1 ms: the block set-up and
     # the first dispatch) does not bend the line
@@ -143,8 +143,8 @@ def bench_scaling(quick: bool = False, log=print) -> dict:
 
 
 def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "reports/bench") -> int:
-    from .errors import ExitStatus
-    from .inputs import InputError, writable_dir, writable_file
+    from ..errors import ExitStatus
+    from ..inputs import InputError, writable_dir, writable_file
 
     try:
         if argv_target not in ("engine", "accuracy", "all"):
@@ -161,20 +161,20 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
         result["engine"] = [asdict(r) for r in bench_engine(quick=quick)]
         result["scaling"] = bench_scaling(quick=quick)
     if argv_target in ("accuracy", "all"):
-        from .bench_accuracy import bench_accuracy, paper_protocol
+        from .accuracy import bench_accuracy, paper_protocol
 
         result["accuracy"] = bench_accuracy(quick=quick)
         rate = next((r["site_updates_per_s_per_core"] for r in result.get("engine", [])
                      if r["lattice"] == "chain" and r["dtype"] == "float64" and r["workers"] == 1), None)
         if rate is None:
-            from .run import calibrate
-            from .plan import plan_sweep
-            from .spec import load_sweep
+            from ..execute import calibrate
+            from ..plan import plan_sweep
+            from ..spec import load_sweep, shipped_sweeps
 
-            rate = calibrate(plan_sweep(load_sweep(Path(__file__).parents[1] / "sweeps" / "smoke.yaml")[0]))
+            rate = calibrate(plan_sweep(load_sweep(shipped_sweeps()["smoke"])[0]))
         result["paper_protocol"] = paper_protocol(rate)
-    from .report.bench_page import write_bench_page
-    from .store import atomic_path
+    from ..report.bench_page import write_bench_page
+    from ..store import atomic_path
 
     try:
         if json_path:

@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 
-from .errors import ExitStatus
-from .inputs import InputError, positive_int
-from .model import Observables, QDist, make_lattice, simulate
+from ..errors import ExitStatus
+from ..inputs import InputError, positive_int
+from ..model import Observables, QDist, make_lattice, simulate
 
 MAX_L, MAX_REALISATIONS = 200, 10_000  # a look at the engine in seconds; larger runs are sweeps
 

@@ -1,0 +1,110 @@
+"""Command line: ``python -m pipeline {sweep,report,exact,bench,demo} ...``.
+
+Exit statuses are the same for every command (:mod:`pipeline.errors`): 0 success, 1 some
+tasks failed, 2 invalid input, 3 output folder busy, 4 cannot write, 5 scheduler lost,
+130 SIGINT, 143 SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("sweep", help="run a sweep file: tasks on Dask -> data/<name>/dataset.nc -> report")
+    s.add_argument("spec", help="sweep YAML file, e.g. sweeps/fig.yaml")
+    s.add_argument("--out", default="data", help="output folder (default: data/)")
+    s.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use an existing Dask scheduler")
+    s.add_argument("--dry-run", action="store_true", help="print the plan and its estimated cost; run nothing")
+    s.add_argument("--no-report", action="store_true", help="do not build the report afterwards")
+    s.add_argument("--report-dir", default=None, help="report folder (default: reports/<name>/)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--worker-memory", default=None, metavar="SIZE",
+                   help="memory limit of each local worker, e.g. 4GiB (default: the machine's memory / workers)")
+    s.add_argument("--lost-timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="give up after this long with no worker (default 60)")
+
+    r = sub.add_parser("report", help="build the HTML/PNG report of a dataset (or of a sweep file's dataset)")
+    r.add_argument("source", help="dataset.nc, or the sweep YAML whose dataset is under --data")
+    r.add_argument("--out", default=None, help="report folder (default: reports/<sweep name>/)")
+    r.add_argument("--data", default="data", help="where sweep datasets live (with a YAML source)")
+
+    e = sub.add_parser("exact", help="exact first and second moments of one point (no Monte Carlo)")
+    e.add_argument("--L", type=int, required=True)
+    e.add_argument("--boundary", default="absorbing", choices=["periodic", "absorbing"])
+    e.add_argument("--q-dist", default="uniform", help="uniform, fixed, singular, dirichlet(ALPHA)")
+    e.add_argument("--d", type=int, default=1, choices=[1, 2])
+    e.add_argument("--N", type=int, default=None)
+    e.add_argument("--geometry", default="box", choices=["box", "disk"])
+    e.add_argument("--w0", type=float, default=1.0)
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--stationary", action="store_true", help="the stationary state (direct solve; default)")
+    g.add_argument("--depths", help="comma-separated depths, e.g. 100,1000 (march the recursion)")
+    e.add_argument("--json", metavar="FILE")
+
+    b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost")
+    b.add_argument("target", nargs="?", default="engine", choices=["engine", "accuracy", "all"])
+    b.add_argument("--quick", action="store_true", help="tiny sizes, seconds")
+    b.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    b.add_argument("--out", default="reports/bench", help="folder of the HTML page (default reports/bench)")
+
+    d = sub.add_parser("demo", help="run the engine once and print W(t) (no sweep file needed)")
+    d.add_argument("--L", type=int, default=50)
+    d.add_argument("--realisations", type=int, default=64)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ..errors import ExitStatus, Terminated, install_terminate_handler
+
+    args = _parser().parse_args(argv)
+    install_terminate_handler()
+    try:
+        return int(_dispatch(args))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return ExitStatus.SIGINT
+    except Terminated as e:
+        print("terminated", file=sys.stderr)
+        return 128 + e.signum
+    except BaseException as e:
+        from ..errors import SweepInterrupted
+
+        if isinstance(e, SweepInterrupted):
+            print(f"interrupted: {e.kept} of {e.total} tasks kept; rerun to resume", file=sys.stderr)
+            return 128 + e.signum
+        raise
+
+
+def _dispatch(args) -> int:
+    if args.command == "sweep":
+        from .sweep import sweep_command
+
+        return sweep_command(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                             dry_run=args.dry_run, report=not args.no_report,
+                             report_dir=args.report_dir, progress=not args.no_progress,
+                             memory_limit=args.worker_memory, lost_timeout=args.lost_timeout)
+    if args.command == "report":
+        from .report import report_command
+
+        return report_command(args.source, args.out, args.data)
+    if args.command == "exact":
+        from .exact import exact_command
+
+        return exact_command(args.L, args.boundary, args.q_dist, args.d, args.N, args.geometry,
+                             args.w0, args.stationary, args.depths, args.json)
+    if args.command == "bench":
+        from ..bench import main as bench_main
+
+        return bench_main(args.target, args.quick, args.json, args.out)
+    if args.command == "demo":
+        from .demo import main as demo_main
+
+        return demo_main(args.L, args.realisations)
+    return 2
+

@@ -1,0 +1,129 @@
+"""``python -m pipeline sweep``: validate, plan, run, report; exit statuses from
+:mod:`pipeline.errors`."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from ..errors import ExitStatus, PlanError, SchedulerLost, SweepBusy
+from ..execute import calibrate
+from ..plan import Plan, plan_sweep
+from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, connect, run_plan, run_to_targets
+from ..spec import load_sweep
+
+EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
+    ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
+
+
+def describe_plan(plan: Plan, rate: float | None = None) -> str:
+    """The plan as a table (``--dry-run``)."""
+    tasks = plan.tasks
+    lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
+             f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
+    hdr = f"  {'lattice':7s} {'L':>5s} {'boundary':9s} {'q_dist':14s} {'w0':>5s} {'R':>5s} " \
+          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s}  scenes"
+    lines.append(hdr)
+    for pp in plan.points:
+        p = pp.point
+        w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
+        nt = sum(t.point == p for t in tasks)
+        lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
+                     f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
+                     f"{nt:5d} {pp.site_updates:12.3g}  "
+                     + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
+    for p, why in plan.skipped:
+        lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
+    q_updates = sum(t.site_updates for t in tasks if not t.point.continuum)
+    c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
+    if rate and math.isfinite(rate):
+        lines.append(f"estimated run time: {q_updates / rate:.1f} CPU-seconds at the "
+                     f"calibrated {rate:.3g} site-updates/s per worker")
+    if c_seconds:
+        lines.append(f"estimated run time of the continuum points: {c_seconds:.1f} CPU-seconds "
+                     f"(plan.CONTINUUM_SECONDS)")
+    return "\n".join(lines)
+
+
+def sweep_command(path: str, out: str = "data", workers: int | None = None,
+                  scheduler: str | None = None, dry_run: bool = False, report: bool = True,
+                  report_dir: str | None = None, progress: bool = True, memory_limit: str | None = None,
+                  lost_timeout: float = LOST_TIMEOUT) -> int:
+    """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
+    Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
+    from ..inputs import InputError, positive_float, positive_int, writable_dir
+
+    try:
+        sweep, text = load_sweep(path)
+        plan = plan_sweep(sweep)
+        if workers is not None:
+            positive_int(workers, "--workers", maximum=1024)
+        if memory_limit is not None:
+            _check_memory_limit(memory_limit)
+        positive_float(lost_timeout, "--lost-timeout")
+        writable_dir(out, "--out")
+        if report and not dry_run:
+            writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
+        if scheduler and not dry_run:  # before anything is written
+            connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
+    except (InputError, PlanError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_INVALID
+    except SchedulerLost as e:
+        print(f"error: {e}; nothing was run or written", file=sys.stderr)
+        return EXIT_SCHEDULER
+    if dry_run:
+        print(describe_plan(plan, calibrate(plan)))
+        return EXIT_OK
+    kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
+              lost_timeout=lost_timeout, command=f"python -m pipeline sweep {path}")
+    try:
+        res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
+    except SweepBusy as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BUSY
+    except SchedulerLost as e:
+        print(f"error: {e}; the finished task files under {Path(out) / sweep.name} are kept, and a rerun "
+              f"(with a reachable scheduler) resumes from them", file=sys.stderr)
+        return EXIT_SCHEDULER
+    except OSError as e:
+        print(f"error: cannot write the sweep's output under {out}: {e}", file=sys.stderr)
+        return EXIT_IO
+    print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
+          f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
+    status = EXIT_OK
+    if res.failures:
+        print(f"error: {len(res.failures)} task(s) failed after retries (nothing of them is in the dataset):",
+              file=sys.stderr)
+        for f in res.failures:
+            p = f.task.point
+            what = (f"realisations [{f.task.start}, {f.task.stop})" if hasattr(f.task, "start")
+                    else "exact moments")
+            print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
+                  f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
+        status = EXIT_TASKS_FAILED
+    if report:
+        from ..report import make_report
+
+        rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
+        try:
+            index = make_report(res.dataset_path, rdir)
+        except OSError as e:
+            print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
+            return EXIT_IO
+        print(f"report: {index}")
+    return status
+
+
+def _check_memory_limit(value: str) -> None:
+    from dask.utils import parse_bytes
+
+    from ..inputs import InputError
+
+    try:
+        n = parse_bytes(value)
+    except (ValueError, TypeError):
+        raise InputError(f"--worker-memory {value!r}: not a size (e.g. 4GiB, 500MB)") from None
+    if n < 2**27:
+        raise InputError(f"--worker-memory {value!r}: below 128 MiB, too small for a worker process")

@@ -1,0 +1,151 @@
+"""The Dask side of a sweep: a local cluster or a scheduler's address (or a client passed in),
+futures waited on with a bounded patience (a lost scheduler or an empty cluster is an error,
+not a hang), and an orderly shutdown that survives a half-closed connection."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+import time
+
+from .errors import SchedulerLost
+
+
+CONNECT_TIMEOUT = 20.0  # seconds to reach a --scheduler
+LOST_TIMEOUT = 60.0  # seconds a sweep waits with no worker before it gives up
+POLL_SECONDS = 1.0
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored (inherited by the worker processes started inside, so that a
+    Ctrl-C, which the terminal sends to every process of the group, reaches only this one, which
+    then shuts the workers down in order; and so that a second Ctrl-C cannot break a cleanup)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT):
+    """A Dask client of the scheduler at ``address``: :class:`~pipeline.inputs.InputError` if
+    that is not an address, :class:`SchedulerLost` if nothing answers within ``timeout`` s."""
+    from dask.distributed import Client
+
+    from .inputs import InputError
+
+    try:
+        return Client(address, timeout=f"{timeout}s")
+    except (ValueError, TypeError) as e:
+        raise InputError(f"--scheduler {address!r}: not a scheduler address ({e}); "
+                         f"e.g. tcp://127.0.0.1:8786") from None
+    except OSError as e:  # TimeoutError is an OSError
+        raise SchedulerLost(f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
+                            f"({type(e).__name__}: {e})") from None
+
+
+def _client(workers: int | None, scheduler: str | None, log, memory_limit: str | None = None):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        client = connect(scheduler)
+        log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
+        return client, None
+    n = workers or os.cpu_count() or 1
+    with _signals_ignored():
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address="127.0.0.1:0", silence_logs=40,
+                               memory_limit=memory_limit if memory_limit is not None else "auto")
+    client = Client(cluster)
+    log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
+    return client, cluster
+
+
+def _memory_limits(client) -> str:
+    try:
+        limits = {w.get("memory_limit") for w in client.scheduler_info()["workers"].values()}
+    except Exception:  # noqa: BLE001 - only for a message
+        return "unknown"
+    return ", ".join(f"{x / 2**30:.3g} GiB" if x else "none" for x in sorted(limits, key=lambda v: v or 0)) or "unknown"
+
+
+def _completed(client, futures, address: str, lost_timeout: float):
+    """Yield the futures as they finish; :class:`SchedulerLost` when the scheduler goes away
+    (its futures are cancelled at once) or no worker is left for ``lost_timeout`` seconds."""
+    from concurrent.futures import CancelledError
+
+    from distributed import wait
+    from distributed.client import FuturesCancelledError
+
+    pending = set(futures)
+    idle_since = None
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=POLL_SECONDS, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        except (FuturesCancelledError, OSError) as e:  # the client cancels every future when the
+            # scheduler goes (CommClosedError is an OSError)
+            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
+                                f"({type(e).__name__}): its running tasks are gone") from None
+        for fut in done:
+            info = None
+            try:
+                if fut.status == "finished":
+                    # a bounded wait: the result may live on a worker that has just died
+                    info = fut.result(timeout=lost_timeout)
+                elif fut.status == "cancelled":
+                    raise CancelledError
+            except TimeoutError:
+                raise SchedulerLost(f"no worker of the Dask scheduler at {address} delivered a finished "
+                                    f"task's result within {lost_timeout:g} s (its worker died?)") from None
+            except (CancelledError, OSError) as e:
+                raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
+                                    f"({type(e).__name__}): its running tasks are gone") from None
+            yield fut, info
+        if done:
+            idle_since = None
+            continue
+        try:
+            n_workers = len(client.nthreads())
+        except (OSError, TimeoutError, RuntimeError) as e:
+            raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
+                                f"({type(e).__name__}: {e})") from None
+        if n_workers:
+            idle_since = None
+        elif idle_since is None:
+            idle_since = time.monotonic()
+        elif time.monotonic() - idle_since > lost_timeout:
+            raise SchedulerLost(f"the Dask scheduler at {address} has had no worker for {lost_timeout:g} s")
+
+
+def _shutdown(client, cluster, futures) -> None:
+    """Cancel what is left and stop the workers, quietly: after an interrupt or a lost scheduler
+    the connection may already be half closed (and distributed would log the failed
+    reconnection as an error with a traceback; the sweep reports what happened itself)."""
+    import logging
+
+    quiet = logging.getLogger("distributed")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        _close(client, cluster, futures)
+    finally:
+        quiet.setLevel(level)
+
+
+def _close(client, cluster, futures) -> None:
+    with contextlib.suppress(Exception):
+        client.cancel(list(futures), force=True)
+    with contextlib.suppress(Exception):
+        client.close(timeout=10)
+    if cluster is not None:
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=20)
