@@ -1,3 +1,38 @@
-"""q-model force-fluctuation pipeline: sweep spec -> plan -> tasks -> kernel -> statistics -> dataset -> report."""
+"""q-model force-fluctuation pipeline: sweep spec -> plan -> tasks -> kernel -> statistics -> dataset -> report.
+
+The Python API (:mod:`pipeline.api`)::
+
+    import pipeline
+    ds = pipeline.run_sweep("smoke")            # a shipped sweep, in memory, in this process
+    pipeline.report(ds, "reports/smoke")        # HTML/PNG/CSV
+    ex = pipeline.exact("chain", 64)            # exact stationary moments of one point
+    mc = pipeline.simulate("chain", 64, realisations=128)
+
+Errors are the typed exceptions of :mod:`pipeline.errors`.
+"""
 
 __version__ = "0.1.0"
+
+_API = ("run_sweep", "report", "exact", "simulate", "resolve_sweep")
+__all__ = ["__version__", *_API, "load_dataset", "load_sweep", "shipped_sweeps", "errors"]
+
+
+def __getattr__(name):
+    # lazy: `python -m pipeline --help` and `import pipeline` should not pay for numba and xarray
+    if name in _API:
+        from . import api
+
+        return getattr(api, name)
+    if name == "load_dataset":
+        from .dataset import load_dataset
+
+        return load_dataset
+    if name in ("load_sweep", "shipped_sweeps"):
+        from . import spec
+
+        return getattr(spec, name)
+    if name == "errors":
+        from . import errors
+
+        return errors
+    raise AttributeError(f"module 'pipeline' has no attribute {name!r}")

@@ -51,13 +51,17 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
                             f"({type(e).__name__}: {e})") from None
 
 
-def _client(workers: int | None, scheduler: str | None, log, memory_limit: str | None = None):
+def _client(workers: int | None, scheduler, log, memory_limit: str | None = None):
+    """``(client, cluster, owned)``: ``scheduler`` a ``distributed.Client`` (used as is, never
+    closed here), an address, or ``None``/``"local"`` for a private LocalCluster."""
     from dask.distributed import Client, LocalCluster
 
-    if scheduler:
+    if isinstance(scheduler, Client):
+        return scheduler, None, False
+    if scheduler and scheduler != "local":
         client = connect(scheduler)
         log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
-        return client, None
+        return client, None, True
     n = workers or os.cpu_count() or 1
     with _signals_ignored():
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -65,7 +69,7 @@ def _client(workers: int | None, scheduler: str | None, log, memory_limit: str |
                                memory_limit=memory_limit if memory_limit is not None else "auto")
     client = Client(cluster)
     log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
-    return client, cluster
+    return client, cluster, True
 
 
 def _memory_limits(client) -> str:
@@ -126,7 +130,7 @@ def _completed(client, futures, address: str, lost_timeout: float):
             raise SchedulerLost(f"the Dask scheduler at {address} has had no worker for {lost_timeout:g} s")
 
 
-def _shutdown(client, cluster, futures) -> None:
+def _shutdown(client, cluster, futures, owned: bool = True) -> None:
     """Cancel what is left and stop the workers, quietly: after an interrupt or a lost scheduler
     the connection may already be half closed (and distributed would log the failed
     reconnection as an error with a traceback; the sweep reports what happened itself)."""
@@ -136,14 +140,16 @@ def _shutdown(client, cluster, futures) -> None:
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)
     try:
-        _close(client, cluster, futures)
+        _close(client, cluster, futures, owned)
     finally:
         quiet.setLevel(level)
 
 
-def _close(client, cluster, futures) -> None:
+def _close(client, cluster, futures, owned: bool) -> None:
     with contextlib.suppress(Exception):
         client.cancel(list(futures), force=True)
+    if not owned:  # the caller's client: its cluster stays up
+        return
     with contextlib.suppress(Exception):
         client.close(timeout=10)
     if cluster is not None:

@@ -47,26 +47,41 @@ class SweepResult:
     site_updates: float = 0.0
 
 
-def run_in_memory(plan: Plan, attrs: dict | None = None):
-    """Run ``plan`` in this process, with no files and no Dask: the merged dataset (for tests,
-    notebooks and small sweeps).  Same tasks, streams and merge as :func:`run_plan`, so the same
-    numbers."""
+def _timed(job):
+    """``(result, CPU-seconds)`` of ``fn(task)`` where it runs."""
+    fn, task = job
+    c0 = time.process_time()
+    return fn(task), time.process_time() - c0
+
+
+def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
+    """Run ``plan`` with no files: the merged dataset (for notebooks, tests and small sweeps).
+    ``client``: a ``distributed.Client`` to compute the tasks on, else this process, one after
+    the other.  Same tasks, streams and merge as :func:`run_plan`, so the same numbers."""
     from .dataset import build_dataset
 
-    merged: dict[int, Statistics] = {}
     tasks = plan.tasks
+    exact_tasks = [next((e for e in plan.exact_tasks if e.point == pp.point), None) for pp in plan.points]
+    jobs = [(compute_task, t) for t in tasks] + [(compute_exact, e) for e in exact_tasks if e is not None]
+    if client is not None:
+        done = client.gather(client.map(_timed, jobs, pure=False))
+    else:
+        done = [_timed(job) for job in jobs]
+    results = {task.hash: r for (_, task), (r, _) in zip(jobs, done)}
+    stats, exact_ds = results, results
+    merged: dict[int, Statistics] = {}
     for i, pp in enumerate(plan.points):
         for t in (t for t in tasks if t.point == pp.point):
-            s = compute_task(t)
-            merged[i] = s if i not in merged else merged[i].merge(s)
+            merged[i] = stats[t.hash] if i not in merged else merged[i].merge(stats[t.hash])
     exact_results = {}
-    for i, pp in enumerate(plan.points):
-        et = next((e for e in plan.exact_tasks if e.point == pp.point), None)
+    for i, et in enumerate(exact_tasks):
         if et is not None:
-            ds = compute_exact(et)
+            ds = exact_ds[et.hash]
             exact_results[i] = {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
     base = {"sweep_name": plan.sweep.name, "seed": str(plan.sweep.seed), "precision": plan.sweep.precision,
-            "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true"}
+            "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true",
+            "site_updates_total": float(sum(s.site_updates for s in merged.values())),
+            "cpu_seconds_total": float(sum(c for _, c in done))}
     return build_dataset(plan, merged, base | (attrs or {}), exact_results)
 
 
@@ -213,13 +228,15 @@ def _text_hash(sweep_text: str, sweep) -> str:
 
 def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
              memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
-    """Run the tasks on Dask, recording each outcome in ``result`` (``files``: every file of
-    the plan, to count what an interrupt keeps)."""
-    from tqdm import tqdm
-
+    """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
+    outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps)."""
     import logging
 
-    client, cluster = _client(workers, scheduler, log, memory_limit)
+    from tqdm.auto import tqdm
+
+    if scheduler == "sync":
+        return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
+    client, cluster, owned = _client(workers, scheduler, log, memory_limit)
     limits = _memory_limits(client)  # now, while every worker is up
     futures: dict = {}
     stopped_by = None
@@ -240,7 +257,8 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
                   dynamic_ncols=True, mininterval=0.5) as bar:
             done_updates = 0.0
             t0 = time.perf_counter()
-            for fut, info in _completed(client, futures, scheduler or "the local cluster", lost_timeout):
+            where = scheduler if isinstance(scheduler, str) and scheduler != "local" else "the cluster"
+            for fut, info in _completed(client, futures, where, lost_timeout):
                 task = futures[fut]
                 if fut.status == "error":
                     exc = fut.exception()
@@ -266,13 +284,36 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
         stopped_by = e.signum
     finally:
         with _signals_ignored():
-            _shutdown(client, cluster, futures)
+            _shutdown(client, cluster, futures, owned)
             if cluster is not None:  # its workers are gone: any temporary file is an orphan
                 for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")):
                     stale.unlink(missing_ok=True)
         client_log.setLevel(client_level)
     if stopped_by is not None:
         raise SweepInterrupted(int(stopped_by), sum(f.exists() for f in files), len(files))
+
+
+def _compute_here(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, progress: bool,
+                  files: list[Path]) -> None:
+    """The tasks in this process, one after the other (no Dask): for notebooks, tests and
+    debugging; the same files, so the same resumable folder."""
+    from tqdm.auto import tqdm
+
+    jobs = [(execute_task, t, task_dir) for t in todo] + [(execute_exact, t, exact_dir) for t in exact_todo]
+    try:
+        for run, task, folder in tqdm(jobs, unit="task", disable=not progress, mininterval=0.5):
+            try:
+                info = run(task, str(folder / task.filename))
+            except Exception as e:  # noqa: BLE001 - reported with the task's parameters
+                result.failures.append(Failure(task, f"{type(e).__name__}: {e}", traceback.format_exc()))
+                continue
+            result.ran += 1
+            result.cpu_seconds += info["cpu_seconds"]
+            result.site_updates += info.get("site_updates", 0)
+    except KeyboardInterrupt:
+        raise SweepInterrupted(int(signal.SIGINT), sum(f.exists() for f in files), len(files)) from None
+    except Terminated as e:
+        raise SweepInterrupted(e.signum, sum(f.exists() for f in files), len(files)) from None
 
 
 def _scaled_realisations(sweep, factor: float, capped: bool):
@@ -305,6 +346,20 @@ def run_to_targets(plan: Plan, out_dir: Path, sweep_text: str, log=print, **kw) 
 def _rounds(plan: Plan, out_dir: Path, sweep_text: str, log, kw) -> SweepResult:
     import xarray as xr
 
+    def run_once(plan):
+        res = run_plan(plan, out_dir, sweep_text, log=log, locked=True, **kw)
+        with xr.open_dataset(res.dataset_path) as ds:
+            return ds.load(), res
+
+    ds, res = accuracy_rounds(plan, run_once, log)
+    write_netcdf(ds, res.dataset_path)
+    return res
+
+
+def accuracy_rounds(plan: Plan, run_once, log=print):
+    """The rounds of an accuracy-driven sweep (:func:`run_to_targets`) with any runner:
+    ``run_once(plan) -> (dataset, handle)``; returns the last round's dataset, its ``accuracy``
+    attribute set, and its handle."""
     from .analysis.scenes import achieved_errors
 
     sweep = plan.sweep
@@ -313,12 +368,10 @@ def _rounds(plan: Plan, out_dir: Path, sweep_text: str, log, kw) -> SweepResult:
     rounds = []
     status = "budget exhausted"
     for k in range(1, (budget.max_rounds if budget else 8) + 1):
-        res = run_plan(plan, out_dir, sweep_text, log=log, locked=True, **kw)
-        with xr.open_dataset(res.dataset_path) as ds:
-            ds.load()
-            achieved = achieved_errors(ds, targets)
-            spent = {"cpu_seconds": float(ds.attrs.get("cpu_seconds_total", 0.0)),
-                     "site_updates": float(ds.attrs.get("site_updates_total", 0.0))}
+        ds, handle = run_once(plan)
+        achieved = achieved_errors(ds, targets)
+        spent = {"cpu_seconds": float(ds.attrs.get("cpu_seconds_total", 0.0)),
+                 "site_updates": float(ds.attrs.get("site_updates_total", 0.0))}
         R = sweep.realisations
         rounds.append({"round": k, "realisations": R, **spent, "achieved": achieved})
         ratios = [achieved[s][q] / t for s, tq in targets.items() for q, t in tq.items()]
@@ -348,11 +401,8 @@ def _rounds(plan: Plan, out_dir: Path, sweep_text: str, log, kw) -> SweepResult:
     summary = {"status": status, "targets": targets, "budget": budget.model_dump() if budget else None,
                "rounds": rounds}
     log(f"accuracy: {status} after {len(rounds)} round(s)")
-    with xr.open_dataset(res.dataset_path) as ds:
-        ds = ds.load()
     ds.attrs["accuracy"] = json.dumps(summary)
-    write_netcdf(ds, res.dataset_path)
-    return res
+    return ds, handle
 
 
 def _counts(R) -> list[int]:

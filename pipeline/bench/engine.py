@@ -173,7 +173,7 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
 
             rate = calibrate(plan_sweep(load_sweep(shipped_sweeps()["smoke"])[0]))
         result["paper_protocol"] = paper_protocol(rate)
-    from ..report.bench_page import write_bench_page
+    from ..reporting.bench_page import write_bench_page
     from ..store import atomic_path
 
     try:

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ExitStatus
-from ..report import make_report
+from ..reporting import make_report
 
 
 def report_command(source: str, out: str | None, data_dir: str = "data") -> int:

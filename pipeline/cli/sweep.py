@@ -104,7 +104,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
         status = EXIT_TASKS_FAILED
     if report:
-        from ..report import make_report
+        from ..reporting import make_report
 
         rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
         try:

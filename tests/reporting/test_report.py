@@ -68,7 +68,7 @@ def test_smoke_physics_is_consistent_with_theory(smoke_report):
 def test_partial_dataset_reports_missing_scene(smoke_report, tmp_path):
     import xarray as xr
 
-    from pipeline.report import make_report
+    from pipeline.reporting import make_report
 
     ds = xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc").load()
     ds = ds.drop_vars(["pdf", "pdf_se", "histogram_counts", "histogram_outside"])

@@ -1,0 +1,246 @@
+"""The Python API: a sweep, a report, the exact moments or a Monte Carlo run of one point, each
+one call that returns an :class:`xarray.Dataset` (or the report's path).
+
+>>> import pipeline
+>>> ds = pipeline.run_sweep("smoke")                     # in memory, in this process
+>>> ds = pipeline.run_sweep("sweeps/fig.yaml", out="data")  # resumable files, a local cluster
+>>> pipeline.report(ds, "reports/smoke")
+
+The command line (:mod:`pipeline.cli`) is a thin layer over these functions and the errors of
+:mod:`pipeline.errors`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .errors import InputError, SpecError
+from .plan import plan_sweep
+from .spec import Sweep, load_sweep, parse_sweep
+
+__all__ = ["run_sweep", "report", "exact", "simulate", "resolve_sweep"]
+
+
+def resolve_sweep(spec) -> tuple[Sweep, str]:
+    """``(Sweep, YAML text)`` of ``spec``: a validated :class:`~pipeline.spec.Sweep`, a mapping
+    with a sweep file's content, or the path (or shipped name, e.g. ``"smoke"``) of a sweep file.
+    Raises :class:`~pipeline.errors.SpecError` naming the field and value."""
+    import yaml
+
+    if isinstance(spec, Sweep):
+        return spec, yaml.safe_dump(spec.model_dump(mode="json", exclude_none=True), sort_keys=False)
+    if isinstance(spec, Mapping):
+        sweep = parse_sweep(dict(spec), "<mapping>")
+        return sweep, yaml.safe_dump(dict(spec), sort_keys=False)
+    if isinstance(spec, (str, Path)):
+        return load_sweep(spec)
+    raise SpecError(f"spec: a path, a shipped sweep's name, a mapping or a Sweep, got {type(spec).__name__}")
+
+
+def _call(name: str, **kw) -> str:
+    return f"pipeline.{name}(" + ", ".join(f"{k}={v!r}" for k, v in kw.items()) + ")"
+
+
+def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: bool = False,
+              workers: int | None = None, memory_limit: str | None = None, log=None) -> xr.Dataset:
+    """Run a sweep and return its dataset.
+
+    Parameters
+    ----------
+    spec : str, Path, mapping or Sweep
+        A sweep file, a shipped sweep's name (``"smoke"``, ``"fig"``, ...), the same content as a
+        mapping, or a validated :class:`~pipeline.spec.Sweep`.
+    out : str or Path, optional
+        ``None`` (default): nothing is written, the dataset is built in memory.  A folder: the
+        task files and ``<out>/<name>/dataset.nc`` are written there, and a rerun reuses every
+        finished task (bit for bit the same numbers).
+    scheduler : {"sync", "local"}, str or distributed.Client, optional
+        ``"sync"``: this process, no Dask (the default with ``out=None``; needs no
+        ``if __name__ == "__main__"`` guard).  ``"local"``: a private LocalCluster of ``workers``
+        processes (the default with ``out``).  An address (``"tcp://host:8786"``), or an
+        existing ``distributed.Client``, used as is and left open.
+    progress : bool
+        A progress bar (``tqdm.auto``: a widget in notebooks).
+    workers, memory_limit : optional
+        Size of the private LocalCluster and its per-worker memory limit (``"4GiB"``).
+    log : callable, optional
+        Receives one line per stage (default: silent).
+
+    Returns
+    -------
+    xarray.Dataset
+        The sweep's dataset (layout: :mod:`pipeline.dataset`), loaded; an accuracy-driven sweep
+        (targets in its scenes) runs its rounds first and records them in ``attrs["accuracy"]``.
+
+    Raises
+    ------
+    pipeline.errors.SpecError, pipeline.errors.InputError
+        Invalid sweep or argument (the message names the field and the value).
+    pipeline.errors.SchedulerLost, pipeline.errors.SweepBusy, OSError
+        As the command line's exit statuses 5, 3 and 4.
+    """
+    from . import provenance
+    from .cluster import connect
+    from .run import accuracy_rounds, run_in_memory, run_plan, run_to_targets
+
+    sweep, text = resolve_sweep(spec)
+    plan = plan_sweep(sweep)
+    log = log or (lambda *_: None)
+    call = _call("run_sweep", spec=str(spec) if isinstance(spec, (str, Path)) else type(spec).__name__,
+                 out=None if out is None else str(out), scheduler=_scheduler_label(scheduler))
+    if scheduler is None:
+        scheduler = "sync" if out is None else "local"
+    _check_scheduler(scheduler)
+    if out is not None:
+        kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
+                  command=call)
+        res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, log=log, **kw)
+        with xr.open_dataset(res.dataset_path) as ds:
+            return ds.load()
+    client, own = None, None
+    if scheduler != "sync":
+        from distributed import Client
+
+        if isinstance(scheduler, Client):
+            client = scheduler
+        elif scheduler == "local":
+            from .cluster import _client
+
+            client, own, _ = _client(workers, None, log, memory_limit)
+        else:
+            client = connect(scheduler)
+    attrs = provenance.attrs(f"q-model sweep {sweep.name}", call)
+    attrs.update(sweep_yaml=text)
+    try:
+        def run_once(p):
+            return run_in_memory(p, attrs, client=client), None
+
+        if sweep.targets():
+            ds, _ = accuracy_rounds(plan, run_once, log)
+        else:
+            ds, _ = run_once(plan)
+    finally:
+        if client is not None and client is not scheduler:
+            client.close()
+            if own is not None:
+                own.close()
+    return ds
+
+
+def _scheduler_label(scheduler) -> str | None:
+    return scheduler if scheduler is None or isinstance(scheduler, str) else type(scheduler).__name__
+
+
+def _check_scheduler(scheduler) -> None:
+    if isinstance(scheduler, str):
+        return
+    from distributed import Client
+
+    if not isinstance(scheduler, Client):
+        raise InputError(f"scheduler: 'sync', 'local', an address or a distributed.Client, "
+                         f"got {type(scheduler).__name__}")
+
+
+def report(dataset, out: str | Path) -> Path:
+    """Write the HTML/PNG/CSV report of ``dataset`` (a Dataset, or the path of a ``dataset.nc``,
+    checked as the command line checks it) under ``out``; returns ``out/index.html``."""
+    from .dataset import load_dataset
+    from .reporting import make_report
+
+    if not isinstance(dataset, xr.Dataset):
+        dataset = load_dataset(dataset)
+    return make_report(dataset, Path(out))
+
+
+def _lattice(lattice: str, L: int, boundary):
+    from .model import make_lattice
+
+    try:
+        return make_lattice(lattice, int(L), boundary)
+    except ValueError as e:
+        raise InputError(f"lattice {lattice!r}, L {L!r}, boundary {boundary!r}: {e}") from None
+
+
+def _qdist(q_dist):
+    from .model import parse_q_dist
+
+    try:
+        return parse_q_dist(q_dist)
+    except ValueError as e:
+        raise InputError(f"q_dist {q_dist!r}: {e}") from None
+
+
+def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uniform", w0: float = 1.0,
+          depths: Sequence[int] | None = None) -> xr.Dataset:
+    """Exact first and second moments of one point (no Monte Carlo).
+
+    ``depths=None``: the stationary state (absorbing walls), one entry per layer parity;
+    else the transient at those depths (layers).  Variables (weights in the units of ``w0``):
+    ``mean_weight`` (W, eq. c1), ``weight_variance`` (Delta W^2), ``mean_local_variance``,
+    ``nn_covariance``, ``absorbed`` (per layer) and the mean ``profile`` over the beads."""
+    from .inputs import positive_float
+    from .model.exact import MAX_EXACT_SITES, stationary, transient
+
+    lat = _lattice(lattice, L, boundary)
+    q = _qdist(q_dist)
+    positive_float(w0, "w0")
+    if lat.n_sites > MAX_EXACT_SITES:
+        raise InputError(f"L {L}: {lat.n_sites} beads per layer; the exact method stops at {MAX_EXACT_SITES}")
+    if depths is None:
+        if not lat.absorbing:
+            raise InputError("depths: no stationary state with periodic boundaries; give depths")
+        res, dim = stationary(lat, q, w0), "parity"
+    else:
+        res, dim = transient(lat, q, w0, [int(t) for t in depths]), "depth"
+    n = max(m.mean.size for m in res)
+    prof = np.full((len(res), n), np.nan)
+    for k, m in enumerate(res):
+        prof[k, : m.mean.size] = m.mean
+    coords = {dim: [m.depth for m in res], "site": np.arange(n)}
+    return xr.Dataset({
+        "mean_weight": (dim, [m.mean_weight for m in res], {"long_name": "mean weight per bead W"}),
+        "weight_variance": (dim, [m.weight_variance for m in res], {"long_name": "Delta W^2 = Var W"}),
+        "mean_local_variance": (dim, [m.mean_local_variance for m in res]),
+        "nn_covariance": (dim, [m.nn_covariance for m in res]),
+        "absorbed": (dim, [m.absorbed for m in res], {"long_name": "weight absorbed by the walls per layer"}),
+        "profile": ((dim, "site"), prof, {"long_name": "mean weight of each bead"}),
+    }, coords=coords, attrs={"lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label,
+                             "w0": float(w0), "method": "exact"})
+
+
+def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uniform", w0: float = 1.0,
+             realisations: int = 256, depths: Sequence[int] | None = None, seed: int = 0) -> xr.Dataset:
+    """Monte Carlo of one point, in memory: each realisation's mean weight ``W_r(t)`` (eq. c1)
+    at ``depths`` (default: 24 depths up to ``3 L^2``), and its mean and spread.
+
+    Variables: ``realisation_weight`` (realisation, depth), ``mean_weight`` and its standard
+    error (over realisations), ``weight_variance`` (Delta W^2, eq. c2), ``absorbed``."""
+    from .inputs import positive_float, positive_int
+    from .model import Observables, simulate as engine_simulate
+
+    lat = _lattice(lattice, L, boundary)
+    q = _qdist(q_dist)
+    positive_float(w0, "w0")
+    positive_int(realisations, "realisations")
+    if depths is None:
+        depths = np.unique(np.geomspace(1, 3 * L * L, 24).astype(int))
+    depths = tuple(sorted({int(t) for t in depths}))
+    if not depths or depths[0] < 0:
+        raise InputError(f"depths: non-negative layers, got {depths!r}")
+    st = engine_simulate(lat, q, float(w0), Observables(depths=depths), range(realisations), seed=int(seed))
+    W = st.mean_weight
+    R = W.shape[0]
+    return xr.Dataset({
+        "realisation_weight": (("realisation", "depth"), W, {"long_name": "W_r(t): mean weight per bead of one realisation"}),
+        "mean_weight": ("depth", W.mean(0), {"long_name": "W(t)"}),
+        "mean_weight_se": ("depth", W.std(0, ddof=1) / np.sqrt(R) if R > 1 else np.full(W.shape[1], np.nan)),
+        "weight_variance": ("depth", W.var(0, ddof=1) if R > 1 else np.full(W.shape[1], np.nan),
+                            {"long_name": "Delta W^2(t) over realisations"}),
+        "absorbed": ("depth", st.absorbed.mean(0)),
+    }, coords={"depth": list(depths), "realisation": np.arange(R)},
+        attrs={"lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label, "w0": float(w0),
+               "seed": int(seed), "method": "monte_carlo"})
