@@ -1,6 +1,6 @@
 """Sweep -> plan: parameter points, the observables each needs, and tasks.
 
-The scenes decide the work.  Each scene declares what it reads (:data:`SCENE_NEEDS`); a point is
+The scenes decide the work.  Each scene declares what it reads (:data:`pipeline.scene_registry.SCENES`); a point is
 simulated only if some scene needs it, and only the observables and depths some scene reads are
 accumulated.  In particular the periodic mean weight, exactly ``w0 (t + 1)`` by conservation, is
 never simulated for its own sake, and no histogram is made unless a distribution scene asks.
@@ -18,6 +18,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import PlanError
+from .scene_registry import SCENES
 from .model.continuum import Noise, continuum_lattice
 from .model.engine import Histogram, Observables
 from .model.kernel import BLOCK
@@ -28,34 +29,12 @@ from .spec import Sweep, q_dist_of
 SCHEMA_VERSION = 5
 """Bump when a task file's content would change for the same task (kernel, statistics, layout)."""
 
-# What each scene reads.  "depths": every realisation's W(t) on the depth schedule; "stationary":
-# W(t) at depths inside the window; "profile": the window-averaged profile; "histogram": P(v) over
-# the window.  The boundaries a scene needs simulated: periodic W(t) is exact, so only the
-# distribution scene simulates periodic points.
-SCENE_NEEDS: dict[str, dict] = {
-    "fig1_mean_weight": {"observables": {"depths"}, "boundaries": {"absorbing"}},
-    "fig2_profile": {"observables": {"profile"}, "boundaries": {"absorbing"}},
-    "fig3_transient": {"observables": {"depths"}, "boundaries": {"absorbing"}},
-    "fig4_fluctuations": {"observables": {"depths", "stationary", "profile"}, "boundaries": {"absorbing"}},
-    "fig5_distribution": {"observables": {"histogram"}, "boundaries": {"absorbing", "periodic"}},
-    "table_scaling": {"observables": {"depths", "stationary", "profile"}, "boundaries": {"absorbing"}},
-    "continuum_vs_qmodel": {"observables": {"stationary", "profile"}, "boundaries": {"absorbing"}},
-}
-
+# What each scene reads, which boundaries it needs simulated (periodic W(t) is exact, so only the
+# distribution scene simulates periodic points) and what the exact method gives it: the registry.
 REALISATION_PROFILE_LIMIT = 4_000_000
 """Keep every realisation's window profile (for bootstrap errors of profile fits) up to this many
 numbers per point (32 MB); beyond it only sums are kept and fit errors assume independent sites."""
 
-# What the exact-moment method (model/exact.py) computes for a scene: "means" W(t) and the mean
-# profile on the depth schedule, "covariance" Delta W^2(t) on it (marching the covariance),
-# "stationary" the stationary state by direct solves.  P(v) has no exact method.
-EXACT_NEEDS: dict[str, set[str]] = {
-    "fig1_mean_weight": {"means"},
-    "fig3_transient": {"means"},
-    "fig2_profile": {"stationary"},
-    "fig4_fluctuations": {"covariance", "stationary"},
-    "table_scaling": {"means", "stationary"},
-}
 # Calibrated costs (seconds) of the exact method on this machine: per layer of the mean march,
 # per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
 EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9, "stationary_per_bead3": 6e-9}
@@ -142,7 +121,7 @@ class PointPlan:
 @dataclass(frozen=True)
 class ExactTask:
     """The exact moments one point needs: for the scenes served by the exact method
-    (``EXACT_NEEDS``) and as the predictions its Monte Carlo scenes are compared with
+    (the registry's ``Scene.exact``) and as the predictions its Monte Carlo scenes are compared with
     (:func:`reference_needs`).  ``window``/``stride``: the sampled window layers (periodic
     ``v`` variance); ``covariance_depth``: the covariance march stops there."""
 
@@ -330,11 +309,12 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
     for s in scenes:
         opt = sweep.scenes[s]
         method = opt.method if opt is not None else "auto"
-        available = (s in EXACT_NEEDS and not point.continuum and lat.n_sites <= MAX_EXACT_SITES
-                     and (point.is_absorbing or "stationary" not in EXACT_NEEDS[s]))
+        needs = SCENES[s].exact
+        available = (needs is not None and not point.continuum and lat.n_sites <= MAX_EXACT_SITES
+                     and (point.is_absorbing or "stationary" not in needs))
         if method == "exact" and not available:
             why = ("the exact moments are the q-model's; continuum points are simulated" if point.continuum
-                   else "P(v) needs Monte Carlo" if s not in EXACT_NEEDS else
+                   else SCENES[s].no_exact_because if needs is None else
                    f"the {lat.n_sites}-bead layers exceed the exact method's {MAX_EXACT_SITES}")
             raise PlanError(f"scenes.{s}.method: exact is not available for {point.lattice} L = {point.L} "
                             f"{point.boundary_label} ({why})")
@@ -344,10 +324,10 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
             exact.append(s)
             continue
         layers = float(depth_schedule(sweep, point).max())
-        if s == "table_scaling":
+        if SCENES[s].exact_cost_to_window:
             layers = max(layers, window_for(sweep, point)[1])
         mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist)
-        if _exact_cost(EXACT_NEEDS[s], lat.n_sites, layers) < mc:
+        if _exact_cost(needs, lat.n_sites, layers) < mc:
             exact.append(s)
     return tuple(exact)
 
@@ -357,8 +337,6 @@ REFERENCE_SECONDS = 30.0
 (beyond it the scene's collapse has no exact prediction and says so)."""
 COLLAPSE_DEPTH = 2.0
 """Deepest ``t / L_s^2`` the collapse of ``Delta W^2`` reads (``fits.fit_collapse``'s range)."""
-_DEPTH_SCENES = {"fig1_mean_weight", "fig3_transient", "fig4_fluctuations", "table_scaling"}
-_STATIONARY_SCENES = {"fig2_profile", "fig4_fluctuations", "table_scaling", "continuum_vs_qmodel"}
 
 
 def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[frozenset, int]:
@@ -371,21 +349,21 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
 
     if point.continuum:
         return frozenset(), 0
-    scenes = set(scenes)
+    wanted = set().union(*(SCENES[s].references for s in scenes))
     needs = set()
     depth = 0
     if point.is_absorbing:
-        if scenes & _DEPTH_SCENES and schedule:
+        if "means" in wanted and schedule:
             needs.add("means")
-        if scenes & _STATIONARY_SCENES and lat.n_sites <= MAX_EXACT_SITES:
+        if "stationary" in wanted and lat.n_sites <= MAX_EXACT_SITES:
             needs.add("stationary")
-        if "fig4_fluctuations" in scenes and schedule and lat.n_sites <= MAX_EXACT_SITES:
+        if "covariance" in wanted and schedule and lat.n_sites <= MAX_EXACT_SITES:
             depth = min(max(schedule), int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2)) + 1)
             if _exact_cost({"covariance"}, lat.n_sites, depth) <= REFERENCE_SECONDS:
                 needs.add("covariance")
             else:
                 depth = 0
-    elif ("fig5_distribution" in scenes and translation_invariant(lat)
+    elif ("periodic_v" in wanted and translation_invariant(lat)
           and point.q_dist.name in ("uniform", "dirichlet")):
         needs.add("periodic_v")
     return frozenset(needs), depth
@@ -397,19 +375,19 @@ def plan_sweep(sweep: Sweep) -> Plan:
     for point in expand_points(sweep):
         lat = point.build_lattice()
         boundary_kind = "absorbing" if point.is_absorbing else "periodic"
-        scenes = tuple(s for s in sweep.scenes if boundary_kind in SCENE_NEEDS[s]["boundaries"])
+        scenes = tuple(s for s in sweep.scenes if boundary_kind in SCENES[s].boundaries)
         if not scenes:
             skipped.append((point, "no scene needs it (periodic W(t) = w0 (t+1) is exact)"))
             continue
         exact_scenes = _scene_methods(sweep, point, lat, scenes)
         mc_scenes = [s for s in scenes if s not in exact_scenes]
-        exact_needs = frozenset().union(*(EXACT_NEEDS[s] for s in exact_scenes))
-        needs = set().union(*(SCENE_NEEDS[s]["observables"] for s in mc_scenes))
-        any_depths = any("depths" in SCENE_NEEDS[s]["observables"] for s in scenes)
-        window = window_for(sweep, point) if (needs | set().union(*(SCENE_NEEDS[s]["observables"] for s in scenes))) \
+        exact_needs = frozenset().union(*(SCENES[s].exact for s in exact_scenes))
+        needs = set().union(*(SCENES[s].observables for s in mc_scenes))
+        any_depths = any(SCENES[s].depth_resolved for s in scenes)
+        window = window_for(sweep, point) if (needs | set().union(*(SCENES[s].observables for s in scenes))) \
             & {"stationary", "profile", "histogram"} else None
         schedule = set(depth_schedule(sweep, point).tolist()) if any_depths else set()
-        if any_depths and window is not None and {"table_scaling", "fig4_fluctuations"} & set(scenes):
+        if any_depths and window is not None and any(SCENES[s].window_in_schedule for s in scenes):
             a, b = window
             schedule |= set(np.unique(np.linspace(a, b - 1, sweep.window.points).round().astype(int)).tolist())
         depths = set()

@@ -25,8 +25,10 @@ from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import Q_DISTS, QDist
 
-SCENES = ("fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations", "continuum_vs_qmodel",
-          "fig5_distribution", "table_scaling")
+def _scenes():
+    from .scene_registry import SCENES
+
+    return SCENES
 MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
 MAX_POINTS = 10_000  # parameter points in one sweep; more is a typo or several sweeps
 BYTES_PER_BEAD = 32 * 8 * 12
@@ -193,15 +195,6 @@ class HistogramSpec(_Model):
     v_max: FiniteFloat = Field(4.0, gt=0, description="upper edge of the last bin, in units of v")
 
 
-TARGET_KEYS = {
-    "fig2_profile": ("a", "b", "c"),
-    "fig3_transient": ("W_s", "t_s"),
-    "fig4_fluctuations": ("zeta",),
-    "fig5_distribution": ("tail_rate",),
-    "table_scaling": ("zeta", "W_s", "t_s"),
-    "continuum_vs_qmodel": ("zeta", "width_zeta"),
-}
-"""Quantities a scene may set target standard errors for (see ``analysis.scenes.TARGET_ROWS``)."""
 
 
 class SceneOptions(_Model):
@@ -245,7 +238,8 @@ class Sweep(_Model):
     depths: DepthSchedule
     window: Window = Field(default_factory=Window)
     histogram: HistogramSpec = Field(default_factory=HistogramSpec)
-    scenes: dict[Literal[SCENES], SceneOptions | None] = Field(min_length=1)  # type: ignore[valid-type]
+    scenes: dict[str, SceneOptions | None] = Field(min_length=1, description="scene name -> options "
+                                                   "(pipeline.scene_registry.SCENES)")
     task_seconds: FiniteFloat = Field(3.0, gt=0, description="target run time of one task")
     budget: Budget | None = Field(None, description="spending limit of an accuracy-driven sweep")
 
@@ -286,13 +280,17 @@ class Sweep(_Model):
                         f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
                         f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
                         f"(limit {MAX_SITES} beads)")
+        known = _scenes()
+        for scene in self.scenes:
+            if scene not in known:
+                raise ValueError(f"scenes.{scene}: unknown scene; known: {', '.join(known)}")
         for scene, opt in self.scenes.items():
             if opt is None or opt.targets is None:
                 continue
             for key, value in opt.targets.items():
-                if key not in TARGET_KEYS.get(scene, ()):
+                if key not in known[scene].targets:
                     raise ValueError(f"scenes.{scene}.targets: unknown quantity {key!r}; this scene "
-                                     f"reports {list(TARGET_KEYS.get(scene, ()))}")
+                                     f"reports {list(known[scene].targets)}")
                 if not value > 0:
                     raise ValueError(f"scenes.{scene}.targets.{key} must be > 0, got {value}")
             if opt.method == "exact":

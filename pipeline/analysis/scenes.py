@@ -17,6 +17,7 @@ import numpy as np
 import xarray as xr
 from scipy import stats as sps
 
+from ..scene_registry import SCENES, analysis
 from .fits import (Fit, fit_collapse, fit_janssen, fit_power_law, fit_profile, fit_profile_bootstrap,
                    fit_slowest_mode, fit_tail, janssen_with_bootstrap, slowest_mode_with_bootstrap,
                    tail_with_bootstrap, variance_curves, zeta_with_bootstrap)
@@ -1082,22 +1083,24 @@ def achieved_errors(ds: xr.Dataset, targets: dict[str, dict[str, float]]) -> dic
     return out
 
 
-SCENE_FUNCS = {
-    "fig1_mean_weight": scene_fig1, "fig2_profile": scene_fig2, "fig3_transient": scene_fig3,
-    "fig4_fluctuations": scene_fig4, "fig5_distribution": scene_fig5, "table_scaling": scene_table,
-    "continuum_vs_qmodel": scene_continuum,
-}
+for _name, _fn in {"fig1_mean_weight": scene_fig1, "fig2_profile": scene_fig2, "fig3_transient": scene_fig3,
+                   "fig4_fluctuations": scene_fig4, "fig5_distribution": scene_fig5, "table_scaling": scene_table,
+                   "continuum_vs_qmodel": scene_continuum}.items():
+    analysis(_name)(_fn)
 
 
 def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult]:
-    names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(SCENE_FUNCS)
+    """Every scene's result on ``ds`` (default: the sweep's scenes, from its attributes); a scene
+    with no analysis, or whose analysis fails, is reported as missing and the others still run."""
+    names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(SCENES)
     out = []
     for name in names:
-        if name not in SCENE_FUNCS:
+        fn = SCENES[name].analyse if name in SCENES else None
+        if fn is None:
             out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
             continue
         try:
-            out.append(SCENE_FUNCS[name](ds))
+            out.append(fn(ds))
         except Exception as e:  # a failing scene is reported, the others still render
             out.append(SceneResult(name, name, missing=f"analysis failed: {type(e).__name__}: {e}"))
     return out

@@ -19,7 +19,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("spec", help="sweep YAML file, e.g. sweeps/fig.yaml")
     s.add_argument("--out", default="data", help="output folder (default: data/)")
     s.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
-    s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use an existing Dask scheduler")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler's address; 'sync': this process, no Dask; "
+                        "'local' (default): a LocalCluster of --workers processes")
     s.add_argument("--dry-run", action="store_true", help="print the plan and its estimated cost; run nothing")
     s.add_argument("--no-report", action="store_true", help="do not build the report afterwards")
     s.add_argument("--report-dir", default=None, help="report folder (default: reports/<name>/)")

@@ -65,7 +65,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         writable_dir(out, "--out")
         if report and not dry_run:
             writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
-        if scheduler and not dry_run:  # before anything is written
+        if scheduler not in (None, "sync", "local") and not dry_run:  # before anything is written
             connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
     except (InputError, PlanError) as e:
         print(f"error: {e}", file=sys.stderr)
