@@ -7,6 +7,7 @@ The Python API (:mod:`pipeline.api`)::
     pipeline.report(ds, "reports/smoke")        # HTML/PNG/CSV
     ex = pipeline.exact("chain", 64)            # exact stationary moments of one point
     mc = pipeline.simulate("chain", 64, realisations=128)
+    p = pipeline.point(ds, L=32, boundary="absorbing")   # one point, depth indexed
 
 Errors are the typed exceptions of :mod:`pipeline.errors`.
 """
@@ -14,7 +15,8 @@ Errors are the typed exceptions of :mod:`pipeline.errors`.
 __version__ = "0.1.0"
 
 _API = ("run_sweep", "report", "exact", "simulate", "resolve_sweep")
-__all__ = ["__version__", *_API, "load_dataset", "load_sweep", "shipped_sweeps", "errors"]
+_DATASET = ("load_dataset", "point", "combine")
+__all__ = ["__version__", *_API, *_DATASET, "load_sweep", "shipped_sweeps", "errors"]
 
 
 def __getattr__(name):
@@ -23,10 +25,10 @@ def __getattr__(name):
         from . import api
 
         return getattr(api, name)
-    if name == "load_dataset":
-        from .dataset import load_dataset
+    if name in _DATASET:
+        from . import dataset
 
-        return load_dataset
+        return getattr(dataset, name)
     if name in ("load_sweep", "shipped_sweeps"):
         from . import spec
 

@@ -46,7 +46,8 @@ def _call(name: str, **kw) -> str:
 
 
 def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: bool = False,
-              workers: int | None = None, memory_limit: str | None = None, log=None) -> xr.Dataset:
+              workers: int | None = None, memory_limit: str | None = None, replace: bool = False,
+              log=None) -> xr.Dataset:
     """Run a sweep and return its dataset.
 
     Parameters
@@ -67,6 +68,9 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
         A progress bar (``tqdm.auto``: a widget in notebooks).
     workers, memory_limit : optional
         Size of the private LocalCluster and its per-worker memory limit (``"4GiB"``).
+    replace : bool
+        With ``out``: overwrite a dataset of the same name made from another version of the
+        sweep (otherwise :class:`~pipeline.errors.InputError`).
     log : callable, optional
         Receives one line per stage (default: silent).
 
@@ -97,7 +101,7 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     _check_scheduler(scheduler)
     if out is not None:
         kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
-                  command=call)
+                  replace=replace, command=call)
         res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, log=log, **kw)
         with xr.open_dataset(res.dataset_path) as ds:
             return ds.load()

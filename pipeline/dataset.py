@@ -25,7 +25,7 @@ import xarray as xr
 
 from .model.engine import Statistics
 from .inputs import InputError, readable_file
-from .plan import SCHEMA_VERSION, Plan, PointPlan
+from .plan import Plan, PointPlan
 from .model.continuum import Noise
 from .spec import boundary_label, q_dist_label, q_dist_of, sweep_hash
 from .variables import POINT_DIMS, VARIABLES, attrs_for
@@ -167,11 +167,13 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
             if st.realisation_histogram is not None:
                 arr("realisation_histogram", dtype=np.int64, fill=0)[ix][:R] = st.realisation_histogram[:, 1:-1]
 
-    methods = np.full(shape, "", dtype=object)
+    scene_names = list(plan.sweep.scenes)
+    methods = np.full(shape + (len(scene_names),), "", dtype=object)  # "" where the scene does not run
     arr("n_realisations", dtype=np.int64, fill=0)  # 0 where nothing was simulated
     for i, pp in enumerate(plan.points):
         ix = _index(coords, pp)
-        methods[ix] = ",".join(f"{s}:{'exact' if s in pp.exact_scenes else 'monte_carlo'}" for s in pp.scenes)
+        for s in pp.scenes:
+            methods[ix + (scene_names.index(s),)] = "exact" if s in pp.exact_scenes else "monte_carlo"
         if i not in exact:
             continue
         ex = exact[i]
@@ -218,19 +220,32 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     ds = xr.Dataset(data_vars, coords=all_coords)
     ds["L"].attrs.update(long_name="linear size (disk: radius R)", units="bead spacings")
     ds["w0"].attrs.update(long_name="grain weight", units="w0")
-    ds["scene_methods"] = xr.Variable(POINT_DIMS, methods.astype(str), attrs={
-        "long_name": "method of each scene at this point (scene:method, comma separated)"})
+    ds["scene_method"] = xr.Variable(POINT_DIMS + ("scene",), methods.astype(str), attrs={
+        "long_name": "method that served each scene at this point: exact or monte_carlo ('' where "
+                     "the scene does not run at this point)"})
+    ds.coords["scene"] = ("scene", scene_names, {"long_name": "scene of the sweep (pipeline.scene_registry)"})
+    for dim in ds.dims:  # an index on every dimension, so that sweeps align when combined
+        if dim not in ds.coords:
+            ds.coords[dim] = (dim, ["below", "above"] if dim == "side" else np.arange(ds.sizes[dim]),
+                              {"long_name": _INDEX_NAMES.get(dim, dim)})
     ds.attrs.update(attrs)
-    ds.attrs["schema_version"] = SCHEMA_VERSION
+    ds.attrs["schema_version"] = DATASET_SCHEMA
     ds.attrs.setdefault("sweep_hash", sweep_hash(plan.sweep))
     ds.attrs["method"] = ("mixed" if exact and merged else "exact" if exact else "monte_carlo")
-    ds.attrs["scenes"] = json.dumps({pp.point.lattice + "/" + str(pp.point.L) + "/" + pp.point.boundary_label
-                                     + "/" + pp.point.q_dist.label: list(pp.scenes) for pp in plan.points})
+    ds.attrs["scenes"] = json.dumps({f"{pp.point.lattice}/{pp.point.L}/{pp.point.boundary_label}/"
+                                     f"{pp.point.q_dist.label}/{pp.point.w0:g}": list(pp.scenes) for pp in plan.points})
     return ds
 
 
 _NETCDF_MAGIC = (b"\x89HDF\r\n\x1a\n", b"CDF\x01", b"CDF\x02", b"CDF\x05")
-REQUIRED = ("n_realisations", "scene_methods")  # what every sweep dataset has, whatever its scenes
+_INDEX_NAMES = {"depth_index": "slot of the point's depth schedule (the depth is the coordinate depth)",
+                "realisation": "realisation number (its random stream; slots beyond n_realisations are padding)",
+                "parity": "layer parity (layers alternate their offset)", "site": "bead slot of a layer",
+                "v_bin": "bin of the normalised weight (centre: v)", "side": "outside the binned range"}
+DATASET_SCHEMA = 6
+"""Layout version of ``dataset.nc`` (6: ``scene_method`` over a ``scene`` dimension, strings as
+char arrays, ``seed`` an integer); the task files have their own (``plan.SCHEMA_VERSION``)."""
+REQUIRED = ("n_realisations", "scene_method")  # what every sweep dataset has, whatever its scenes
 
 
 def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
@@ -257,9 +272,9 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
         if missing:
             raise InputError(f"{path}: not a q-model sweep dataset (missing {', '.join(missing)})")
         version = ds.attrs["schema_version"]
-        if int(np.asarray(version).ravel()[0]) != SCHEMA_VERSION:
+        if int(np.asarray(version).ravel()[0]) != DATASET_SCHEMA:
             raise InputError(f"{path}: written with dataset schema {version}, this version reads schema "
-                             f"{SCHEMA_VERSION}; rerun the sweep to rebuild it")
+                             f"{DATASET_SCHEMA}; rerun the sweep to rebuild it (its task files are reused)")
         if expected_sweep_hash is not None and ds.attrs.get("sweep_hash") != expected_sweep_hash:
             raise InputError(f"{path}: made from another version of sweep {ds.attrs['sweep_name']!r} "
                              f"(sweep hash {ds.attrs.get('sweep_hash')!r}, the sweep file's is "
@@ -269,3 +284,83 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
         except Exception as e:  # noqa: BLE001
             raise InputError(f"{path}: corrupted dataset ({type(e).__name__}: {e}); rerun the sweep "
                              f"to rebuild it from its task files") from None
+
+
+def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boundary: str | None = None,
+          q_dist: str | None = None, w0: float | None = None) -> xr.Dataset:
+    """A tidy view of one parameter point of a sweep dataset.
+
+    Parameters left out may be omitted where the sweep has a single value.  The view has ``depth``
+    (layers) as an indexed dimension (``p.mean_weight.sel(depth=1000)``, ``interp(depth=...)``),
+    the realisations trimmed to those simulated (no NaN padding: ``std("realisation")`` is the
+    spread of real runs), and for d = 1 the two parities' beads as one profile along ``bead``,
+    sorted by ``position`` (``p.profile.plot(x="scaled_position")``).  Depth-resolved variables
+    that were not computed at this point (periodic walls: W(t) = w0 (t + 1) exactly, so nothing
+    is simulated there but P(v)) are left out, and ``attrs["not_computed"]`` says why.
+    """
+    given = {"lattice": lattice, "L": L, "boundary": boundary, "q_dist": q_dist, "w0": w0}
+    sel = {}
+    for dim in POINT_DIMS:
+        if given[dim] is not None:
+            if given[dim] not in ds[dim].values:
+                raise InputError(f"{dim} = {given[dim]!r} is not in this dataset (it has {list(ds[dim].values)})")
+            sel[dim] = given[dim]
+        elif ds.sizes[dim] == 1:
+            sel[dim] = ds[dim].values[0]
+        else:
+            raise InputError(f"{dim}: give one of {list(ds[dim].values)}")
+    p = ds.sel(sel)
+    # depth: the valid slots of this point's schedule, as an index
+    depth = p["depth"].values if "depth" in p.coords else np.array([])
+    ok = np.flatnonzero(np.isfinite(depth))
+    if "depth_index" in p.dims:
+        p = p.isel(depth_index=ok)
+        p = p.swap_dims(depth_index="depth").reset_coords("scaled_depth") if ok.size else p
+        p = p.set_coords("scaled_depth") if "scaled_depth" in p.data_vars else p
+        if "depth_index" in p.coords:
+            p = p.drop_vars("depth_index")
+        p = p.assign_coords(depth=p["depth"].astype(np.int64)) if ok.size else p
+    if not ok.size:
+        dropped = [v for v in p.data_vars if "depth_index" in p[v].dims or "depth" in p[v].dims]
+        p = p.drop_vars(dropped + [c for c in ("depth", "scaled_depth") if c in p.coords])
+        if dropped:
+            p.attrs["not_computed"] = ("no depth-resolved variable at this point: " + (
+                "with periodic walls W(t) = w0 (t + 1) exactly, so only P(v) was simulated"
+                if str(p["boundary"].values) == "periodic" else "no scene read W(t) here"))
+    R = int(p["n_realisations"].values)
+    if "realisation" in p.dims:
+        p = p.isel(realisation=slice(0, R))
+    if p.sizes.get("axis", 0) == 1:
+        p = p.isel(axis=0, drop=True)
+    if "position" in p.coords and p["position"].ndim == 2:  # d = 1: both parities, one profile
+        bead_vars = [v for v in p.variables if p[v].dims[-2:] == ("parity", "site")]
+        stacked = p[bead_vars].stack(bead=("parity", "site"))
+        keep = np.flatnonzero(np.isfinite(stacked["position"].values))
+        stacked = stacked.isel(bead=keep).reset_index("bead")
+        order = np.argsort(stacked["position"].values, kind="stable")
+        stacked = stacked.isel(bead=order)
+        p = p.drop_vars(bead_vars).drop_dims(["parity", "site"], errors="ignore")
+        p = p.merge(stacked.rename({"parity": "bead_parity", "site": "bead_site"}), compat="override")
+    return p
+
+
+def combine(datasets) -> xr.Dataset:
+    """Several sweeps' datasets as one, along a new ``sweep`` dimension (an outer join on the
+    parameter axes and on every index: points, depths and sizes a sweep lacks are NaN there).
+    Each sweep's provenance is kept as variables over ``sweep`` (``sweep_yaml``, ``sweep_hash``,
+    ``history``, ``git_commit``, ``seed``)."""
+    datasets = list(datasets)
+    if not datasets:
+        raise InputError("combine: no dataset given")
+    names = [str(d.attrs.get("sweep_name", f"sweep{i}")) for i, d in enumerate(datasets)]
+    if len(set(names)) != len(names):
+        names = [f"{n}#{i}" for i, n in enumerate(names)]
+    keys = ("sweep_yaml", "sweep_hash", "history", "git_commit", "seed", "precision")
+    prov = {f"sweep_{k}" if not k.startswith("sweep_") else k:
+            ("sweep", [str(d.attrs.get(k, "")) for d in datasets]) for k in keys}
+    out = xr.concat([d.drop_attrs() for d in datasets], dim="sweep", join="outer", combine_attrs="drop",
+                    data_vars="all", coords="different", compat="equals", fill_value=np.nan)
+    out = out.assign_coords(sweep=names).assign(prov)
+    out.attrs = {"title": "combined q-model sweeps: " + ", ".join(names), "schema_version": DATASET_SCHEMA,
+                 "Conventions": datasets[0].attrs.get("Conventions", "")}
+    return out

@@ -47,8 +47,11 @@ def execute_task(task: Task, path: str) -> dict:
     pt = task.point
     st = compute_task(task)
     cpu = time.process_time() - c0
+    from . import provenance
+
     write_task(p, task.hash, task.identity(), st,
-               {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu,
+               {**provenance.attrs(f"q-model task {task.hash[:12]}", "pipeline.execute.execute_task"),
+                "wall_seconds": time.perf_counter() - t0, "cpu_seconds": cpu,
                 "realisation_start": task.start, "realisation_stop": task.stop},
                {"lattice": pt.lattice, "L": pt.L, "boundary": pt.boundary_label,
                 "q_dist": pt.q_dist.label, "w0": pt.w0})
@@ -124,6 +127,9 @@ def execute_exact(task, path: str) -> dict:
         p.unlink(missing_ok=True)
     c0 = time.process_time()
     ds = compute_exact(task)
+    from . import provenance
+
+    ds.attrs.update(provenance.attrs(f"q-model exact moments {task.hash[:12]}", "pipeline.execute.execute_exact"))
     ds.attrs["cpu_seconds"] = time.process_time() - c0
     write_netcdf(ds, p)
     return {"hash": task.hash, "skipped": False, "cpu_seconds": time.process_time() - c0}

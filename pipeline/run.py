@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .cluster import (CONNECT_TIMEOUT, LOST_TIMEOUT, _client, _completed, _memory_limits, _shutdown,
                       _signals_ignored, connect)
-from .errors import SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
+from .errors import InputError, SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
 from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
 from .model.engine import Statistics
 from .model.kernel import BLOCK
@@ -78,7 +78,7 @@ def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
         if et is not None:
             ds = exact_ds[et.hash]
             exact_results[i] = {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
-    base = {"sweep_name": plan.sweep.name, "seed": str(plan.sweep.seed), "precision": plan.sweep.precision,
+    base = {"sweep_name": plan.sweep.name, "seed": int(plan.sweep.seed), "precision": plan.sweep.precision,
             "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true",
             "site_updates_total": float(sum(s.site_updates for s in merged.values())),
             "cpu_seconds_total": float(sum(c for _, c in done))}
@@ -101,13 +101,16 @@ def _lock(out: Path):
 def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = None,
              scheduler: str | None = None, progress: bool = True, log=print,
              command: str = "python -m pipeline sweep", locked: bool = False,
-             memory_limit: str | None = None, lost_timeout: float = LOST_TIMEOUT) -> SweepResult:
+             memory_limit: str | None = None, lost_timeout: float = LOST_TIMEOUT,
+             replace: bool = False) -> SweepResult:
     """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc`` (``locked``:
     the caller holds the folder's lock; ``memory_limit``: per local worker, in Dask's syntax).
 
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM and :class:`SchedulerLost` when the
     scheduler cannot be reached or goes away; in both cases the workers are stopped first and
-    every finished task file stays (a rerun resumes from them)."""
+    every finished task file stays (a rerun resumes from them).  An existing ``dataset.nc`` of
+    another version of the sweep (another sweep hash) is :class:`~pipeline.errors.InputError`
+    unless ``replace``; of the same version, its ``history`` is continued."""
     from . import provenance
     from .dataset import build_dataset
 
@@ -117,6 +120,14 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     lock = None if locked else _lock(out)
     t_start = time.perf_counter()
     try:
+        this_hash = _text_hash(sweep_text, sweep)
+        previous = _previous_attrs(out / "dataset.nc", sweep_text, sweep)
+        if previous is not None and previous["sweep_hash"] != this_hash and not replace:
+            raise InputError(f"{out / 'dataset.nc'} holds the dataset of another version of sweep "
+                             f"{sweep.name!r} (sweep hash {previous['sweep_hash']}; "
+                             f"{previous['history'].splitlines()[-1] if previous['history'] else 'no history'}); "
+                             f"this sweep file's hash is {this_hash}: rerun with --replace (replace=True) to "
+                             f"overwrite it, or use another name or --out")
         task_dir.mkdir(parents=True, exist_ok=True)
         # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
         exact_dir = out / "exact"  # apart from the task files, which open together as one dataset
@@ -194,14 +205,16 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                 cpu_total += _task_cpu(task_dir / t.filename)
         attrs = provenance.attrs(f"q-model sweep {sweep.name}", command)
         attrs.update({
-            "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": str(sweep.seed),
-            "sweep_hash": _text_hash(sweep_text, sweep),
+            "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": int(sweep.seed),
+            "sweep_hash": this_hash,
             "precision": sweep.precision, "sweep_scenes": ",".join(sweep.scenes),
             "complete": "true" if not incomplete else "false",
             "incomplete_points": "; ".join(incomplete),
             "site_updates_total": float(sum(s.site_updates for s in merged.values())),
             "cpu_seconds_total": cpu_total,
         })
+        if previous is not None and previous["sweep_hash"] == this_hash and previous["history"]:
+            attrs["history"] = previous["history"] + "\n" + attrs["history"]  # CF: appended
         ds = build_dataset(plan, merged, attrs, exact_results)
         path = out / "dataset.nc"
         write_netcdf(ds, path)
@@ -211,6 +224,21 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     finally:
         if lock is not None:
             lock.release()
+
+
+def _previous_attrs(path: Path, sweep_text: str, sweep) -> dict | None:
+    """``sweep_hash`` and ``history`` of an existing dataset (``None``: no readable one)."""
+    import netCDF4
+
+    if not path.exists():
+        return None
+    try:
+        with netCDF4.Dataset(path) as nc:
+            attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
+    except OSError:
+        return None  # unreadable: it is rebuilt
+    h = attrs.get("sweep_hash") or (_text_hash(attrs["sweep_yaml"], sweep) if "sweep_yaml" in attrs else None)
+    return {"sweep_hash": h, "history": str(attrs.get("history", ""))}
 
 
 def _text_hash(sweep_text: str, sweep) -> str:

@@ -20,6 +20,9 @@ from .errors import OutputWriteError, TaskFileInvalid
 from .model.engine import Statistics
 from .model.stats import DyadicSum
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)  # read once: the process's umask, applied to every file written here
+
 _SUMS = ("profile_w", "profile_w2", "window_w", "window_w2", "window_rmean2")
 
 
@@ -34,6 +37,7 @@ def atomic_path(final: Path):
         yield Path(tmp)
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would keep the output from colleagues
         os.replace(tmp, final)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -42,10 +46,14 @@ def atomic_path(final: Path):
 
 
 def _encoding(ds: xr.Dataset) -> dict:
+    """Compressed, checksummed numbers; strings as char arrays (``S1``): variable-length string
+    variables trip an upstream netCDF4/HDF5 crash when files are reopened."""
     enc = {}
     for name, var in ds.variables.items():
         if var.dtype.kind in "fiu" and var.ndim > 0:
             enc[name] = {"zlib": True, "complevel": 1, "fletcher32": True}
+        elif var.dtype.kind in "OUS":
+            enc[name] = {"dtype": "S1"}
     return enc
 
 

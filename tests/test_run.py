@@ -67,8 +67,17 @@ def test_rerun_reuses_every_task_and_more_realisations_reuse_complete_blocks(tmp
     assert sweep_command(str(spec), out=out, workers=1, report=False, progress=False) == 0
     assert "0 to run" in capsys.readouterr().out
     xr.testing.assert_equal(first, _data_vars(tmp_path / "data/grow/dataset.nc"))
+    with xr.open_dataset(tmp_path / "data/grow/dataset.nc") as ds:
+        assert len(ds.attrs["history"].splitlines()) == 2  # the rerun is appended, CF style
     spec2 = _spec(tmp_path, "grow", task_seconds=1e-6, realisations=100)
-    assert sweep_command(str(spec2), out=out, workers=1, report=False, progress=False) == 0
+    # another version of the sweep under the same name: refused, the dataset untouched ...
+    before = (tmp_path / "data/grow/dataset.nc").read_bytes()
+    assert sweep_command(str(spec2), out=out, workers=1, report=False, progress=False) == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert "another version of sweep 'grow'" in err and "--replace" in err
+    assert (tmp_path / "data/grow/dataset.nc").read_bytes() == before
+    # ... unless told to replace it; the finished blocks are reused
+    assert sweep_command(str(spec2), out=out, workers=1, report=False, progress=False, replace=True) == 0
     text = capsys.readouterr().out
     assert "(8 already done" in text  # 2 full blocks of 32 for each of 4 points
 
@@ -182,7 +191,7 @@ def test_exact_scenes_end_to_end(tmp_path):
         assert abs(float(p.exact_saturation_weight) - (L + 1) * (2 * L + 1) / 3) < 1e-9 * L * L
         t = p.depth.values[np.isfinite(p.depth.values)]
         assert np.all(np.diff(t) > 0) and np.isfinite(p.exact_weight_variance.values[: t.size]).all()
-        assert "fig2_profile:exact" in str(p.scene_methods.values)
+        assert str(p.scene_method.sel(scene="fig2_profile").values) == "exact"
         from pipeline.model import QDist, make_lattice
         from pipeline.model.exact import stationary
 

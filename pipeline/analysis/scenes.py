@@ -162,11 +162,10 @@ class PointData:
         return var in self.ds and bool(np.any(np.isfinite(self.ds[var].values)))
 
     def method(self, scene: str) -> str:
-        """The method the planner chose for ``scene`` at this point (``scene_methods``)."""
-        text = str(self.ds.scene_methods.values) if "scene_methods" in self.ds else ""
-        for item in text.split(","):
-            name, _, m = item.partition(":")
-            if name == scene:
+        """The method the planner chose for ``scene`` at this point (``scene_method``)."""
+        if "scene_method" in self.ds and scene in self.ds.scene.values:
+            m = str(self.ds.scene_method.sel(scene=scene).values)
+            if m:
                 return m
         return "monte_carlo"
 

@@ -26,6 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--no-report", action="store_true", help="do not build the report afterwards")
     s.add_argument("--report-dir", default=None, help="report folder (default: reports/<name>/)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--replace", action="store_true",
+                   help="overwrite a dataset of the same name made from another version of the sweep file")
     s.add_argument("--worker-memory", default=None, metavar="SIZE",
                    help="memory limit of each local worker, e.g. 4GiB (default: the machine's memory / workers)")
     s.add_argument("--lost-timeout", type=float, default=60.0, metavar="SECONDS",
@@ -90,7 +92,8 @@ def _dispatch(args) -> int:
         return sweep_command(args.spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
                              dry_run=args.dry_run, report=not args.no_report,
                              report_dir=args.report_dir, progress=not args.no_progress,
-                             memory_limit=args.worker_memory, lost_timeout=args.lost_timeout)
+                             memory_limit=args.worker_memory, lost_timeout=args.lost_timeout,
+                             replace=args.replace)
     if args.command == "report":
         from .report import report_command
 

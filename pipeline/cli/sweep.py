@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..errors import ExitStatus, PlanError, SchedulerLost, SweepBusy
+from ..errors import ExitStatus, InputError, PlanError, SchedulerLost, SweepBusy
 from ..execute import calibrate
 from ..plan import Plan, plan_sweep
 from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, connect, run_plan, run_to_targets
@@ -49,10 +49,10 @@ def describe_plan(plan: Plan, rate: float | None = None) -> str:
 def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   scheduler: str | None = None, dry_run: bool = False, report: bool = True,
                   report_dir: str | None = None, progress: bool = True, memory_limit: str | None = None,
-                  lost_timeout: float = LOST_TIMEOUT) -> int:
+                  lost_timeout: float = LOST_TIMEOUT, replace: bool = False) -> int:
     """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
-    from ..inputs import InputError, positive_float, positive_int, writable_dir
+    from ..inputs import positive_float, positive_int, writable_dir
 
     try:
         sweep, text = load_sweep(path)
@@ -77,9 +77,12 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         print(describe_plan(plan, calibrate(plan)))
         return EXIT_OK
     kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
-              lost_timeout=lost_timeout, command=f"python -m pipeline sweep {path}")
+              lost_timeout=lost_timeout, replace=replace, command=f"python -m pipeline sweep {path}")
     try:
         res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
+    except (InputError, PlanError) as e:  # e.g. the folder holds another version's dataset
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_INVALID
     except SweepBusy as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BUSY
@@ -119,7 +122,6 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
 def _check_memory_limit(value: str) -> None:
     from dask.utils import parse_bytes
 
-    from ..inputs import InputError
 
     try:
         n = parse_bytes(value)

@@ -1,0 +1,129 @@
+"""The dataset as a product: a tidy per-point view, sweeps that combine, index coordinates on
+every dimension, strings as char arrays, files readable by colleagues, and the README's
+loading recipe executed as written."""
+
+import os
+import re
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import netCDF4
+import numpy as np
+import pytest
+import xarray as xr
+import yaml
+
+import pipeline
+from pipeline.dataset import combine, point
+from pipeline.errors import InputError
+from pipeline.plan import plan_sweep
+from pipeline.run import run_in_memory
+from pipeline.spec import load_sweep, parse_sweep
+from pipeline.store import write_netcdf
+
+ROOT = Path(__file__).parents[1]
+TINY = ROOT / "tests" / "data" / "tiny.yaml"
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return run_in_memory(plan_sweep(load_sweep(TINY)[0]))
+
+
+@pytest.fixture(scope="module")
+def other():
+    """Another sweep: other sizes, another depth schedule, more realisations."""
+    d = yaml.safe_load(TINY.read_text())
+    d.update(name="other", axes={"lattice": ["chain"], "L": [12, 16], "boundary": ["absorbing"]},
+             realisations=96, depths={"max": 2, "unit": "L2", "points": 9})
+    return run_in_memory(plan_sweep(parse_sweep(d)))
+
+
+def test_point_view_indexes_depth_and_trims_the_padding(tiny):
+    p = point(tiny, L=8, boundary="absorbing")
+    assert p.depth.dims == ("depth",) and np.all(np.diff(p.depth.values) > 0)
+    t = int(p.depth[3])
+    assert float(p.mean_weight.sel(depth=t)) == float(p.mean_weight[3])
+    assert np.isfinite(p.mean_weight.interp(depth=t + 0.5)).all()
+    R = int(p.n_realisations)
+    assert p.sizes["realisation"] == R and np.isfinite(p.realisation_weight).all()
+    se = p.realisation_weight.std("realisation", ddof=1) / np.sqrt(R)
+    np.testing.assert_allclose(se, p.mean_weight_se, rtol=1e-10)
+    # both parities as one profile, sorted by position, no padding
+    x = p.scaled_position.values
+    assert p.profile.dims == ("bead",) and np.all(np.diff(x) >= 0) and np.isfinite(p.profile).all()
+    lat = pipeline.exact("chain", 8)
+    assert p.sizes["bead"] == sum(np.isfinite(lat.profile.values).sum(axis=1))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    p.profile.plot(x="scaled_position")
+    p.mean_weight.plot(x="depth")
+
+
+def test_point_view_of_a_periodic_point_says_what_was_not_computed(tiny):
+    q = point(tiny, L=8, boundary="periodic")
+    assert "mean_weight" not in q and "periodic" in q.attrs["not_computed"]
+    assert np.isfinite(q.pdf).all() and int(q.n_realisations) == 70
+    with pytest.raises(InputError, match="boundary: give one of"):
+        point(tiny, L=8)
+    with pytest.raises(InputError, match="L = 9"):
+        point(tiny, L=9, boundary="absorbing")
+
+
+def test_every_dimension_has_an_index_and_sweeps_combine(tiny, other):
+    for ds in (tiny, other):
+        assert set(ds.dims) <= set(ds.coords), set(ds.dims) - set(ds.coords)
+    both = combine([tiny, other])
+    assert list(both.sweep.values) == ["tiny", "other"]
+    assert sorted(both.L.values) == [8, 12, 16]
+    for name, ds in (("tiny", tiny), ("other", other)):
+        for L in ds.L.values:
+            a = point(ds, L=int(L), boundary="absorbing")
+            b = point(both.sel(sweep=name), L=int(L), boundary="absorbing")
+            np.testing.assert_array_equal(a.mean_weight.values, b.mean_weight.values)
+            np.testing.assert_array_equal(a.realisation_weight.values, b.realisation_weight.values)
+        assert str(both.sweep_hash.sel(sweep=name).values) == ds.attrs["sweep_hash"]
+        assert str(both.sweep_yaml.sel(sweep=name).values) == ds.attrs.get("sweep_yaml", "")
+    assert int(both.sel(sweep="tiny", L=16, boundary="absorbing").squeeze().n_realisations.fillna(0)) == 0
+
+
+def test_files_hold_strings_as_char_arrays_and_respect_the_umask(tmp_path, tiny):
+    path = tmp_path / "d.nc"
+    old = os.umask(0o022)
+    try:
+        write_netcdf(tiny, path)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    with netCDF4.Dataset(path) as nc:
+        kinds = {name: v.dtype for name, v in nc.variables.items()}
+    assert kinds["scene_method"] == np.dtype("S1") and kinds["lattice"] == np.dtype("S1"), kinds
+    assert not any(k is str for k in kinds.values())  # no variable-length strings
+    back = xr.open_dataset(path).load()
+    xr.testing.assert_equal(back, tiny)
+    assert back.attrs["seed"] == 7 and isinstance(tiny.attrs["seed"], int)
+    assert all(k.count("/") == 4 for k in __import__("json").loads(tiny.attrs["scenes"]))  # every axis
+    # the open -> write a copy -> reopen both sequence that crashed with vlen strings
+    code = (f"import xarray as xr\nds = xr.open_dataset({str(path)!r})\nds.to_netcdf({str(tmp_path / 'c.nc')!r})\n"
+            f"c = xr.open_dataset({str(tmp_path / 'c.nc')!r}); c.load()\nd = xr.open_dataset({str(path)!r}); d.load()\n"
+            "c.close(); d.close(); ds.close()\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
+def test_the_readme_loading_recipe_runs_as_written(tmp_path, monkeypatch):
+    smoke = pipeline.run_sweep("smoke")
+    write_netcdf(smoke, tmp_path / "data" / "smoke" / "dataset.nc")
+    text = (ROOT / "README.md").read_text()
+    section = text.split("### Loading the data", 1)[1].split("\n## ", 1)[0]
+    (code,) = re.findall(r"```python\n(.*?)```", section, re.S)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    monkeypatch.chdir(tmp_path)
+    scope = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    np.testing.assert_allclose(scope["se"], scope["p"].mean_weight_se, rtol=1e-10)
