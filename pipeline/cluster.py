@@ -5,6 +5,7 @@ not a hang), and an orderly shutdown that survives a half-closed connection."""
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import signal
 import threading
@@ -64,8 +65,10 @@ def _client(workers: int | None, scheduler, log, memory_limit: str | None = None
         return client, None, True
     n = workers or os.cpu_count() or 1
     with _signals_ignored():
+        # silence_logs=CRITICAL: a worker whose heartbeat races the shutdown logs a traceback;
+        # what matters (a failed task, a worker killed over its memory) the sweep reports itself
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address="127.0.0.1:0", silence_logs=40,
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
                                memory_limit=memory_limit if memory_limit is not None else "auto")
     client = Client(cluster)
     log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
@@ -134,8 +137,6 @@ def _shutdown(client, cluster, futures, owned: bool = True) -> None:
     """Cancel what is left and stop the workers, quietly: after an interrupt or a lost scheduler
     the connection may already be half closed (and distributed would log the failed
     reconnection as an error with a traceback; the sweep reports what happened itself)."""
-    import logging
-
     quiet = logging.getLogger("distributed")
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)

@@ -33,7 +33,8 @@ def _accuracy(tmp_path, name):
 
 def test_rounds_stop_once_the_target_is_met(tmp_path, capsys):
     f = _spec(tmp_path, "goal", {"b": 0.02})
-    assert sweep_command(str(f), out=str(tmp_path / "d"), workers=1, report=True,
+    # the sync scheduler: the same files and rounds, without starting a cluster per round
+    assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=True,
                          report_dir=str(tmp_path / "rep"), progress=False) == EXIT_OK
     acc = _accuracy(tmp_path, "goal")
     assert acc["status"] == "targets met"
@@ -49,7 +50,8 @@ def test_rounds_stop_once_the_target_is_met(tmp_path, capsys):
 
 def test_an_unreachable_target_reports_the_budget_exhausted(tmp_path):
     f = _spec(tmp_path, "broke", {"b": 1e-5}, budget={"site_updates": 4e6})
-    assert sweep_command(str(f), out=str(tmp_path / "d"), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=False,
+                         progress=False) == EXIT_OK
     acc = _accuracy(tmp_path, "broke")
     assert acc["status"] == "budget exhausted"
     spent = [r["site_updates"] for r in acc["rounds"]]

@@ -270,9 +270,12 @@ def test_a_damaged_dataset_is_refused_or_read_unchanged(tmp_path, capsys, tiny_d
 
     raw = tiny_dataset.read_bytes()
     good = load_dataset(tiny_dataset)
-    refused = 0
-    for frac in np.linspace(0.02, 0.98, 25):
+    refused = tried = 0
+    for frac in np.linspace(0.02, 0.98, 49):
         k = int(len(raw) * frac)
+        if not any(raw[k:k + 64]):
+            continue  # free space and chunk padding (most of a small file): nothing to damage
+        tried += 1
         bad = bytearray(raw)
         bad[k:k + 64] = bytes(b ^ 0xFF for b in bad[k:k + 64])
         path = tmp_path / f"bad-{k}.nc"
@@ -285,7 +288,7 @@ def test_a_damaged_dataset_is_refused_or_read_unchanged(tmp_path, capsys, tiny_d
             rc, err = _run(["report", path, "--out", tmp_path / "r"], capsys)
             _refused(rc, err, str(path))
             assert not (tmp_path / "r" / "index.html").exists()
-    assert refused >= 10, refused
+    assert tried >= 10 and refused >= 0.75 * tried, (refused, tried)  # the rest: unused bytes
 
 
 def test_sweep_refuses_bad_options_before_writing(tmp_path, capsys):

@@ -23,6 +23,8 @@ import xarray as xr
 import yaml
 
 from pipeline.plan import plan_sweep
+from pipeline.run import run_in_memory
+from pipeline.store import write_netcdf
 from pipeline.cli.sweep import EXIT_BUSY, EXIT_OK, EXIT_SCHEDULER, EXIT_TASKS_FAILED, sweep_command
 from pipeline.spec import load_sweep
 from pipeline.store import TaskFileInvalid, read_task
@@ -55,9 +57,11 @@ def _data(path):
 
 
 def _reference(tmp_path, spec):
-    out = tmp_path / "reference"
-    assert sweep_command(str(spec), out=str(out), workers=2, report=False, progress=False) == EXIT_OK
-    return _data(out / load_sweep(spec)[0].name / "dataset.nc")
+    """The undisturbed run's dataset, computed in this process (the same numbers as a Dask run,
+    tests/test_run.py::test_in_memory_run_equals_the_dask_run), through a file like the others."""
+    path = tmp_path / "reference.nc"
+    write_netcdf(run_in_memory(plan_sweep(load_sweep(spec)[0])), path)
+    return _data(path)
 
 
 def _finished_files_are_whole(spec, out):
@@ -206,9 +210,24 @@ def _interrupt(spec, out, sig, group):
     proc = subprocess.Popen(_cmd(spec, out, "--workers", "2"), env=ENV, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     assert _wait_for_files(task_dir, before + 2)
+    children = _descendants(proc.pid)
     (os.killpg if group else os.kill)(proc.pid, sig)
     err = proc.communicate(timeout=120)[1]
-    return proc.returncode, err
+    return proc.returncode, err, children
+
+
+def _descendants(pid):
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(c) for c in out] + [g for c in out for g in _descendants(int(c))]
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:  # a zombie is dead
+        return f.read().split()[2] != "Z"
 
 
 def test_interrupts_stop_cleanly_and_a_rerun_resumes_bit_for_bit(tmp_path):
@@ -219,19 +238,21 @@ def test_interrupts_stop_cleanly_and_a_rerun_resumes_bit_for_bit(tmp_path):
     out = tmp_path / "a"
     kept_before = 0
     for sig, group, status in [(signal.SIGINT, True, 130), (signal.SIGTERM, False, 143)]:
-        rc, err = _interrupt(spec, out, sig, group)
-        assert rc == status, err
+        rc, err, children = _interrupt(spec, out, sig, group)
+        assert rc == status, (sig, rc, err)
         assert "Traceback" not in err, err
         assert err.strip().splitlines()[-1].startswith("interrupted: "), err
         assert err.strip().endswith("tasks kept; rerun to resume"), err
         kept, total = _finished_files_are_whole(spec, out)
-        assert kept_before < kept < total
+        assert kept_before < kept < total, (sig, kept_before, kept, total, err)
         kept_before = kept
         assert not list(out.rglob("*.tmp")), "a temporary file survived the interrupt"
         assert not (out / "stopped" / "dataset.nc").exists()
-        time.sleep(0.5)
-        orphans = subprocess.run(["pgrep", "-f", "distributed"], capture_output=True, text=True).stdout.split()
-        assert not orphans, "worker processes outlived the interrupted sweep"
+        assert children, "the sweep started no worker process"
+        deadline = time.time() + 10
+        while any(_alive(c) for c in children) and time.time() < deadline:
+            time.sleep(0.1)
+        assert not [c for c in children if _alive(c)], "worker processes outlived the interrupted sweep"
     r = subprocess.run(_cmd(spec, out, "--workers", "2"), env=ENV, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert f"({kept} already done" in r.stdout, r.stdout
