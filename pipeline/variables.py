@@ -90,10 +90,3 @@ def attrs_for(name: str) -> dict[str, str]:
     if v.description:
         a["description"] = v.description
     return a
-
-
-def label(name: str) -> str:
-    """Axis label for the report: symbol and units."""
-    v = VARIABLES[name]
-    sym = v.symbol or v.long_name
-    return sym if v.units in ("1", "") else f"{sym} [{v.units}]"

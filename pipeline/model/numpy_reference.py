@@ -13,28 +13,6 @@ from .lattice import Lattice
 from .qdist import QDist
 
 
-def inverse_targets(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
-    """``(src, wall)``: ``src[p, i, m]`` is the flat share index ``j * N + k`` of the ``m``-th
-    share bead ``i`` of the layer below a parity-``p`` layer receives (``-1``: none, padded);
-    ``wall[p]`` lists the share indices absorbed by the wall."""
-    P, n, N = lattice.targets.shape
-    src = np.full((P, n, N), -1, dtype=np.int64)
-    walls = []
-    for p in range(P):
-        fill = np.zeros(n, dtype=np.int64)
-        wall = []
-        for j in range(int(lattice.n_active[p])):
-            for k in range(N):
-                i = lattice.targets[p, j, k]
-                if i == n:
-                    wall.append(j * N + k)
-                else:
-                    src[p, i, fill[i]] = j * N + k
-                    fill[i] += 1
-        walls.append(np.array(wall, dtype=np.int64))
-    return src, walls
-
-
 def draw_fractions(rng: np.random.Generator, q_dist: QDist, shape: tuple[int, ...], N: int) -> np.ndarray:
     """Fractions ``(*shape, N)`` summing to 1 along the last axis."""
     if q_dist.name == "fixed":

@@ -278,7 +278,9 @@ def test_a_lost_scheduler_or_cluster_ends_the_sweep_and_a_new_one_resumes(tmp_pa
         waited = time.monotonic() - t0
     assert status["rc"] == EXIT_SCHEDULER
     err = capsys.readouterr().err
-    assert ("lost the connection" in err) if lose == "scheduler" else ("no worker for 4 s" in err), err
+    # every worker gone: caught as the cluster being empty, or as a finished task whose result
+    # died with its worker; either way within the 4 s asked for, and said so
+    assert ("lost the connection" in err) if lose == "scheduler" else ("no worker" in err and " 4 s" in err), err
     assert "are kept" in err and "Traceback" not in err
     assert waited < (10 if lose == "scheduler" else 4 + 15), waited
     kept, total = _finished_files_are_whole(spec, out)
