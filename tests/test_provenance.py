@@ -19,7 +19,8 @@ def test_git_commit_leaves_no_index_lock_under_a_file_size_limit():
     assert not lock.exists()
     # stale stat information: a plain `git status` would now rewrite the 8 kB index, be killed by
     # SIGXFSZ past the 4 kB limit and leave its lock behind
-    for f in (ROOT / "pipeline").rglob("*.py"):
+    # (not pipeline/model/: Numba's cache is keyed on those files' times)
+    for f in (ROOT / "pipeline" / "cli").glob("*.py"):
         os.utime(f)
 
     def limit():
