@@ -117,8 +117,10 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
             client, own, _ = _client(workers, None, log, memory_limit)
         else:
             client = connect(scheduler)
+    from .spec import sweep_hash
+
     attrs = provenance.attrs(f"q-model sweep {sweep.name}", call)
-    attrs.update(sweep_yaml=text)
+    attrs.update(sweep_yaml=text, sweep_hash=sweep_hash(sweep))  # the spec's, whatever the rounds add
     try:
         def run_once(p):
             return run_in_memory(p, attrs, client=client), None
