@@ -131,16 +131,19 @@ def dataset_to_stats(ds: xr.Dataset) -> Statistics:
         shape = tuple(int(x) for x in ds[f"{name}_shape"].values)
         sums[name] = DyadicSum.from_arrays(ds[f"{name}_level"].values, ds[f"{name}_k"].values,
                                            ds[f"{name}_value"].values.reshape(ds[f"{name}_level"].size, *shape), shape)
+    kept = ds.sizes.get("site", 0) > 0  # per-realisation profiles were kept
     return Statistics(
-        ds["realisation"].values.astype(np.int64), ds["depth"].values.astype(np.int64),
-        ds["realisation_weight"].values, ds["realisation_absorbed"].values,
-        ds["realisation_residual"].values, ds["profile_depth"].values.astype(np.int64),
-        sums["profile_w"], sums["profile_w2"], ds["window_layers"].values.astype(np.int64),
-        sums["window_w"], sums["window_w2"], sums["window_rmean2"],
-        ds["histogram"].values.astype(np.int64), None, int(ds["site_updates"].values),
-        ds["realisation_profile"].values if ds.sizes.get("site", 0) else None,
-        ds["realisation_mean_sq"].values if ds.sizes.get("site", 0) else None,
-        ds["realisation_histogram"].values.astype(np.int64),
+        realisations=ds["realisation"].values.astype(np.int64), depths=ds["depth"].values.astype(np.int64),
+        mean_weight=ds["realisation_weight"].values, absorbed=ds["realisation_absorbed"].values,
+        residual=ds["realisation_residual"].values, profile_depths=ds["profile_depth"].values.astype(np.int64),
+        profile_w=sums["profile_w"], profile_w2=sums["profile_w2"],
+        window_layers=ds["window_layers"].values.astype(np.int64), window_w=sums["window_w"],
+        window_w2=sums["window_w2"], window_rmean2=sums["window_rmean2"],
+        histogram=ds["histogram"].values.astype(np.int64), final_weights=None,
+        site_updates=int(ds["site_updates"].values),
+        realisation_profile=ds["realisation_profile"].values if kept else None,
+        realisation_mean_sq=ds["realisation_mean_sq"].values if kept else None,
+        realisation_histogram=ds["realisation_histogram"].values.astype(np.int64),
     )
 
 

@@ -367,10 +367,13 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
     rprof = win_w / layers if obs.window else None
     rmsq = win_w2[:, 0].mean(axis=1) / layers if obs.window else None
     updates = int(n * (int(events[-1]) if events.size else 0) * R)
-    return Statistics(realisations, rec.astype(np.int64), mean_w, absorbed, np.zeros_like(mean_w), prof,
-                      dyadic(prof_w, (prof.size, n)), dyadic(prof_w2, (prof.size, n)), win_layers,
-                      dyadic(win_w, (1, n)), dyadic(win_w2, (1, n)), dyadic(win_rm2, (1, n)),
-                      hist_counts.sum(axis=0), None, updates, rprof, rmsq, hist_counts)
+    return Statistics(realisations=realisations, depths=rec.astype(np.int64), mean_weight=mean_w,
+                      absorbed=absorbed, residual=np.zeros_like(mean_w), profile_depths=prof,
+                      profile_w=dyadic(prof_w, (prof.size, n)), profile_w2=dyadic(prof_w2, (prof.size, n)),
+                      window_layers=win_layers, window_w=dyadic(win_w, (1, n)), window_w2=dyadic(win_w2, (1, n)),
+                      window_rmean2=dyadic(win_rm2, (1, n)), histogram=hist_counts.sum(axis=0),
+                      final_weights=None, site_updates=updates, realisation_profile=rprof,
+                      realisation_mean_sq=rmsq, realisation_histogram=hist_counts)
 
 
 def _run_additive(g, noise, w0, events, gens, w, record):

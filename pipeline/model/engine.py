@@ -91,7 +91,7 @@ class Observables:
         return m
 
 
-@dataclass
+@dataclass(kw_only=True)  # keywords only: 18 fields, one mis-ordered argument would fail silently
 class Statistics:
     """Sufficient statistics of a set of realisations of one parameter point.
 
@@ -152,13 +152,15 @@ class Statistics:
         if self.realisation_histogram is not None and other.realisation_histogram is not None:
             rh = cat(self.realisation_histogram, other.realisation_histogram)
         return Statistics(
-            r[order], self.depths, cat(self.mean_weight, other.mean_weight),
-            cat(self.absorbed, other.absorbed), cat(self.residual, other.residual),
-            self.profile_depths, self.profile_w.merge(other.profile_w),
-            self.profile_w2.merge(other.profile_w2), self.window_layers,
-            self.window_w.merge(other.window_w), self.window_w2.merge(other.window_w2),
-            self.window_rmean2.merge(other.window_rmean2), self.histogram + other.histogram, fw,
-            self.site_updates + other.site_updates, rp, ms, rh,
+            realisations=r[order], depths=self.depths, mean_weight=cat(self.mean_weight, other.mean_weight),
+            absorbed=cat(self.absorbed, other.absorbed), residual=cat(self.residual, other.residual),
+            profile_depths=self.profile_depths, profile_w=self.profile_w.merge(other.profile_w),
+            profile_w2=self.profile_w2.merge(other.profile_w2), window_layers=self.window_layers,
+            window_w=self.window_w.merge(other.window_w), window_w2=self.window_w2.merge(other.window_w2),
+            window_rmean2=self.window_rmean2.merge(other.window_rmean2),
+            histogram=self.histogram + other.histogram, final_weights=fw,
+            site_updates=self.site_updates + other.site_updates, realisation_profile=rp,
+            realisation_mean_sq=ms, realisation_histogram=rh,
         )
 
 
@@ -334,9 +336,11 @@ def simulate(
             on_block(lanes)
 
     site_updates = int(round(lattice.sites_per_layer * depth_max * R))
-    return Statistics(realisations, rec, mean_w, absorbed, residual, prof, prof_w, prof_w2,
-                      win_layers, win_w, win_w2, win_rm2, hist_total, final, site_updates, rprof, rmsq,
-                      rhist)
+    return Statistics(realisations=realisations, depths=rec, mean_weight=mean_w, absorbed=absorbed,
+                      residual=residual, profile_depths=prof, profile_w=prof_w, profile_w2=prof_w2,
+                      window_layers=win_layers, window_w=win_w, window_w2=win_w2, window_rmean2=win_rm2,
+                      histogram=hist_total, final_weights=final, site_updates=site_updates,
+                      realisation_profile=rprof, realisation_mean_sq=rmsq, realisation_histogram=rhist)
 
 
 def site_mean(values: np.ndarray, n_active: np.ndarray, layers: np.ndarray) -> float:
