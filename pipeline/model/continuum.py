@@ -51,6 +51,7 @@ from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
 from numba import njit
 
 from .engine import Observables, Statistics, seed_states, stream_key
+from .kernel import xoshiro_step
 from .lattice import Lattice, make_lattice
 from .stats import DyadicSum
 
@@ -459,15 +460,7 @@ def _run_multiplicative(g, noise, w0, events, seeds, w, record):
 @njit(inline="always")
 def _xo_bits(S, r):
     """One xoshiro256+ step of realisation ``r``'s state ``S[r]``: the raw 64-bit output."""
-    s0, s1, s2, s3 = S[r, 0], S[r, 1], S[r, 2], S[r, 3]
-    result = s0 + s3
-    t = s1 << np.uint64(17)
-    s2 ^= s0
-    s3 ^= s1
-    s1 ^= s2
-    s0 ^= s3
-    s2 ^= t
-    s3 = (s3 << np.uint64(45)) | (s3 >> np.uint64(19))
+    result, s0, s1, s2, s3 = xoshiro_step(S[r, 0], S[r, 1], S[r, 2], S[r, 3])
     S[r, 0], S[r, 1], S[r, 2], S[r, 3] = s0, s1, s2, s3
     return result
 

@@ -45,12 +45,10 @@ UB = np.uint64(BLOCK)
 
 
 @njit(inline="always")
-def _next_bits(s, l):
-    """One xoshiro256+ step of lane ``l``: the raw 64-bit output."""
-    s0 = s[l]
-    s1 = s[UB + l]
-    s2 = s[_U(2) * UB + l]
-    s3 = s[_U(3) * UB + l]
+def xoshiro_step(s0, s1, s2, s3):
+    """xoshiro256+ (Blackman & Vigna 2018) on the state words (uint64): ``(output, s0', s1',
+    s2', s3')``.  The one implementation; the kernel's lanes and the continuum's realisations
+    store their states differently and call it."""
     result = s0 + s3
     t = s1 << _U(17)
     s2 ^= s0
@@ -59,6 +57,13 @@ def _next_bits(s, l):
     s0 ^= s3
     s2 ^= t
     s3 = (s3 << _U(45)) | (s3 >> _U(19))
+    return result, s0, s1, s2, s3
+
+
+@njit(inline="always")
+def _next_bits(s, l):
+    """One xoshiro256+ step of lane ``l``: the raw 64-bit output."""
+    result, s0, s1, s2, s3 = xoshiro_step(s[l], s[UB + l], s[_U(2) * UB + l], s[_U(3) * UB + l])
     s[l] = s0
     s[UB + l] = s1
     s[_U(2) * UB + l] = s2
