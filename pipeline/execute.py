@@ -65,8 +65,6 @@ def compute_exact(task) -> "xr.Dataset":
     mean local variance up to ``covariance_depth``; ``stationary``: the stationary state;
     ``periodic_v``: the window average of ``Var v``, ``v = w / (w0 (t + 1))``, periodic walls.
     """
-    import xarray as xr
-
     from .model import exact
 
     lat = task.point.build_lattice()
@@ -113,18 +111,15 @@ def compute_exact(task) -> "xr.Dataset":
 
 
 def execute_exact(task, path: str) -> dict:
-    """Compute one point's exact moments (:func:`compute_exact`) and write them to ``path``."""
-    import xarray as xr
-
+    """Compute one point's exact moments (:func:`compute_exact`) and write them to ``path``
+    (idempotent: a valid existing file is kept)."""
     p = Path(path)
     if p.exists():
         try:
-            with xr.open_dataset(p) as ds:
-                if ds.attrs.get("task_hash") == task.hash:
-                    return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0}
-        except Exception:
-            pass
-        p.unlink(missing_ok=True)
+            read_exact(p, task.hash)
+            return {"hash": task.hash, "skipped": True, "cpu_seconds": 0.0}
+        except TaskFileInvalid:
+            p.unlink(missing_ok=True)
     c0 = time.process_time()
     ds = compute_exact(task)
     from . import provenance
@@ -136,8 +131,8 @@ def execute_exact(task, path: str) -> dict:
 
 
 def read_exact(path: Path, expected_hash: str) -> dict:
-    import xarray as xr
-
+    """The arrays of an exact-moment file; :class:`TaskFileInvalid` if it is unreadable,
+    corrupted or another point's."""
     try:
         with xr.open_dataset(path) as ds:
             if ds.attrs.get("task_hash") != expected_hash:

@@ -33,6 +33,7 @@ def git_commit() -> str:
         return "unknown"
 
 
+@lru_cache(maxsize=1)  # once per process: every task file records them
 def library_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for lib in LIBRARIES:
@@ -49,7 +50,7 @@ def now_iso() -> str:
 
 def attrs(title: str, command: str) -> dict[str, str]:
     """CF-style global attributes plus versions."""
-    versions = library_versions()
+    versions = dict(library_versions())
     return {
         "Conventions": "CF-1.8",
         "title": title,

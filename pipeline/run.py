@@ -68,15 +68,14 @@ def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
     else:
         done = [_timed(job) for job in jobs]
     results = {task.hash: r for (_, task), (r, _) in zip(jobs, done)}
-    stats, exact_ds = results, results
     merged: dict[int, Statistics] = {}
     for i, pp in enumerate(plan.points):
         for t in (t for t in tasks if t.point == pp.point):
-            merged[i] = stats[t.hash] if i not in merged else merged[i].merge(stats[t.hash])
+            merged[i] = results[t.hash] if i not in merged else merged[i].merge(results[t.hash])
     exact_results = {}
     for i, et in enumerate(exact_tasks):
         if et is not None:
-            ds = exact_ds[et.hash]
+            ds = results[et.hash]
             exact_results[i] = {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
     base = {"sweep_name": plan.sweep.name, "seed": int(plan.sweep.seed), "precision": plan.sweep.precision,
             "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true",
@@ -121,7 +120,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     t_start = time.perf_counter()
     try:
         this_hash = _text_hash(sweep_text, sweep)
-        previous = _previous_attrs(out / "dataset.nc", sweep_text, sweep)
+        previous = _previous_attrs(out / "dataset.nc", sweep)
         if previous is not None and previous["sweep_hash"] != this_hash and not replace:
             raise InputError(f"{out / 'dataset.nc'} holds the dataset of another version of sweep "
                              f"{sweep.name!r} (sweep hash {previous['sweep_hash']}; "
@@ -226,7 +225,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             lock.release()
 
 
-def _previous_attrs(path: Path, sweep_text: str, sweep) -> dict | None:
+def _previous_attrs(path: Path, sweep) -> dict | None:
     """``sweep_hash`` and ``history`` of an existing dataset (``None``: no readable one)."""
     import netCDF4
 

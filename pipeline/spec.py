@@ -21,14 +21,12 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_valid
 
 from .errors import InputError, SpecError
 from .inputs import read_text_file
+from .scene_registry import SCENES
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import Q_DISTS, QDist
 
-def _scenes():
-    from .scene_registry import SCENES
 
-    return SCENES
 MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
 MAX_POINTS = 10_000  # parameter points in one sweep; more is a typo or several sweeps
 BYTES_PER_BEAD = 32 * 8 * 12
@@ -280,7 +278,7 @@ class Sweep(_Model):
                         f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
                         f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
                         f"(limit {MAX_SITES} beads)")
-        known = _scenes()
+        known = SCENES
         for scene in self.scenes:
             if scene not in known:
                 raise ValueError(f"scenes.{scene}: unknown scene; known: {', '.join(known)}")

@@ -64,25 +64,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..errors import ExitStatus, Terminated, install_terminate_handler
+    from ..errors import SweepInterrupted, Terminated, exit_status, install_terminate_handler
 
     args = _parser().parse_args(argv)
     install_terminate_handler()
     try:
         return int(_dispatch(args))
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return ExitStatus.SIGINT
-    except Terminated as e:
-        print("terminated", file=sys.stderr)
-        return 128 + e.signum
-    except BaseException as e:
-        from ..errors import SweepInterrupted
-
-        if isinstance(e, SweepInterrupted):
-            print(f"interrupted: {e.kept} of {e.total} tasks kept; rerun to resume", file=sys.stderr)
-            return 128 + e.signum
-        raise
+    except (KeyboardInterrupt, Terminated, SweepInterrupted) as e:
+        print(f"interrupted: {e.kept} of {e.total} tasks kept; rerun to resume" if isinstance(e, SweepInterrupted)
+              else "interrupted" if isinstance(e, KeyboardInterrupt) else "terminated", file=sys.stderr)
+        return int(exit_status(e))
 
 
 def _dispatch(args) -> int:

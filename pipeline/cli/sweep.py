@@ -122,7 +122,6 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
 def _check_memory_limit(value: str) -> None:
     from dask.utils import parse_bytes
 
-
     try:
         n = parse_bytes(value)
     except (ValueError, TypeError):
