@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from . import units
 from .errors import InputError, SpecError
 from .plan import plan_sweep
 from .spec import Sweep, load_sweep, parse_sweep
@@ -206,14 +207,15 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
     prof = np.full((len(res), n), np.nan)
     for k, m in enumerate(res):
         prof[k, : m.mean.size] = m.mean
-    coords = {dim: [m.depth for m in res], "site": np.arange(n)}
+    W, W2 = {"units": units.WEIGHT}, {"units": units.power(units.WEIGHT, 2)}
+    coords = {dim: (dim, [m.depth for m in res], {"units": units.DEPTH}), "site": np.arange(n)}
     return xr.Dataset({
-        "mean_weight": (dim, [m.mean_weight for m in res], {"long_name": "mean weight per bead W"}),
-        "weight_variance": (dim, [m.weight_variance for m in res], {"long_name": "Delta W^2 = Var W"}),
-        "mean_local_variance": (dim, [m.mean_local_variance for m in res]),
-        "nn_covariance": (dim, [m.nn_covariance for m in res]),
-        "absorbed": (dim, [m.absorbed for m in res], {"long_name": "weight absorbed by the walls per layer"}),
-        "profile": ((dim, "site"), prof, {"long_name": "mean weight of each bead"}),
+        "mean_weight": (dim, [m.mean_weight for m in res], {"long_name": "mean weight per bead W", **W}),
+        "weight_variance": (dim, [m.weight_variance for m in res], {"long_name": "Delta W^2 = Var W", **W2}),
+        "mean_local_variance": (dim, [m.mean_local_variance for m in res], W2),
+        "nn_covariance": (dim, [m.nn_covariance for m in res], W2),
+        "absorbed": (dim, [m.absorbed for m in res], {"long_name": "weight absorbed by the walls per layer", **W}),
+        "profile": ((dim, "site"), prof, {"long_name": "mean weight of each bead", **W}),
     }, coords=coords, attrs={"lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label,
                              "w0": float(w0), "method": "exact"})
 
@@ -240,13 +242,15 @@ def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="
     st = engine_simulate(lat, q, float(w0), Observables(depths=depths), range(realisations), seed=int(seed))
     W = st.mean_weight
     R = W.shape[0]
+    U, U2 = {"units": units.WEIGHT}, {"units": units.power(units.WEIGHT, 2)}
     return xr.Dataset({
-        "realisation_weight": (("realisation", "depth"), W, {"long_name": "W_r(t): mean weight per bead of one realisation"}),
-        "mean_weight": ("depth", W.mean(0), {"long_name": "W(t)"}),
-        "mean_weight_se": ("depth", W.std(0, ddof=1) / np.sqrt(R) if R > 1 else np.full(W.shape[1], np.nan)),
+        "realisation_weight": (("realisation", "depth"), W,
+                               {"long_name": "W_r(t): mean weight per bead of one realisation", **U}),
+        "mean_weight": ("depth", W.mean(0), {"long_name": "W(t)", **U}),
+        "mean_weight_se": ("depth", W.std(0, ddof=1) / np.sqrt(R) if R > 1 else np.full(W.shape[1], np.nan), U),
         "weight_variance": ("depth", W.var(0, ddof=1) if R > 1 else np.full(W.shape[1], np.nan),
-                            {"long_name": "Delta W^2(t) over realisations"}),
-        "absorbed": ("depth", st.absorbed.mean(0)),
-    }, coords={"depth": list(depths), "realisation": np.arange(R)},
+                            {"long_name": "Delta W^2(t) over realisations", **U2}),
+        "absorbed": ("depth", st.absorbed.mean(0), U),
+    }, coords={"depth": ("depth", list(depths), {"units": units.DEPTH}), "realisation": np.arange(R)},
         attrs={"lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label, "w0": float(w0),
                "seed": int(seed), "method": "monte_carlo"})

@@ -28,6 +28,7 @@ from .inputs import InputError, readable_file
 from .plan import Plan, PointPlan
 from .model.continuum import Noise
 from .spec import boundary_label, q_dist_label, q_dist_of, sweep_hash
+from . import units
 from .variables import POINT_DIMS, VARIABLES, attrs_for
 
 
@@ -204,7 +205,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     if hist is not None:
         all_coords["v_edge"] = ("v_edge", hist.edges, attrs_for("v_edge"))
         centres = 0.5 * (hist.edges[1:] + hist.edges[:-1])
-        all_coords["v"] = ("v_bin", centres, {"long_name": "bin centre of the normalised weight", "units": "1"})
+        all_coords["v"] = ("v_bin", centres, {"long_name": "bin centre of the normalised weight", "units": units.DIMENSIONLESS})
     all_coords["axis"] = ("axis", ["x", "y"][:d_max])
     models = {q_dist_label(q): ("continuum" if isinstance(q_dist_of(q), Noise) else "qmodel")
               for q in plan.sweep.axes.q_dist}
@@ -218,8 +219,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
                                                  "pipeline.model.continuum.Noise), empty for the q-model"})
     all_coords.update(coord_vars)
     ds = xr.Dataset(data_vars, coords=all_coords)
-    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units="bead spacings")
-    ds["w0"].attrs.update(long_name="grain weight", units="w0")
+    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units=units.LENGTH)
+    ds["w0"].attrs.update(long_name="grain weight", units=units.WEIGHT)
     ds["scene_method"] = xr.Variable(POINT_DIMS + ("scene",), methods.astype(str), attrs={
         "long_name": "method that served each scene at this point: exact or monte_carlo ('' where "
                      "the scene does not run at this point)"})

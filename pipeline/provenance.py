@@ -49,10 +49,10 @@ def now_iso() -> str:
 
 
 def attrs(title: str, command: str) -> dict[str, str]:
-    """CF-style global attributes plus versions."""
+    """Global attributes (CF's and ACDD's names for them) plus versions.  No ``Conventions``
+    claim: the model's units are not UDUNITS units (see :mod:`pipeline.units`)."""
     versions = dict(library_versions())
     return {
-        "Conventions": "CF-1.8",
         "title": title,
         "source": f"qmodel-pipeline {__version__}",
         "history": f"{now_iso()}: {command}",

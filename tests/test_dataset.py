@@ -127,3 +127,36 @@ def test_the_readme_loading_recipe_runs_as_written(tmp_path, monkeypatch):
     scope = {}
     exec(compile(code, "README.md", "exec"), scope)
     np.testing.assert_allclose(scope["se"], scope["p"].mean_weight_se, rtol=1e-10)
+
+
+def _units_of(ds):
+    return {name: v.attrs.get("units") for name, v in ds.variables.items()}
+
+
+def test_every_number_has_units_that_parse_and_dimensions_that_check(tiny):
+    import pint_xarray  # noqa: F401  (registers the .pint accessor)
+
+    from pipeline.units import registry
+
+    ureg = registry()
+    exact = pipeline.exact("chain", 8)
+    sim = pipeline.simulate("chain", 8, realisations=4, depths=[0, 5])
+    for ds in (tiny, exact, sim):
+        for name, u in _units_of(ds).items():
+            v = ds[name]
+            if v.dtype.kind in "fiu" and name not in ds.dims or name in ("depth", "L", "w0"):
+                assert u is not None, f"{name} has no units"
+            if u is not None:
+                ureg.parse_units(u)  # raises on a unit pint does not know
+        ds.pint.quantify(unit_registry=ureg)
+    q = tiny.pint.quantify(unit_registry=ureg)
+    w = ureg.parse_units("weight_unit")
+    assert q.mean_weight.pint.units == w == q.w0.pint.units  # absolute weights: w0's unit
+    assert q.weight_variance.pint.units == w**2 and q.local_variance.pint.units == w**2
+    assert (q.v_scale * q.mean_weight).pint.units.dimensionless
+    assert (q.depth.pint.units, q.position.pint.units) == (ureg.layer, ureg.bead_spacing)
+    assert q.continuum_gamma.pint.units == ureg.bead_spacing**2 / ureg.layer
+    # and the weights are absolute, in w0's unit: w0 = 2 doubles every weight, exactly
+    sim2 = pipeline.simulate("chain", 8, realisations=4, depths=[0, 5], w0=2.0)
+    np.testing.assert_array_equal(sim2.realisation_weight, 2 * sim.realisation_weight)
+    assert "Conventions" not in tiny.attrs  # the model's units are not UDUNITS: no CF claim

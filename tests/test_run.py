@@ -41,8 +41,8 @@ def test_sweep_end_to_end_on_two_workers_and_task_files_open_together(tmp_path):
     a = ds.sel(lattice="chain", L=12, boundary="absorbing", q_dist="uniform", w0=1.0)
     assert int(a.n_realisations) == 70
     assert float(a.conservation_residual) < 1e-12
-    assert ds.mean_weight.attrs["units"] == "w0" and "long_name" in ds.mean_weight.attrs
-    for k in ("Conventions", "title", "source", "history", "sweep_yaml", "seed", "git_commit", "library_versions"):
+    assert ds.mean_weight.attrs["units"] == "weight_unit" and "long_name" in ds.mean_weight.attrs
+    for k in ("title", "source", "history", "sweep_yaml", "seed", "git_commit", "library_versions"):
         assert k in ds.attrs
     # periodic points were simulated only for the distribution scene
     p = ds.sel(lattice="chain", L=12, boundary="periodic", q_dist="uniform", w0=1.0)
