@@ -15,8 +15,8 @@ Errors are the typed exceptions of :mod:`pipeline.errors`.
 __version__ = "0.1.0"
 
 _API = ("run_sweep", "report", "exact", "simulate", "resolve_sweep")
-_DATASET = ("load_dataset", "point", "combine")
-__all__ = ["__version__", *_API, *_DATASET, "load_sweep", "shipped_sweeps", "errors"]
+_DATASET = ("load_dataset", "open_tasks", "point", "combine")
+__all__ = ["__version__", *_API, *_DATASET, "load_sweep", "shipped_sweeps", "errors", "units"]
 
 
 def __getattr__(name):
@@ -33,8 +33,8 @@ def __getattr__(name):
         from . import spec
 
         return getattr(spec, name)
-    if name == "errors":
-        from . import errors
+    if name in ("errors", "units"):
+        import importlib
 
-        return errors
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'pipeline' has no attribute {name!r}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
+from pathlib import Path
 import numpy as np
 import xarray as xr
 
@@ -365,3 +366,140 @@ def combine(datasets) -> xr.Dataset:
     out.attrs = {"title": "combined q-model sweeps: " + ", ".join(names), "schema_version": DATASET_SCHEMA,
                  "Conventions": datasets[0].attrs.get("Conventions", "")}
     return out
+
+
+def _task_files(folder: Path) -> list[Path]:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"open_tasks: {folder} is not a folder")
+    tasks = folder / "tasks" if (folder / "tasks").is_dir() else folder
+    return sorted(tasks.glob("task-*.nc"))
+
+
+def open_tasks(folder, spec=None) -> xr.Dataset:
+    """Every realisation stored in a sweep's task files, as one dataset (works on an unfinished
+    sweep too: whatever blocks are on disk).
+
+    Parameters
+    ----------
+    folder : path
+        ``data/<sweep>`` or its ``tasks/`` folder.
+    spec : path, mapping or :class:`~pipeline.spec.Sweep`, optional
+        Read only this sweep's task files (others in the folder, from earlier versions of the
+        sweep, are ignored).  Without it every task file is read, and a point whose files come
+        from more than one version (other depths, seed, window...) is refused, naming it.
+
+    Returns
+    -------
+    xarray.Dataset
+        The layout of ``dataset.nc`` (``POINT_DIMS`` first, ``depth_index`` with the per-point
+        coordinate ``depth``, realisations packed from slot 0 and padded to the largest count):
+        ``realisation_weight`` and ``realisation_absorbed`` (``W_r(t)``, ``A_r(t)``, eq. c1),
+        ``realisation_histogram`` (counts of ``v`` in the window, bins ``v_bin``) and, where the
+        sweep kept them, ``realisation_profile`` and ``realisation_mean_sq``;
+        ``realisation_number`` (the stream of each slot, -1 where padded) and ``n_realisations``.
+        :func:`point` gives one point's tidy view.  Every file's checksums are verified.
+    """
+    from .store import dataset_to_stats
+
+    files = _task_files(folder)
+    if spec is not None:
+        from .api import resolve_sweep
+        from .plan import plan_sweep
+
+        wanted = {t.filename for t in plan_sweep(resolve_sweep(spec)[0]).tasks}
+        files = [f for f in files if f.name in wanted]
+    if not files:
+        raise InputError(f"open_tasks: no task files of {'that sweep ' if spec is not None else ''}in {folder}")
+    series: dict[tuple, list] = {}  # point labels -> [(identity without realisations, stats)]
+    for f in files:
+        try:
+            with xr.open_dataset(f, engine="netcdf4") as t:
+                t = t.load()  # verifies every chunk's checksum
+        except Exception as e:  # noqa: BLE001
+            raise InputError(f"{f}: unreadable task file ({type(e).__name__}: {e})") from None
+        if not str(t.attrs.get("task_hash", "")).startswith(f.stem.removeprefix("task-")):
+            raise InputError(f"{f}: its task_hash attribute does not match its name")
+        labels = tuple(t[d].values.item() for d in POINT_DIMS)
+        ident = json.loads(t.attrs["task_identity"])
+        ident.pop("realisations")
+        series.setdefault(labels, []).append((json.dumps(ident, sort_keys=True), ident, dataset_to_stats(t)))
+    merged: dict[tuple, tuple[dict, Statistics]] = {}
+    for labels, blocks in series.items():
+        versions = {k for k, _, _ in blocks}
+        if len(versions) > 1:
+            raise InputError(f"open_tasks: point {'/'.join(map(str, labels))} has task files of {len(versions)} "
+                             f"versions of its sweep in {folder}; pass spec= to choose one")
+        blocks.sort(key=lambda b: int(b[2].realisations[0]))
+        st = blocks[0][2]
+        for _, _, other in blocks[1:]:
+            st = st.merge(other)
+        merged[labels] = (blocks[0][1], st)
+    return _per_realisation_dataset(merged, files, folder)
+
+
+def _per_realisation_dataset(merged: dict, files: list, folder) -> xr.Dataset:
+    from . import provenance
+
+    values = {d: [] for d in POINT_DIMS}
+    for labels in merged:
+        for d, v in zip(POINT_DIMS, labels):
+            if v not in values[d]:
+                values[d].append(v)
+    coords = {d: sorted(v) if d in ("L", "w0") else v for d, v in values.items()}
+    shape = tuple(len(coords[d]) for d in POINT_DIMS)
+    stats = [st for _, st in merged.values()]
+    hists = {json.dumps(ident["histogram"][:3]) for ident, _ in merged.values() if ident["histogram"]}  # lo, hi, bins
+    if len(hists) > 1:
+        raise InputError(f"open_tasks: the task files in {folder} bin v in {len(hists)} different ways")
+    n_bins = max([st.histogram.size - 2 for st in stats] + [0])
+    sizes = {"realisation": max(st.n_realisations for st in stats),
+             "depth_index": max([st.depths.size for st in stats] + [1]),
+             "parity": 2, "v_bin": n_bins,
+             "site": max([st.realisation_profile.shape[2] for st in stats if st.realisation_profile is not None] + [0])}
+    arrays: dict[str, np.ndarray] = {}
+
+    def arr(name, dims, dtype=float, fill=np.nan):
+        if name not in arrays:
+            arrays[name] = (dims, np.full(shape + tuple(sizes[d] for d in dims), fill, dtype=dtype))
+        return arrays[name][1]
+
+    for labels, (ident, st) in merged.items():
+        ix = tuple(coords[d].index(v) for d, v in zip(POINT_DIMS, labels))
+        R, D = st.n_realisations, st.depths.size
+        arr("n_realisations", (), np.int64, 0)[ix] = R
+        arr("realisation_number", ("realisation",), np.int64, -1)[ix][:R] = st.realisations
+        if D:
+            arr("depth", ("depth_index",))[ix][:D] = st.depths
+            arr("scaled_depth", ("depth_index",))[ix][:D] = st.depths / labels[1] ** 2
+            arr("realisation_weight", ("realisation", "depth_index"))[ix][:R, :D] = st.mean_weight
+            arr("realisation_absorbed", ("realisation", "depth_index"))[ix][:R, :D] = st.absorbed
+        if n_bins and st.realisation_histogram is not None and st.histogram.size:
+            arr("realisation_histogram", ("realisation", "v_bin"), np.int64, 0)[ix][:R] = st.realisation_histogram[:, 1:-1]
+        if st.realisation_profile is not None:
+            P, n = st.realisation_profile.shape[1:]
+            arr("realisation_profile", ("realisation", "parity", "site"))[ix][:R, :P, :n] = st.realisation_profile
+            arr("realisation_mean_sq", ("realisation",))[ix][:R] = st.realisation_mean_sq
+    out_coords: dict = {d: (d, coords[d]) for d in POINT_DIMS}
+    data = {}
+    for name, (dims, a) in arrays.items():
+        attrs = attrs_for(name) if name in VARIABLES else {
+            "long_name": "random stream (realisation number) of each slot; -1 where padded", "units": units.DIMENSIONLESS}
+        target = out_coords if name in ("depth", "scaled_depth") else data
+        target[name] = xr.Variable(POINT_DIMS + dims, a, attrs=attrs)
+    ds = xr.Dataset(data, coords=out_coords)
+    if hists:
+        lo, hi, nb = json.loads(hists.pop())[:3]
+        edges = np.linspace(lo, hi, nb + 1)
+        ds.coords["v_edge"] = ("v_edge", edges, attrs_for("v_edge"))
+        ds.coords["v"] = ("v_bin", 0.5 * (edges[1:] + edges[:-1]),
+                          {"long_name": "bin centre of the normalised weight", "units": units.DIMENSIONLESS})
+    for dim in ds.dims:
+        if dim not in ds.coords:
+            ds.coords[dim] = (dim, np.arange(ds.sizes[dim]), {"long_name": _INDEX_NAMES.get(dim, dim)})
+    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units=units.LENGTH)
+    ds["w0"].attrs.update(long_name="grain weight", units=units.WEIGHT)
+    ds.attrs.update(provenance.attrs(f"per-realisation data of {len(files)} task files",
+                                     f"pipeline.open_tasks({str(folder)!r})"))
+    ds.attrs["task_files"] = len(files)
+    return ds

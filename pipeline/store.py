@@ -81,69 +81,95 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> None:
 def stats_to_dataset(stats: Statistics, attrs: dict, point_coords: dict | None = None) -> xr.Dataset:
     """A task's raw sufficient statistics as a self-describing dataset.
 
-    Every dimension has an index coordinate, so the task files of a sweep open together with
-    ``xr.open_mfdataset(files, combine="nested", concat_dim="task")`` (padded with NaN where
-    tasks differ); ``point_coords`` (lattice, L, ...) become scalar coordinates.
+    Every dimension has an index coordinate and none has length zero (a part the task does not
+    have -- depths of a histogram-only task, per-realisation profiles not kept, an empty dyadic
+    sum -- is left out, and :func:`dataset_to_stats` reads its absence as empty); the dyadic sums'
+    shapes are the attribute ``sum_shapes``.  ``point_coords`` (lattice, L, ...) become scalar
+    coordinates; :func:`pipeline.dataset.open_tasks` opens a sweep's task files together.
     """
-    data = {
-        "realisation_weight": (("realisation", "depth"), stats.mean_weight),
-        "realisation_absorbed": (("realisation", "depth"), stats.absorbed),
-        "realisation_residual": (("realisation", "depth"), stats.residual),
-        "window_layers": ("parity", stats.window_layers),
-        "histogram": ("hist_bin", stats.histogram),
-        "realisation_histogram": (("realisation", "hist_bin"), stats.realisation_histogram
-                                  if stats.realisation_histogram is not None
-                                  else np.zeros((stats.realisations.size, stats.histogram.size), np.int64)),
-        "site_updates": ((), np.int64(stats.site_updates)),
-    }
-    coords = {"realisation": stats.realisations, "depth": stats.depths,
-              "profile_depth": ("profile_index", stats.profile_depths),
-              "parity": np.arange(stats.window_layers.size), "hist_bin": np.arange(stats.histogram.size)}
+    data: dict = {"window_layers": ("parity", stats.window_layers), "site_updates": ((), np.int64(stats.site_updates))}
+    coords: dict = {"realisation": stats.realisations, "parity": np.arange(stats.window_layers.size)}
+    if stats.depths.size:
+        coords["depth"] = stats.depths
+        data["realisation_weight"] = (("realisation", "depth"), stats.mean_weight)
+        data["realisation_absorbed"] = (("realisation", "depth"), stats.absorbed)
+        data["realisation_residual"] = (("realisation", "depth"), stats.residual)
+    if stats.histogram.size:
+        coords["hist_bin"] = np.arange(stats.histogram.size)
+        data["histogram"] = ("hist_bin", stats.histogram)
+        if stats.realisation_histogram is not None:
+            data["realisation_histogram"] = (("realisation", "hist_bin"), stats.realisation_histogram)
+    if stats.profile_depths.size:
+        coords["profile_depth"] = ("profile_index", stats.profile_depths)
     rp = stats.realisation_profile
-    if rp is None:  # written empty, so that every task file has the same variables
-        rp = np.zeros((stats.realisations.size, stats.window_layers.size, 0))
-    data["realisation_profile"] = (("realisation", "parity", "site"), rp)
-    ms = stats.realisation_mean_sq
-    data["realisation_mean_sq"] = ("realisation", ms if ms is not None else np.full(stats.realisations.size, np.nan))
-    coords["site"] = np.arange(rp.shape[2])
+    if rp is not None and rp.size:
+        coords["site"] = np.arange(rp.shape[2])
+        data["realisation_profile"] = (("realisation", "parity", "site"), rp)
+        data["realisation_mean_sq"] = ("realisation", stats.realisation_mean_sq)
+    shapes = {}
     for name in _SUMS:
-        levels, ks, values = getattr(stats, name).as_arrays()
+        total = getattr(stats, name)
+        shapes[name] = list(total.shape)
+        levels, ks, values = total.as_arrays()
+        if values.size == 0:
+            continue
         dims = tuple(f"{name}_dim{k}" for k in range(values.ndim - 1))
         node = f"{name}_node"
         data[f"{name}_level"] = (node, levels)
         data[f"{name}_k"] = (node, ks)
         data[f"{name}_value"] = ((node, *dims), values)
-        data[f"{name}_shape"] = (f"{name}_rank", np.array(getattr(stats, name).shape, dtype=np.int64))
         coords[node] = np.arange(levels.size)
-        coords[f"{name}_rank"] = np.arange(len(getattr(stats, name).shape))
         for k, dim in enumerate(dims):
             coords[dim] = np.arange(values.shape[k + 1])
     ds = xr.Dataset(data, coords=coords)
     for k, v in (point_coords or {}).items():
         ds.coords[k] = v
     ds.attrs.update(attrs)
+    ds.attrs["sum_shapes"] = json.dumps(shapes)
     return ds
 
 
+def _sum_shapes(ds: xr.Dataset) -> dict[str, tuple[int, ...]]:
+    if "sum_shapes" in ds.attrs:
+        return {k: tuple(v) for k, v in json.loads(ds.attrs["sum_shapes"]).items()}
+    # files written before the shapes moved to an attribute: a variable over a rank dimension
+    return {name: tuple(int(x) for x in ds[f"{name}_shape"].values) for name in _SUMS}
+
+
 def dataset_to_stats(ds: xr.Dataset) -> Statistics:
+    """The :class:`Statistics` of a task file's dataset (absent parts read as empty)."""
+    R = ds.sizes["realisation"]
     sums = {}
-    for name in _SUMS:
-        shape = tuple(int(x) for x in ds[f"{name}_shape"].values)
-        sums[name] = DyadicSum.from_arrays(ds[f"{name}_level"].values, ds[f"{name}_k"].values,
-                                           ds[f"{name}_value"].values.reshape(ds[f"{name}_level"].size, *shape), shape)
+    for name, shape in _sum_shapes(ds).items():
+        if f"{name}_level" in ds:
+            levels, ks = ds[f"{name}_level"].values, ds[f"{name}_k"].values
+            values = ds[f"{name}_value"].values.reshape(levels.size, *shape)
+        else:
+            levels = ks = np.zeros(0, np.int64)
+            values = np.zeros((0, *shape))
+        sums[name] = DyadicSum.from_arrays(levels, ks, values, shape)
+    depths = ds["depth"].values.astype(np.int64) if "depth" in ds.coords else np.zeros(0, np.int64)
+
+    def per_depth(name):
+        return ds[name].values if name in ds else np.zeros((R, depths.size))
+
     kept = ds.sizes.get("site", 0) > 0  # per-realisation profiles were kept
+    histogram = ds["histogram"].values.astype(np.int64) if "histogram" in ds else np.zeros(0, np.int64)
     return Statistics(
-        realisations=ds["realisation"].values.astype(np.int64), depths=ds["depth"].values.astype(np.int64),
-        mean_weight=ds["realisation_weight"].values, absorbed=ds["realisation_absorbed"].values,
-        residual=ds["realisation_residual"].values, profile_depths=ds["profile_depth"].values.astype(np.int64),
+        realisations=ds["realisation"].values.astype(np.int64), depths=depths,
+        mean_weight=per_depth("realisation_weight"), absorbed=per_depth("realisation_absorbed"),
+        residual=per_depth("realisation_residual"),
+        profile_depths=(ds["profile_depth"].values.astype(np.int64) if "profile_depth" in ds.coords
+                        else np.zeros(0, np.int64)),
         profile_w=sums["profile_w"], profile_w2=sums["profile_w2"],
         window_layers=ds["window_layers"].values.astype(np.int64), window_w=sums["window_w"],
         window_w2=sums["window_w2"], window_rmean2=sums["window_rmean2"],
-        histogram=ds["histogram"].values.astype(np.int64), final_weights=None,
+        histogram=histogram, final_weights=None,
         site_updates=int(ds["site_updates"].values),
         realisation_profile=ds["realisation_profile"].values if kept else None,
         realisation_mean_sq=ds["realisation_mean_sq"].values if kept else None,
-        realisation_histogram=ds["realisation_histogram"].values.astype(np.int64),
+        realisation_histogram=(ds["realisation_histogram"].values.astype(np.int64)
+                               if "realisation_histogram" in ds else np.zeros((R, histogram.size), np.int64)),
     )
 
 

@@ -115,8 +115,7 @@ def test_files_hold_strings_as_char_arrays_and_respect_the_umask(tmp_path, tiny)
 
 
 def test_the_readme_loading_recipe_runs_as_written(tmp_path, monkeypatch):
-    smoke = pipeline.run_sweep("smoke")
-    write_netcdf(smoke, tmp_path / "data" / "smoke" / "dataset.nc")
+    pipeline.run_sweep("smoke", out=tmp_path / "data", scheduler="sync")  # dataset.nc and task files
     text = (ROOT / "README.md").read_text()
     section = text.split("### Loading the data", 1)[1].split("\n## ", 1)[0]
     (code,) = re.findall(r"```python\n(.*?)```", section, re.S)
@@ -127,6 +126,7 @@ def test_the_readme_loading_recipe_runs_as_written(tmp_path, monkeypatch):
     scope = {}
     exec(compile(code, "README.md", "exec"), scope)
     np.testing.assert_allclose(scope["se"], scope["p"].mean_weight_se, rtol=1e-10)
+    np.testing.assert_array_equal(scope["rt_p"].realisation_weight, scope["p"].realisation_weight)
 
 
 def _units_of(ds):
@@ -160,3 +160,84 @@ def test_every_number_has_units_that_parse_and_dimensions_that_check(tiny):
     sim2 = pipeline.simulate("chain", 8, realisations=4, depths=[0, 5], w0=2.0)
     np.testing.assert_array_equal(sim2.realisation_weight, 2 * sim.realisation_weight)
     assert "Conventions" not in tiny.attrs  # the model's units are not UDUNITS: no CF claim
+
+
+TINY_BLOCKS = {**yaml.safe_load(TINY.read_text()), "task_seconds": 1e-9}  # blocks of 32 realisations
+
+
+@pytest.fixture(scope="module")
+def on_disk(tmp_path_factory):
+    """tiny (3 blocks of realisations per point: 32 + 32 + 6) and "other" written to disk."""
+    out = tmp_path_factory.mktemp("data")
+    a = pipeline.run_sweep(TINY_BLOCKS, out=out, scheduler="sync")
+    d = yaml.safe_load(TINY.read_text())
+    d.update(name="other", axes={"lattice": ["chain"], "L": [12, 16], "boundary": ["absorbing"]},
+             realisations=40, depths={"max": 2, "unit": "L2", "points": 9})
+    b = pipeline.run_sweep(d, out=out, scheduler="sync")
+    return out, a, b
+
+
+def test_open_tasks_returns_every_realisation_of_a_multi_block_sweep(on_disk):
+    out, ds, _ = on_disk
+    files = sorted((out / "tiny" / "tasks").glob("*.nc"))
+    assert len(files) == 4 * 3  # four points, three blocks each
+    for f in files:  # no zero-length dimension in a task file (they broke open_mfdataset)
+        with netCDF4.Dataset(f) as nc:
+            assert all(len(d) > 0 for d in nc.dimensions.values()), f
+    rt = pipeline.open_tasks(out / "tiny")
+    assert int(rt.n_realisations.max()) == 70 == rt.sizes["realisation"]
+    for b in ("periodic", "absorbing"):
+        for L in (8, 12):
+            p, q = point(rt, L=L, boundary=b), point(ds, L=L, boundary=b)
+            np.testing.assert_array_equal(p.realisation_number, np.arange(70))
+            np.testing.assert_array_equal(p.realisation_histogram, q.realisation_histogram)
+            if b == "absorbing":  # the very numbers of the dataset, realisation by realisation
+                np.testing.assert_array_equal(p.depth, q.depth)
+                np.testing.assert_array_equal(p.realisation_weight, q.realisation_weight)
+                np.testing.assert_array_equal(p.realisation_absorbed, q.realisation_absorbed)
+    np.testing.assert_array_equal(rt.v_edge, ds.v_edge)
+    assert "units" in rt.realisation_weight.attrs and rt.attrs["task_files"] == 12
+
+
+def test_open_tasks_of_two_sweeps_combine_and_versions_are_not_mixed(on_disk, tmp_path):
+    import shutil
+
+    out, ds_a, ds_b = on_disk
+    a, b = pipeline.open_tasks(out / "tiny"), pipeline.open_tasks(out / "other" / "tasks")
+    both = combine([a, b])
+    assert sorted(both.L.values) == [8, 12, 16] and both.sizes["sweep"] == 2
+    p, q = point(b, L=16), point(ds_b, L=16)
+    assert p.sizes["realisation"] == 40
+    np.testing.assert_array_equal(p.realisation_weight, q.realisation_weight)
+    # L = 12 in both sweeps, other depth schedules: both kept, each on its own depths
+    for k, ds in enumerate((ds_a, ds_b)):
+        t = both.depth.sel(L=12, boundary="absorbing").isel(sweep=k)
+        np.testing.assert_array_equal(t.squeeze().dropna("depth_index"), point(ds, L=12, boundary="absorbing").depth)
+    # tasks of two versions of a point in one folder: refused, unless the spec picks one
+    mixed = tmp_path / "mixed"
+    shutil.copytree(out / "tiny" / "tasks", mixed)
+    for f in (out / "other" / "tasks").glob("*.nc"):
+        shutil.copy(f, mixed)
+    with pytest.raises(InputError, match="chain/12/absorbing.*versions"):
+        pipeline.open_tasks(mixed)
+    picked = pipeline.open_tasks(mixed, spec=TINY_BLOCKS)
+    assert picked.attrs["task_files"] == 12
+    # a file renamed to another task's name is refused
+    f = sorted(mixed.glob("task-*.nc"))
+    f[0].replace(mixed / ("task-" + "0" * 32 + ".nc"))
+    with pytest.raises(InputError, match="does not match its name"):
+        pipeline.open_tasks(mixed)
+
+
+def test_open_tasks_of_an_unfinished_sweep_packs_what_is_there(on_disk, tmp_path):
+    import shutil
+
+    out, _, _ = on_disk
+    part = tmp_path / "part"
+    shutil.copytree(out / "tiny" / "tasks", part)
+    first = next(t for t in plan_sweep(parse_sweep(TINY_BLOCKS)).tasks
+                 if t.start == 0 and t.point.L == 8 and t.point.is_absorbing)
+    (part / first.filename).unlink()  # realisations 0-31 of one point never ran
+    p = point(pipeline.open_tasks(part), L=8, boundary="absorbing")
+    np.testing.assert_array_equal(p.realisation_number, np.arange(32, 70))
+    assert p.sizes["realisation"] == 38 and np.isfinite(p.realisation_weight).all()
