@@ -1,6 +1,6 @@
 """Sweep -> plan: parameter points, the observables each needs, and tasks.
 
-The scenes decide the work.  Each scene declares what it reads (:data:`pipeline.scene_registry.SCENES`); a point is
+The scenes decide the work.  Each scene declares what it reads (:func:`pipeline.scene_registry.scenes`); a point is
 simulated only if some scene needs it, and only the observables and depths some scene reads are
 accumulated.  In particular the periodic mean weight, exactly ``w0 (t + 1)`` by conservation, is
 never simulated for its own sake, and no histogram is made unless a distribution scene asks.
@@ -18,7 +18,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import PlanError
-from .scene_registry import SCENES
+from .scene_registry import SCENES, scenes as registered_scenes
 from .model.continuum import Noise, continuum_lattice
 from .model.engine import Histogram, Observables
 from .model.kernel import BLOCK
@@ -371,6 +371,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
 
 def plan_sweep(sweep: Sweep) -> Plan:
     """Which points to run with which observables and methods, derived from the scenes."""
+    registered_scenes()  # the scene modules register themselves on first use
     plans, skipped = [], []
     for point in expand_points(sweep):
         lat = point.build_lattice()

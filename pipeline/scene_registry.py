@@ -1,17 +1,15 @@
 """The scenes (the paper's figures and table, and ours): what each one reads, which boundaries
 it needs simulated, what the exact method can give it, which quantities may have accuracy
 targets, and its analysis.  Spec validation, the planner, the accuracy loop and the report all
-read this one table; adding a scene is one :class:`Scene` and one analysis function
-(:func:`register`, :func:`analysis`).
-
-The analysis functions live in :mod:`pipeline.analysis.scenes` and are attached here when that
-module is imported, so that the spec and the planner need not import the analysis.
+read this one table (:func:`scenes`).  Each scene is one module of
+:mod:`pipeline.analysis.scenes`: its :class:`Scene` declaration, with its analysis, registered by
+:func:`register` when the module is imported; adding a scene is adding a module.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 OBSERVABLES = frozenset({"depths", "stationary", "profile", "histogram"})
 """What Monte Carlo can record for a scene: ``depths`` every realisation's W(t) on the depth
@@ -72,38 +70,11 @@ def unregister(name: str) -> None:
     SCENES.pop(name, None)
 
 
-def analysis(name: str):
-    """Decorator: ``fn(dataset) -> SceneResult`` is the analysis of scene ``name``."""
-    def attach(fn):
-        SCENES[name] = replace(SCENES[name], analyse=fn)
-        return fn
-    return attach
+def scenes() -> dict[str, Scene]:
+    """Every registered scene, by name: the scene modules of :mod:`pipeline.analysis.scenes` are
+    imported on the first call (each registers itself), so that importing the spec or the planner
+    does not import the analysis."""
+    import importlib
 
-
-def scene(name: str) -> Scene:
-    return SCENES[name]
-
-
-_f = frozenset
-for _s in (
-    Scene("fig1_mean_weight", "Mean weight W(t) against depth (periodic: linear; walls: saturation)",
-          _f({"depths"}), exact=_f({"means"}), references=_f({"means"})),
-    Scene("fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)",
-          _f({"profile"}), exact=_f({"stationary"}), targets=("a", "b", "c"), references=_f({"stationary"})),
-    Scene("fig3_transient", "Transient W(t)/L_s^2 against t/L_s^2, with Janssen fits",
-          _f({"depths"}), exact=_f({"means"}), targets=("W_s", "t_s"), references=_f({"means"})),
-    Scene("fig4_fluctuations", "Fluctuations Delta W^2 / L_s^(2 zeta) against t/L_s^2, and the width",
-          _f({"depths", "stationary", "profile"}), exact=_f({"covariance", "stationary"}), targets=("zeta",),
-          references=_f({"means", "stationary", "covariance"}), window_in_schedule=True),
-    Scene("continuum_vs_qmodel", "The continuum hypotheses of eq. 7 against the q-model",
-          _f({"stationary", "profile"}), targets=("zeta", "width_zeta"), references=_f({"stationary"}),
-          no_exact_because="the continuum model is simulated"),
-    Scene("fig5_distribution", "Distribution P(v) of the normalised weight",
-          _f({"histogram"}), boundaries=_f({"absorbing", "periodic"}), targets=("tail_rate",),
-          references=_f({"periodic_v"}), no_exact_because="P(v) needs Monte Carlo"),
-    Scene("table_scaling", "Scaling of W_s, t_s, Delta W^2 and the width with L_s",
-          _f({"depths", "stationary", "profile"}), exact=_f({"means", "stationary"}),
-          targets=("zeta", "W_s", "t_s"), references=_f({"means", "stationary"}),
-          window_in_schedule=True, exact_cost_to_window=True),
-):
-    register(_s)
+    importlib.import_module("pipeline.analysis.scenes")
+    return SCENES

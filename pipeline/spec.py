@@ -21,7 +21,7 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_valid
 
 from .errors import InputError, SpecError
 from .inputs import read_text_file
-from .scene_registry import SCENES
+from .scene_registry import scenes as registered_scenes
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import Q_DISTS, QDist
@@ -237,7 +237,7 @@ class Sweep(_Model):
     window: Window = Field(default_factory=Window)
     histogram: HistogramSpec = Field(default_factory=HistogramSpec)
     scenes: dict[str, SceneOptions | None] = Field(min_length=1, description="scene name -> options "
-                                                   "(pipeline.scene_registry.SCENES)")
+                                                   "(pipeline.scene_registry.scenes())")
     task_seconds: FiniteFloat = Field(3.0, gt=0, description="target run time of one task")
     budget: Budget | None = Field(None, description="spending limit of an accuracy-driven sweep")
 
@@ -278,7 +278,7 @@ class Sweep(_Model):
                         f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
                         f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
                         f"(limit {MAX_SITES} beads)")
-        known = SCENES
+        known = registered_scenes()
         for scene in self.scenes:
             if scene not in known:
                 raise ValueError(f"scenes.{scene}: unknown scene; known: {', '.join(known)}")

@@ -1,37 +1,27 @@
 """Scenes as a registry: spec validation, the planner and the report read one table, so a new
 scene is one declaration and one analysis function (a toy scene below, added and removed)."""
 
-import numpy as np
+import importlib
+import sys
+
 import pytest
 
-from pipeline.analysis.scenes import Row, SceneResult, analyse
+from pipeline.analysis.scenes import analyse
 from pipeline.errors import SpecError
 from pipeline.plan import plan_sweep
 from pipeline.run import run_in_memory
-from pipeline.scene_registry import SCENES, Scene, analysis, register, unregister
+from pipeline.scene_registry import SCENES, scenes, unregister
 from pipeline.spec import parse_sweep
 from tests.test_spec import with_
 
 
 @pytest.fixture
 def toy_scene():
-    """A scene that reads only the deepest mean weight of each walled point, compared with the
-    exact stationary value: the whole of a new scene's code."""
-    register(Scene("toy_deepest_weight", "W at the deepest depth", frozenset({"depths"}),
-                   targets=("W_deep",), references=frozenset({"stationary"})))
-
-    @analysis("toy_deepest_weight")
-    def toy(ds):
-        r = SceneResult("toy_deepest_weight", "W at the deepest depth")
-        for L in ds.L.values:
-            p = ds.sel(lattice="chain", L=L, boundary="absorbing", q_dist="uniform", w0=1.0)
-            W = p.realisation_weight.dropna("depth_index", how="all").dropna("realisation", how="all")[:, -1]
-            r.rows.append(Row(f"W deepest (L={L})", float(W.mean()), float(W.std(ddof=1) / np.sqrt(W.size)),
-                              prediction=float(p.exact_saturation_weight), key="W_deep", flaggable=False))
-        return r
-
-    yield "toy_deepest_weight"
-    unregister("toy_deepest_weight")
+    """A new scene is one module (``tests/toy_scene.py``): importing it registers it."""
+    module = importlib.import_module("tests.toy_scene")
+    yield module.SCENE.name
+    unregister(module.SCENE.name)
+    sys.modules.pop("tests.toy_scene")
 
 
 def test_a_new_scene_is_validated_planned_and_analysed(toy_scene):
@@ -52,6 +42,13 @@ def test_a_new_scene_is_validated_planned_and_analysed(toy_scene):
 def test_unknown_scenes_are_refused_and_every_registered_scene_has_an_analysis():
     with pytest.raises(SpecError, match="scenes.fig7_spectrum: unknown scene"):
         parse_sweep(with_(scenes={"fig7_spectrum": {}}))
-    import pipeline.analysis.scenes  # noqa: F401 - attaches the analyses
+    import pipeline.analysis.scenes as package
 
-    assert len(SCENES) >= 7 and all(s.analyse is not None for s in SCENES.values())
+    assert len(scenes()) >= 7 and all(s.analyse is not None for s in SCENES.values())
+    # one module per scene, each declaring its own Scene
+    import pkgutil
+
+    modules = {m.name for m in pkgutil.iter_modules(package.__path__)} - {"result", "points", "quantities"}
+    assert modules == set(scenes()), "a scene without its module, or a module without its scene"
+    for name in modules:
+        assert getattr(importlib.import_module(f"pipeline.analysis.scenes.{name}"), "SCENE").name == name

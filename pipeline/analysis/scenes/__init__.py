@@ -1,0 +1,63 @@
+"""Scene analyses: dataset -> numbers, curves and fits for each figure and table of the paper.
+
+One module per scene (``fig1_mean_weight.py``, ...), each declaring its :class:`Scene` (what it
+reads, its boundaries, what the exact method gives it, its target quantities, its analysis) and
+registering it; every module of this package is imported here, so a new scene is one new
+module.  Shared pieces: :mod:`.result` (rows, curves, the flag rule), :mod:`.points` (dataset
+access), :mod:`.quantities` (stationary moments, widths, Janssen fits, laws in L).
+
+Reads the dataset only (variables and attributes); knows nothing of how it was produced.
+Every scene returns a :class:`SceneResult`; a scene whose data are missing says so in
+``missing`` instead of failing.  Uncertainties of fitted quantities come from a bootstrap over
+realisations (``B`` resamples, fixed seed) where per-realisation data exist.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import pkgutil
+
+import xarray as xr
+
+from ...scene_registry import SCENES
+from .points import PointData, points
+from .result import BOOTSTRAP, FLAG_SIGMAS, SEED, Curve, Row, SceneResult
+
+_SHARED = {"result", "points", "quantities"}
+for _module in pkgutil.iter_modules(__path__):
+    if _module.name not in _SHARED:
+        importlib.import_module(f"{__name__}.{_module.name}")
+
+__all__ = ["BOOTSTRAP", "FLAG_SIGMAS", "SEED", "Curve", "PointData", "Row", "SceneResult",
+           "achieved_errors", "analyse", "points"]
+
+
+def achieved_errors(ds: xr.Dataset, targets: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """The standard error each target quantity has reached in ``ds``: the largest over the rows
+    of the scene that carry that quantity's key (families and sizes); inf where not measurable."""
+    out: dict[str, dict[str, float]] = {}
+    for res in analyse(ds, list(targets)):
+        errs = {}
+        for key in targets[res.name]:
+            e = [row.error for row in res.rows if row.key == key]
+            errs[key] = max(e) if e and all(math.isfinite(x) for x in e) else math.inf
+        out[res.name] = errs
+    return out
+
+
+def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult]:
+    """Every scene's result on ``ds`` (default: the sweep's scenes, from its attributes); a scene
+    with no analysis, or whose analysis fails, is reported as missing and the others still run."""
+    names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(SCENES)
+    out = []
+    for name in names:
+        fn = SCENES[name].analyse if name in SCENES else None
+        if fn is None:
+            out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
+            continue
+        try:
+            out.append(fn(ds))
+        except Exception as e:  # a failing scene is reported, the others still render
+            out.append(SceneResult(name, name, missing=f"analysis failed: {type(e).__name__}: {e}"))
+    return out

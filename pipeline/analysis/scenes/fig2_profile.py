@@ -1,0 +1,146 @@
+"""Scene ``fig2_profile``: Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7).
+
+The whole scene in one module: its declaration (what it reads, its boundaries, what the exact
+method gives it, its target quantities) and its analysis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import xarray as xr
+
+from ...scene_registry import Scene, register
+from ..fits import Fit, fit_profile, fit_profile_bootstrap
+from .result import BOOTSTRAP, Curve, Row, SceneResult, _B
+from .points import PointData, _bootstrap_indices, _fam_label, _families, _points_with
+from .quantities import _profile_asymptote, _scale_words
+
+
+def _profile_fit(x, y, s, boot, yex) -> Fit:
+    f = fit_profile(x, y, s)
+    if boot is not None:
+        bc = fit_profile_bootstrap(x, boot, s)
+        f.errors = dict(zip(("a", "b", "c"), map(float, bc.std(axis=0, ddof=1))))
+        f.extra["error_method"] = "bootstrap"
+    else:
+        f.extra["error_method"] = "independent sites"
+    if yex is not None and np.all(np.isfinite(yex)):
+        f.extra["exact"] = fit_profile(x, yex, s)
+    return f
+
+
+def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper) -> None:
+    lower_bound = f.extra.get("error_method") == "independent sites"
+    for q in ("b", "c", "a"):
+        if exact is True:
+            value, err, pred = f[q], 0.0, None
+        elif exact == "mixed":  # some sizes exact, some Monte Carlo: no single error
+            value, err, pred = f[q], math.nan, None
+        else:
+            value, err = f[q], f.err(q)
+            pred = f.extra["exact"][q] if "exact" in f.extra else None
+        note = "" if pred is not None or exact else "no exact profile at this size (not flagged)"
+        r.rows.append(Row(f"{q} ({where})", value, err, pred, paper.get(q, ""), note,
+                          asymptotic=None if asym is None else asym[q], flaggable=not lower_bound, key=q))
+
+
+def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
+    """Points ``(x/L_s, <w>/L_s^2, se/L_s^2)`` of both parities, ``B`` bootstrap resamples of
+    ``<w>/L_s^2`` where per-realisation profiles are stored (else None), and the exact profile at
+    the same sites (None where the point has none).  ``exact``: the exact profile itself, with unit
+    weights in place of errors (equal-weight fits)."""
+    eprof = p.ds.exact_profile.values if "exact_profile" in p.ds else None
+    prof = eprof if exact else p.ds.profile.values
+    se = np.where(np.isfinite(prof), 1e-3 * np.nanmax(prof), np.nan) if exact else p.ds.profile_se.values
+    pos = p.ds.position.values  # parity, site, axis
+    Ls = p.scale_length
+    R = int(p.ds.n_realisations)
+    rp = None
+    if (not exact and "realisation_profile" in p.ds
+            and np.isfinite(p.ds.realisation_profile.values[0]).any()):
+        rp = p.ds.realisation_profile.values[:R]
+        idx = _bootstrap_indices(R, _B(B))
+    xs, ys, ss, bs, es = [], [], [], [], []
+    for par in range(prof.shape[0]):
+        ok = np.isfinite(prof[par]) & np.isfinite(pos[par, :, 0])
+        if not ok.any():
+            continue
+        if p.lattice == "disk":
+            x = np.hypot(pos[par, ok, 0], pos[par, ok, 1]) / Ls
+        elif int(p.ds.dimension) == 2:
+            # box: the row nearest the centre line y = L_w / 2
+            y = pos[par, :, 1]
+            ymid = y[ok][np.argmin(np.abs(y[ok] - p.span / 2))]
+            ok &= np.isclose(y, ymid)
+            x = pos[par, ok, 0] / Ls
+        else:
+            x = pos[par, ok, 0] / Ls
+        norm = Ls * Ls * p.w0
+        xs.append(x), ys.append(prof[par, ok] / norm), ss.append(se[par, ok] / norm)
+        es.append(eprof[par, ok] / norm if eprof is not None else np.full(x.size, np.nan))
+        if rp is not None:
+            sub = rp[:, par, ok] / norm
+            bs.append(np.stack([sub[i].mean(axis=0) for i in idx]))
+    x, y, s, ye = (np.concatenate(v) for v in (xs, ys, ss, es))
+    o = np.argsort(x)
+    boot = np.concatenate(bs, axis=1)[:, o] if bs else None
+    ye = ye[o] if np.all(np.isfinite(ye)) else None
+    return x[o], y[o], s[o], boot, ye
+
+
+def scene_fig2(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)")
+    pts = _points_with(ds, ("profile", "exact_profile"), r,
+                       "no absorbing point with a stationary profile (Monte Carlo or exact) in this dataset")
+    if pts is None:
+        return r
+    for key, fam in _families(pts).items():
+        curves, parts = [], []
+        lat = key[0]
+        paper = {"b": "3.91 ± 0.1", "c": "3.92 ± 0.1", "a": "0.02 ± 0.01"} if lat == "chain" else {}
+        asym = _profile_asymptote(fam[0])
+        for p in fam:
+            exact = p.method("fig2_profile") == "exact" or not p.has("profile")
+            x, y, s, boot, yex = _scaled_profile(p, exact=exact)
+            curves.append(Curve(f"L = {p.L}" + (" (exact)" if exact else ""), x, y, None if exact else s, L=p.L))
+            parts.append((x, y, s, boot, yex, exact))
+            f = _profile_fit(x, y, s, boot, None if exact else yex)
+            _profile_rows(r, f, exact, f"L = {p.L}", asym, paper)
+        X, Y, S = (np.concatenate([q[i] for q in parts]) for i in range(3))
+        all_exact = all(q[5] for q in parts)
+        boots = [q[3] for q in parts]
+        boot = np.concatenate(boots, axis=1) if all(b is not None for b in boots) else None
+        yexs = [q[4] for q in parts]
+        yex = np.concatenate(yexs) if all(v is not None for v in yexs) else None
+        f = _profile_fit(X, Y, S, boot, None if all_exact else yex)
+        _profile_rows(r, f, all_exact or (any(q[5] for q in parts) and "mixed"), "all L, collapse", asym, paper)
+        xx = np.linspace(0, 1, 200)
+        curves.append(Curve(f"fit a + b x - c x^2: a = {f['a']:.3f}, b = {f['b']:.3f}, c = {f['c']:.3f}",
+                            xx, f["a"] + f["b"] * xx - f["c"] * xx**2, style="fit"))
+        if asym is not None:
+            lab = ("continuum (eq. b6): " if lat != "disk" else "continuum (eq. b7): ") + \
+                f"{asym['a']:g} + {asym['b']:g} x - {asym['c']:g} x^2"
+            curves.append(Curve(lab, xx, asym["a"] + asym["b"] * xx - asym["c"] * xx**2, style="theory"))
+        how = (f"bootstrap over realisations ({BOOTSTRAP} resamples, each size resampled on its own)"
+               if f.extra["error_method"] == "bootstrap" else
+               "per-site errors treated as independent: a lower bound (neighbouring sites are correlated), "
+               "so these rows are not flagged")
+        r.notes.append(f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
+                       f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
+                       f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
+                       f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}.")
+        xl = "r / R_eff" if lat == "disk" else "x / L_w  (L_w = wall separation)"
+        r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
+                         "xscale": "linear", "yscale": "linear", "curves": curves})
+    r.reading = ("The stationary profiles of all sizes collapse in w/L_s^2 against x/L_s onto the parabola of "
+                 "eq. b6 (chain) or b7 (disk); since E[q] = 1/N the mean profile is exactly the fixed model's, "
+                 "4 x (L_w - x) w0 for the chain, so b = c = 4 and a = 0 exactly in these variables. The box's "
+                 "centre row is not a parabola (no closed form); its prediction is the exact profile's fit.")
+    return r
+
+
+SCENE = register(Scene(
+    "fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)",
+    frozenset({"profile"}), exact=frozenset({"stationary"}), targets=("a", "b", "c"), references=frozenset({"stationary"}),
+    analyse=scene_fig2))

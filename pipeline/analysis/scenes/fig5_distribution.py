@@ -1,0 +1,145 @@
+"""Scene ``fig5_distribution``: Distribution P(v) of the normalised weight.
+
+The whole scene in one module: its declaration (what it reads, its boundaries, what the exact
+method gives it, its target quantities) and its analysis."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import xarray as xr
+
+from ...scene_registry import Scene, register
+from ..fits import fit_tail, tail_with_bootstrap
+from scipy import stats as sps
+from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
+from .points import PointData, _fam_label, _families, _points_with
+
+
+def _beta_law_pdf(edges: np.ndarray, n: int, var_v: float) -> np.ndarray:
+    """Bin probabilities of one bead's ``v`` under ``v / n ~ Beta(a, b)`` with ``E v = 1`` and
+    ``Var v = var_v`` (``a + b = (n - 1) / var_v - 1``).  With the stationary variance
+    ``(n - 1) / (N alpha n + 1)`` this is the marginal of the finite layer's Dirichlet(N alpha, ...)
+    law (``sum v = n`` is conserved); with the exact variance at the window's depths it carries
+    the finite-depth correction to second order."""
+    s = (n - 1) / var_v - 1.0
+    return np.diff(sps.beta(s / n, s - s / n).cdf(edges / n))
+
+
+def _singular_exponent(d: int) -> float | None:
+    return 4.0 / 3.0 if d == 1 else None
+
+
+def _beads(p: PointData) -> int:
+    """Beads per layer of a periodic point (every layer alike)."""
+    pos = p.ds.position.values[0, :, 0]
+    return int(np.isfinite(pos).sum())
+
+
+def _gamma_shape_of(p: PointData) -> float | None:
+    """``N alpha``: the Gamma shape of the n -> infinity law of ``v`` (uniform: alpha = 1)."""
+    N = int(p.ds.neighbours)
+    if p.q_dist == "uniform":
+        return float(N)
+    m = re.fullmatch(r"dirichlet\(([^)]+)\)", p.q_dist)
+    return N * float(m.group(1)) if m else None
+
+
+def scene_fig5(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult("fig5_distribution", "Distribution P(v) of the normalised weight")
+    pts = _points_with(ds, ("pdf",), r, "no histogram in this dataset", None)
+    if pts is None:
+        return r
+    v = ds.v.values
+    edges = ds.v_edge.values
+    used_beta = used_power = False
+    for key, fam in _families(pts).items():
+        curves = []
+        lat, b, q, w0 = key
+        for p in fam:
+            pdf, se = p.ds.pdf.values, p.ds.pdf_se.values
+            ok = pdf > 0
+            curves.append(Curve(f"L = {p.L}", v[ok], pdf[ok], se[ok], L=p.L))
+            counts = p.ds.histogram_counts.values.astype(float)
+            R = int(p.ds.n_realisations)
+            rc = p.ds.realisation_histogram.values[:R] if "realisation_histogram" in p.ds else None
+            mean_v = float(np.sum(v * pdf) / np.sum(pdf))
+            populated = np.nonzero(counts >= 25)[0]
+            v_hi = float(v[populated[-1]]) if populated.size else float(v[-1])
+            singular = q == "singular"
+            law = "power" if singular else "exponential"
+            v_lo = 2.0 * (edges[1] - edges[0]) if singular else 2.0 * mean_v
+            name = "tau" if singular else "lambda"
+            try:
+                if rc is not None and np.any(rc):
+                    f = tail_with_bootstrap(v, rc, v_lo, v_hi, BOOTSTRAP, SEED, law)
+                    flaggable = True
+                else:  # datasets written before per-realisation counts: Poisson errors, a lower bound
+                    f = fit_tail(v, counts, v_lo, v_hi, law)
+                    flaggable = False
+            except ValueError as e:
+                r.notes.append(f"{_fam_label(key)}, L = {p.L}: no tail fit ({e})")
+                continue
+            total = counts.sum() + float(p.ds.histogram_outside.values.sum())
+            pred = asym = None
+            note = f"v in [{f.extra['v_min']:.2f}, {f.extra['v_max']:.2f}]; {f.extra['error_method']}"
+            if singular:
+                asym = _singular_exponent(int(p.ds.dimension))
+                used_power = True
+                note += ("; singular q: a river network, P(w) ~ w^-tau (Coppersmith et al. 1996; tau = 4/3 in "
+                         "1+1 dimensions); no exact finite-size value (not flagged)")
+            elif b == "periodic":
+                k = _gamma_shape_of(p)
+                var_v = p.scalar("exact_periodic_v_variance")
+                n = _beads(p)
+                if var_v is not None and k is not None:
+                    exp_counts = total * _beta_law_pdf(edges, n, var_v)
+                    pred = fit_tail(v, exp_counts, v_lo, v_hi, law)["lambda"]
+                    used_beta = True
+                    note += (f"; prediction: the finite layer's Beta law (n = {n}, exact Var v = {var_v:.5f} "
+                             f"at the window's depths) fitted the same way")
+                if k is not None:
+                    gamma_counts = total * np.diff(sps.gamma(k, scale=1 / k).cdf(edges))
+                    asym = fit_tail(v, gamma_counts, v_lo, v_hi, law)["lambda"]
+                    note += f"; L -> infinity: Gamma({k:g}) fitted the same way"
+            else:
+                note += "; absorbing walls: no known law for P(v) (not flagged)"
+            r.rows.append(Row(f"tail {'exponent tau' if singular else 'rate lambda'} ({b}, L = {p.L})",
+                              f[name], f.err(name), pred, note=note, asymptotic=asym, flaggable=flaggable,
+                              key="tail_rate"))
+            vv = np.linspace(f.extra["v_min"], f.extra["v_max"], 50)
+            yy = np.exp(f["c"] - f[name] * (np.log(vv) if singular else vv)) / (total * (edges[1] - edges[0]))
+            curves.append(Curve(f"{law} fit, L = {p.L}: {name} = {f[name]:.2f}", vv, yy, L=p.L, style="fit"))
+        if b == "periodic" and q != "singular" and fam:
+            k = _gamma_shape_of(fam[0])
+            if k is not None:
+                vv = np.linspace(1e-3, v[-1], 300)
+                curves.append(Curve(f"L -> infinity: Gamma({k:g}) law" + (" = 4 v exp(-2v)" if k == 2 else ""),
+                                    vv, sps.gamma(k, scale=1 / k).pdf(vv), style="theory"))
+        xl = "v = w / (w0 (t + 1))" if b == "periodic" else "v = w / (w0 L^2)"
+        r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "P(v)", "xscale": "linear",
+                         "yscale": "log", "curves": curves})
+    r.notes.append("Tail fit: Poisson maximum likelihood over the bins (not least squares on log counts), exponential "
+                   "over v from twice the mean of v to the last bin with >= 25 counts (singular q: a power law from "
+                   "the second bin); errors: bootstrap over realisations, whose beads and window layers are "
+                   "correlated (the Poisson error, which treats them as independent, is far too small).")
+    if used_beta:
+        r.notes.append("Periodic walls conserve sum_i v_i = n, so one bead's v is not Gamma-distributed at finite n: "
+                       "the stationary law of the weightless layer is Dirichlet(N alpha, ...), whose marginal is "
+                       "v / n ~ Beta(N alpha, N alpha (n - 1)) (uniform q: alpha = 1). The prediction uses that Beta "
+                       "shape with the exact Var v at the window's depths (pipeline.model.exact."
+                       "periodic_local_variance); Gamma(N alpha) is the n -> infinity limit.")
+    r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v. With periodic "
+                 "walls P(v) of v = w/(t+1) follows the finite layer's Beta (Dirichlet-marginal) law, which tends "
+                 "to Gamma(N) = 4 v exp(-2v) (N = 2) as L grows."
+                 + (" Singular fractions build a river network: P(v) is a power law, not an exponential."
+                    if used_power else ""))
+    return r
+
+
+SCENE = register(Scene(
+    "fig5_distribution", "Distribution P(v) of the normalised weight",
+    frozenset({"histogram"}), boundaries=frozenset({"absorbing", "periodic"}), targets=("tail_rate",),
+    references=frozenset({"periodic_v"}), no_exact_because="P(v) needs Monte Carlo",
+    analyse=scene_fig5))

@@ -1,0 +1,138 @@
+"""Dataset access for the scenes: one :class:`PointData` per simulated point, grouped in families."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from .result import SEED, SceneResult, _B
+
+
+@dataclass
+class PointData:
+    lattice: str
+    L: int
+    boundary: str
+    q_dist: str
+    w0: float
+    ds: xr.Dataset  # the point's slice
+
+    @property
+    def span(self) -> float:
+        return float(self.ds.wall_span)
+
+    @property
+    def scale_length(self) -> float:
+        """``L_s``: wall span (chain, box) or effective radius ``R_eff`` (disk), the one length every
+        scene scales by (``Lattice.scale_length``)."""
+        if "scale_length" in self.ds and np.isfinite(self.ds.scale_length):
+            return float(self.ds.scale_length)
+        return self.span / 2 if self.lattice == "disk" else self.span
+
+    def scalar(self, var: str) -> float | None:
+        """A scalar variable of the point, or None where absent or not finite."""
+        if var not in self.ds:
+            return None
+        v = float(self.ds[var])
+        return v if math.isfinite(v) else None
+
+    def exact_at(self, var: str, t: np.ndarray) -> np.ndarray | None:
+        """A depth-resolved exact variable at depths ``t`` (None unless every depth has it)."""
+        te, ve = self.exact(var)
+        if not te.size:
+            return None
+        idx = np.searchsorted(te, t)
+        idx = np.minimum(idx, te.size - 1)
+        if not np.all(te[idx] == t):
+            return None
+        return ve[idx]
+
+    def depths(self) -> tuple[np.ndarray, np.ndarray]:
+        t = self.ds.depth.values
+        ok = np.isfinite(t)
+        return t[ok], ok
+
+    def realisation_weight(self) -> np.ndarray:
+        t, ok = self.depths()
+        R = int(self.ds.n_realisations)
+        if "realisation_weight" not in self.ds:
+            return np.zeros((0, t.size))
+        return self.ds.realisation_weight.values[:R][:, ok]
+
+    def mc(self) -> tuple[np.ndarray, np.ndarray]:
+        """Depths and per-realisation ``W_r(t)`` where Monte Carlo recorded them."""
+        t, _ = self.depths()
+        Wr = self.realisation_weight()
+        good = np.all(np.isfinite(Wr), axis=0) if Wr.shape[0] else np.zeros(t.size, bool)
+        return t[good], Wr[:, good]
+
+    def exact(self, var: str) -> tuple[np.ndarray, np.ndarray]:
+        """Depths and values of a depth-resolved exact variable where present."""
+        t = self.ds.depth.values
+        v = self.ds[var].values if var in self.ds else np.full(t.shape, np.nan)
+        ok = np.isfinite(t) & np.isfinite(v)
+        return t[ok], v[ok]
+
+    def has(self, var: str) -> bool:
+        """Whether the point carries any finite value of ``var``."""
+        return var in self.ds and bool(np.any(np.isfinite(self.ds[var].values)))
+
+    def method(self, scene: str) -> str:
+        """The method the planner chose for ``scene`` at this point (``scene_method``)."""
+        if "scene_method" in self.ds and scene in self.ds.scene.values:
+            m = str(self.ds.scene_method.sel(scene=scene).values)
+            if m:
+                return m
+        return "monte_carlo"
+
+    def window_mask(self, t: np.ndarray) -> np.ndarray:
+        if "window_start" not in self.ds:
+            return np.zeros(t.shape, bool)
+        a, b = float(self.ds.window_start), float(self.ds.window_stop)
+        return (t >= a) & (t < b)
+
+
+def points(ds: xr.Dataset, boundary: str | None = None) -> list[PointData]:
+    out = []
+    for lat in ds.lattice.values:
+        for L in ds.L.values:
+            for b in ds.boundary.values:
+                if boundary is not None and b != boundary:
+                    continue
+                for q in ds.q_dist.values:
+                    for w0 in ds.w0.values:
+                        p = ds.sel(lattice=lat, L=L, boundary=b, q_dist=q, w0=w0)
+                        exact = any(v.startswith("exact_") and np.any(np.isfinite(p[v].values))
+                                    for v in p.data_vars)
+                        if int(p.n_realisations) > 0 or exact:
+                            out.append(PointData(str(lat), int(L), str(b), str(q), float(w0), p))
+    return out
+
+
+def _families(pts: list[PointData]) -> dict[tuple, list[PointData]]:
+    fam: dict[tuple, list[PointData]] = {}
+    for p in pts:
+        fam.setdefault((p.lattice, p.boundary, p.q_dist, p.w0), []).append(p)
+    return {k: sorted(v, key=lambda p: p.L) for k, v in fam.items()}
+
+
+def _fam_label(key) -> str:
+    lat, b, q, w0 = key
+    return f"{lat}, {b}, q: {q}, w0 = {w0:g}"
+
+
+def _points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, missing: str,
+                 boundary: str | None = "absorbing"):
+    """The points that carry any of ``variables``; none: ``r.missing`` says so, ``None`` is returned."""
+    pts = [p for p in points(ds, boundary) if any(p.has(v) for v in variables)]
+    if not pts:
+        r.missing = missing
+        return None
+    return pts
+
+
+def _bootstrap_indices(R: int, B: int | None = None, seed: int = SEED) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, R, size=(_B(B), R))

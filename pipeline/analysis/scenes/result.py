@@ -1,0 +1,82 @@
+"""What a scene returns: display rows and curves beside structured quantities (``Row.key``), and the flag rule."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+
+BOOTSTRAP = 200
+
+
+SEED = 12345
+
+
+FLAG_SIGMAS = 3.0
+
+
+def _B(B: int | None) -> int:
+    return BOOTSTRAP if B is None else B
+
+
+@dataclass
+class Curve:
+    label: str
+    x: np.ndarray
+    y: np.ndarray
+    err: np.ndarray | None = None
+    L: int | None = None
+    style: str = "data"  # data | fit | theory
+    group: str | None = None  # colour key where not L (e.g. the model of a comparison)
+
+
+@dataclass
+class Row:
+    """A table row: ``quantity``, measured value +- error and what it is compared with.
+
+    ``prediction``: the exact value at the point's own size, depths, window and fit protocol (the
+    exact-moment method or a closed form at finite size); the deviation and the flag compare with
+    it alone.  ``asymptotic``: the law as L -> infinity (a finite-size gap to it is a reading,
+    never a flag).  ``paper``: the paper's number.  ``systematic``: a protocol systematic (e.g.
+    the spread of a fit over windows), shown beside the statistical error.  ``flaggable``: False
+    where the error is known to be a lower bound.  ``key``: the quantity's name for accuracy
+    targets (``b``, ``zeta``, ``tail_rate``, ...).
+    """
+
+    quantity: str
+    value: float
+    error: float
+    prediction: float | None = None
+    paper: str = ""
+    note: str = ""
+    asymptotic: float | None = None
+    systematic: float | None = None
+    flaggable: bool = True
+    key: str = ""
+
+    @property
+    def deviation(self) -> float | None:
+        if (self.prediction is None or not math.isfinite(self.prediction) or not (self.error > 0)
+                or not math.isfinite(self.value)):
+            return None
+        return (self.value - self.prediction) / self.error
+
+    @property
+    def flagged(self) -> bool:
+        d = self.deviation
+        return self.flaggable and d is not None and abs(d) > FLAG_SIGMAS
+
+
+@dataclass
+class SceneResult:
+    name: str
+    title: str
+    missing: str | None = None
+    panels: list[dict] = field(default_factory=list)  # {"title", "xlabel", "ylabel", "xscale", "yscale", "curves"}
+    rows: list[Row] = field(default_factory=list)
+    reading: str = ""
+    notes: list[str] = field(default_factory=list)
+    per_L: list[dict] = field(default_factory=list)  # a table of per-size values (table_scaling)
