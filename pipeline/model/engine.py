@@ -293,10 +293,12 @@ def simulate(
         hc = np.zeros((n_bins + 2, BLOCK), dtype=np.int64)
         status, depth = kernel.call_run_block(
             w, nxt, lattice.targets, lattice.n_active, w0c, q_dist.code, q_dist.kernel_alpha,
-            lattice.N, s, depth_max, rec, rm, ra, rr, prof, pw, pw2, win[0], win[1],
-            int(obs.window_stride), ww, wwc, ww2, ww2c, wc, hist is not None, hist.lo if hist else 0.0,
-            hist.n_bins / (hist.hi - hist.lo) if hist else 1.0, hist.scale if hist else 1.0,
-            bool(hist.per_depth) if hist else False, hc,
+            lattice.N, s, depth_max,
+            kernel.Records(rec, rm, ra, rr), kernel.ProfileSums(prof, pw, pw2),
+            kernel.WindowSums(win[0], win[1], int(obs.window_stride), ww, wwc, ww2, ww2c, wc),
+            kernel.HistogramBins(hist is not None, hist.lo if hist else 0.0,
+                                 hist.n_bins / (hist.hi - hist.lo) if hist else 1.0,
+                                 hist.scale if hist else 1.0, bool(hist.per_depth) if hist else False, hc),
         )
         w = w.reshape(n + 1, BLOCK)
         if status != STATUS_OK:

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
 
+from typing import NamedTuple
+
 import numpy as np
 from llvmlite import ir as llvm_ir
 from numba import literally, njit, typeof, types
@@ -648,21 +650,56 @@ def _step_layer(w, nxt, q, targets, p, n_src, n_dst, w0, s, dist, alpha, N, scra
             nxt[tl + _U(l0)] += q[last + _U(l0)]
 
 
+class Records(NamedTuple):
+    """Per-realisation records at ``depths`` (sorted int64): ``mean`` (each realisation's spatial
+    mean weight ``W_r(t)``, eq. c1), ``absorbed`` (cumulative absorbed weight), ``residual``
+    (relative conservation residual ``(sum_i w_i + absorbed - injected) / injected``), all
+    ``(len(depths), BLOCK)`` float64, written."""
+    depths: np.ndarray
+    mean: np.ndarray
+    absorbed: np.ndarray
+    residual: np.ndarray
+
+
+class ProfileSums(NamedTuple):
+    """At ``depths`` (sorted), ``w_i`` and ``w_i^2`` are *added* to ``w, w2`` ``(len, n BLOCK)``."""
+    depths: np.ndarray
+    w: np.ndarray
+    w2: np.ndarray
+
+
+class WindowSums(NamedTuple):
+    """The stationary window ``[start, stop)``: every ``stride``-th layer, by parity ``p``,
+    ``w_i`` and ``w_i^2`` are added to ``w[p], w2[p]`` ``(P, n BLOCK)`` (Kahan-compensated, carries
+    ``wc, w2c``) and ``count[p]`` (int64) counts the layers."""
+    start: int
+    stop: int
+    stride: int
+    w: np.ndarray
+    wc: np.ndarray
+    w2: np.ndarray
+    w2c: np.ndarray
+    count: np.ndarray
+
+
+class HistogramBins(NamedTuple):
+    """If ``on``, each window layer's ``v = w scale / (t + 1 if per_depth else 1)`` is binned
+    uniformly from ``lo`` (``inv_width`` bins per unit of ``v``) into ``counts``
+    ``(n_bins + 2, BLOCK)`` int64 (row 0 underflow, last row overflow)."""
+    on: bool
+    lo: float
+    inv_width: float
+    scale: float
+    per_depth: bool
+    counts: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def run_block(
-    w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max,
-    rec_depths, rec_mean, rec_absorbed, rec_residual,
-    prof_depths, prof_w, prof_w2,
-    win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
-    hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts,
-):
+def run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram):
     """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max`` (see
     :func:`_run_block`); compiled once per (q-distribution, N, dtype), each cached on disk."""
-    return _run_block(
-        w, nxt, targets, n_active, w0, literally(dist), alpha, literally(N), s, depth_max,
-        rec_depths, rec_mean, rec_absorbed, rec_residual, prof_depths, prof_w, prof_w2,
-        win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
-        hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts)
+    return _run_block(w, nxt, targets, n_active, w0, literally(dist), alpha, literally(N), s, depth_max,
+                      records, profile, window, histogram)
 
 
 _SPECIALISED: dict = {}
@@ -690,14 +727,8 @@ def call_run_block(*args):
 
 
 @njit(nogil=True)
-def _run_block(
-    w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max,
-    rec_depths, rec_mean, rec_absorbed, rec_residual,
-    prof_depths, prof_w, prof_w2,
-    win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count,
-    hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts,
-):
-    """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max``.
+def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram):
+    """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max`` (eqs. 1-2).
 
     Arrays are flat, ``site * BLOCK + lane`` (``n`` = lattice sites, site ``n`` the wall):
 
@@ -705,21 +736,16 @@ def _run_block(
     - ``w, nxt``: ``(n + 1) B`` state (float64 or float32); ``w`` holds the top layer on entry
       and the layer at ``depth_max`` on exit (``nxt`` is scratch).
     - ``s``: ``4 B`` uint64 generator states, advanced in place.
-    - ``rec_depths`` (sorted): depths at which ``rec_mean`` (each realisation's spatial mean
-      weight ``W_r(t)``, eq. c1), ``rec_absorbed`` (cumulative absorbed weight) and
-      ``rec_residual`` (relative conservation residual ``(sum_i w_i + absorbed - injected) /
-      injected``), all ``(len, B)`` float64, are written.
-    - ``prof_depths`` (sorted): depths at which ``w_i`` and ``w_i^2`` are *added* to
-      ``prof_w, prof_w2`` ``(len, n B)``.
-    - window ``[win_start, win_stop)``: for every ``win_stride``-th layer, by parity ``p``, ``w_i`` and ``w_i^2`` are
-      added to ``win_w[p], win_w2[p]`` (``(P, n B)``, Kahan-compensated with carries ``win_wc,
-      win_w2c``) and ``win_count[p]`` counts the layers; if ``hist_on``, ``v = w hist_scale /
-      (t + 1 if hist_per_depth else 1)`` is binned uniformly from ``hist_lo`` into
-      ``hist_counts`` ``(n_bins + 2, B)`` int64 (row 0 underflow, last row overflow).
+    - ``records`` (:class:`Records`), ``profile`` (:class:`ProfileSums`), ``window``
+      (:class:`WindowSums`), ``histogram`` (:class:`HistogramBins`): what is recorded, and where.
 
     Returns ``(status, depth)``: ``STATUS_NONFINITE`` and the first recorded depth at which a
     lane's total weight was not finite.
     """
+    rec_depths, rec_mean, rec_absorbed, rec_residual = records
+    prof_depths, prof_w, prof_w2 = profile
+    win_start, win_stop, win_stride, win_w, win_wc, win_w2, win_w2c, win_count = window
+    hist_on, hist_lo, hist_inv_width, hist_scale, hist_per_depth, hist_counts = histogram
     n_par = targets.shape[0]
     n_bins = hist_counts.shape[0] - 2
     q = np.empty(N * BLOCK, dtype=w.dtype)
