@@ -90,7 +90,7 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     """
     from . import provenance
     from .cluster import connect
-    from .run import accuracy_rounds, run_in_memory, run_plan, run_to_targets
+    from .run import accuracy_rounds, run_in_memory
 
     sweep, text = resolve_sweep(spec)
     plan = plan_sweep(sweep)
@@ -101,9 +101,8 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
         scheduler = "sync" if out is None else "local"
     _check_scheduler(scheduler)
     if out is not None:
-        kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
-                  replace=replace, command=call)
-        res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, log=log, **kw)
+        res = run_sweep_to_folder(spec, out, scheduler=scheduler, progress=progress, workers=workers,
+                                  memory_limit=memory_limit, replace=replace, log=log, command=call)
         with xr.open_dataset(res.dataset_path) as ds:
             return ds.load()
     client, own = None, None
@@ -136,6 +135,28 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
             if own is not None:
                 own.close()
     return ds
+
+
+def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool = False,
+                        workers: int | None = None, memory_limit: str | None = None, replace: bool = False,
+                        lost_timeout: float | None = None, log=None, command: str | None = None):
+    """Run a sweep into ``out`` (resumable task files and ``<out>/<name>/dataset.nc``) and say
+    what happened: the :class:`~pipeline.run.SweepResult` (tasks run and reused, failures, CPU
+    and wall time, the dataset's path).  :func:`run_sweep` with ``out`` and the command line's
+    ``sweep`` both come here.  Parameters as :func:`run_sweep`; ``lost_timeout``: seconds
+    without a scheduler or workers before :class:`~pipeline.errors.SchedulerLost`; ``command``:
+    what the dataset's ``history`` records."""
+    from .run import LOST_TIMEOUT, run_plan, run_to_targets
+
+    sweep, text = resolve_sweep(spec)
+    plan = plan_sweep(sweep)
+    _check_scheduler(scheduler)
+    command = command or _call("run_sweep_to_folder", spec=str(spec) if isinstance(spec, (str, Path))
+                               else type(spec).__name__, out=str(out), scheduler=_scheduler_label(scheduler))
+    kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
+              lost_timeout=LOST_TIMEOUT if lost_timeout is None else lost_timeout, replace=replace,
+              command=command, log=log or (lambda *_: None))
+    return (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
 
 
 def _scheduler_label(scheduler) -> str | None:

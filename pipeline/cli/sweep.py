@@ -7,10 +7,10 @@ import math
 import sys
 from pathlib import Path
 
-from ..errors import ExitStatus, InputError, PlanError, SchedulerLost, SweepBusy
+from ..errors import ExitStatus, InputError, OutputWriteError, SchedulerLost, SweepBusy, exit_status
 from ..execute import calibrate
 from ..plan import Plan, plan_sweep
-from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, connect, run_plan, run_to_targets
+from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, connect
 from ..spec import load_sweep
 
 EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
@@ -52,10 +52,11 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   lost_timeout: float = LOST_TIMEOUT, replace: bool = False) -> int:
     """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
+    from ..api import run_sweep_to_folder
     from ..inputs import positive_float, positive_int, writable_dir
 
     try:
-        sweep, text = load_sweep(path)
+        sweep, _ = load_sweep(path)
         plan = plan_sweep(sweep)
         if workers is not None:
             positive_int(workers, "--workers", maximum=1024)
@@ -67,32 +68,24 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
             writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
         if scheduler not in (None, "sync", "local") and not dry_run:  # before anything is written
             connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
-    except (InputError, PlanError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_INVALID
-    except SchedulerLost as e:
-        print(f"error: {e}; nothing was run or written", file=sys.stderr)
-        return EXIT_SCHEDULER
+    except (InputError, SchedulerLost) as e:
+        return _refused(e, "; nothing was run or written" if isinstance(e, SchedulerLost) else "")
     if dry_run:
         print(describe_plan(plan, calibrate(plan)))
         return EXIT_OK
-    kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
-              lost_timeout=lost_timeout, replace=replace, command=f"python -m pipeline sweep {path}")
     try:
-        res = (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
-    except (InputError, PlanError) as e:  # e.g. the folder holds another version's dataset
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_INVALID
-    except SweepBusy as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_BUSY
-    except SchedulerLost as e:
-        print(f"error: {e}; the finished task files under {Path(out) / sweep.name} are kept, and a rerun "
-              f"(with a reachable scheduler) resumes from them", file=sys.stderr)
-        return EXIT_SCHEDULER
-    except OSError as e:
-        print(f"error: cannot write the sweep's output under {out}: {e}", file=sys.stderr)
-        return EXIT_IO
+        res = run_sweep_to_folder(path, out, scheduler=scheduler or "local", progress=progress,
+                                  workers=workers, memory_limit=memory_limit, replace=replace,
+                                  lost_timeout=lost_timeout, log=print,
+                                  command=f"python -m pipeline sweep {path}")
+    except (InputError, SweepBusy, SchedulerLost, OSError) as e:
+        # InputError: e.g. the folder holds another version's dataset
+        if isinstance(e, SchedulerLost):
+            return _refused(e, f"; the finished task files under {Path(out) / sweep.name} are kept, and a "
+                               f"rerun (with a reachable scheduler) resumes from them")
+        if isinstance(e, OSError) and not isinstance(e, OutputWriteError):
+            return _refused(OSError(f"cannot write the sweep's output under {out}: {e}"))
+        return _refused(e)
     print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
           f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
     status = EXIT_OK
@@ -113,10 +106,15 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         try:
             index = make_report(res.dataset_path, rdir)
         except OSError as e:
-            print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
-            return EXIT_IO
+            return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
         print(f"report: {index}")
     return status
+
+
+def _refused(e: Exception, hint: str = "") -> int:
+    """One line on stderr, and the exit status :func:`pipeline.errors.exit_status` gives ``e``."""
+    print(f"error: {e}{hint}", file=sys.stderr)
+    return int(exit_status(e))
 
 
 def _check_memory_limit(value: str) -> None:
