@@ -46,6 +46,12 @@ class SweepResult:
     cpu_seconds: float = 0.0
     site_updates: float = 0.0
 
+    def record(self, info: dict) -> None:
+        """Count one task computed (``info``: what :func:`execute_task` returned)."""
+        self.ran += 1
+        self.cpu_seconds += info["cpu_seconds"]
+        self.site_updates += info.get("site_updates", 0)
+
 
 def _timed(job):
     """``(result, CPU-seconds)`` of ``fn(task)`` where it runs."""
@@ -236,21 +242,27 @@ def _previous_attrs(path: Path, sweep) -> dict | None:
             attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
     except OSError:
         return None  # unreadable: it is rebuilt
-    h = attrs.get("sweep_hash") or (_text_hash(attrs["sweep_yaml"], sweep) if "sweep_yaml" in attrs else None)
+    h = attrs.get("sweep_hash") or (_text_hash(str(attrs["sweep_yaml"])) if "sweep_yaml" in attrs else None)
     return {"sweep_hash": h, "history": str(attrs.get("history", ""))}
 
 
-def _text_hash(sweep_text: str, sweep) -> str:
+def _text_hash(sweep_text: str, sweep=None) -> str:
     """The sweep hash of the file the user ran (an accuracy-driven run changes the
-    realisations between rounds; the dataset still belongs to that file)."""
+    realisations between rounds; the dataset still belongs to that file).  A stored text that no
+    longer parses (an older version's field, say) is a version of its own: ``unparsed-`` and the
+    hash of the text, which matches no current sweep."""
+    import hashlib
+
     import yaml
 
     from .spec import SpecError, parse_sweep, sweep_hash
 
     try:
         return sweep_hash(parse_sweep(yaml.safe_load(sweep_text)))
-    except (SpecError, yaml.YAMLError, TypeError):
-        return sweep_hash(sweep)
+    except (SpecError, yaml.YAMLError, TypeError, AttributeError):
+        if sweep is not None:  # the text being run was validated; only stored texts can fail
+            return sweep_hash(sweep)
+        return "unparsed-" + hashlib.sha256(sweep_text.encode()).hexdigest()[:16]
 
 
 def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
@@ -282,7 +294,6 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
                         for t in exact_todo})
         with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
                   dynamic_ncols=True, mininterval=0.5) as bar:
-            done_updates = 0.0
             t0 = time.perf_counter()
             where = scheduler if isinstance(scheduler, str) and scheduler != "local" else "the cluster"
             for fut, info in _completed(client, futures, where, lost_timeout):
@@ -298,11 +309,8 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
                         tb = ""
                     result.failures.append(Failure(task, msg, tb))
                 else:
-                    result.ran += 1
-                    result.cpu_seconds += info["cpu_seconds"]
-                    done_updates += info.get("site_updates", 0)
-                    result.site_updates += info.get("site_updates", 0)
-                rate = done_updates / max(time.perf_counter() - t0, 1e-9)
+                    result.record(info)
+                rate = result.site_updates / max(time.perf_counter() - t0, 1e-9)
                 bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
                 bar.update(1)
     except KeyboardInterrupt:
@@ -334,9 +342,7 @@ def _compute_here(todo, exact_todo, task_dir: Path, exact_dir: Path, result: Swe
             except Exception as e:  # noqa: BLE001 - reported with the task's parameters
                 result.failures.append(Failure(task, f"{type(e).__name__}: {e}", traceback.format_exc()))
                 continue
-            result.ran += 1
-            result.cpu_seconds += info["cpu_seconds"]
-            result.site_updates += info.get("site_updates", 0)
+            result.record(info)
     except KeyboardInterrupt:
         raise SweepInterrupted(int(signal.SIGINT), sum(f.exists() for f in files), len(files)) from None
     except Terminated as e:

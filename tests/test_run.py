@@ -245,3 +245,18 @@ def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
     assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
     read_exact(exact_dir / b.filename, b.hash)  # rewritten with its own hash
     xr.testing.assert_equal(first, _data_vars(out / "tiny" / "dataset.nc"))
+
+
+def test_a_stored_sweep_text_that_no_longer_parses_is_another_version(tmp_path):
+    """A dataset without a sweep hash whose stored YAML does not parse (an older version's
+    field) belongs to no current sweep: refused, not silently taken for this one."""
+    from pipeline.run import _previous_attrs, _text_hash
+    from pipeline.spec import load_sweep
+
+    sweep, text = load_sweep(TINY)
+    path = tmp_path / "dataset.nc"
+    xr.Dataset(attrs={"sweep_yaml": text.replace("scenes:", "scenes_of_2025:"), "history": "old"}).to_netcdf(path)
+    stored = _previous_attrs(path, sweep)["sweep_hash"]
+    assert stored.startswith("unparsed-") and stored != _text_hash(text, sweep)
+    xr.Dataset(attrs={"sweep_yaml": text, "history": "same"}).to_netcdf(path)
+    assert _previous_attrs(path, sweep)["sweep_hash"] == _text_hash(text, sweep)
