@@ -32,7 +32,7 @@ def _spec(**changes):
 def test_continuum_and_qmodel_share_one_dataset_and_the_comparison_scene(tmp_path):
     f = tmp_path / "cont.yaml"
     f.write_text(yaml.safe_dump(_spec()))
-    assert sweep_command(str(f), out=str(tmp_path / "d"), workers=1, report=True,
+    assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=True,
                          report_dir=str(tmp_path / "rep"), progress=False) == EXIT_OK
     ds = xr.open_dataset(tmp_path / "d" / "cont" / "dataset.nc")
     labels = list(ds.q_dist.values)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from pipeline.analysis.scenes import analyse
-from pipeline.cli.sweep import sweep_command
+import pipeline
+from pipeline.store import write_netcdf
 
 ROOT = Path(__file__).parents[2]
 SCENES = ["fig1_mean_weight", "fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling"]
@@ -31,10 +32,11 @@ class _Collect(HTMLParser):
 
 @pytest.fixture(scope="module")
 def smoke_report(tmp_path_factory):
+    """The smoke sweep built in memory, in this process (no Dask), its dataset file and report."""
     tmp = tmp_path_factory.mktemp("smoke")
-    status = sweep_command(str(ROOT / "sweeps" / "smoke.yaml"), out=str(tmp / "data"), workers=2,
-                           report=True, report_dir=str(tmp / "report"), progress=False)
-    assert status == 0
+    ds = pipeline.run_sweep(ROOT / "sweeps" / "smoke.yaml")
+    write_netcdf(ds, tmp / "data" / "smoke" / "dataset.nc")
+    pipeline.report(ds, tmp / "report")
     return tmp
 
 
