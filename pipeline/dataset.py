@@ -368,6 +368,34 @@ def combine(datasets) -> xr.Dataset:
     return out
 
 
+def content_digest(ds: xr.Dataset) -> str:
+    """SHA-256 (hex) of a dataset's content: every variable's name, dims, dtype, values and
+    attributes, and the global attributes (the same numbers give the same digest, whether the
+    dataset was built in memory or read from its file)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(map(str, ds.variables)):
+        v = ds.variables[name]
+        a = np.asarray(v.values)
+        if a.dtype.kind in "OUS":  # strings: stored as char arrays, read back as str or bytes
+            a = np.array([x.decode() if isinstance(x, bytes) else str(x) for x in a.ravel()], dtype="U").reshape(a.shape)
+        h.update(json.dumps([name, list(v.dims), a.dtype.str, list(a.shape)]).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+        h.update(_attrs_json(v.attrs))
+    h.update(_attrs_json(ds.attrs))
+    return h.hexdigest()
+
+
+def _attrs_json(attrs: dict) -> bytes:
+    """Attributes as JSON, numpy scalars and arrays as Python numbers and lists (a file gives
+    back ``numpy.int64(7)`` for an attribute written as ``7``)."""
+    def plain(x):
+        return x.tolist() if isinstance(x, (np.ndarray, np.generic)) else str(x)
+    return json.dumps({str(k): plain(v) if isinstance(v, (np.ndarray, np.generic)) else v
+                       for k, v in attrs.items()}, sort_keys=True, default=plain).encode()
+
+
 def _task_files(folder: Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():

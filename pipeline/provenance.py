@@ -33,6 +33,21 @@ def git_commit() -> str:
         return "unknown"
 
 
+@lru_cache(maxsize=1)
+def code_hash() -> str:
+    """SHA-256 (first 16 hex digits) of the package's own source (every ``.py`` file and
+    ``units.txt``): what decides whether a stored dataset or report is still the one this code
+    would write (a change anywhere rebuilds them; a ``-dirty`` commit cannot tell)."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256(__version__.encode())
+    for f in sorted([*root.rglob("*.py"), root / "units.txt"]):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 @lru_cache(maxsize=1)  # once per process: every task file records them
 def library_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}

@@ -45,6 +45,7 @@ class SweepResult:
     wall_seconds: float = 0.0
     cpu_seconds: float = 0.0
     site_updates: float = 0.0
+    up_to_date: bool = False  # the dataset was already this plan's, built by this code: untouched
 
     def record(self, info: dict) -> None:
         """Count one task computed (``info``: what :func:`execute_task` returned)."""
@@ -133,6 +134,12 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                              f"{previous['history'].splitlines()[-1] if previous['history'] else 'no history'}); "
                              f"this sweep file's hash is {this_hash}: rerun with --replace (replace=True) to "
                              f"overwrite it, or use another name or --out")
+        inputs = _inputs_hash(plan, sweep_text, this_hash)
+        if previous is not None and previous["inputs_hash"] == inputs and previous["complete"] == "true":
+            log(f"sweep {sweep.name}: {out / 'dataset.nc'} is current (every task done, the same sweep "
+                f"file and code): nothing to run or rewrite")
+            return SweepResult(out / "dataset.nc", reused=len(plan.tasks), up_to_date=True,
+                               wall_seconds=time.perf_counter() - t_start)
         task_dir.mkdir(parents=True, exist_ok=True)
         # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
         exact_dir = out / "exact"  # apart from the task files, which open together as one dataset
@@ -211,7 +218,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         attrs = provenance.attrs(f"q-model sweep {sweep.name}", command)
         attrs.update({
             "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": int(sweep.seed),
-            "sweep_hash": this_hash,
+            "sweep_hash": this_hash, "inputs_hash": inputs,
             "precision": sweep.precision, "sweep_scenes": ",".join(sweep.scenes),
             "complete": "true" if not incomplete else "false",
             "incomplete_points": "; ".join(incomplete),
@@ -243,7 +250,24 @@ def _previous_attrs(path: Path, sweep) -> dict | None:
     except OSError:
         return None  # unreadable: it is rebuilt
     h = attrs.get("sweep_hash") or (_text_hash(str(attrs["sweep_yaml"])) if "sweep_yaml" in attrs else None)
-    return {"sweep_hash": h, "history": str(attrs.get("history", ""))}
+    return {"sweep_hash": h, "history": str(attrs.get("history", "")),
+            "inputs_hash": str(attrs.get("inputs_hash", "")), "complete": str(attrs.get("complete", ""))}
+
+
+def _inputs_hash(plan: Plan, sweep_text: str, this_hash: str) -> str:
+    """What a sweep's ``dataset.nc`` is a function of: its task and exact-task identities, the
+    sweep file's text (it is stored), the dataset schema and the code (:func:`code_hash`).  A
+    complete dataset with the same inputs hash is current: a rerun rewrites nothing."""
+    import hashlib
+
+    from .dataset import DATASET_SCHEMA
+    from .provenance import code_hash
+
+    blob = json.dumps({"tasks": sorted(t.hash for t in plan.tasks),
+                       "exact": sorted(t.hash for t in plan.exact_tasks), "sweep_hash": this_hash,
+                       "text": hashlib.sha256(sweep_text.encode()).hexdigest(),
+                       "schema": DATASET_SCHEMA, "code": code_hash()})
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
 def _text_hash(sweep_text: str, sweep=None) -> str:

@@ -64,11 +64,23 @@ def test_rerun_reuses_every_task_and_more_realisations_reuse_complete_blocks(tmp
     out = str(tmp_path / "data")
     assert sweep_command(str(spec), out=out, workers=1, report=False, progress=False) == 0
     first = _data_vars(tmp_path / "data/grow/dataset.nc")
+    path = tmp_path / "data/grow/dataset.nc"
+    before = path.read_bytes(), path.stat().st_mtime_ns
+    # every task done, same file and code: the dataset is current and not rewritten
+    assert sweep_command(str(spec), out=out, workers=1, report=False, progress=False) == 0
+    assert "is current" in capsys.readouterr().out
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before
+    # a dataset made by other code (its inputs hash differs) is rebuilt from the task files,
+    # none rerun, and its history appended, CF style
+    import netCDF4
+
+    with netCDF4.Dataset(path, "a") as nc:
+        nc.setncattr("inputs_hash", "made-by-older-code")
     assert sweep_command(str(spec), out=out, workers=1, report=False, progress=False) == 0
     assert "0 to run" in capsys.readouterr().out
-    xr.testing.assert_equal(first, _data_vars(tmp_path / "data/grow/dataset.nc"))
-    with xr.open_dataset(tmp_path / "data/grow/dataset.nc") as ds:
-        assert len(ds.attrs["history"].splitlines()) == 2  # the rerun is appended, CF style
+    xr.testing.assert_equal(first, _data_vars(path))
+    with xr.open_dataset(path) as ds:
+        assert len(ds.attrs["history"].splitlines()) == 2
     spec2 = _spec(tmp_path, "grow", task_seconds=1e-6, realisations=100)
     # another version of the sweep under the same name: refused, the dataset untouched ...
     before = (tmp_path / "data/grow/dataset.nc").read_bytes()

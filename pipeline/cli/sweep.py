@@ -86,8 +86,12 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         if isinstance(e, OSError) and not isinstance(e, OutputWriteError):
             return _refused(OSError(f"cannot write the sweep's output under {out}: {e}"))
         return _refused(e)
-    print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
-          f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
+    if res.up_to_date:
+        print(f"{res.dataset_path} is current: all {res.reused} tasks done, nothing rewritten "
+              f"({res.wall_seconds:.1f} s)")
+    else:
+        print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
+              f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
     status = EXIT_OK
     if res.failures:
         print(f"error: {len(res.failures)} task(s) failed after retries (nothing of them is in the dataset):",
@@ -100,14 +104,19 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
         status = EXIT_TASKS_FAILED
     if report:
-        from ..reporting import make_report
+        import xarray as xr
+
+        from ..reporting import is_current, make_report
 
         rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
+        with xr.open_dataset(res.dataset_path) as ds:
+            ds = ds.load()
+        current = is_current(ds, rdir)
         try:
-            index = make_report(res.dataset_path, rdir)
+            index = make_report(ds, rdir)
         except OSError as e:
             return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
-        print(f"report: {index}")
+        print(f"report: {index}" + (" (current: nothing redrawn)" if current else ""))
     return status
 
 

@@ -2,6 +2,6 @@
 
 Reads the dataset and its attributes only (:mod:`pipeline.analysis.scenes`)."""
 
-from .build import make_report
+from .build import is_current, make_report
 
-__all__ = ["make_report"]
+__all__ = ["is_current", "make_report"]

@@ -12,7 +12,7 @@ import xarray as xr
 
 from ..analysis.scenes import FLAG_SIGMAS, SceneResult, analyse
 from ..store import atomic_path
-from .figures import draw_panels
+from .figures import draw_panels, figure_paths, panels_digest
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -82,9 +82,42 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
         w.writerows(rows)
 
 
-def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
+STATE = "report_inputs.json"
+"""What a report was made from (the dataset's content digest, the code's hash, each figure's
+data digest), written after ``index.html``: a report whose inputs are unchanged is not rebuilt,
+and a figure whose data are unchanged is not redrawn."""
+
+
+def _inputs(ds: xr.Dataset) -> dict:
+    from ..dataset import content_digest
+    from ..provenance import code_hash
+
+    return {"dataset": content_digest(ds), "code": code_hash()}
+
+
+def _stored_state(out: Path) -> dict:
+    try:
+        return json.loads((out / STATE).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
+    """Whether ``out_dir`` holds the report of exactly this dataset, made by this code, with
+    every file it lists still there."""
+    out = Path(out_dir)
+    state = _stored_state(out)
+    files = state.get("files", [])
+    return (bool(files) and state.get("inputs") == _inputs(dataset)
+            and all((out / f).is_file() for f in files + ["index.html"]))
+
+
+def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False) -> Path:
     """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
-    ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically."""
+    ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically.
+    Nothing is rewritten when the report of this very dataset and code is already there
+    (:func:`is_current`; ``force`` rebuilds it), and figures whose data did not change are
+    not redrawn."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if isinstance(dataset, xr.Dataset):
@@ -92,6 +125,15 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
     else:
         with xr.open_dataset(dataset) as ds:
             ds = ds.load()
+    if not force and is_current(ds, out):
+        return out / "index.html"
+    inputs = _inputs(ds)
+    previous = _stored_state(out)
+    # gone before anything is rewritten: an interrupted rebuild must not pass for current
+    (out / STATE).unlink(missing_ok=True)
+    drawn = previous.get("figures", {}) if previous.get("inputs", {}).get("code") == inputs["code"] else {}
+    figures: dict[str, str] = {}
+    written: list[str] = ["tables.csv"]
     results = analyse(ds)
     parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
              f"<style>{_CSS}</style></head><body>",
@@ -108,7 +150,13 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
             parts.append(f"<p class=missing>No result: {html.escape(res.missing)}</p>")
             continue
         if res.panels:
-            files = draw_panels(res.panels, out / res.name)
+            figures[res.name] = panels_digest(res.panels)
+            if drawn.get(res.name) == figures[res.name] and all(
+                    f.is_file() for f in figure_paths(out / res.name)):
+                files = figure_paths(out / res.name)
+            else:
+                files = draw_panels(res.panels, out / res.name)
+            written += [f.name for f in files]
             parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
                          f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
         if res.reading:
@@ -120,6 +168,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
         if extra:
             hdr = ["family", "L", "L_s", "R", "W_s", "W_s_err", "t_s", "t_s_err", "dW2", "dW2_err"]
             _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra])
+            written.append(f"{res.name}_per_L.csv")
             parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
                          "<th>ΔW² [w0²]</th></tr>")
             for e in extra:
@@ -148,4 +197,6 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path) -> Path:
     index = out / "index.html"
     with atomic_path(index) as tmp:
         tmp.write_text("\n".join(parts))
+    with atomic_path(out / STATE) as tmp:
+        tmp.write_text(json.dumps({"inputs": inputs, "figures": figures, "files": written}, indent=1))
     return index

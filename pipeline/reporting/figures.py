@@ -18,6 +18,29 @@ def _colour(L, sizes):
     return OKABE_ITO[sizes.index(L) % len(OKABE_ITO)] if L in sizes else "#444444"
 
 
+def figure_paths(stem: Path) -> list[Path]:
+    """The files :func:`draw_panels` writes for ``stem``: PNG (shown) and SVG (vector)."""
+    return [stem.with_suffix(".png"), stem.with_suffix(".svg")]
+
+
+def panels_digest(panels: list[dict]) -> str:
+    """SHA-256 of everything a figure is drawn from (titles, labels, scales, every curve's data
+    and style, and this module's drawing code): the same digest draws the same figure."""
+    import hashlib
+
+    import numpy as np
+
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(repr(DPI).encode())
+    for panel in panels:
+        h.update(repr(sorted((k, v) for k, v in panel.items() if k != "curves")).encode())
+        for c in panel["curves"]:
+            h.update(repr((c.label, c.L, c.style, c.group, c.err is None)).encode())
+            for a in (c.x, c.y) + (() if c.err is None else (c.err,)):
+                h.update(np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes())
+    return h.hexdigest()
+
+
 def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
     """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg``; return the paths."""
     n = len(panels)
@@ -58,8 +81,11 @@ def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     fig.tight_layout()
-    out = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=DPI)
-    fig.savefig(out[1])
+    out = figure_paths(stem)
+    from ..store import atomic_path
+
+    for path in out:  # atomic: an interrupted report leaves no half-drawn figure
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=path.suffix[1:], **({"dpi": DPI} if path.suffix == ".png" else {}))
     plt.close(fig)
     return out

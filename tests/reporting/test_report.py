@@ -150,3 +150,38 @@ def test_the_report_tables_hold_the_scene_results(smoke_report):
 
     for scene, r in expected:
         assert html_mod.escape(r.quantity) in html, r.quantity
+
+
+def test_an_unchanged_report_is_not_rebuilt_and_unchanged_figures_are_not_redrawn(tmp_path, monkeypatch):
+    import xarray as xr
+
+    from pipeline.reporting import build, is_current, make_report
+
+    ds = pipeline.run_sweep(ROOT / "tests" / "data" / "tiny.yaml")
+    out = tmp_path / "rep"
+    make_report(ds, out)
+    assert is_current(ds, out)
+    stamps = {f.name: f.stat().st_mtime_ns for f in out.iterdir()}
+    # the same dataset, read back from its file: the same content, nothing rewritten
+    write_netcdf(ds, tmp_path / "dataset.nc")
+    with xr.open_dataset(tmp_path / "dataset.nc") as back:
+        make_report(back.load(), out)
+    assert {f.name: f.stat().st_mtime_ns for f in out.iterdir()} == stamps
+    # one number changed: the report is rebuilt, but only the figures drawn from it are redrawn
+    changed = ds.copy(deep=True)
+    changed["pdf"][...] = changed["pdf"] * 1.5
+    assert not is_current(changed, out)
+    drawn = []
+    original = build.draw_panels
+    monkeypatch.setattr(build, "draw_panels", lambda panels, stem: drawn.append(stem.name) or original(panels, stem))
+    make_report(changed, out)
+    assert drawn == ["fig5_distribution"]
+    assert (out / "index.html").stat().st_mtime_ns > stamps["index.html"] and is_current(changed, out)
+    # an interrupted rebuild never passes for current, not even for the data it replaced
+    def broken(panels, stem):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(build, "draw_panels", broken)
+    with pytest.raises(KeyboardInterrupt):
+        make_report(ds, out)
+    assert not is_current(changed, out) and not is_current(ds, out)
