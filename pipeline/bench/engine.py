@@ -147,8 +147,8 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
     from ..inputs import InputError, writable_dir, writable_file
 
     try:
-        if argv_target not in ("engine", "accuracy", "all"):
-            raise InputError(f"bench: unknown target {argv_target!r} (known: engine, accuracy, all)")
+        if argv_target not in ("engine", "accuracy", "stages", "all"):
+            raise InputError(f"bench: unknown target {argv_target!r} (known: engine, accuracy, stages, all)")
         if json_path:
             writable_file(json_path, "--json")
         writable_dir(out_dir, "--out")
@@ -173,6 +173,10 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
 
             rate = calibrate(plan_sweep(load_sweep(shipped_sweeps()["smoke"])[0]))
         result["paper_protocol"] = paper_protocol(rate)
+    if argv_target in ("stages", "all"):
+        from .stages import bench_stages
+
+        result["stages"] = [bench_stages("smoke")] + ([] if quick else [bench_stages("fig")])
     from ..reporting.bench_page import write_bench_page
     from ..store import atomic_path
 

@@ -51,8 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--depths", help="comma-separated depths, e.g. 100,1000 (march the recursion)")
     e.add_argument("--json", metavar="FILE")
 
-    b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost")
-    b.add_argument("target", nargs="?", default="engine", choices=["engine", "accuracy", "all"])
+    b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost, the stages around the kernel")
+    b.add_argument("target", nargs="?", default="engine", choices=["engine", "accuracy", "stages", "all"])
     b.add_argument("--quick", action="store_true", help="tiny sizes, seconds")
     b.add_argument("--json", metavar="FILE", help="write the results as JSON")
     b.add_argument("--out", default="reports/bench", help="folder of the HTML page (default reports/bench)")

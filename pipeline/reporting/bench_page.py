@@ -66,6 +66,12 @@ def write_bench_page(result: dict, out: Path) -> Path:
                               _g(float(r["site_updates"]))] for r in sc["rows"]]))
         parts.append(f"<p>log-log slope of run time against site-updates: {sc['slope_vs_L']:.3f} varying L, "
                      f"{sc['slope_vs_depth']:.3f} varying depth (1 = linear).</p>")
+    for st in result.get("stages", []):
+        parts.append(f"<h2>Stages around the kernel: sweep {st['sweep']}</h2><p class='note'>wall seconds, each "
+                     f"command in a fresh interpreter as typed at a shell; ratios to the first run of the same "
+                     f"call (the machine is shared).</p>")
+        parts.append(_table(["stage", "seconds", "ratio to the first run"],
+                            [[r["stage"], f"{r['seconds']:.2f}", f"{r['ratio_to_first_run']:.3f}"] for r in st["rows"]]))
     if "accuracy" in result:
         acc = result["accuracy"]
         paths = draw_panels(accuracy_panels(acc), out / "accuracy")

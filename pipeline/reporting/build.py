@@ -10,7 +10,6 @@ from pathlib import Path
 
 import xarray as xr
 
-from ..analysis.scenes import FLAG_SIGMAS, SceneResult, analyse
 from ..store import atomic_path
 from .figures import draw_panels, figure_paths, panels_digest
 
@@ -54,7 +53,9 @@ def _accuracy_html(acc: dict) -> str:
             + "".join(rows) + "</table>")
 
 
-def _rows_html(res: SceneResult) -> str:
+def _rows_html(res) -> str:
+    from ..analysis.scenes import FLAG_SIGMAS
+
     if not res.rows:
         return ""
     out = ["<table><tr><th>quantity</th><th>measured or exact</th><th>exact at this size and protocol</th>"
@@ -134,6 +135,8 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     drawn = previous.get("figures", {}) if previous.get("inputs", {}).get("code") == inputs["code"] else {}
     figures: dict[str, str] = {}
     written: list[str] = ["tables.csv"]
+    from ..analysis.scenes import analyse  # here: checking that a report is current needs none of it
+
     results = analyse(ds)
     parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
              f"<style>{_CSS}</style></head><body>",

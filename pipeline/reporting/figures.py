@@ -5,10 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 
 OKABE_ITO = ["#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#000000"]
 DPI = 160
@@ -43,10 +39,15 @@ def panels_digest(panels: list[dict]) -> str:
 
 def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
     """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg``; return the paths."""
+    # matplotlib's object API, not pyplot: no backend is switched (a notebook keeps its own) and
+    # nothing is imported until a figure is drawn
+    from matplotlib.figure import Figure
+
     n = len(panels)
     cols = min(n, 2)
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 4.4 * rows), squeeze=False)
+    fig = Figure(figsize=(6.2 * cols, 4.4 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax, panel in zip(axes.ravel(), panels):
         grouped = any(getattr(c, "group", None) is not None for c in panel["curves"])
         if grouped:  # one colour per group (e.g. model), in order of appearance
@@ -87,5 +88,4 @@ def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
     for path in out:  # atomic: an interrupted report leaves no half-drawn figure
         with atomic_path(path) as tmp:
             fig.savefig(tmp, format=path.suffix[1:], **({"dpi": DPI} if path.suffix == ".png" else {}))
-    plt.close(fig)
     return out
