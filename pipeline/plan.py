@@ -44,9 +44,11 @@ KERNEL_UPDATES_PER_S = {2: 1.5e9, 3: 7e8, 4: 7e8}
 sizing and for choosing between the exact method and Monte Carlo: a little below the medians of
 ``bench engine`` on this machine (chain 1.8-2.2e9, chain3 7.3-8.2e8, box 7.3-8.8e8, disk
 7.3-9.3e8)."""
-Q_DIST_COST = {"uniform": 1.0, "fixed": 0.6, "singular": 1.1, "dirichlet": 150.0}
+Q_DIST_COST = {"uniform": 1.0, "fixed": 0.6, "singular": 1.1, "dirichlet": 150.0, "weak": 1.1,
+               "two_valued": 1.2}
 """Cost of a site-update relative to uniform q (measured: fixed draws nothing; Dirichlet draws
-``N`` Gamma variates per bead, scalar code with logarithms)."""
+``N`` Gamma variates per bead, scalar code with logarithms; weak and two-valued q draw as uniform
+does: 0.82-0.96 and 0.80-0.87 of its rate on chain, chain3 and box)."""
 
 
 def kernel_rate(lattice: str, q_dist: QDist) -> float:
@@ -83,7 +85,7 @@ class Point:
             return ("continuum", self.lattice, self.L, self.boundary, self.q_dist.kind,
                     self.q_dist.alpha, float(self.w0))
         return ("qmodel", self.lattice, self.L, self.boundary, self.q_dist.name,
-                self.q_dist.alpha, float(self.w0))
+                self.q_dist.param, float(self.w0))
 
     def build_lattice(self) -> Lattice:
         """The q-model lattice, or for a continuum point its grid (one parity, see continuum.py)."""

@@ -24,7 +24,7 @@ from .inputs import read_text_file
 from .scene_registry import scenes as registered_scenes
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
-from .model.qdist import Q_DISTS, QDist
+from .model.qdist import PARAMETERS, Q_DISTS, QDist
 
 
 MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
@@ -67,19 +67,31 @@ class LatticeSpec(_Model):
 
 
 class QDistSpec(_Model):
-    """A q-distribution with its parameter: ``{name: dirichlet, alpha: 3}``."""
+    """A q-distribution with its parameter (``pipeline.model.qdist``): ``{name: dirichlet,
+    alpha: 3}``, ``{name: weak, epsilon: 0.2}``, ``{name: two_valued, p: 0.8}``."""
 
     model: Literal["qmodel"] = "qmodel"
     name: Literal[Q_DISTS]  # type: ignore[valid-type]
     alpha: FiniteFloat | None = Field(None, description="Dirichlet parameter, > 0")
+    epsilon: FiniteFloat | None = Field(None, description="weak disorder: q = (1 - e)/N + e u, 0 < e < 1")
+    p: FiniteFloat | None = Field(None, description="two-valued: one neighbour gets p, the others share 1 - p")
 
     @model_validator(mode="after")
     def _check(self):
+        wanted = PARAMETERS.get(self.name)
+        given = [k for k in PARAMETERS.values() if getattr(self, k) is not None]
+        extra = [k for k in given if k != wanted]
+        if extra:
+            raise ValueError(f"q_dist {self.name!r} takes {wanted or 'no parameter'}, not {', '.join(extra)}")
         try:
-            QDist(self.name, self.alpha)
+            self.to_qdist()
         except ValueError as e:
             raise ValueError(str(e)) from None
         return self
+
+    def to_qdist(self) -> QDist:
+        wanted = PARAMETERS.get(self.name)
+        return QDist(self.name, getattr(self, wanted) if wanted else None)
 
 
 class ContinuumSpec(_Model):
@@ -132,6 +144,28 @@ class Axes(_Model):
         if len(set(v)) != len(v):
             raise ValueError(f"L values repeat: {v}")
         return v
+
+    @field_validator("q_dist", mode="before")
+    @classmethod
+    def _q_dist_labels(cls, v):
+        """``"weak(0.2)"`` (a label, as datasets show it) is ``{name: weak, epsilon: 0.2}``; a
+        name that needs a parameter, given bare, is refused saying so."""
+        if not isinstance(v, list):
+            return v
+        out = []
+        for x in v:
+            if isinstance(x, str):
+                name, _, rest = x.strip().partition("(")
+                if name in PARAMETERS:
+                    if not rest:
+                        raise ValueError(f"{name!r} needs its {PARAMETERS[name]}: write "
+                                         f"{{name: {name}, {PARAMETERS[name]}: ...}} or '{name}(value)'")
+                    try:
+                        x = {"name": name, PARAMETERS[name]: float(rest.rstrip(")").strip())}
+                    except ValueError:
+                        raise ValueError(f"{x!r}: not a number in the parentheses") from None
+            out.append(x)
+        return out
 
     @field_validator("w0")
     @classmethod
@@ -441,7 +475,7 @@ def q_dist_of(value) -> QDist | Noise:
         return QDist(value)
     if isinstance(value, ContinuumSpec):
         return value.to_noise()
-    return QDist(value.name, value.alpha)
+    return value.to_qdist()
 
 
 def q_dist_label(value) -> str:

@@ -32,6 +32,7 @@ def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
     page = (tmp_path / "page" / "index.html").read_text()
     for lattice in ("chain", "chain3", "box", "disk"):
         assert lattice in page
+    assert "q-distributions" in page and "two_valued(0.8)" in page and "dirichlet(0.01)" in page
 
 
 def test_accuracy_quick_writes_points_and_slopes_per_quantity(accuracy):

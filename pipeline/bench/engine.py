@@ -107,6 +107,37 @@ def bench_engine(quick: bool = False, repeats: int | None = None, log=print) -> 
     return rows
 
 
+Q_CASES = ("uniform", "weak(0.3)", "two_valued(0.8)", "fixed", "singular", "dirichlet(0.01)",
+           "dirichlet(0.5)", "dirichlet(3)", "dirichlet(100)")
+
+
+def bench_q_dists(quick: bool = False, repeats: int | None = None, log=print) -> list[dict]:
+    """Kernel rate of each q-distribution of :data:`Q_CASES` on the chain and the box (one worker,
+    float64, absorbing walls), as a ratio to uniform q measured in the same run, alternating."""
+    from ..model import Observables, make_lattice, parse_q_dist, simulate
+    from ..plan import Q_DIST_COST
+
+    repeats = repeats or (1 if quick else 3)
+    rows = []
+    for name, L in (("chain", 64 if quick else 1024), ("box", 8 if quick else 32)):
+        lat = make_lattice(name, L, "absorbing")
+        best: dict[str, float] = {}
+        for rep in range(repeats):
+            for label in Q_CASES:
+                q = parse_q_dist(label)
+                target = (2e6 if quick else 1e8) / Q_DIST_COST.get(q.name, 1.0)  # seconds each, not updates
+                depth = max(4, int(target / (lat.sites_per_layer * 64)))
+                simulate(lat, q, 1.0, Observables(depths=(2,)), range(32))  # compile
+                t0 = time.perf_counter()
+                st = simulate(lat, q, 1.0, Observables(depths=(depth,)), range(64), seed=rep)
+                best[label] = max(best.get(label, 0.0), st.site_updates / (time.perf_counter() - t0))
+        for label in Q_CASES:
+            rows.append({"lattice": name, "L": L, "q_dist": label, "site_updates_per_s": best[label],
+                         "ratio_to_uniform": best[label] / best["uniform"]})
+            log(f"{name:6s} L={L:<5d} {label:16s} {best[label]:9.3g} upd/s  {best[label] / best['uniform']:6.3f} x uniform")
+    return rows
+
+
 def bench_scaling(quick: bool = False, log=print) -> dict:
     """Run time against work: chain (float64, one process) at several ``L`` (fixed layers x
     realisations) and several depths (fixed ``L``); the log-log slope of seconds against
@@ -160,6 +191,7 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
     if argv_target in ("engine", "all"):
         result["engine"] = [asdict(r) for r in bench_engine(quick=quick)]
         result["scaling"] = bench_scaling(quick=quick)
+        result["q_dists"] = bench_q_dists(quick=quick)
     if argv_target in ("accuracy", "all"):
         from .accuracy import bench_accuracy, paper_protocol
 

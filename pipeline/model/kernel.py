@@ -31,7 +31,7 @@ from llvmlite import ir as llvm_ir
 from numba import literally, njit, typeof, types
 from numba.extending import intrinsic, overload
 
-from .qdist import DIRICHLET, FIXED, SINGULAR, UNIFORM
+from .qdist import DIRICHLET, FIXED, SINGULAR, TWO_VALUED, UNIFORM, WEAK
 
 BLOCK = 32
 """Realisations advanced together (the SIMD lanes); a compile-time constant of the loops."""
@@ -192,12 +192,21 @@ def _draw_fractions(q, s, dist, alpha, N, lg):
     if dist == FIXED:
         for l0 in range((N - 1) * BLOCK):
             q[l0] = 1.0 / N
-    elif dist == SINGULAR:
+    elif dist == SINGULAR or dist == TWO_VALUED:
+        p = 1.0 if dist == SINGULAR else alpha
+        r = (1.0 - p) / (N - 1)
         for l0 in range(BLOCK):
             l = _U(l0)
             pick = min(int(_next_double(s, l) * N), N - 1)
             for k in range(N - 1):
-                q[_U(k) * UB + l] = 1.0 if k == pick else 0.0
+                q[_U(k) * UB + l] = p if k == pick else r
+    elif dist == WEAK:
+        c = (1.0 - alpha) / N
+        for l0 in range(BLOCK):
+            l = _U(l0)
+            _dirichlet_lane(s, l, 1.0, N, lg)
+            for k in range(N - 1):
+                q[_U(k) * UB + l] = c + alpha * lg[k]
     else:
         # Dirichlet(alpha) (and uniform for N > 4): normalised Gamma variates.
         a = alpha if dist == DIRICHLET else 1.0
@@ -253,6 +262,35 @@ def _singular2(s, l, alpha, lg):
 @njit(inline="always")
 def _dirichlet2(s, l, alpha, lg):
     return lg[l]
+
+
+@njit(inline="always")
+def _weak2(s, l, eps, lg):
+    # q uniform on [(1 - e)/2, (1 + e)/2]
+    return 0.5 * (1.0 - eps) + eps * _next_double(s, l)
+
+
+@njit(inline="always")
+def _two_valued2(s, l, p, lg):
+    # p or 1 - p, each with probability 1/2 (b p + (1 - b)(1 - p): exactly one of them)
+    b = np.float64(_next_double(s, l) < 0.5)
+    return b * p + (1.0 - b) * (1.0 - p)
+
+
+@njit(inline="always")
+def _two_valued3(s, l, p, lg):
+    pick = min(int(_next_double(s, l) * 3.0), 2)
+    r = 0.5 * (1.0 - p)
+    b0, b1 = np.float64(pick == 0), np.float64(pick == 1)
+    return b0 * p + (1.0 - b0) * r, b1 * p + (1.0 - b1) * r
+
+
+@njit(inline="always")
+def _two_valued4(s, l, p, lg):
+    pick = min(int(_next_double(s, l) * 4.0), 3)
+    r = (1.0 - p) / 3.0
+    b0, b1, b2 = np.float64(pick == 0), np.float64(pick == 1), np.float64(pick == 2)
+    return b0 * p + (1.0 - b0) * r, b1 * p + (1.0 - b1) * r, b2 * p + (1.0 - b2) * r
 
 
 @njit(inline="always")
@@ -320,8 +358,9 @@ def _prepare_impl(dist, N, s, alpha, lg, slot):
 
 _FRACTIONS = {
     (UNIFORM, 2): _uniform2, (FIXED, 2): _fixed2, (SINGULAR, 2): _singular2, (DIRICHLET, 2): _dirichlet2,
-    (FIXED, 3): _fixed3, (SINGULAR, 3): _singular3, (DIRICHLET, 3): _dirichlet3,
-    (FIXED, 4): _fixed4, (SINGULAR, 4): _singular4, (DIRICHLET, 4): _dirichlet4,
+    (WEAK, 2): _weak2, (TWO_VALUED, 2): _two_valued2,
+    (FIXED, 3): _fixed3, (SINGULAR, 3): _singular3, (DIRICHLET, 3): _dirichlet3, (TWO_VALUED, 3): _two_valued3,
+    (FIXED, 4): _fixed4, (SINGULAR, 4): _singular4, (DIRICHLET, 4): _dirichlet4, (TWO_VALUED, 4): _two_valued4,
 }
 
 
@@ -360,6 +399,26 @@ def _uniform_shares4(s, l, wj):
     return c1, c2 - c1, c3 - c2, wj - c3
 
 
+@njit(inline="always")
+def _weak_shares3(s, l, eps, wj):
+    # (1 - e)/3 of the load to each, e of it split uniformly (the uniform spacings)
+    u0, u1, u2 = _uniform_shares3(s, l, wj)
+    c = (1.0 - eps) / 3.0 * wj
+    a0 = c + eps * u0
+    a1 = c + eps * u1
+    return a0, a1, (wj - a0) - a1
+
+
+@njit(inline="always")
+def _weak_shares4(s, l, eps, wj):
+    u0, u1, u2, u3 = _uniform_shares4(s, l, wj)
+    c = 0.25 * (1.0 - eps) * wj
+    a0 = c + eps * u0
+    a1 = c + eps * u1
+    a2 = c + eps * u2
+    return a0, a1, a2, ((wj - a0) - a1) - a2
+
+
 @overload(_shares, inline="always")
 def _shares_impl(dist, N, s, l, alpha, lg, wj):
     """The ``N`` shares ``q_k w_j`` a bead passes on (lane ``l``), summing to ``w_j`` up to one
@@ -373,6 +432,10 @@ def _shares_impl(dist, N, s, l, alpha, lg, wj):
         return lambda dist, N, s, l, alpha, lg, wj: _uniform_shares3(s, l, wj)
     if d == UNIFORM and n == 4:
         return lambda dist, N, s, l, alpha, lg, wj: _uniform_shares4(s, l, wj)
+    if d == WEAK and n == 3:
+        return lambda dist, N, s, l, alpha, lg, wj: _weak_shares3(s, l, alpha, wj)
+    if d == WEAK and n == 4:
+        return lambda dist, N, s, l, alpha, lg, wj: _weak_shares4(s, l, alpha, wj)
     f = _FRACTIONS[(d, n)]
     if n == 2:
         def shares2(dist, N, s, l, alpha, lg, wj):
@@ -406,6 +469,13 @@ def _uniform_shares_pair(s, l, wa, wb):
     return a * wa - wa, b * wb - wb
 
 
+@njit(inline="always")
+def _weak_shares_pair(s, l, eps, wa, wb):
+    a, b = _units2(s, l)
+    h = 0.5 * (1.0 - eps)
+    return (h + eps * (a - 1.0)) * wa, (h + eps * (b - 1.0)) * wb
+
+
 @overload(_shares_pair, inline="always")
 def _shares_pair_impl(dist, s, l, alpha, lg, wa, wb):
     """First shares of two N = 2 beads (loads ``wa``, ``wb``): uniform ``q`` takes both fractions
@@ -415,6 +485,8 @@ def _shares_pair_impl(dist, s, l, alpha, lg, wa, wb):
         return None
     if dist.literal_value == UNIFORM:
         return lambda dist, s, l, alpha, lg, wa, wb: _uniform_shares_pair(s, l, wa, wb)
+    if dist.literal_value == WEAK:  # both from one generator output, as uniform
+        return lambda dist, s, l, alpha, lg, wa, wb: _weak_shares_pair(s, l, alpha, wa, wb)
     if dist.literal_value == DIRICHLET:  # drawn by _prepare, slots 0 and 1
         return lambda dist, s, l, alpha, lg, wa, wb: (lg[l] * wa, lg[_U(2) * UB + l] * wb)
     f = _FRACTIONS[(dist.literal_value, 2)]

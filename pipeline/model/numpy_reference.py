@@ -17,9 +17,13 @@ def draw_fractions(rng: np.random.Generator, q_dist: QDist, shape: tuple[int, ..
     """Fractions ``(*shape, N)`` summing to 1 along the last axis."""
     if q_dist.name == "fixed":
         return np.full((*shape, N), 1.0 / N)
-    if q_dist.name == "singular":
+    if q_dist.name in ("singular", "two_valued"):
+        p = 1.0 if q_dist.name == "singular" else float(q_dist.param)
         pick = rng.integers(0, N, size=shape)
-        return np.eye(N)[pick]
+        return np.where(np.eye(N, dtype=bool)[pick], p, (1.0 - p) / (N - 1))
+    if q_dist.name == "weak":
+        eps = float(q_dist.param)
+        return (1.0 - eps) / N + eps * draw_fractions(rng, QDist("uniform"), shape, N)
     alpha = 1.0 if q_dist.name == "uniform" else float(q_dist.alpha)
     if N == 2 and alpha == 1.0:
         u = rng.random(shape)

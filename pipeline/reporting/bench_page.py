@@ -66,6 +66,13 @@ def write_bench_page(result: dict, out: Path) -> Path:
                               _g(float(r["site_updates"]))] for r in sc["rows"]]))
         parts.append(f"<p>log-log slope of run time against site-updates: {sc['slope_vs_L']:.3f} varying L, "
                      f"{sc['slope_vs_depth']:.3f} varying depth (1 = linear).</p>")
+    if result.get("q_dists"):
+        parts.append("<h2>q-distributions</h2><p class='note'>kernel site-updates per second, one worker, float64, "
+                     "absorbing walls; best of the repeats, alternating; the ratio to uniform q of the same run "
+                     "is the headline.</p>")
+        parts.append(_table(["lattice", "L", "q_dist", "site-updates/s", "ratio to uniform"],
+                            [[r["lattice"], r["L"], r["q_dist"], _g(r["site_updates_per_s"]),
+                              f"{r['ratio_to_uniform']:.3f}"] for r in result["q_dists"]]))
     for st in result.get("stages", []):
         parts.append(f"<h2>Stages around the kernel: sweep {st['sweep']}</h2><p class='note'>wall seconds, each "
                      f"command in a fresh interpreter as typed at a shell; ratios to the first run of the same "

@@ -132,7 +132,8 @@ def test_weightless_model_with_zero_top_layer_stays_zero():
 @pytest.mark.parametrize("name,L,boundary", [("chain", 6, "periodic"), ("chain", 7, "periodic"),
                                              ("chain", 7, "absorbing"), ("chain3", 6, "periodic"),
                                              ("box", 4, "periodic")])
-@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("dirichlet", 3.0), QDist("singular"), QDist("fixed")])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("dirichlet", 3.0), QDist("singular"),
+                               QDist("fixed"), QDist("weak", 0.4), QDist("two_valued", 0.8)], ids=lambda q: q.label)
 def test_one_layer_variance_matches_second_moments(name, L, boundary, q):
     """w0 = 0, top layer 1: w_i(1) is a sum of N independent fractions, Var = N (E[q^2] - 1/N^2)
     (absorbing: a bead at the wall receives from fewer beads; its law is then the exact sum of
@@ -310,7 +311,8 @@ def _ring5(L, boundary):
                    (j + 1.0)[None, :, None], gamma=1.0, wall_span=L + 1.0)
 
 
-@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 2.0), QDist("singular"), QDist("fixed")])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 2.0), QDist("singular"), QDist("fixed"),
+                               QDist("weak", 0.4), QDist("two_valued", 0.8)], ids=lambda q: q.label)
 def test_a_lattice_with_five_neighbours_runs_on_the_generic_path(q):
     lat = _ring5(10, "absorbing")
     st = simulate(lat, q, 1.0, Observables(depths=(100, 3000)), range(32), seed=1)

@@ -8,7 +8,8 @@ import pytest
 from pipeline.model import Observables, QDist, make_lattice, simulate
 from pipeline.model.exact import stationary, transient
 
-DISTS = [QDist("uniform"), QDist("dirichlet", 0.5), QDist("dirichlet", 3.0), QDist("singular"), QDist("fixed")]
+DISTS = [QDist("uniform"), QDist("dirichlet", 0.5), QDist("dirichlet", 3.0), QDist("singular"), QDist("fixed"),
+         QDist("weak", 0.3), QDist("two_valued", 0.8)]
 
 
 def _brute_force_singular(lat, w0, depth):
