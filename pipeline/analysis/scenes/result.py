@@ -43,7 +43,11 @@ class Row:
     never a flag).  ``paper``: the paper's number.  ``systematic``: a protocol systematic (e.g.
     the spread of a fit over windows), shown beside the statistical error.  ``flaggable``: False
     where the error is known to be a lower bound.  ``key``: the quantity's name for accuracy
-    targets (``b``, ``zeta``, ``tail_rate``, ...).
+    targets (``b``, ``zeta``, ``tail_rate``, ...).  ``variance``: the quantity is a variance
+    (Delta W^2, width^2): positive, its estimate skewed and its error proportional to it, so the
+    deviation takes the error the estimate would have if the prediction held, ``error *
+    prediction / value`` (a score test): a low estimate, whose error is low with it, is then not
+    over-flagged (at R = 128 the plain ratio put 2.5 % of exact values beyond 3 sigma).
     """
 
     quantity: str
@@ -56,12 +60,15 @@ class Row:
     systematic: float | None = None
     flaggable: bool = True
     key: str = ""
+    variance: bool = False
 
     @property
     def deviation(self) -> float | None:
         if (self.prediction is None or not math.isfinite(self.prediction) or not (self.error > 0)
                 or not math.isfinite(self.value)):
             return None
+        if self.variance and self.value > 0 and self.prediction > 0:
+            return (self.value - self.prediction) / (self.error * self.prediction / self.value)
         return (self.value - self.prediction) / self.error
 
     @property

@@ -36,7 +36,8 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
                 r.rows.append(Row(f"W_s (L = {p.L}) [{fam_lab}]", s["W_s"], s["W_s_err"], s.get("W_s_exact"),
                                   note="window average", key="W_s_L"))
                 r.rows.append(Row(f"Delta W^2 (L = {p.L}) [{fam_lab}]", s["dW2"], s["dW2_err"], s.get("dW2_exact"),
-                                  note="window average; exact: the stationary value", key="dW2_L"))
+                                  note="window average; exact: the stationary value", key="dW2_L",
+                                  variance=True))
         if len(rows) < 2:
             continue
         Ls = np.array([p.scale_length for p, _, _ in rows])
