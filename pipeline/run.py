@@ -135,14 +135,16 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                              f"this sweep file's hash is {this_hash}: rerun with --replace (replace=True) to "
                              f"overwrite it, or use another name or --out")
         inputs = _inputs_hash(plan, sweep_text, this_hash)
-        if previous is not None and previous["inputs_hash"] == inputs and previous["complete"] == "true":
+        exact_dir = out / "exact"  # apart from the task files, which open together as one dataset
+        files = [task_dir / t.filename for t in plan.tasks] + [exact_dir / t.filename for t in plan.exact_tasks]
+        if (previous is not None and previous["inputs_hash"] == inputs and previous["complete"] == "true"
+                and all(f.is_file() for f in files)):  # a deleted task file asks for its recomputation
             log(f"sweep {sweep.name}: {out / 'dataset.nc'} is current (every task done, the same sweep "
                 f"file and code): nothing to run or rewrite")
             return SweepResult(out / "dataset.nc", reused=len(plan.tasks), up_to_date=True,
                                wall_seconds=time.perf_counter() - t_start)
         task_dir.mkdir(parents=True, exist_ok=True)
         # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
-        exact_dir = out / "exact"  # apart from the task files, which open together as one dataset
         exact_dir.mkdir(parents=True, exist_ok=True)
         for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")) + list(out.glob(".*.tmp")):
             stale.unlink(missing_ok=True)

@@ -154,10 +154,19 @@ def test_damaged_or_misplaced_task_files_are_recomputed_never_merged(tmp_path, c
         with pytest.raises(TaskFileInvalid):
             read_task(path, t.hash)
     capsys.readouterr()
+    # the dataset, built before the damage, is still current: a rerun leaves it alone ...
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert "is current" in capsys.readouterr().out
+    # ... and when it has to be rebuilt (here: removed), the damaged files are found and recomputed
+    (out / "damaged" / "dataset.nc").unlink()
     assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
     text = capsys.readouterr().out
     assert "2 to run" in text and "does not match" in text
     xr.testing.assert_equal(ref, _data(out / "damaged" / "dataset.nc"))
+    # a task file deleted (to have it recomputed) makes the dataset not current
+    (task_dir / plan.tasks[2].filename).unlink()
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert "1 to run" in capsys.readouterr().out
 
 
 def test_two_sweeps_at_once_never_interleave(tmp_path):
