@@ -211,13 +211,14 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
     ``mean_weight`` (W, eq. c1), ``weight_variance`` (Delta W^2), ``mean_local_variance``,
     ``nn_covariance``, ``absorbed`` (per layer) and the mean ``profile`` over the beads."""
     from .inputs import positive_float
-    from .model.exact import MAX_EXACT_SITES, stationary, transient
+    from .model.exact import max_sites, stationary, transient
 
     lat = _lattice(lattice, L, boundary)
     q = _qdist(q_dist)
     positive_float(w0, "w0")
-    if lat.n_sites > MAX_EXACT_SITES:
-        raise InputError(f"L {L}: {lat.n_sites} beads per layer; the exact method stops at {MAX_EXACT_SITES}")
+    limit = max_sites(lat, depths is None)
+    if lat.n_sites > limit:
+        raise InputError(f"L {L}: {lat.n_sites} beads per layer; the exact method stops at {limit} here")
     if depths is None:
         if not lat.absorbing:
             raise InputError("depths: no stationary state with periodic boundaries; give depths")

@@ -126,6 +126,8 @@ def test_corrupted_task_file_is_detected_and_recomputed(tmp_path, capsys):
     victim = sorted((tmp_path / "data/tiny/tasks").glob("task-*.nc"))[0]
     raw = victim.read_bytes()
     victim.write_bytes(raw[: len(raw) // 2])
+    # found when the dataset is rebuilt (a current dataset is left alone; here: removed)
+    (tmp_path / "data/tiny/dataset.nc").unlink()
     assert sweep_command(str(TINY), out=out, workers=1, report=False, progress=False) == 0
     captured = capsys.readouterr()
     assert "unreadable task file" in captured.out and "1 to run" in captured.out
@@ -254,6 +256,7 @@ def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
     first = _data_vars(out / "tiny" / "dataset.nc")
     exact_dir = out / "tiny" / "exact"
     shutil.copyfile(exact_dir / a.filename, exact_dir / b.filename)
+    (out / "tiny" / "dataset.nc").unlink()  # rebuilt, so the exact files are read again
     assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
     read_exact(exact_dir / b.filename, b.hash)  # rewritten with its own hash
     xr.testing.assert_equal(first, _data_vars(out / "tiny" / "dataset.nc"))

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ExitStatus
 from ..inputs import InputError, positive_float, positive_int, writable_file
 from ..model import make_lattice, parse_q_dist
-from ..model.exact import MAX_EXACT_SITES, stationary, transient
+from ..model.exact import MAX_EXACT_SITES, max_sites, stationary, transient
 from ..spec import LatticeSpec
 from ..store import atomic_path
 
@@ -56,14 +56,16 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
         lat = make_lattice(name, L, boundary)
     except ValueError as e:
         raise InputError(f"--L {L}: {e}") from None
-    if lat.n_sites > MAX_EXACT_SITES:
+    ds = _parse_depths(depths) if depths is not None else None
+    limit = max_sites(lat, ds is None)
+    if lat.n_sites > limit:
         raise InputError(f"--L {L}: {name} has {lat.n_sites} beads per layer; the exact method stores an "
-                         f"n x n covariance and stops at {MAX_EXACT_SITES} beads")
+                         f"n x n covariance and stops at {limit} beads"
+                         + (" (the box's stationary state: 12000)" if limit == MAX_EXACT_SITES and name == "box" else ""))
     try:
         q = parse_q_dist(q_dist)
     except ValueError as e:
         raise InputError(f"--q-dist {q_dist!r}: {e}") from None
-    ds = _parse_depths(depths) if depths is not None else None
     if ds is None and not lat.absorbing:
         raise InputError("--stationary: no stationary state with periodic boundaries "
                          "(W grows as w0 (t + 1)); give --depths")

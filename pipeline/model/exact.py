@@ -49,6 +49,10 @@ from .lattice import Lattice
 from .qdist import QDist
 
 MAX_EXACT_SITES = 5000
+MAX_SEPARABLE_SITES = 12000
+"""Beads per layer up to which the stationary state of a separable lattice (the box: its mean
+maps are Kronecker products of two chain maps) is solved in its product eigenbasis
+(:func:`stationary`): ``O(n^2.5)`` work and a few ``n x n`` arrays (L = 96: 0.7 GB each)."""
 
 
 @dataclass(frozen=True)
@@ -157,10 +161,10 @@ def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
 class _Layers:
     """The lattice's mean maps ``A_p`` (sparse, ``n_{p+1} x n_p``) and noise injection ``S_p``."""
 
-    def __init__(self, lattice: Lattice, q_dist: QDist):
-        if lattice.n_sites > MAX_EXACT_SITES:
+    def __init__(self, lattice: Lattice, q_dist: QDist, max_sites: int = MAX_EXACT_SITES):
+        if lattice.n_sites > max_sites:
             raise ValueError(f"exact moments need an n x n covariance; n = {lattice.n_sites} beads "
-                             f"exceeds {MAX_EXACT_SITES} (~{MAX_EXACT_SITES**2 * 8 / 2**30:.1f} GiB)")
+                             f"exceeds {max_sites} (~{max_sites**2 * 8 / 2**30:.1f} GiB)")
         self.lat = lattice
         N = lattice.N
         s2, s11 = q_dist.second_moments(N)
@@ -279,7 +283,10 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
     """
     if not lattice.absorbing:
         raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
-    layers = _Layers(lattice, q_dist)
+    factors = separable_factors(lattice)
+    layers = _Layers(lattice, q_dist, MAX_SEPARABLE_SITES if factors else MAX_EXACT_SITES)
+    if factors:
+        return _stationary_separable(lattice, layers, factors, w0, rtol)
     P = lattice.n_parity
     A = layers.A
     n0 = layers.n[0]
@@ -329,6 +336,105 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
         raise RuntimeError(f"stationary covariance solve did not converge (gmres info {info})")
     out, _ = cycle(v, True)
     # mean absorbed per layer of each parity: what comes in (w0 n) minus what stays
+    res = []
+    for p in range(P):
+        q = (p + 1) % P
+        absorbed = float(means[p].sum() + w0 * layers.n[q] - means[q].sum())
+        res.append(Moments(p, means[p], out[p], absorbed))
+    return res
+
+
+def max_sites(lattice: Lattice, stationary_state: bool) -> int:
+    """Beads per layer up to which the exact method takes this lattice: the separable stationary
+    solve reaches :data:`MAX_SEPARABLE_SITES`, everything else :data:`MAX_EXACT_SITES`."""
+    if stationary_state and separable_factors(lattice) is not None:
+        return MAX_SEPARABLE_SITES
+    return MAX_EXACT_SITES
+
+
+def separable_factors(lattice: Lattice) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """For the box (d = 2, both axes of one lattice of chains), the chain maps ``(A_x, A_y)`` of
+    each parity with ``A_p = A_x (x) A_y`` exactly (checked), else ``None``."""
+    from .lattice import make_lattice
+
+    if lattice.name != "box" or lattice.n_parity != 2:
+        return None
+    bx, by = (lattice.boundary * 2)[:2] if len(lattice.boundary) == 1 else lattice.boundary[:2]
+    Ax, Ay = mean_maps(make_lattice("chain", lattice.L, bx)), mean_maps(make_lattice("chain", lattice.L, by))
+    A = mean_maps(lattice)
+    out = []
+    for p in range(2):
+        K = sparse.kron(Ax[p], Ay[p], format="csr")
+        if K.shape != A[p].shape or abs(K - A[p]).max() > 0:
+            return None
+        out.append((Ax[p].toarray(), Ay[p].toarray()))
+    return out
+
+
+def _left_kron(X: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """``(U (x) W)^T X`` for ``X`` ``(nx ny, m)``: one wide BLAS product per factor on reshaped
+    views (the rows of ``X`` seen as ``(nx, ny)``)."""
+    nx, ny = U.shape[0], W.shape[0]
+    m = X.shape[1]
+    Z = (U.T @ np.ascontiguousarray(X).reshape(nx, ny * m)).reshape(nx, ny, m)
+    return np.matmul(W.T, Z).reshape(nx * ny, m)
+
+
+def _to_basis(X: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """``(U (x) W)^T X (U (x) W)`` for a symmetric ``X`` ``(nx ny, nx ny)`` (``O(n^2.5)``
+    instead of ``O(n^3)``): the left product twice, with one transposed copy between (wide
+    products run at BLAS speed, tall ones on this layout did not: 0.45 s against 0.08 s at
+    L = 64)."""
+    return _left_kron(np.ascontiguousarray(_left_kron(X, U, W).T), U, W)
+
+
+def _stationary_separable(lattice: Lattice, layers: "_Layers", factors, w0: float, rtol: float) -> list[Moments]:
+    """:func:`stationary` for a separable lattice: the period map ``B = B_x (x) B_y`` has the
+    eigenbasis ``V_x (x) V_y`` (each ``B_.`` symmetric), so every solve in it is a division and
+    every change of basis four small matrix products; the same unknowns (the diagonals) and the
+    same GMRES as the general path."""
+    A = layers.A
+    P = 2
+    n0 = layers.n[0]
+    Bx = factors[1][0] @ factors[0][0]
+    By = factors[1][1] @ factors[0][1]
+    lx, Vx = np.linalg.eigh(0.5 * (Bx + Bx.T))
+    ly, Vy = np.linalg.eigh(0.5 * (By + By.T))
+    lam = np.outer(lx, ly).ravel()  # eigenvalues of B, in the order of V_x (x) V_y
+    nx, ny = lx.size, ly.size
+    c = w0 + A[1] @ (w0 + A[0] @ np.zeros(n0))
+    ct = (Vx.T @ c.reshape(nx, ny) @ Vy).ravel() / (1.0 - lam)
+    m0 = (Vx @ ct.reshape(nx, ny) @ Vy.T).ravel()
+    means = [m0, w0 + A[0] @ m0]
+    H = 1.0 / (1.0 - np.outer(lam, lam))
+    sizes = [layers.n[p] for p in range(P)]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+
+    def cycle(v: np.ndarray, with_source: bool, final: bool = False) -> tuple[list[np.ndarray], np.ndarray]:
+        """As in :func:`stationary`; the covariances are symmetrised only for the ``final`` call
+        (the iterations read the diagonals)."""
+        vs = [v[offsets[p]:offsets[p + 1]] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
+        S0 = layers.noise(0, vs[0])
+        R = layers.noise(1, vs[1])
+        R += A[1] @ (A[1] @ S0).T
+        X = _to_basis(R, Vx, Vy)
+        X *= H
+        K0 = _to_basis(X, Vx.T, Vy.T)
+        del R, X
+        if final:
+            K0 = 0.5 * (K0 + K0.T)
+        K1 = A[0] @ (A[0] @ K0).T
+        if final:
+            K1 = 0.5 * (K1 + K1.T)
+        K1 += S0
+        return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
+
+    _, rhs = cycle(np.zeros(offsets[-1]), True)
+    op = spla.LinearOperator((offsets[-1],) * 2, matvec=lambda v: v - cycle(v, False)[1], dtype=float)
+    v, info = spla.gmres(op, rhs, x0=rhs, rtol=rtol, atol=0.0, restart=200, maxiter=20)
+    if info != 0:
+        raise RuntimeError(f"stationary covariance solve did not converge (gmres info {info})")
+    out, _ = cycle(v, True, final=True)
     res = []
     for p in range(P):
         q = (p + 1) % P

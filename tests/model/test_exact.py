@@ -174,3 +174,32 @@ def test_disk_effective_radius_matches_eq_b7():
         lat = make_lattice("disk", R, "absorbing")
         W_s = np.mean([m.mean_weight for m in stationary(lat, QDist("uniform"), 1.0)])
         assert abs(W_s / lat.scale_length**2 - 1) < tol
+
+
+@pytest.mark.parametrize("L,boundary", [(6, "absorbing"), (9, "absorbing"), (8, ("absorbing", "periodic"))])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("weak", 0.3)], ids=lambda q: q.label)
+def test_the_box_stationary_state_in_its_product_eigenbasis_equals_the_general_solve(L, boundary, q, monkeypatch):
+    """The box's mean maps are Kronecker products of two chain maps, so its stationary state is
+    solved in the product eigenbasis (``O(n^2.5)``); the general solve (dense eigenbasis of the
+    whole period map) must give the same moments to rounding."""
+    from pipeline.model import exact as E
+
+    lat = make_lattice("box", L, boundary)
+    assert E.separable_factors(lat) is not None
+    fast = E.stationary(lat, q, 1.0)
+    monkeypatch.setattr(E, "separable_factors", lambda lattice: None)
+    general = E.stationary(lat, q, 1.0)
+    for a, b in zip(fast, general):
+        np.testing.assert_allclose(a.mean, b.mean, rtol=1e-12)
+        np.testing.assert_allclose(a.cov, b.cov, rtol=0, atol=1e-12 * np.abs(b.cov).max())
+        assert np.array_equal(a.cov, a.cov.T)
+        assert abs(a.absorbed - b.absorbed) < 1e-10 * b.absorbed
+
+
+def test_only_the_box_is_separable():
+    from pipeline.model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, max_sites, separable_factors
+
+    for name, L in (("chain", 8), ("chain3", 8), ("disk", 4)):
+        assert separable_factors(make_lattice(name, L, "absorbing")) is None
+    box = make_lattice("box", 5, "absorbing")
+    assert max_sites(box, True) == MAX_SEPARABLE_SITES and max_sites(box, False) == MAX_EXACT_SITES
