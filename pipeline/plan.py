@@ -37,7 +37,7 @@ numbers per point (32 MB); beyond it only sums are kept and fit errors assume in
 
 # Calibrated costs (seconds) of the exact method on this machine: per layer of the mean march,
 # per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
-EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9, "stationary_per_bead3": 6e-9}
+EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9}  # stationary: exact.STATIONARY_COST
 
 KERNEL_UPDATES_PER_S = {2: 1.5e9, 3: 7e8, 4: 7e8}
 """Kernel throughput per worker by ``N`` (site-updates/s, uniform q, float64), assumed for task
@@ -290,21 +290,24 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     return np.unique(np.concatenate([[0], np.round(t)]).astype(np.int64))
 
 
-def _exact_cost(needs: set, n: float, layers: float) -> float:
+def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
+    from .model.exact import stationary_estimate
+
     c = EXACT_COST
+    n = lat.n_sites
     cost = 0.0
     if needs & {"means", "covariance"}:
         cost += layers * (c["layer"] + n * c["means_per_bead"])
     if "covariance" in needs:
         cost += layers * n * n * c["cov_per_bead2"]
     if "stationary" in needs:
-        cost += n**3 * c["stationary_per_bead3"]
+        cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)
     return cost
 
 
 def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, ...]) -> tuple[str, ...]:
     """The scenes of ``point`` done by the exact method (``auto``: where it is cheaper)."""
-    from .model.exact import MAX_EXACT_SITES
+    from .model.exact import max_sites
 
     exact = []
     R = sweep.realisations_for(point.L)
@@ -312,12 +315,13 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
         opt = sweep.scenes[s]
         method = opt.method if opt is not None else "auto"
         needs = SCENES[s].exact
-        available = (needs is not None and not point.continuum and lat.n_sites <= MAX_EXACT_SITES
+        limit = 0 if needs is None or point.continuum else max_sites(lat, needs == {"stationary"})
+        available = (needs is not None and not point.continuum and lat.n_sites <= limit
                      and (point.is_absorbing or "stationary" not in needs))
         if method == "exact" and not available:
             why = ("the exact moments are the q-model's; continuum points are simulated" if point.continuum
                    else SCENES[s].no_exact_because if needs is None else
-                   f"the {lat.n_sites}-bead layers exceed the exact method's {MAX_EXACT_SITES}")
+                   f"the {lat.n_sites}-bead layers exceed the exact method's {limit}")
             raise PlanError(f"scenes.{s}.method: exact is not available for {point.lattice} L = {point.L} "
                             f"{point.boundary_label} ({why})")
         if method == "monte_carlo" or not available:
@@ -329,7 +333,7 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
         if SCENES[s].exact_cost_to_window:
             layers = max(layers, window_for(sweep, point)[1])
         mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist)
-        if _exact_cost(needs, lat.n_sites, layers) < mc:
+        if _exact_cost(needs, lat, layers) < mc:
             exact.append(s)
     return tuple(exact)
 
@@ -347,7 +351,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     transient ``Delta W^2`` (if the march is affordable) and, with periodic walls, the variance of
     ``v`` for P(v).  A flag in the report compares a measurement with these exact values at the
     point's own size and protocol, never with an asymptotic law only."""
-    from .model.exact import MAX_EXACT_SITES, translation_invariant
+    from .model.exact import MAX_EXACT_SITES, max_sites, translation_invariant
 
     if point.continuum:
         return frozenset(), 0
@@ -357,11 +361,11 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     if point.is_absorbing:
         if "means" in wanted and schedule:
             needs.add("means")
-        if "stationary" in wanted and lat.n_sites <= MAX_EXACT_SITES:
+        if "stationary" in wanted and lat.n_sites <= max_sites(lat, True):
             needs.add("stationary")
         if "covariance" in wanted and schedule and lat.n_sites <= MAX_EXACT_SITES:
             depth = min(max(schedule), int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2)) + 1)
-            if _exact_cost({"covariance"}, lat.n_sites, depth) <= REFERENCE_SECONDS:
+            if _exact_cost({"covariance"}, lat, depth) <= REFERENCE_SECONDS:
                 needs.add("covariance")
             else:
                 depth = 0

@@ -75,6 +75,21 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
             raise InputError(f"--depths: marching the covariance to depth {max(ds)} on {lat.n_sites} beads "
                              f"would take ~{seconds / 3600:.2g} h (the limit is {MAX_SECONDS / 3600:g} h); "
                              f"use --stationary or Monte Carlo")
+    else:
+        import os
+
+        from ..model.exact import stationary_estimate
+
+        seconds, need = stationary_estimate(lat)
+        try:
+            ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            ram = None
+        if seconds > MAX_SECONDS or (ram is not None and need > 0.8 * ram):
+            have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
+            raise InputError(f"--stationary: the stationary solve of {name} L = {L} ({lat.n_sites} beads) would "
+                             f"take ~{seconds / 60:.2g} min and ~{need / 2**30:.2g} GiB{have} (limits: "
+                             f"{MAX_SECONDS / 3600:g} h, 80 % of the memory)")
     if json_path:
         writable_file(json_path, "--json")
     return name, lat, q, ds

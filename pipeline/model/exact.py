@@ -344,6 +344,18 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
     return res
 
 
+STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (2.5e-8, 2.5, 9.0)}
+"""Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (2
+cores; separable box measured at L = 48, 64, 96: 8.0, 25, 126 s and 0.47, 1.25, 5.8 GiB)."""
+
+
+def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
+    """``(seconds, bytes)`` a :func:`stationary` solve of ``lattice`` is expected to take."""
+    a, k, b = STATIONARY_COST["separable" if separable_factors(lattice) is not None else "general"]
+    n = float(lattice.n_sites)
+    return a * n**k, b * n * n * 8.0
+
+
 def max_sites(lattice: Lattice, stationary_state: bool) -> int:
     """Beads per layer up to which the exact method takes this lattice: the separable stationary
     solve reaches :data:`MAX_SEPARABLE_SITES`, everything else :data:`MAX_EXACT_SITES`."""

@@ -317,3 +317,19 @@ def test_exit_statuses_are_documented_in_one_table():
     for status in ExitStatus:
         assert f" {int(status)} " in exit_status.__doc__
         assert f"| {int(status)} |" in readme, status
+
+
+def test_a_stationary_solve_beyond_the_machine_is_refused_with_its_estimate(monkeypatch, capsys):
+    """The box's stationary state is estimated (time, memory) before it starts; a solve beyond
+    the limits is refused naming both, with exit 2 and nothing written."""
+    from pipeline.cli.exact import exact_command
+    from pipeline.model import exact as E
+
+    from pipeline.model import make_lattice
+
+    seconds, need = E.stationary_estimate(make_lattice("box", 96, "absorbing"))
+    assert 60 < seconds < 3600 and 2**30 < need < 16 * 2**30  # measured: 126 s, 5.8 GiB
+    monkeypatch.setattr(E, "STATIONARY_COST", {k: (1.0, 2.0, 1e6) for k in E.STATIONARY_COST})
+    assert exact_command(40, "absorbing", "uniform", d=2, N=4, stationary_only=True) == 2
+    err = capsys.readouterr().err
+    assert "--stationary" in err and "GiB" in err and "min" in err
