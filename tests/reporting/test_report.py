@@ -185,3 +185,15 @@ def test_an_unchanged_report_is_not_rebuilt_and_unchanged_figures_are_not_redraw
     with pytest.raises(KeyboardInterrupt):
         make_report(ds, out)
     assert not is_current(changed, out) and not is_current(ds, out)
+
+
+def test_a_figure_digest_changes_with_its_data_only():
+    from pipeline.analysis.scenes import Curve
+    from pipeline.reporting.figures import panels_digest
+
+    def panel(y):
+        return [{"title": "t", "xlabel": "x", "ylabel": "y", "curves": [Curve("c", np.arange(3.0), y, L=8)]}]
+
+    a = panels_digest(panel(np.array([1.0, 2.0, 3.0])))
+    assert a == panels_digest(panel(np.array([1.0, 2.0, 3.0])))
+    assert a != panels_digest(panel(np.array([1.0, 2.0, 3.0 + 1e-12])))  # same labels, other data

@@ -1,0 +1,37 @@
+"""The flag rule of a report row (``pipeline.analysis.scenes.result.Row``): the deviation from the
+exact value in standard errors, and for a variance the score form that keeps a low estimate, whose
+error is low with it, from being over-flagged."""
+
+import numpy as np
+
+from pipeline.analysis.scenes import FLAG_SIGMAS, Row
+
+
+def test_the_deviation_of_a_variance_scales_its_error_to_the_prediction():
+    mean = Row("W_s", 10.4, 0.2, prediction=10.0)
+    assert abs(mean.deviation - 2.0) < 1e-12
+    var = Row("Delta W^2", 22.0, 1.5, prediction=26.0, variance=True)
+    assert abs(var.deviation - (22.0 - 26.0) / (1.5 * 26.0 / 22.0)) < 1e-12
+    assert Row("x", 1.0, 0.0, prediction=1.0).deviation is None  # no error: no verdict
+    assert Row("x", 5.0, 1.0, prediction=1.0, flaggable=False).flagged is False
+
+
+def test_the_score_form_cuts_the_false_flags_of_small_sample_variances():
+    """Variances of R = 128 Gaussian or heavy-tailed (Student t_5) samples, with the error from the
+    fourth moment as the scenes compute it: the plain ratio flags 1.2 % (Gaussian) and 4.4 % (t_5)
+    of true values beyond 3 sigma, nearly all on the low side; the score form 0.57 % and 1.05 %,
+    about 1/2 and 1/4 of that (nominal 0.27 %; the rest is the error's own noise at this R).
+    Fixed seed; 40 000 replicas, so each fraction is known to ~0.05 %."""
+    rng = np.random.default_rng(7)
+    R, M = 128, 40_000
+    for sample, true, plain_min, score_max, ratio in ((rng.standard_normal, 1.0, 0.009, 0.008, 0.7),
+                                                      (lambda s: rng.standard_t(5, s), 5 / 3, 0.03, 0.015, 0.4)):
+        x = sample((M, R))
+        v = x.var(axis=1, ddof=1)
+        d = x - x.mean(axis=1, keepdims=True)
+        se = np.sqrt(((d**4).mean(axis=1) - v**2) / R)
+        plain = np.array([Row("v", a, e, prediction=true).deviation for a, e in zip(v, se)])
+        score = np.array([Row("v", a, e, prediction=true, variance=True).deviation for a, e in zip(v, se)])
+        assert np.mean(np.abs(plain) > FLAG_SIGMAS) > plain_min
+        assert np.mean(np.abs(score) > FLAG_SIGMAS) < score_max
+        assert np.mean(np.abs(score) > FLAG_SIGMAS) < ratio * np.mean(np.abs(plain) > FLAG_SIGMAS)
