@@ -315,7 +315,7 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
         opt = sweep.scenes[s]
         method = opt.method if opt is not None else "auto"
         needs = SCENES[s].exact
-        limit = 0 if needs is None or point.continuum else max_sites(lat, needs == {"stationary"})
+        limit = 0 if needs is None or point.continuum else max_sites(lat, "covariance" not in needs)
         available = (needs is not None and not point.continuum and lat.n_sites <= limit
                      and (point.is_absorbing or "stationary" not in needs))
         if method == "exact" and not available:

@@ -356,10 +356,11 @@ def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
     return a * n**k, b * n * n * 8.0
 
 
-def max_sites(lattice: Lattice, stationary_state: bool) -> int:
-    """Beads per layer up to which the exact method takes this lattice: the separable stationary
-    solve reaches :data:`MAX_SEPARABLE_SITES`, everything else :data:`MAX_EXACT_SITES`."""
-    if stationary_state and separable_factors(lattice) is not None:
+def max_sites(lattice: Lattice, no_march: bool) -> int:
+    """Beads per layer up to which the exact method takes this lattice.  Without the covariance
+    march (``no_march``: the stationary state and the means, which march only ``m``), a separable
+    lattice reaches :data:`MAX_SEPARABLE_SITES`; everything else stops at :data:`MAX_EXACT_SITES`."""
+    if no_march and separable_factors(lattice) is not None:
         return MAX_SEPARABLE_SITES
     return MAX_EXACT_SITES
 
