@@ -173,3 +173,21 @@ def test_auto_takes_the_cheap_exact_stationary_state_and_keeps_monte_carlo_for_t
     # the exact stationary state is still computed, as the prediction the Monte Carlo is judged by
     refs = [pp for pp in forced.points if pp.reference_needs]
     assert refs and all(pp.reference_needs == {"stationary"} and pp.point.is_absorbing for pp in refs)
+
+
+def test_the_box_beyond_the_dense_limit_is_exact_where_no_covariance_march_is_needed():
+    """Box L = 80 (6400 beads): its stationary state and means are exact (separable solve), the
+    covariance march of fig4 is not (the dense limit, 5000 beads), and saying so is an error."""
+    import pytest
+
+    from pipeline.errors import PlanError
+
+    base = dict(axes__lattice=["box"], axes__L=[80], axes__boundary=["absorbing"], realisations=32,
+                depths__max=2)
+    plan = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {"method": "exact"},
+                                                "table_scaling": {"method": "exact"}}, **base)))
+    (pp,) = plan.points
+    assert set(pp.exact_scenes) == {"fig2_profile", "table_scaling"} and "stationary" in pp.exact_needs
+    assert not plan.tasks  # no Monte Carlo
+    with pytest.raises(PlanError, match="fig4_fluctuations.*exceed the exact method's 5000"):
+        plan_sweep(parse_sweep(with_(scenes={"fig4_fluctuations": {"method": "exact"}}, **base)))
