@@ -136,3 +136,21 @@ def _points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, mis
 
 def _bootstrap_indices(R: int, B: int | None = None, seed: int = SEED) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, R, size=(_B(B), R))
+
+
+def bootstrap_moments(x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per resample (rows of ``idx``, realisation indices) the mean and the ``ddof = 1`` variance
+    over realisations of ``x`` ``(R, ...)``, for every column at once: each resample is its count
+    vector, so both are two matrix products (``x`` centred first, so that the variance keeps its
+    digits).  Equal to looping ``x[i].mean(0)``, ``x[i].var(0, ddof=1)`` to rounding."""
+    R = x.shape[0]
+    flat = x.reshape(R, -1)
+    centre = flat.mean(axis=0)
+    d = flat - centre
+    counts = np.zeros((idx.shape[0], R))
+    np.add.at(counts, (np.repeat(np.arange(idx.shape[0]), idx.shape[1]), idx.ravel()), 1.0)
+    n = idx.shape[1]
+    s1 = counts @ d / n
+    var = (counts @ (d * d) - n * s1 * s1) / (n - 1)
+    shape = (idx.shape[0],) + x.shape[1:]
+    return (s1 + centre).reshape(shape), var.reshape(shape)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ..fits import Fit, fit_janssen, fit_power_law, janssen_with_bootstrap
-from .points import PointData, _bootstrap_indices, _points_with
+from .points import PointData, _bootstrap_indices, _points_with, bootstrap_moments
 from .result import Row, SEED, SceneResult, _B
 
 
@@ -32,8 +32,9 @@ def stationary(p: PointData, B: int | None = None) -> dict[str, float]:
     W_s = float(Ww.mean())
     dW2 = float(Ww.var(axis=0, ddof=1).mean())
     idx = _bootstrap_indices(Wr.shape[0], _B(B))
-    bs_W = np.array([Ww[i].mean() for i in idx])
-    bs_v = np.array([Ww[i].var(axis=0, ddof=1).mean() for i in idx])
+    means, variances = bootstrap_moments(Ww, idx)  # per resample and window depth
+    bs_W = means.mean(axis=1)
+    bs_v = variances.mean(axis=1)
     out = {"W_s": W_s, "W_s_err": float(bs_W.std(ddof=1)), "dW2": dW2, "dW2_err": float(bs_v.std(ddof=1))}
     ew = p.exact_at("exact_mean_weight", t[m])
     out["W_s_exact"] = float(ew.mean()) if ew is not None else ex_W
@@ -72,7 +73,9 @@ def width2(p: PointData, B: int | None = None) -> dict[str, float]:
         return float(msq[idx].mean() - (sub.mean(axis=0) ** 2).mean() + sub.var(axis=0, ddof=1).mean() / len(idx))
 
     value = est(np.arange(R))
-    bs = np.array([est(i) for i in _bootstrap_indices(R, _B(B))])
+    idx = _bootstrap_indices(R, _B(B))
+    means, variances = bootstrap_moments(m, idx)  # the same estimate, every resample at once
+    bs = msq[idx].mean(axis=1) - (means**2).mean(axis=1) + variances.mean(axis=1) / R
     return {"width2": value, "width2_err": float(bs.std(ddof=1)), "width2_exact": exact}
 
 
