@@ -329,18 +329,29 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
             Ks.append(0.5 * (Kp + Kp.T) + layers.noise(p, vs[p]))
         return Ks, np.concatenate([np.diag(K) for K in Ks])
 
-    _, rhs = cycle(np.zeros(offsets[-1]), True)
-    op = spla.LinearOperator((offsets[-1],) * 2, matvec=lambda v: v - cycle(v, False)[1], dtype=float)
+    v = _solve_diagonals(cycle, offsets[-1], rtol)
+    return _cycle_moments(means, cycle(v, True)[0], layers, w0)
+
+
+def _solve_diagonals(cycle, n: int, rtol: float) -> np.ndarray:
+    """The stationary diagonals ``v = diag(cycle(v))`` (``n`` unknowns), by GMRES."""
+    _, rhs = cycle(np.zeros(n), True)
+    op = spla.LinearOperator((n, n), matvec=lambda v: v - cycle(v, False)[1], dtype=float)
     v, info = spla.gmres(op, rhs, x0=rhs, rtol=rtol, atol=0.0, restart=200, maxiter=20)
     if info != 0:
         raise RuntimeError(f"stationary covariance solve did not converge (gmres info {info})")
-    out, _ = cycle(v, True)
-    # mean absorbed per layer of each parity: what comes in (w0 n) minus what stays
+    return v
+
+
+def _cycle_moments(means, covariances, layers: "_Layers", w0: float) -> list[Moments]:
+    """One :class:`Moments` per parity; ``absorbed``: the mean load absorbed per layer of that
+    parity, what comes in (``w0 n``) minus what stays."""
+    P = len(means)
     res = []
     for p in range(P):
         q = (p + 1) % P
         absorbed = float(means[p].sum() + w0 * layers.n[q] - means[q].sum())
-        res.append(Moments(p, means[p], out[p], absorbed))
+        res.append(Moments(p, means[p], covariances[p], absorbed))
     return res
 
 
@@ -442,18 +453,8 @@ def _stationary_separable(lattice: Lattice, layers: "_Layers", factors, w0: floa
         K1 += S0
         return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
 
-    _, rhs = cycle(np.zeros(offsets[-1]), True)
-    op = spla.LinearOperator((offsets[-1],) * 2, matvec=lambda v: v - cycle(v, False)[1], dtype=float)
-    v, info = spla.gmres(op, rhs, x0=rhs, rtol=rtol, atol=0.0, restart=200, maxiter=20)
-    if info != 0:
-        raise RuntimeError(f"stationary covariance solve did not converge (gmres info {info})")
-    out, _ = cycle(v, True, final=True)
-    res = []
-    for p in range(P):
-        q = (p + 1) % P
-        absorbed = float(means[p].sum() + w0 * layers.n[q] - means[q].sum())
-        res.append(Moments(p, means[p], out[p], absorbed))
-    return res
+    v = _solve_diagonals(cycle, offsets[-1], rtol)
+    return _cycle_moments(means, cycle(v, True, final=True)[0], layers, w0)
 
 
 def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -> list[tuple[int, np.ndarray, float]]:
