@@ -92,19 +92,18 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     from .cluster import connect
     from .run import accuracy_rounds, run_in_memory
 
-    sweep, text = resolve_sweep(spec)
-    plan = plan_sweep(sweep)
     log = log or (lambda *_: None)
     call = _call("run_sweep", spec=str(spec) if isinstance(spec, (str, Path)) else type(spec).__name__,
                  out=None if out is None else str(out), scheduler=_scheduler_label(scheduler))
-    if scheduler is None:
-        scheduler = "sync" if out is None else "local"
-    _check_scheduler(scheduler)
-    if out is not None:
-        res = run_sweep_to_folder(spec, out, scheduler=scheduler, progress=progress, workers=workers,
+    if out is not None:  # it resolves, plans and checks the scheduler itself
+        res = run_sweep_to_folder(spec, out, scheduler=scheduler or "local", progress=progress, workers=workers,
                                   memory_limit=memory_limit, replace=replace, log=log, command=call)
         with xr.open_dataset(res.dataset_path) as ds:
             return ds.load()
+    sweep, text = resolve_sweep(spec)
+    plan = plan_sweep(sweep)
+    scheduler = "sync" if scheduler is None else scheduler
+    _check_scheduler(scheduler)
     client, own = None, None
     if scheduler != "sync":
         from distributed import Client

@@ -204,9 +204,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         target[name] = xr.Variable(dims, a, attrs=attrs_for(name))
     all_coords = {d: (d, coords[d]) for d in POINT_DIMS}
     if hist is not None:
-        all_coords["v_edge"] = ("v_edge", hist.edges, attrs_for("v_edge"))
-        centres = 0.5 * (hist.edges[1:] + hist.edges[:-1])
-        all_coords["v"] = ("v_bin", centres, {"long_name": "bin centre of the normalised weight", "units": units.DIMENSIONLESS})
+        all_coords.update(_v_coords(hist.edges))
     all_coords["axis"] = ("axis", ["x", "y"][:d_max])
     models = {q_dist_label(q): ("continuum" if isinstance(q_dist_of(q), Noise) else "qmodel")
               for q in plan.sweep.axes.q_dist}
@@ -220,16 +218,11 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
                                                  "pipeline.model.continuum.Noise), empty for the q-model"})
     all_coords.update(coord_vars)
     ds = xr.Dataset(data_vars, coords=all_coords)
-    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units=units.LENGTH)
-    ds["w0"].attrs.update(long_name="grain weight", units=units.WEIGHT)
     ds["scene_method"] = xr.Variable(POINT_DIMS + ("scene",), methods.astype(str), attrs={
         "long_name": "method that served each scene at this point: exact or monte_carlo ('' where "
                      "the scene does not run at this point)"})
     ds.coords["scene"] = ("scene", scene_names, {"long_name": "scene of the sweep (pipeline.scene_registry)"})
-    for dim in ds.dims:  # an index on every dimension, so that sweeps align when combined
-        if dim not in ds.coords:
-            ds.coords[dim] = (dim, ["below", "above"] if dim == "side" else np.arange(ds.sizes[dim]),
-                              {"long_name": _INDEX_NAMES.get(dim, dim)})
+    _label_axes(ds)
     ds.attrs.update(attrs)
     ds.attrs["schema_version"] = DATASET_SCHEMA
     ds.attrs.setdefault("sweep_hash", sweep_hash(plan.sweep))
@@ -237,6 +230,24 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     ds.attrs["scenes"] = json.dumps({f"{pp.point.lattice}/{pp.point.L}/{pp.point.boundary_label}/"
                                      f"{pp.point.q_dist.label}/{pp.point.w0:g}": list(pp.scenes) for pp in plan.points})
     return ds
+
+
+def _v_coords(edges: np.ndarray) -> dict:
+    """The histogram's bin edges ``v_edge`` and bin centres ``v`` (over ``v_bin``) as coordinates."""
+    return {"v_edge": ("v_edge", edges, attrs_for("v_edge")),
+            "v": ("v_bin", 0.5 * (edges[1:] + edges[:-1]),
+                  {"long_name": "bin centre of the normalised weight", "units": units.DIMENSIONLESS})}
+
+
+def _label_axes(ds: xr.Dataset) -> None:
+    """Names and units of the point axes ``L`` and ``w0``, and an index coordinate on every
+    dimension that has none (so that datasets align when combined), in place."""
+    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units=units.LENGTH)
+    ds["w0"].attrs.update(long_name="grain weight", units=units.WEIGHT)
+    for dim in ds.dims:
+        if dim not in ds.coords:
+            ds.coords[dim] = (dim, ["below", "above"] if dim == "side" else np.arange(ds.sizes[dim]),
+                              {"long_name": _INDEX_NAMES.get(dim, dim)})
 
 
 _NETCDF_MAGIC = (b"\x89HDF\r\n\x1a\n", b"CDF\x01", b"CDF\x02", b"CDF\x05")
@@ -363,8 +374,7 @@ def combine(datasets) -> xr.Dataset:
     out = xr.concat([d.drop_attrs() for d in datasets], dim="sweep", join="outer", combine_attrs="drop",
                     data_vars="all", coords="different", compat="equals", fill_value=np.nan)
     out = out.assign_coords(sweep=names).assign(prov)
-    out.attrs = {"title": "combined q-model sweeps: " + ", ".join(names), "schema_version": DATASET_SCHEMA,
-                 "Conventions": datasets[0].attrs.get("Conventions", "")}
+    out.attrs = {"title": "combined q-model sweeps: " + ", ".join(names), "schema_version": DATASET_SCHEMA}
     return out
 
 
@@ -458,8 +468,7 @@ def open_tasks(folder, spec=None) -> xr.Dataset:
         if len(versions) > 1:
             raise InputError(f"open_tasks: point {'/'.join(map(str, labels))} has task files of {len(versions)} "
                              f"versions of its sweep in {folder}; pass spec= to choose one")
-        blocks.sort(key=lambda b: int(b[2].realisations[0]))
-        st = blocks[0][2]
+        st = blocks[0][2]  # merge orders the realisations itself
         for _, _, other in blocks[1:]:
             st = st.merge(other)
         merged[labels] = (blocks[0][1], st)
@@ -518,15 +527,8 @@ def _per_realisation_dataset(merged: dict, files: list, folder) -> xr.Dataset:
     ds = xr.Dataset(data, coords=out_coords)
     if hists:
         lo, hi, nb = json.loads(hists.pop())[:3]
-        edges = np.linspace(lo, hi, nb + 1)
-        ds.coords["v_edge"] = ("v_edge", edges, attrs_for("v_edge"))
-        ds.coords["v"] = ("v_bin", 0.5 * (edges[1:] + edges[:-1]),
-                          {"long_name": "bin centre of the normalised weight", "units": units.DIMENSIONLESS})
-    for dim in ds.dims:
-        if dim not in ds.coords:
-            ds.coords[dim] = (dim, np.arange(ds.sizes[dim]), {"long_name": _INDEX_NAMES.get(dim, dim)})
-    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units=units.LENGTH)
-    ds["w0"].attrs.update(long_name="grain weight", units=units.WEIGHT)
+        ds = ds.assign_coords(_v_coords(np.linspace(lo, hi, nb + 1)))
+    _label_axes(ds)
     ds.attrs.update(provenance.attrs(f"per-realisation data of {len(files)} task files",
                                      f"pipeline.open_tasks({str(folder)!r})"))
     ds.attrs["task_files"] = len(files)

@@ -127,7 +127,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     t_start = time.perf_counter()
     try:
         this_hash = _text_hash(sweep_text, sweep)
-        previous = _previous_attrs(out / "dataset.nc", sweep)
+        previous = _previous_attrs(out / "dataset.nc")
         if previous is not None and previous["sweep_hash"] != this_hash and not replace:
             raise InputError(f"{out / 'dataset.nc'} holds the dataset of another version of sweep "
                              f"{sweep.name!r} (sweep hash {previous['sweep_hash']}; "
@@ -184,8 +184,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             if todo:
                 warm_kernels(plan)
             _compute(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                     lost_timeout, progress, log,
-                     [task_dir / t.filename for t in tasks] + [exact_dir / t.filename for t in exact_tasks])
+                     lost_timeout, progress, log, files)
         # merge, point by point, reading every task file of the plan
         merged: dict[int, Statistics] = {}
         failed_hashes = {f.task.hash for f in result.failures}
@@ -240,8 +239,9 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             lock.release()
 
 
-def _previous_attrs(path: Path, sweep) -> dict | None:
-    """``sweep_hash`` and ``history`` of an existing dataset (``None``: no readable one)."""
+def _previous_attrs(path: Path) -> dict | None:
+    """``sweep_hash``, ``history``, ``inputs_hash`` and ``complete`` of an existing dataset
+    (``None``: no readable one)."""
     import netCDF4
 
     if not path.exists():

@@ -24,7 +24,7 @@ from .inputs import read_text_file
 from .scene_registry import scenes as registered_scenes
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
-from .model.qdist import PARAMETERS, Q_DISTS, QDist
+from .model.qdist import PARAMETERS, Q_DISTS, QDist, parse_q_dist
 
 
 MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
@@ -154,16 +154,13 @@ class Axes(_Model):
             return v
         out = []
         for x in v:
-            if isinstance(x, str):
-                name, _, rest = x.strip().partition("(")
-                if name in PARAMETERS:
-                    if not rest:
-                        raise ValueError(f"{name!r} needs its {PARAMETERS[name]}: write "
-                                         f"{{name: {name}, {PARAMETERS[name]}: ...}} or '{name}(value)'")
-                    try:
-                        x = {"name": name, PARAMETERS[name]: float(rest.rstrip(")").strip())}
-                    except ValueError:
-                        raise ValueError(f"{x!r}: not a number in the parentheses") from None
+            name = x.strip().partition("(")[0] if isinstance(x, str) else None
+            if name in PARAMETERS:
+                if "(" not in x:
+                    raise ValueError(f"{name!r} needs its {PARAMETERS[name]}: write "
+                                     f"{{name: {name}, {PARAMETERS[name]}: ...}} or '{name}(value)'")
+                q = parse_q_dist(x)  # the label form: its ValueError names the label
+                x = {"name": q.name, PARAMETERS[q.name]: q.param}
             out.append(x)
         return out
 

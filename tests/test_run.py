@@ -271,7 +271,7 @@ def test_a_stored_sweep_text_that_no_longer_parses_is_another_version(tmp_path):
     sweep, text = load_sweep(TINY)
     path = tmp_path / "dataset.nc"
     xr.Dataset(attrs={"sweep_yaml": text.replace("scenes:", "scenes_of_2025:"), "history": "old"}).to_netcdf(path)
-    stored = _previous_attrs(path, sweep)["sweep_hash"]
+    stored = _previous_attrs(path)["sweep_hash"]
     assert stored.startswith("unparsed-") and stored != _text_hash(text, sweep)
     xr.Dataset(attrs={"sweep_yaml": text, "history": "same"}).to_netcdf(path)
-    assert _previous_attrs(path, sweep)["sweep_hash"] == _text_hash(text, sweep)
+    assert _previous_attrs(path)["sweep_hash"] == _text_hash(text, sweep)

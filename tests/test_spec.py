@@ -85,3 +85,16 @@ def test_duplicate_keys_are_refused(tmp_path):
 def test_missing_file():
     with pytest.raises(SpecError, match="cannot read sweep file"):
         load_sweep("/nonexistent/sweep.yaml")
+
+
+def test_q_dist_labels_are_accepted_and_a_bare_parameterised_name_is_refused():
+    from pipeline.spec import q_dist_of
+
+    s = parse_sweep(with_(axes__q_dist=["uniform", "weak(0.2)", {"name": "two_valued", "p": 0.8}, "dirichlet(3)"]))
+    assert [q_dist_of(q).label for q in s.axes.q_dist] == ["uniform", "weak(0.2)", "two_valued(0.8)", "dirichlet(3)"]
+    for bad, fragment in ((["weak"], "'weak' needs its epsilon"), (["dirichlet"], "'dirichlet' needs its alpha"),
+                          (["weak(2)"], "epsilon in \\(0, 1\\), got epsilon = 2.0"),
+                          (["two_valued(x)"], "two_valued\\(x\\)"),
+                          ([{"name": "weak", "alpha": 0.3}], "takes epsilon, not alpha")):
+        with pytest.raises(SpecError, match=fragment):
+            parse_sweep(with_(axes__q_dist=bad))

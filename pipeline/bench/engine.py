@@ -125,7 +125,8 @@ def bench_q_dists(quick: bool = False, repeats: int | None = None, log=print) ->
         for rep in range(repeats):
             for label in Q_CASES:
                 q = parse_q_dist(label)
-                target = (2e6 if quick else 1e8) / Q_DIST_COST.get(q.name, 1.0)  # seconds each, not updates
+                # fewer updates for the slow samplers, so that every case runs for similar seconds
+                target = (2e6 if quick else 1e8) / Q_DIST_COST.get(q.name, 1.0)
                 depth = max(4, int(target / (lat.sites_per_layer * 64)))
                 simulate(lat, q, 1.0, Observables(depths=(2,)), range(32))  # compile
                 t0 = time.perf_counter()

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ExitStatus
 from ..inputs import InputError, positive_float, positive_int, writable_file
 from ..model import make_lattice, parse_q_dist
-from ..model.exact import MAX_EXACT_SITES, max_sites, stationary, transient
+from ..model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, max_sites, stationary, transient
 from ..spec import LatticeSpec
 from ..store import atomic_path
 
@@ -61,7 +61,8 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
     if lat.n_sites > limit:
         raise InputError(f"--L {L}: {name} has {lat.n_sites} beads per layer; the exact method stores an "
                          f"n x n covariance and stops at {limit} beads"
-                         + (" (the box's stationary state: 12000)" if limit == MAX_EXACT_SITES and name == "box" else ""))
+                         + (f" (the box's stationary state: {MAX_SEPARABLE_SITES})"
+                            if limit == MAX_EXACT_SITES and name == "box" else ""))
     try:
         q = parse_q_dist(q_dist)
     except ValueError as e:
@@ -76,15 +77,11 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
                              f"would take ~{seconds / 3600:.2g} h (the limit is {MAX_SECONDS / 3600:g} h); "
                              f"use --stationary or Monte Carlo")
     else:
-        import os
-
         from ..model.exact import stationary_estimate
+        from ..spec import machine_memory_bytes
 
         seconds, need = stationary_estimate(lat)
-        try:
-            ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        except (ValueError, OSError, AttributeError):
-            ram = None
+        ram = machine_memory_bytes()
         if seconds > MAX_SECONDS or (ram is not None and need > 0.8 * ram):
             have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
             raise InputError(f"--stationary: the stationary solve of {name} L = {L} ({lat.n_sites} beads) would "

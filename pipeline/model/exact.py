@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy import sparse
@@ -286,7 +287,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
     factors = separable_factors(lattice)
     layers = _Layers(lattice, q_dist, MAX_SEPARABLE_SITES if factors else MAX_EXACT_SITES)
     if factors:
-        return _stationary_separable(lattice, layers, factors, w0, rtol)
+        return _stationary_separable(layers, factors, w0, rtol)
     P = lattice.n_parity
     A = layers.A
     n0 = layers.n[0]
@@ -379,12 +380,18 @@ def max_sites(lattice: Lattice, no_march: bool) -> int:
 def separable_factors(lattice: Lattice) -> list[tuple[np.ndarray, np.ndarray]] | None:
     """For the box (d = 2, both axes of one lattice of chains), the chain maps ``(A_x, A_y)`` of
     each parity with ``A_p = A_x (x) A_y`` exactly (checked), else ``None``."""
-    from .lattice import make_lattice
-
     if lattice.name != "box" or lattice.n_parity != 2:
         return None
-    bx, by = (lattice.boundary * 2)[:2] if len(lattice.boundary) == 1 else lattice.boundary[:2]
-    Ax, Ay = mean_maps(make_lattice("chain", lattice.L, bx)), mean_maps(make_lattice("chain", lattice.L, by))
+    return _box_factors(lattice.L, tuple(lattice.boundary))
+
+
+@lru_cache(maxsize=16)  # the planner asks once per scene and point; the lattice is rebuilt from the same key
+def _box_factors(L: int, boundary: tuple[str, ...]):
+    from .lattice import make_lattice
+
+    lattice = make_lattice("box", L, boundary)
+    bx, by = (boundary * 2)[:2] if len(boundary) == 1 else boundary[:2]
+    Ax, Ay = mean_maps(make_lattice("chain", L, bx)), mean_maps(make_lattice("chain", L, by))
     A = mean_maps(lattice)
     out = []
     for p in range(2):
@@ -412,21 +419,20 @@ def _to_basis(X: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
     return _left_kron(np.ascontiguousarray(_left_kron(X, U, W).T), U, W)
 
 
-def _stationary_separable(lattice: Lattice, layers: "_Layers", factors, w0: float, rtol: float) -> list[Moments]:
+def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) -> list[Moments]:
     """:func:`stationary` for a separable lattice: the period map ``B = B_x (x) B_y`` has the
     eigenbasis ``V_x (x) V_y`` (each ``B_.`` symmetric), so every solve in it is a division and
     every change of basis four small matrix products; the same unknowns (the diagonals) and the
     same GMRES as the general path."""
     A = layers.A
     P = 2
-    n0 = layers.n[0]
     Bx = factors[1][0] @ factors[0][0]
     By = factors[1][1] @ factors[0][1]
     lx, Vx = np.linalg.eigh(0.5 * (Bx + Bx.T))
     ly, Vy = np.linalg.eigh(0.5 * (By + By.T))
     lam = np.outer(lx, ly).ravel()  # eigenvalues of B, in the order of V_x (x) V_y
     nx, ny = lx.size, ly.size
-    c = w0 + A[1] @ (w0 + A[0] @ np.zeros(n0))
+    c = w0 + A[1] @ np.full(layers.n[1], float(w0))  # one period of the sources from m = 0
     ct = (Vx.T @ c.reshape(nx, ny) @ Vy).ravel() / (1.0 - lam)
     m0 = (Vx @ ct.reshape(nx, ny) @ Vy.T).ravel()
     means = [m0, w0 + A[0] @ m0]

@@ -103,14 +103,17 @@ def _stored_state(out: Path) -> dict:
         return {}
 
 
+def _matches(state: dict, inputs: dict, out: Path) -> bool:
+    files = state.get("files", [])
+    return (bool(files) and state.get("inputs") == inputs
+            and all((out / f).is_file() for f in files + ["index.html"]))
+
+
 def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
     """Whether ``out_dir`` holds the report of exactly this dataset, made by this code, with
     every file it lists still there."""
     out = Path(out_dir)
-    state = _stored_state(out)
-    files = state.get("files", [])
-    return (bool(files) and state.get("inputs") == _inputs(dataset)
-            and all((out / f).is_file() for f in files + ["index.html"]))
+    return _matches(_stored_state(out), _inputs(dataset), out)
 
 
 def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False) -> Path:
@@ -126,10 +129,10 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     else:
         with xr.open_dataset(dataset) as ds:
             ds = ds.load()
-    if not force and is_current(ds, out):
-        return out / "index.html"
     inputs = _inputs(ds)
     previous = _stored_state(out)
+    if not force and _matches(previous, inputs, out):
+        return out / "index.html"
     # gone before anything is rewritten: an interrupted rebuild must not pass for current
     (out / STATE).unlink(missing_ok=True)
     drawn = previous.get("figures", {}) if previous.get("inputs", {}).get("code") == inputs["code"] else {}
