@@ -17,12 +17,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from . import rates
 from .errors import PlanError
 from .scene_registry import SCENES, scenes as registered_scenes
 from .model.continuum import Noise, continuum_lattice
 from .model.engine import Histogram, Observables
-from .model.kernel import BLOCK
-from .model.lattice import LATTICE_SHAPE, Lattice, make_lattice
+from .model.kernel import BLOCK, DIRICHLET_SAMPLER
+from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of
 
@@ -39,22 +40,10 @@ numbers per point (32 MB); beyond it only sums are kept and fit errors assume in
 # per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
 EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9}  # stationary: exact.STATIONARY_COST
 
-KERNEL_UPDATES_PER_S = {2: 1.5e9, 3: 7e8, 4: 7e8}
-"""Kernel throughput per worker by ``N`` (site-updates/s, uniform q, float64), assumed for task
-sizing and for choosing between the exact method and Monte Carlo: a little below the medians of
-``bench engine`` on this machine (chain 1.8-2.2e9, chain3 7.3-8.2e8, box 7.3-8.8e8, disk
-7.3-9.3e8)."""
-Q_DIST_COST = {"uniform": 1.0, "fixed": 0.6, "singular": 1.1, "dirichlet": 150.0, "weak": 1.1,
-               "two_valued": 1.2}
-"""Cost of a site-update relative to uniform q (measured: fixed draws nothing; Dirichlet draws
-``N`` Gamma variates per bead, scalar code with logarithms; weak and two-valued q draw as uniform
-does: 0.82-0.96 and 0.80-0.87 of its rate on chain, chain3 and box)."""
-
-
-def kernel_rate(lattice: str, q_dist: QDist) -> float:
-    """Assumed site-updates per second of one worker for this lattice and q-distribution."""
-    _, N = LATTICE_SHAPE[lattice]
-    return KERNEL_UPDATES_PER_S.get(N, 3e8) / Q_DIST_COST.get(q_dist.name, 1.0)
+def kernel_rate(lattice: str, q_dist: QDist, precision: str = "float64") -> float:
+    """Site-updates per second of one worker for this lattice, q-distribution and precision, as
+    calibrated on this machine (:mod:`pipeline.rates`, ``python -m pipeline bench rates``)."""
+    return rates.kernel_rate(lattice, q_dist.name, precision)
 
 
 @dataclass(frozen=True)
@@ -173,6 +162,8 @@ class Task:
                                                            o.histogram.per_depth],
             "realisations": [self.start, self.stop], "seed": self.seed, "precision": self.precision,
             "realisation_profiles": self.keep_realisation_profiles,
+            **({"dirichlet_sampler": DIRICHLET_SAMPLER} if getattr(self.point.q_dist, "name", None) == "dirichlet"
+               else {}),
         }
 
     @property
@@ -332,7 +323,7 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
         layers = float(depth_schedule(sweep, point).max())
         if SCENES[s].exact_cost_to_window:
             layers = max(layers, window_for(sweep, point)[1])
-        mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist)
+        mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist, sweep.precision)
         if _exact_cost(needs, lat, layers) < mc:
             exact.append(s)
     return tuple(exact)
@@ -427,20 +418,28 @@ CONTINUUM_SECONDS = {"site_step": 7e-9, "mode_event": 2e-9, "site_event": 5e-8}
 multiplicative scheme; per bead^2 and per bead of one recorded depth of the exact mode one."""
 
 
-def seconds_per_realisation(pp: PointPlan) -> float:
-    """Estimated CPU-seconds of one realisation of the point (q-model: the calibrated kernel rate)."""
-    depth = max(pp.observables.depth_max, 1)
+def task_seconds(pp: PointPlan, realisations: int, precision: str = "float64") -> float:
+    """Estimated CPU-seconds of a task of ``realisations`` of the point (q-model: the calibrated cost
+    model of :func:`pipeline.rates.task_seconds`, kernel and observations)."""
+    o = pp.observables
     p = pp.point
     if not p.continuum:
-        return pp.sites * depth / kernel_rate(p.lattice, p.q_dist)
+        win = (o.window[1] - o.window[0] + o.window_stride - 1) // o.window_stride if o.window else 0
+        return rates.task_seconds(p.lattice, p.q_dist.name, precision, pp.sites, o.depth_max, realisations,
+                                  win, o.histogram is not None, len(o.profile_depths), len(o.depths))
     c = CONTINUUM_SECONDS
     if p.q_dist.additive:
-        o = pp.observables
         events = len(o.depths) + len(o.profile_depths)
         if o.window:
             events += (o.window[1] - o.window[0]) // o.window_stride + 1
-        return events * (pp.sites**2 * c["mode_event"] + pp.sites * c["site_event"])
-    return pp.sites * depth / (p.q_dist.step or 1.0) * c["site_step"]
+        return realisations * events * (pp.sites**2 * c["mode_event"] + pp.sites * c["site_event"])
+    return realisations * pp.sites * max(o.depth_max, 1) / (p.q_dist.step or 1.0) * c["site_step"]
+
+
+def seconds_per_realisation(pp: PointPlan, precision: str = "float64") -> float:
+    """Estimated CPU-seconds one more realisation of the point adds (the per-task cost left out)."""
+    n = 64 * BLOCK
+    return (task_seconds(pp, n, precision) - task_seconds(pp, 0, precision)) / n
 
 
 def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
@@ -449,11 +448,11 @@ def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
     Block boundaries depend on the point and its observables only, not on the total count, so
     raising ``realisations`` later reuses every complete block already on disk.
     """
-    n = math.ceil(sweep.task_seconds / seconds_per_realisation(pp) / BLOCK)
+    n = math.ceil(sweep.task_seconds / seconds_per_realisation(pp, sweep.precision) / BLOCK)
     size = BLOCK * max(1, min(n, 64))
     out = []
     for a in range(0, pp.realisations, size):
         b = min(a + size, pp.realisations)
         out.append(Task(pp.point, pp.observables, a, b, sweep.seed, sweep.precision,
-                        pp.keep_realisation_profiles, (b - a) * seconds_per_realisation(pp)))
+                        pp.keep_realisation_profiles, task_seconds(pp, b - a, sweep.precision)))
     return out

@@ -61,3 +61,16 @@ def test_errors_fall_as_the_inverse_square_root_of_cost(accuracy):
         s = next(x for x in entry["strategies"] if x["strategy"] == "realisations (float64)")
         assert math.isfinite(s["slope"]) and 0 < s["slope_se"] < 0.075, (name, s["slope_se"])
         assert abs(s["slope"] + 0.5) < 3 * s["slope_se"], (name, s["slope"], s["slope_se"])
+
+
+def test_estimate_quick_compares_the_planners_seconds_with_the_measured_ones(tmp_path):
+    """``bench estimate``: per lattice x q-distribution the planner's CPU-seconds beside the tasks'
+    measured ones; on this machine's calibration within a factor 2 (the issue's target is 30 %, met
+    by the full run; a shared machine and sub-second tasks make the quick one noisier), where the
+    cost model before the calibration was 2-50x off."""
+    assert bench_main("estimate", True, str(tmp_path / "e.json"), str(tmp_path / "page")) == 0
+    rows = json.loads((tmp_path / "e.json").read_text())["estimate"]
+    assert rows and {"lattice", "q_dist", "estimated_cpu_seconds", "measured_cpu_seconds"} <= set(rows[0])
+    for r in rows:
+        assert 0.5 < r["ratio"] < 2.0, r
+    assert "Cost estimates" in (tmp_path / "page" / "index.html").read_text()

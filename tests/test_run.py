@@ -48,7 +48,10 @@ def test_sweep_end_to_end_on_two_workers_and_task_files_open_together(tmp_path):
     p = ds.sel(lattice="chain", L=12, boundary="periodic", q_dist="uniform", w0=1.0)
     assert np.all(np.isnan(p.mean_weight)) and np.isfinite(p.pdf).all()
     files = sorted((out / "tiny" / "tasks").glob("*.nc"))
-    mf = xr.open_mfdataset(files, combine="nested", concat_dim="task", join="outer")
+    # every variable and coordinate along "task": task files of different points hold different
+    # parts (a histogram-only task has no depths), which xarray's default coords="different"
+    # accepts only when the first file happens to lack them
+    mf = xr.open_mfdataset(files, combine="nested", concat_dim="task", join="outer", data_vars="all", coords="all")
     assert int(mf.realisation_weight.notnull().any("depth").sum()) == 2 * 70
     assert not list((out / "tiny").rglob("*.tmp"))
 

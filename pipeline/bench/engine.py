@@ -112,21 +112,21 @@ Q_CASES = ("uniform", "weak(0.3)", "two_valued(0.8)", "fixed", "singular", "diri
 
 
 def bench_q_dists(quick: bool = False, repeats: int | None = None, log=print) -> list[dict]:
-    """Kernel rate of each q-distribution of :data:`Q_CASES` on the chain and the box (one worker,
+    """Kernel rate of each q-distribution of :data:`Q_CASES` on the chain, chain3 and box (one worker,
     float64, absorbing walls), as a ratio to uniform q measured in the same run, alternating."""
     from ..model import Observables, make_lattice, parse_q_dist, simulate
-    from ..plan import Q_DIST_COST
+    from .. import rates
 
     repeats = repeats or (1 if quick else 3)
     rows = []
-    for name, L in (("chain", 64 if quick else 1024), ("box", 8 if quick else 32)):
+    for name, L in (("chain", 64 if quick else 1024), ("chain3", 64 if quick else 512), ("box", 8 if quick else 32)):
         lat = make_lattice(name, L, "absorbing")
         best: dict[str, float] = {}
         for rep in range(repeats):
             for label in Q_CASES:
                 q = parse_q_dist(label)
                 # fewer updates for the slow samplers, so that every case runs for similar seconds
-                target = (2e6 if quick else 1e8) / Q_DIST_COST.get(q.name, 1.0)
+                target = (2e6 if quick else 1e8) * rates.kernel_rate(name, q.name) / rates.kernel_rate(name, "uniform")
                 depth = max(4, int(target / (lat.sites_per_layer * 64)))
                 simulate(lat, q, 1.0, Observables(depths=(2,)), range(32))  # compile
                 t0 = time.perf_counter()
@@ -179,8 +179,9 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
     from ..inputs import InputError, writable_dir, writable_file
 
     try:
-        if argv_target not in ("engine", "accuracy", "stages", "all"):
-            raise InputError(f"bench: unknown target {argv_target!r} (known: engine, accuracy, stages, all)")
+        known = ("engine", "accuracy", "stages", "rates", "estimate", "all")
+        if argv_target not in known:
+            raise InputError(f"bench: unknown target {argv_target!r} (known: {', '.join(known)})")
         if json_path:
             writable_file(json_path, "--json")
         writable_dir(out_dir, "--out")
@@ -206,6 +207,15 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
 
             rate = calibrate(plan_sweep(load_sweep(shipped_sweeps()["smoke"])[0]))
         result["paper_protocol"] = paper_protocol(rate)
+    if argv_target == "rates":
+        from .estimate import bench_rates
+
+        result["rates"] = bench_rates(quick=quick, path=json_path)
+        return ExitStatus.OK
+    if argv_target in ("estimate", "all"):
+        from .estimate import bench_estimate
+
+        result["estimate"] = bench_estimate(quick=quick)
     if argv_target in ("stages", "all"):
         from .stages import bench_stages
 

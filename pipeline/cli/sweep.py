@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from .. import rates
 from ..errors import ExitStatus, InputError, OutputWriteError, SchedulerLost, SweepBusy, exit_status
 from ..execute import calibrate
 from ..plan import Plan, plan_sweep
@@ -23,26 +24,31 @@ def describe_plan(plan: Plan, rate: float | None = None) -> str:
     lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
              f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
     hdr = f"  {'lattice':7s} {'L':>5s} {'boundary':9s} {'q_dist':14s} {'w0':>5s} {'R':>5s} " \
-          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s}  scenes"
+          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s} {'CPU-s':>7s}  scenes"
     lines.append(hdr)
     for pp in plan.points:
         p = pp.point
         w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
-        nt = sum(t.point == p for t in tasks)
+        mine = [t for t in tasks if t.point == p]
         lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
                      f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
-                     f"{nt:5d} {pp.site_updates:12.3g}  "
+                     f"{len(mine):5d} {pp.site_updates:12.3g} {sum(t.seconds for t in mine):7.2f}  "
                      + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
-    q_updates = sum(t.site_updates for t in tasks if not t.point.continuum)
+    q_seconds = sum(t.seconds for t in tasks if not t.point.continuum)
     c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
-    if rate and math.isfinite(rate):
-        lines.append(f"estimated run time: {q_updates / rate:.1f} CPU-seconds at the "
-                     f"calibrated {rate:.3g} site-updates/s per worker")
-    if c_seconds:
-        lines.append(f"estimated run time of the continuum points: {c_seconds:.1f} CPU-seconds "
-                     f"(plan.CONTINUUM_SECONDS)")
+    lines.append(f"estimated run time: {q_seconds + c_seconds:.1f} CPU-seconds (the cost model of "
+                 f"pipeline.rates, calibrated on {rates.rates()['machine']['processor'] or 'this machine'} "
+                 f"{rates.rates()['measured']}; continuum points {c_seconds:.1f} s by plan.CONTINUUM_SECONDS)")
+    qmodel = [pp for pp in plan.points if not pp.point.continuum and pp.site_updates]
+    if rate and math.isfinite(rate) and qmodel:
+        pp = max(qmodel, key=lambda x: x.site_updates)
+        table = rates.kernel_rate(pp.point.lattice, pp.point.q_dist.name, plan.sweep.precision)
+        lines.append(f"check: the kernel runs {pp.point.lattice} {pp.point.q_dist.label} at {rate:.3g} "
+                     f"site-updates/s now, {rate / table:.2f} x the calibration's {table:.3g}"
+                     + ("" if 0.7 < rate / table < 1.3 else
+                        " (far from it: `python -m pipeline bench rates` recalibrates)"))
     return "\n".join(lines)
 
 

@@ -15,7 +15,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import kernel
+from . import beta_table, kernel
 from .kernel import BLOCK, STATUS_OK
 from .lattice import Lattice
 from .qdist import QDist
@@ -182,6 +182,19 @@ def seed_states(seed: int, key: Sequence[int], realisations: np.ndarray) -> np.n
     return out
 
 
+_NO_TABLES = np.zeros(1)
+
+
+def kernel_tables(q_dist: QDist, N: int) -> np.ndarray:
+    """What the kernel draws a bead's fractions from: for Dirichlet q and ``N <= 4`` a fresh array,
+    room for two beads' fractions (``kernel.FRACTIONS_HEAD``) then the Beta tables of
+    :func:`beta_table.dirichlet_tables`; else nothing."""
+    if q_dist.name == "dirichlet" and N <= 4:
+        return np.concatenate([np.zeros(kernel.FRACTIONS_HEAD),
+                               beta_table.dirichlet_tables(N, q_dist.kernel_alpha)])
+    return _NO_TABLES
+
+
 def check_float32(lattice: Lattice, w0: float, observables: Observables) -> None:
     """Refuse a float32 run whose weights would exceed 2^24 grain weights (rounding eats w0)."""
     t = observables.depth_max
@@ -267,6 +280,7 @@ def simulate(
     win_layers = np.zeros(P, dtype=np.int64)
     w0c = dtype.type(w0)
 
+    tables = kernel_tables(q_dist, lattice.N)
     for b0 in range(0, R, BLOCK):
         lanes = min(BLOCK, R - b0)
         w = np.zeros((n + 1, BLOCK), dtype=dtype)
@@ -299,6 +313,7 @@ def simulate(
             kernel.HistogramBins(hist is not None, hist.lo if hist else 0.0,
                                  hist.n_bins / (hist.hi - hist.lo) if hist else 1.0,
                                  hist.scale if hist else 1.0, bool(hist.per_depth) if hist else False, hc),
+            tables,
         )
         w = w.reshape(n + 1, BLOCK)
         if status != STATUS_OK:

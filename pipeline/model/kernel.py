@@ -18,6 +18,13 @@ arithmetic, so the fast paths save operations: carry loops that store each bead 
 output, made by bit placement rather than conversion (:func:`_units2`, :func:`_units3`); shares
 as single FMAs; and, for N = 2, two beads' fractions from one output.  Results depend on FMA
 contraction (``_CONTRACT``): bit for bit reproducible on one CPU type, equal to rounding across.
+
+Dirichlet fractions (N = 2, 3, 4) are Beta draws by inversion, composed by the Dirichlet law's
+aggregation property (:func:`beta_table.dirichlet_betas`): ``log2`` of the quantile is read from a
+piecewise-polynomial table and exponentiated, so the lanes vectorise (no logarithm, no rejection);
+the law is within ``beta_table.KOLMOGOROV_BOUND`` (< 1e-9) of the exact one in CDF distance.  They
+are drawn for :data:`CHUNK_BEADS` beads at a time, on stack copies of the lanes' states
+(:func:`_draw_dirichlet`).  Other N draw normalised Gamma variates (Marsaglia & Tsang, scalar).
 """
 
 from __future__ import annotations
@@ -28,8 +35,11 @@ from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir as llvm_ir
-from numba import literally, njit, typeof, types
+from numba import carray, literally, njit, typeof, types
+from numba.core import cgutils
 from numba.extending import intrinsic, overload
+
+from . import beta_table as _bt
 
 from .qdist import DIRICHLET, FIXED, SINGULAR, TWO_VALUED, UNIFORM, WEAK
 
@@ -91,6 +101,42 @@ def _bits_as_double(typingctx, bits):
         return builder.bitcast(args[0], llvm_ir.DoubleType())
 
     return types.float64(types.uint64), codegen
+
+
+@intrinsic
+def _double_as_bits(typingctx, x):
+    """The IEEE-754 bit pattern (uint64) of the float64 ``x`` (a reinterpretation)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.IntType(64))
+
+    return types.uint64(types.float64), codegen
+
+
+def _stack_buffer(ty, size):
+    """An intrinsic returning a pointer to ``size`` numbers of type ``ty`` on the calling
+    function's stack.
+
+    The lane loops that read a Dirichlet table gather from it at data-dependent addresses; LLVM
+    vectorises such a loop only if it can prove that the loop's stores (generator states,
+    fractions) do not alias the table, which it can for stack memory and not for two arrays
+    passed in.  So the loop that draws works on stack copies (:func:`_draw_dirichlet`)."""
+
+    @intrinsic
+    def buffer(typingctx):
+        def codegen(context, builder, signature, args):
+            return cgutils.alloca_once(builder, context.get_value_type(ty),
+                                       size=context.get_constant(types.intp, size))
+
+        return types.CPointer(ty)(), codegen
+
+    return buffer
+
+
+_stack_states = _stack_buffer(types.uint64, 4 * BLOCK)
+_stack_fractions = _stack_buffer(types.float64, 16 * 3 * BLOCK)
 
 
 # A *unit draw* is ``m = 1 + u`` in [1, 2): bits of a generator output placed in the mantissa under
@@ -325,19 +371,151 @@ def _dirichlet4(s, l, alpha, lg):
     return lg[l], lg[UB + l], lg[_U(2) * UB + l]
 
 
-@njit
-def _dirichlet_block(s, alpha, N, lg, slot):
-    """Dirichlet(alpha) fractions of one bead for every lane into ``lg[(slot N + k) B + l]``
-    (``slot`` 0, or 1 for the second bead of an N = 2 pair), ``lg[2 N B:]`` being the lanes'
-    scratch.  Rejection sampling does not vectorise, so the draws run lane by lane here, one call
-    per bead (one call per lane cost twice as much), and the loops read them."""
-    tmp = lg[2 * N * BLOCK:]
-    base = slot * N * BLOCK
-    for l0 in range(BLOCK):
-        l = _U(l0)
-        _dirichlet_lane(s, l, alpha, N, tmp)
-        for k in range(N):
-            lg[base + k * BLOCK + l0] = tmp[k]
+# Dirichlet fractions by inversion (see beta_table.py): Beta draws ``X = 2^y``, ``y`` a degree-4
+# polynomial read from the table, composed into the N fractions of a bead.  No logarithm and no
+# rejection, so the lanes vectorise (the polynomial's coefficients are gathered).
+_TWO_M32 = 2.0 ** -32
+_T_LOW = _U((1 << (52 - _bt.SUB_BITS)) - 1)
+_T_SCALE = 2.0 ** -(52 - _bt.SUB_BITS)
+_SUB_MASK = _U(_bt.SUB - 1)
+_EXP2 = [float(np.log(2.0) ** k / np.prod(np.arange(1, k + 1))) for k in range(14)]
+(_E0, _E1, _E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12, _E13) = _EXP2
+
+
+@njit(inline="always", error_model="numpy")
+def _exp2_nonpositive(y):
+    """``2^y`` for ``y <= 0`` within 2 ulp (``y = n + f``, ``|f| <= 1/2``, Taylor series of degree
+    13 in Estrin's form, truncation < 1e-17 relative); for ``y < -1022.5`` it returns 0."""
+    y = y if y > -1100.0 else -1100.0
+    n = np.floor(y + 0.5)
+    f = y - n
+    f2 = f * f
+    f4 = f2 * f2
+    p = ((_E0 + _E1 * f) + f2 * (_E2 + _E3 * f)) + f4 * ((_E4 + _E5 * f) + f2 * (_E6 + _E7 * f))
+    p += (f4 * f4) * (((_E8 + _E9 * f) + f2 * (_E10 + _E11 * f)) + f4 * (_E12 + _E13 * f))
+    k = np.int64(n)
+    scale = _bits_as_double(_U(k + 1023) << _U(52))
+    return p * scale if k > -1023 else 0.0
+
+
+@njit(inline="always", error_model="numpy")
+def _beta_log2(tab, off, right, us, bits32):
+    """``(left, y)`` of one Beta draw from the table at ``tab[off:]`` (split ``us``, right side at
+    ``off + right``), the uniform being ``u = (bits32 + 1/2) 2^-32``: ``X = 2^y`` if ``left``
+    (``u < us``) else ``1 - X = 2^y``; layout in beta_table.py."""
+    u = (np.float64(bits32) + 0.5) * _TWO_M32
+    left = u < us
+    v = u if left else 1.0 - u
+    sp = us if left else 1.0 - us
+    first = v <= 0.5 * sp
+    z = v if first else sp - v
+    z = z if z > _bt.Z_MIN else _bt.Z_MIN
+    bits = _double_as_bits(z)
+    e = _U(1021) - (bits >> _U(52))  # z in [2^(-e-2), 2^(-e-1))
+    j = (bits >> _U(52 - _bt.SUB_BITS)) & _SUB_MASK
+    x = 2.0 * (np.float64(bits & _T_LOW) * _T_SCALE) - 1.0
+    half = _U(1) - _U(first)
+    b = (_U(off + _bt.HEADER) + (_U(0) if left else right)
+         + ((half * _U(_bt.OCTAVES) + e) * _U(_bt.SUB) + j) * _U(_bt.NC))
+    x2 = x * x
+    y = (tab[b] + x * tab[b + _U(1)]) + x2 * ((tab[b + _U(2)] + x * tab[b + _U(3)]) + x2 * tab[b + _U(4)])
+    return left, y
+
+
+@njit(inline="always", error_model="numpy")
+def _beta_draw(tab, off, right, us, bits32):
+    """One Beta draw ``(X, 1 - X)`` (:func:`_beta_log2`), the smaller of the two to full relative
+    precision."""
+    left, y = _beta_log2(tab, off, right, us, bits32)
+    p = _exp2_nonpositive(y)
+    q = p if left else 1.0 - p
+    c = 1.0 - p if left else p
+    return q, c
+
+
+@njit(inline="always")
+def _side_offset(tab, off):
+    r = np.int64(tab[off + 1])
+    return _U(r - _bt.HEADER) if r > 0 else _U(0)
+
+
+DIRICHLET_SAMPLER = "beta-table-1"
+"""Names the Dirichlet draws (their law and their use of each lane's stream); part of a Dirichlet
+task's identity, so that results of another sampler are never taken for this one's."""
+CHUNK_BEADS = 16
+"""Beads whose Dirichlet fractions are drawn at once (the lanes' states are copied once per chunk)."""
+_COUNT = 2 * 4 * BLOCK
+_CHUNK = _COUNT + 8
+FRACTIONS_HEAD = _CHUNK + CHUNK_BEADS * 3 * BLOCK
+"""Numbers at the head of the kernel's Dirichlet array: two beads' fractions as the loops read
+them (``[(slot N + k) B + l]``), the count of chunk beads used, and the chunk; the tables
+(:func:`beta_table.dirichlet_tables`) follow."""
+
+
+@njit(error_model="numpy", nogil=True)
+def _draw_dirichlet(s, lg, N):
+    """Dirichlet fractions of the next ``CHUNK_BEADS`` beads for every lane into the chunk of
+    ``lg``, ``[_CHUNK + (b (N - 1) + k) B + l]``, from the tables at ``lg[FRACTIONS_HEAD:]`` (the
+    compositions of :func:`beta_table.dirichlet_betas`; one generator output per Beta draw, its
+    upper 32 bits).  The lanes work on stack copies of their states and fractions (see
+    :func:`_stack_buffer`), copied back at the end."""
+    st = carray(_stack_states(), (4 * BLOCK,))
+    fb = carray(_stack_fractions(), (CHUNK_BEADS * 3 * BLOCK,))
+    for i in range(4 * BLOCK):
+        st[i] = s[i]
+    t0 = FRACTIONS_HEAD
+    us0 = lg[t0]
+    r0 = _side_offset(lg, t0)
+    t1 = t0 + np.int64(lg[t0 + 2])
+    us1 = lg[t1] if N > 2 else 0.5
+    r1 = _side_offset(lg, t1) if N > 2 else _U(0)
+    for bead in range(CHUNK_BEADS):
+        base = _U(bead * (N - 1)) * UB
+        if N == 2:
+            for l0 in range(BLOCK):
+                l = _U(l0)
+                q, c = _beta_draw(lg, t0, r0, us0, _next_bits(st, l) >> _U(32))
+                fb[base + l] = q
+        elif N == 3:
+            for l0 in range(BLOCK):
+                l = _U(l0)
+                q, c = _beta_draw(lg, t0, r0, us0, _next_bits(st, l) >> _U(32))
+                x, xc = _beta_draw(lg, t1, r1, us1, _next_bits(st, l) >> _U(32))
+                fb[base + l] = q
+                fb[base + UB + l] = c * x
+        else:
+            for l0 in range(BLOCK):
+                l = _U(l0)
+                a, ac = _beta_draw(lg, t0, r0, us0, _next_bits(st, l) >> _U(32))
+                x, xc = _beta_draw(lg, t1, r1, us1, _next_bits(st, l) >> _U(32))
+                y, yc = _beta_draw(lg, t1, r1, us1, _next_bits(st, l) >> _U(32))
+                fb[base + l] = a * x
+                fb[base + UB + l] = a * xc
+                fb[base + _U(2) * UB + l] = ac * y
+    for i in range(CHUNK_BEADS * (N - 1) * BLOCK):
+        lg[_CHUNK + i] = fb[i]
+    for i in range(4 * BLOCK):
+        s[i] = st[i]
+
+
+@njit(nogil=True)
+def _chunk_bead(s, lg, N):
+    """Index in the chunk of the next bead's fractions, drawing a new chunk when it is used up."""
+    k = np.int64(lg[_COUNT])
+    if k >= CHUNK_BEADS:
+        _draw_dirichlet(s, lg, N)
+        k = 0
+    lg[_COUNT] = k + 1
+    return k
+
+
+@njit(inline="always")
+def _next_dirichlet(s, lg, N, slot):
+    """The next bead's fractions into slot ``slot`` of ``lg``'s head."""
+    src = _CHUNK + _chunk_bead(s, lg, N) * (N - 1) * BLOCK
+    dst = slot * N * BLOCK
+    for i in range((N - 1) * BLOCK):
+        lg[dst + i] = lg[src + i]
 
 
 def _prepare(dist, N, s, alpha, lg, slot):  # pragma: no cover - resolved at compile time
@@ -346,13 +524,13 @@ def _prepare(dist, N, s, alpha, lg, slot):  # pragma: no cover - resolved at com
 
 @overload(_prepare, inline="always")
 def _prepare_impl(dist, N, s, alpha, lg, slot):
-    """Per-bead work before a lane loop: Dirichlet draws its fractions here (see
-    :func:`_dirichlet_block`); every other distribution draws inside the loop (nothing here)."""
+    """Per-bead work before a lane loop: Dirichlet draws its fractions here, from the tables in
+    ``lg`` into its head (:func:`_draw_dirichlet`); every other distribution draws in the loop."""
     if not isinstance(dist, types.IntegerLiteral) or not isinstance(N, types.IntegerLiteral):
         return None
     if dist.literal_value == DIRICHLET:
         n = N.literal_value
-        return lambda dist, N, s, alpha, lg, slot: _dirichlet_block(s, alpha, n, lg, slot)
+        return lambda dist, N, s, alpha, lg, slot: _next_dirichlet(s, lg, n, slot)
     return lambda dist, N, s, alpha, lg, slot: None
 
 
@@ -567,8 +745,8 @@ def _scatter2_chained(w, nxt, targets, p, n_src, s, dist, alpha, lg, carry, w0):
 @njit(inline="always")
 def _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, store_a, store_b):
     """Bead ``j`` of a paired run: stream A (targets 0, 1) and B (2, 3) each finish one bead
-    below with ``carry + share``, stored (with ``w0``) where this is its first touch, else added."""
-    _prepare(dist, 4, s, alpha, lg, 0)
+    below with ``carry + share``, stored (with ``w0``) where this is its first touch, else added.
+    The caller has prepared the bead's fractions (:func:`_prepare`, once for the four copies)."""
     for l0 in range(BLOCK):
         l = _U(l0)
         a0, a1, a2, a3 = _shares(dist, 4, s, l, alpha, lg, w[jb + l])
@@ -614,6 +792,7 @@ def _scatter4_paired(w, nxt, targets, p, runs, s, dist, alpha, lg, carry, w0):
             jb = _U(j) * UB
             ta = _U(targets[p, j, 0]) * UB
             tb = _U(targets[p, j, 2]) * UB
+            _prepare(dist, 4, s, alpha, lg, 0)
             if sa and sb:
                 _pair_bead(w, nxt, jb, ta, tb, s, dist, alpha, lg, ca, cb, w0, True, True)
             elif sa:
@@ -767,11 +946,12 @@ class HistogramBins(NamedTuple):
 
 
 @njit(cache=True, nogil=True)
-def run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram):
+def run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram,
+              tables):
     """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max`` (see
     :func:`_run_block`); compiled once per (q-distribution, N, dtype), each cached on disk."""
     return _run_block(w, nxt, targets, n_active, w0, literally(dist), alpha, literally(N), s, depth_max,
-                      records, profile, window, histogram)
+                      records, profile, window, histogram, tables)
 
 
 _SPECIALISED: dict = {}
@@ -799,7 +979,8 @@ def call_run_block(*args):
 
 
 @njit(nogil=True)
-def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram):
+def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram,
+               tables):
     """Advance one block of ``BLOCK`` realisations from depth 0 to ``depth_max`` (eqs. 1-2).
 
     Arrays are flat, ``site * BLOCK + lane`` (``n`` = lattice sites, site ``n`` the wall):
@@ -810,6 +991,8 @@ def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, reco
     - ``s``: ``4 B`` uint64 generator states, advanced in place.
     - ``records`` (:class:`Records`), ``profile`` (:class:`ProfileSums`), ``window``
       (:class:`WindowSums`), ``histogram`` (:class:`HistogramBins`): what is recorded, and where.
+    - ``tables``: for Dirichlet q and ``N <= 4`` the Beta tables of
+      :func:`beta_table.dirichlet_tables` (float64), else unused (any float64 array).
 
     Returns ``(status, depth)``: ``STATUS_NONFINITE`` and the first recorded depth at which a
     lane's total weight was not finite.
@@ -821,7 +1004,10 @@ def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, reco
     n_par = targets.shape[0]
     n_bins = hist_counts.shape[0] - 2
     q = np.empty(N * BLOCK, dtype=w.dtype)
-    scratch = np.empty(2 * N * BLOCK + N)  # see _dirichlet_block
+    scratch = np.empty(2 * N * BLOCK + N)  # the generic path's per-lane workspace (N > 4)
+    lg = tables if dist == DIRICHLET and N <= 4 else scratch
+    if dist == DIRICHLET and N <= 4:
+        lg[_COUNT] = CHUNK_BEADS  # this block's lanes draw afresh (no fractions of another block)
     chain = chained_parities(targets, n_active, w.shape[0] // BLOCK - 1)
     runs, runs_init = paired_runs(targets, n_active, w.shape[0] // BLOCK - 1)
     swapped = False
@@ -842,9 +1028,8 @@ def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, reco
             pp = (t - 1) % n_par
             # (called here, not from _step_layer: nested there, the loop ran 30 % slower)
             if not _chain_scatter(N, chain[pp], (runs[pp], runs_init[pp]), w, nxt, q, targets, pp,
-                                  n_active[pp], n_here, w0, s, dist, alpha, scratch):
-                _step_layer(w, nxt, q, targets, pp, n_active[pp], n_here, w0, s, dist, alpha, N,
-                            scratch)
+                                  n_active[pp], n_here, w0, s, dist, alpha, lg):
+                _step_layer(w, nxt, q, targets, pp, n_active[pp], n_here, w0, s, dist, alpha, N, lg)
             w, nxt = nxt, w
             swapped = not swapped
             sink = w.shape[0] // BLOCK - 1

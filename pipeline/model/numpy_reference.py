@@ -14,22 +14,29 @@ from .qdist import QDist
 
 
 def draw_fractions(rng: np.random.Generator, q_dist: QDist, shape: tuple[int, ...], N: int) -> np.ndarray:
-    """Fractions ``(*shape, N)`` summing to 1 along the last axis."""
+    """Fractions ``(N, *shape)`` summing to 1 along the first axis (each neighbour's a contiguous
+    block, as the scatter reads them)."""
     if q_dist.name == "fixed":
-        return np.full((*shape, N), 1.0 / N)
+        return np.full((N, *shape), 1.0 / N)
     if q_dist.name in ("singular", "two_valued"):
         p = 1.0 if q_dist.name == "singular" else float(q_dist.param)
         pick = rng.integers(0, N, size=shape)
-        return np.where(np.eye(N, dtype=bool)[pick], p, (1.0 - p) / (N - 1))
+        return np.where(np.arange(N).reshape(N, *([1] * len(shape))) == pick, p, (1.0 - p) / (N - 1))
     if q_dist.name == "weak":
         eps = float(q_dist.param)
-        return (1.0 - eps) / N + eps * draw_fractions(rng, QDist("uniform"), shape, N)
+        q = draw_fractions(rng, QDist("uniform"), shape, N)
+        q *= eps
+        q += (1.0 - eps) / N
+        return q
     alpha = 1.0 if q_dist.name == "uniform" else float(q_dist.alpha)
     if N == 2 and alpha == 1.0:
-        u = rng.random(shape)
-        return np.stack([u, 1.0 - u], axis=-1)
-    g = rng.standard_gamma(alpha, size=(*shape, N))
-    return g / g.sum(axis=-1, keepdims=True)
+        u = rng.random((2, *shape))
+        np.subtract(1.0, u[0], out=u[1])
+        return u
+    # uniform on the simplex: normalised exponentials (NumPy's ziggurat); Dirichlet: Gamma(alpha)
+    g = rng.standard_exponential((N, *shape)) if alpha == 1.0 else rng.standard_gamma(alpha, (N, *shape))
+    g /= g.sum(axis=0)
+    return g
 
 
 def mean_weight(lattice: Lattice, q_dist: QDist, w0: float, depth: int, realisations: int,
@@ -65,7 +72,7 @@ def mean_weight(lattice: Lattice, q_dist: QDist, w0: float, depth: int, realisat
             q = draw_fractions(rng, q_dist, (m, R), N)
             rest[:m] = w[:m]
             for k in range(N - 1):
-                np.multiply(q[..., k], w[:m], out=share[:m])
+                np.multiply(q[k], w[:m], out=share[:m])
                 nxt[tg[:, k]] += share[:m]
                 rest[:m] -= share[:m]
             nxt[tg[:, N - 1]] += rest[:m]

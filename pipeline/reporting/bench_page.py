@@ -73,6 +73,14 @@ def write_bench_page(result: dict, out: Path) -> Path:
         parts.append(_table(["lattice", "L", "q_dist", "site-updates/s", "ratio to uniform"],
                             [[r["lattice"], r["L"], r["q_dist"], _g(r["site_updates_per_s"]),
                               f"{r['ratio_to_uniform']:.3f}"] for r in result["q_dists"]]))
+    if result.get("estimate"):
+        parts.append("<h2>Cost estimates</h2><p class='note'>the planner's CPU-seconds (pipeline.rates, "
+                     "calibrated by <code>bench rates</code>) against the tasks' measured CPU-seconds, warm "
+                     "Numba cache, one process.</p>")
+        parts.append(_table(["sweep", "lattice", "q_dist", "precision", "estimated s", "measured s", "ratio"],
+                            [[r["sweep"], r["lattice"], r["q_dist"], r["precision"],
+                              f"{r['estimated_cpu_seconds']:.2f}", f"{r['measured_cpu_seconds']:.2f}",
+                              f"{r['ratio']:.2f}"] for r in result["estimate"]]))
     for st in result.get("stages", []):
         parts.append(f"<h2>Stages around the kernel: sweep {st['sweep']}</h2><p class='note'>wall seconds, each "
                      f"command in a fresh interpreter as typed at a shell; ratios to the first run of the same "

@@ -58,10 +58,12 @@ def test_monte_carlo_agrees_with_exact_moments(q, boundary, L):
     realisations that a 10 % error in the variance would fail (4096: relative SE of a variance
     ~ sqrt(2/R) ~ 2.2 %, and more with heavy tails, so 10 % is > 4 SE)."""
     lat = make_lattice("chain", L, boundary)
-    # the largest size stops at L^2/4 layers: the Dirichlet sampler is the slow one (~6e6 beads/s)
+    # the largest size stops at L^2/4 layers
     depths = {8: [3, 16, 128], 16: [3, 64, 256], 32: [3, 256]}[L]
     ex = transient(lat, q, 1.0, depths)
-    R = 16384 if q.name == "singular" else 4096  # singular loads have the heaviest tails
+    # singular loads have the heaviest tails; Dirichlet(0.5)'s variance estimate is at the edge of
+    # the 10 % power requirement below at 4096
+    R = {"singular": 16384, "dirichlet": 8192}.get(q.name, 4096)
     st = simulate(lat, q, 1.0, Observables(depths=depths, profile_depths=depths), range(R), seed=L)
     for k, e in enumerate(ex):
         n = e.mean.size
@@ -203,3 +205,29 @@ def test_only_the_box_is_separable():
         assert separable_factors(make_lattice(name, L, "absorbing")) is None
     box = make_lattice("box", 5, "absorbing")
     assert max_sites(box, True) == MAX_SEPARABLE_SITES and max_sites(box, False) == MAX_EXACT_SITES
+
+
+@pytest.mark.parametrize("alpha", [0.01, 0.5, 3.0, 100.0])
+@pytest.mark.parametrize("name,L", [("chain", 16), ("chain", 32), ("chain3", 16), ("box", 8)])
+def test_dirichlet_monte_carlo_delta_w2_and_local_variance_equal_the_exact_values(alpha, name, L):
+    """The table sampler (N = 2, 3, 4 compositions) against the exact moments, absorbing walls,
+    depth L^2 (before saturation) and 2 L^2 (near it): Delta W^2 and the mean local variance
+    within 4 SE, each SE from whole realisations (4096 of them; the local variance per
+    realisation is its mean squared deviation from the sample profile)."""
+    q = QDist("dirichlet", alpha)
+    lat = make_lattice(name, L, "absorbing")
+    R = 4096
+    for depth in (L * L, 2 * L * L):
+        (ex,) = transient(lat, q, 1.0, [depth])
+        st = simulate(lat, q, 1.0, Observables(depths=(depth,)), range(R), seed=int(100 * alpha) + L,
+                      keep_final=True)
+        n = ex.mean.size
+        W = st.mean_weight[:, 0]
+        v = W.var(ddof=1)
+        d = W - W.mean()
+        se = np.sqrt(np.mean(d**4) - v**2) / np.sqrt(R)
+        assert abs(v - ex.weight_variance) < 4 * se, (depth, v, ex.weight_variance, se)
+        w = st.final_weights[:, :n].astype(float)
+        per_r = np.mean((w - w.mean(axis=0)) ** 2, axis=1) * R / (R - 1)
+        lv, se_lv = per_r.mean(), per_r.std(ddof=1) / np.sqrt(R)
+        assert abs(lv - ex.mean_local_variance) < 4 * se_lv, (depth, lv, ex.mean_local_variance, se_lv)

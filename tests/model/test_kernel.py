@@ -244,48 +244,61 @@ def test_gamma_variates_follow_the_gamma_law(alpha, in_logs):
 
 
 @njit
-def _dirichlet_blocks(n, seed_state, alpha, N):
+def _dirichlet_beads(n, seed_state, lg, N):
+    """``n`` beads' fractions (all N, the last as the remainder) of every lane, read from slots
+    0 and 1 of ``lg`` after ``kernel._prepare`` as the scatter loops do."""
     s = seed_state.copy()
-    lg = np.full(2 * N * K.BLOCK + N, -1.0)
     out = np.empty((n, 2, N, K.BLOCK))
+    lg[K._COUNT] = K.CHUNK_BEADS
     for i in range(n):
-        K._dirichlet_block(s, alpha, N, lg, 0)
-        K._dirichlet_block(s, alpha, N, lg, 1)
+        K._next_dirichlet(s, lg, N, 0)
+        K._next_dirichlet(s, lg, N, 1)
         for slot in range(2):
-            for k in range(N):
-                for l in range(K.BLOCK):
-                    out[i, slot, k, l] = lg[(slot * N + k) * K.BLOCK + l]
+            for l in range(K.BLOCK):
+                rest = 1.0
+                for k in range(N - 1):
+                    x = lg[(slot * N + k) * K.BLOCK + l]
+                    out[i, slot, k, l] = x
+                    rest -= x
+                out[i, slot, N - 1, l] = rest
     return out
 
 
-@pytest.mark.parametrize("alpha,N", [(0.7, 3), (2.5, 2), (0.02, 4)])
-def test_dirichlet_blocks_hold_each_lanes_fractions(alpha, N):
-    """The per-bead Dirichlet draw (``_dirichlet_block``, read by the loops) fills both slots for
-    every lane with fractions that sum to 1 and whose marginal is Beta(alpha, (N - 1) alpha): the
-    empirical CDF on a grid of quantiles within 4 binomial SE of it (a 20 % wrong shape is
-    outside), and KS p > 1e-4 where alpha is not tiny (for alpha = 0.02, 3 % of fractions round
-    to exactly 1.0 in float64, a step KS reads as a misfit); the two slots are independent."""
+@pytest.mark.parametrize("alpha,N", [(0.7, 3), (2.5, 2), (0.02, 4), (40.0, 4)])
+def test_dirichlet_beads_hold_each_lanes_fractions(alpha, N):
+    """The per-bead Dirichlet draw (``_next_dirichlet``: chunks of table draws, read by the loops)
+    fills both slots for every lane with fractions that follow Dirichlet(alpha): every component's
+    marginal is Beta(alpha, (N - 1) alpha) (the empirical CDF on a grid of quantiles
+    within 4 binomial SE of it, a 20 % wrong shape outside), and KS p > 1e-4 where alpha is not
+    tiny (for alpha = 0.02, 3 % of fractions round to exactly 1.0 in float64, a step KS reads as a
+    misfit); E[q_k q_l] as ``QDist.second_moments`` within 4 SE; the two slots independent."""
     from scipy import stats
 
-    from pipeline.model.engine import seed_states
+    from pipeline.model.engine import kernel_tables, seed_states
 
-    q = _dirichlet_blocks(2000, np.ascontiguousarray(seed_states(21, (5,), range(K.BLOCK))).ravel(), alpha, N)
-    assert (q >= 0).all()
-    np.testing.assert_allclose(q.sum(axis=2), 1.0, rtol=0, atol=4 * N * 2.0**-52)
-    first = q[:, :, 0, :].ravel()
+    lg = kernel_tables(QDist("dirichlet", alpha), N)
+    q = _dirichlet_beads(3000, np.ascontiguousarray(seed_states(21, (5,), range(K.BLOCK))).ravel(), lg, N)
+    assert (q >= -1e-15).all()
     law = stats.beta(alpha, (N - 1) * alpha)
     wrong = stats.beta(1.2 * alpha, (N - 1) * 1.2 * alpha)
     x = law.ppf(np.linspace(0.05, 0.95, 19))
-    emp = (first[:, None] <= x[None, :]).mean(axis=0)
-    n = first.size
+    # the last fraction is the remainder 1 - sum (as the kernel's last share): where it is tinier
+    # than rounding (alpha = 0.02) only the drawn ones can follow the law's far quantiles
+    for k in range(N if alpha >= 0.05 else N - 1):
+        comp = q[:, :, k, :].ravel()
+        emp = (comp[:, None] <= x[None, :]).mean(axis=0)
+        n = comp.size
 
-    def z(dist):
-        F = dist.cdf(x)
-        return np.max(np.abs(emp - F) / np.sqrt(F * (1 - F) / n))
+        def z(dist):
+            F = dist.cdf(x)
+            return np.max(np.abs(emp - F) / np.sqrt(F * (1 - F) / n))
 
-    assert z(law) < 4 and z(wrong) > 4
-    if alpha >= K.LOG_GAMMA_BELOW:
-        assert stats.kstest(first, law.cdf).pvalue > 1e-4
+        assert z(law) < 4 and z(wrong) > 4, (k, z(law), z(wrong))
+        if alpha >= 0.05:
+            assert stats.kstest(comp, law.cdf).pvalue > 1e-4
+    _, s11 = QDist("dirichlet", alpha).second_moments(N)
+    prod = (q[:, :, 0, :] * q[:, :, N - 1, :]).ravel()
+    assert abs(prod.mean() - s11) < 4 * prod.std() / np.sqrt(prod.size)
     a, b = q[:, 0, 0, :].ravel(), q[:, 1, 0, :].ravel()
     assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(a.size)
 

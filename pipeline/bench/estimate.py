@@ -1,0 +1,57 @@
+"""``python -m pipeline bench estimate``: the planner's CPU-second estimates against what the tasks
+measured, per lattice x q-distribution x precision, on sweeps that run in a minute
+(``q_distributions``, ``d2_disk``; ``--quick``: ``smoke``).  Each sweep runs in this process
+(``scheduler="sync"``) into a temporary folder after its kernels are compiled, so the measured
+seconds are what a worker spends with a warm Numba cache, as the model assumes."""
+
+from __future__ import annotations
+
+import collections
+import tempfile
+from pathlib import Path
+
+SWEEPS = ("q_distributions", "d2_disk")
+
+
+def bench_estimate(quick: bool = False, log=print) -> list[dict]:
+    import xarray as xr
+
+    from ..api import run_sweep
+    from ..execute import warm_kernels
+    from ..plan import plan_sweep
+    from ..spec import load_sweep, shipped_sweeps
+
+    rows = []
+    for name in (("smoke",) if quick else SWEEPS):
+        sweep, _ = load_sweep(shipped_sweeps()[name])
+        plan = plan_sweep(sweep)
+        warm_kernels(plan)
+        with tempfile.TemporaryDirectory() as tmp:
+            run_sweep(name, out=tmp, scheduler="sync")
+            est, meas = collections.defaultdict(float), collections.defaultdict(float)
+            for t in plan.tasks:
+                key = (t.point.lattice, t.point.q_dist.label, t.precision)
+                est[key] += t.seconds
+                (path,) = Path(tmp).rglob(t.filename)
+                with xr.open_dataset(path) as ds:
+                    meas[key] += float(ds.attrs["cpu_seconds"])
+        for (lattice, q, precision), e in sorted(est.items()):
+            m = meas[(lattice, q, precision)]
+            rows.append({"sweep": name, "lattice": lattice, "q_dist": q, "precision": precision,
+                         "estimated_cpu_seconds": e, "measured_cpu_seconds": m, "ratio": e / m})
+            log(f"{name:16s} {lattice:6s} {q:16s} {precision}: estimated {e:7.2f} s, measured {m:7.2f} s, "
+                f"ratio {e / m:5.2f}")
+    worst = max(abs(r["ratio"] - 1) for r in rows)
+    log(f"largest deviation of an estimate: {worst:.0%}")
+    return rows
+
+
+def bench_rates(quick: bool = False, path: str | None = None, log=print) -> dict:
+    """Calibrate the cost model on this machine (:func:`pipeline.rates.calibrate`) and write it."""
+    from .. import rates
+
+    cal = rates.calibrate(quick=quick, log=log)
+    if path:
+        rates.write(cal, path)
+        log(f"calibration written to {path}; the planner reads it when QMODEL_RATES={path}")
+    return cal

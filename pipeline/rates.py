@@ -1,0 +1,170 @@
+"""What a task costs on this machine: the planner's cost model and its calibration.
+
+A q-model task's CPU-seconds are modelled as
+
+    blocks x depth x [ sites x 32 / rate(lattice, q_dist, precision) + c_layer ]    the kernel
+    + realisations x sites x ( window layers x (c_window + c_histogram [if binned])
+                              + profile depths x c_profile + recorded depths x c_record )
+    + realisations x c_realisation + c_task
+
+(``blocks`` = realisations / 32 rounded up; the kernel advances 32 at a time).  The rates and
+constants are measured by ``python -m pipeline bench rates`` (:func:`calibrate`) on the machine at
+hand and kept in ``pipeline/rates.json`` (shipped: measured on the machine this package is developed
+on) or in the file named by ``QMODEL_RATES``.  A warm Numba cache is assumed: a first compile of a
+kernel specialisation (seconds) is not in the model.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from functools import lru_cache
+from pathlib import Path
+
+RATES_FILE = Path(__file__).with_name("rates.json")
+BLOCK = 32
+CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")
+CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14}
+CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
+
+
+@lru_cache(maxsize=4)
+def _load(path: str) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+def rates() -> dict:
+    """The calibration in use (``QMODEL_RATES`` if set, else the shipped ``rates.json``)."""
+    return _load(os.environ.get("QMODEL_RATES", str(RATES_FILE)))
+
+
+def kernel_rate(lattice: str, q_name: str, precision: str = "float64") -> float:
+    """Calibrated kernel site-updates per second of one worker; a q-distribution or precision not
+    calibrated falls back to uniform q, then to float64."""
+    table = rates()["kernel"]
+    by_q = table.get(lattice) or table["chain"]
+    by_p = by_q.get(q_name) or by_q["uniform"]
+    return float(by_p.get(precision) or by_p["float64"])
+
+
+def task_seconds(lattice: str, q_name: str, precision: str, sites: float, depth: int, realisations: int,
+                 window_layers: int = 0, histogram: bool = False, profile_depths: int = 0,
+                 recorded_depths: int = 0) -> float:
+    """Estimated CPU-seconds of a task (the model in the module docstring)."""
+    c = rates()["constants"]
+    blocks = -(-realisations // BLOCK)
+    kernel = blocks * max(depth, 1) * (BLOCK * sites / kernel_rate(lattice, q_name, precision) + c["c_layer"])
+    per_site = (window_layers * (c["c_window"] + (c["c_histogram"] if histogram else 0.0))
+                + profile_depths * c["c_profile"] + recorded_depths * c["c_record"])
+    return kernel + realisations * (sites * per_site + c["c_realisation"]) + c["c_task"]
+
+
+# ------------------------------------------------------------------------------ calibration
+def _timed(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
+
+
+def calibrate(quick: bool = False, log=print) -> dict:
+    """Measure the kernel rates and the model's constants in this process (one core).
+
+    Kernel rates: each lattice x :data:`CALIBRATION_Q` x precision, a bare run (one recorded
+    depth), the fastest of three.  Constants: uniform q on the chain, runs that add one kind of
+    observation at a time, least squares over all of them (the fit's relative residuals are
+    reported as ``fit_residual_max``)."""
+    kernel = calibrate_kernel(quick, log)
+    constants, resid = calibrate_constants(kernel["chain"]["uniform"]["float64"], quick, log)
+    return {"machine": {"processor": platform.processor() or platform.machine(), "node": platform.node(),
+                        "cpu_count": os.cpu_count()},
+            "measured": time.strftime("%Y-%m-%d"), "quick": quick, "kernel": kernel,
+            "constants": constants, "fit_residual_max": resid}
+
+
+def calibrate_kernel(quick: bool = False, log=print) -> dict:
+    """Kernel site-updates/s by lattice, q-distribution name and precision (see :func:`calibrate`)."""
+    from .model import Observables, make_lattice, parse_q_dist, simulate
+
+    repeats = 1 if quick else 5
+    target = 3e6 if quick else 1e8
+    kernel: dict = {}
+    for name, L in CALIBRATION_SIZES.items():
+        lat = make_lattice(name, L // 4 if quick else L, "absorbing")
+        kernel[name] = {}
+        for label in CALIBRATION_Q:
+            q = parse_q_dist(label)
+            kernel[name][q.name] = {}
+            for precision in ("float64", "float32"):
+                cost = 10.0 if q.name == "dirichlet" else 1.0
+                depth = max(8, int(target / cost / (lat.sites_per_layer * 64)))
+                obs = Observables(depths=(depth,))
+                simulate(lat, q, 1.0, Observables(depths=(2,)), range(BLOCK), dtype=precision)  # compile
+                dt = _timed(lambda: simulate(lat, q, 1.0, obs, range(64), dtype=precision), repeats)
+                kernel[name][q.name][precision] = lat.sites_per_layer * depth * 64 / dt
+                log(f"  {name:6s} {label:16s} {precision}: {kernel[name][q.name][precision]:.3g} site-updates/s")
+    return kernel
+
+
+def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[dict, float]:
+    """The model's constants, given the chain's uniform kernel ``rate`` (see :func:`calibrate`):
+    design rows (per-task counts) against measured seconds less the kernel term, least squares;
+    also the largest residual relative to a run's seconds."""
+    import numpy as np
+
+    from .model import Histogram, Observables, make_lattice, parse_q_dist, simulate
+
+    repeats = 1 if quick else 3
+    q = parse_q_dist("uniform")
+    big = make_lattice("chain", 64 if quick else 256, "absorbing")
+    depth = 400 if quick else 4000
+    hist = Histogram(lo=0.0, hi=4.0, n_bins=60, scale=1.0 / (big.L * big.L), per_depth=False)
+    many = tuple(range(10, depth, depth // 40))
+    configs = []
+    for R in (32, 256):
+        for obs in (Observables(depths=(depth,)),
+                    Observables(depths=(depth,), window=(depth // 2, depth)),
+                    Observables(depths=(depth,), window=(depth // 2, depth), histogram=hist),
+                    Observables(depths=(depth,), profile_depths=many),
+                    Observables(depths=many)):
+            configs.append((big, R, obs))
+    configs.append((big, 1024, Observables(depths=(4,))))
+    for L in (8, 16, 32):  # small layers: the per-layer cost shows
+        configs.append((make_lattice("chain", L, "absorbing"), 64, Observables(depths=(depth * 64 // L,))))
+    rows, seconds, totals = [], [], []
+    for lat, R, obs in configs:
+        n = lat.sites_per_layer
+        simulate(lat, q, 1.0, obs, range(BLOCK))
+        dt = _timed(lambda: simulate(lat, q, 1.0, obs, range(R)), repeats)
+        win = (obs.window[1] - obs.window[0]) // obs.window_stride if obs.window else 0
+        blocks = -(-R // BLOCK)
+        rows.append([R * n * win, R * n * win * (obs.histogram is not None), R * n * len(obs.profile_depths),
+                     R * n * len(obs.depths), blocks * obs.depth_max, R, 1.0])
+        seconds.append(dt - blocks * BLOCK * n * obs.depth_max / rate)
+        totals.append(dt)
+    A, b = np.array(rows, dtype=float), np.array(seconds)
+    coef = np.maximum(np.linalg.lstsq(A, b, rcond=None)[0], 0.0)
+    constants = dict(zip(CONSTANTS, map(float, coef)))
+    rel = np.abs(A @ coef - b) / np.array(totals)
+    resid = float(np.max(rel))
+    for (lat, R, obs), r in zip(configs, rel):
+        log(f"    fit: {lat.name} L={lat.L} R={R} window={obs.window} histogram={obs.histogram is not None} "
+            f"profiles={len(obs.profile_depths)} records={len(obs.depths)}: residual {r:.1%}")
+    for k, v in constants.items():
+        log(f"  {k}: {v:.3g} s")
+    log(f"  largest residual of the fit: {resid:.1%} of a run's seconds")
+    return constants, resid
+
+
+def write(calibration: dict, path: str | Path) -> Path:
+    """Write a calibration atomically (what :func:`rates` reads)."""
+    path = Path(path)
+    tmp = path.with_suffix(".json.part")
+    tmp.write_text(json.dumps(calibration, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+    _load.cache_clear()
+    return path
