@@ -122,9 +122,25 @@ class Lattice:
             R = self.wall_span / 2
             return w0 / (2 * self.d * self.gamma) * (R**2 - np.sum(x**2, axis=-1))
         if self.d != 1:
-            raise ValueError("no closed-form stationary profile for the square box")
+            if set(self.boundary) != {"absorbing"}:
+                raise ValueError("the box's stationary profile is given here for absorbing walls on both axes")
+            L = self.wall_span
+            return w0 * L * L * square_box_profile(x[..., 0] / L, x[..., 1] / L, self.gamma)
         x1 = x[..., 0]
         return w0 / (2 * self.gamma) * x1 * (self.wall_span - x1)
+
+
+def square_box_profile(X, Y, gamma: float, terms: int = 399) -> np.ndarray:
+    """Eq. 7's stationary profile in the square with absorbing walls, ``Gamma lap w = -w0``, ``w = 0``
+    on the walls, as ``w / (w0 L_w^2)`` at ``(X, Y) = (x, y) / L_w``: the double sine series
+    ``(1/Gamma) sum_{m, n odd} 16 sin(m pi X) sin(n pi Y) / (pi^4 m n (m^2 + n^2))`` (odd
+    ``m, n <= terms``; at the centre ``0.0736713533 / Gamma``, truncation < 1e-8 / Gamma)."""
+    X, Y = np.broadcast_arrays(np.asarray(X, dtype=float), np.asarray(Y, dtype=float))
+    k = np.arange(1, terms + 1, 2, dtype=float)
+    coef = 16.0 / (np.pi**4 * k[:, None] * k[None, :] * (k[:, None] ** 2 + k[None, :] ** 2))
+    sx = np.sin(np.pi * np.multiply.outer(X.ravel(), k))
+    sy = np.sin(np.pi * np.multiply.outer(Y.ravel(), k))
+    return (np.einsum("im,mn,in->i", sx, coef, sy) / gamma).reshape(X.shape)
 
 
 def _axis_tables(L: int, boundary: str, half_step: bool):

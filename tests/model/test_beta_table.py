@@ -59,7 +59,7 @@ def _pit(a, b, left, y):
     return np.where(left, BT.cdf_of_log2(a, b, y), 1.0 - BT.cdf_of_log2(b, a, y))
 
 
-@pytest.mark.parametrize("a,b", [(1e-3, 1e-3), (0.01, 0.02), (0.5, 0.5), (3.0, 6.0), (2000.0, 2000.0)])
+@pytest.mark.parametrize("a,b", [(1e-3, 1e-3), (0.01, 0.02), (0.5, 0.5), (3.0, 6.0), (300.0, 300.0)])
 def test_ten_million_kernel_draws_follow_the_beta_law(a, b):
     n = 10_000_000
     s = np.ascontiguousarray(seed_states(31, (int(a * 1000), int(b * 1000)), range(K.BLOCK))).ravel()

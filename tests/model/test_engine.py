@@ -246,6 +246,20 @@ def test_streams_depend_on_seed_and_key_only():
     assert not np.array_equal(a.profile_w.total(), d.profile_w.total())
 
 
+@pytest.mark.parametrize("name,L", [("chain", 20), ("chain3", 12), ("box", 5)])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("two_valued", 0.8)], ids=lambda q: q.label)
+def test_a_realisation_is_the_same_alone_and_in_any_block(name, L, q):
+    """Realisation r's final layer, bit for bit, alone and as lane r - 32 k of a block of others
+    (Dirichlet draws its fractions in chunks: a block never reads another block's)."""
+    lat = make_lattice(name, L, "absorbing")
+    o = Observables(depths=(3 * L * L,))
+    many = simulate(lat, q, 1.0, o, range(70), seed=4, keep_final=True)
+    for r in (5, 37, 69):
+        alone = simulate(lat, q, 1.0, o, [r], seed=4, keep_final=True)
+        assert np.array_equal(alone.final_weights[0], many.final_weights[r]), r
+    assert not np.array_equal(many.final_weights[37], many.final_weights[38])
+
+
 def test_overlapping_merge_is_refused():
     lat = make_lattice("chain", 10, "periodic")
     a = simulate(lat, QDist("uniform"), 1.0, _obs(), range(0, 10))

@@ -118,7 +118,10 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
         xx = np.linspace(0, 1, 200)
         curves.append(Curve(f"fit a + b x - c x^2: a = {f['a']:.3f}, b = {f['b']:.3f}, c = {f['c']:.3f}",
                             xx, f["a"] + f["b"] * xx - f["c"] * xx**2, style="fit"))
-        if asym is not None:
+        if asym is not None and "curve" in asym:
+            curves.append(Curve("continuum (eq. 7 in the square): double sine series, centre line",
+                                xx, asym["curve"](xx), style="theory"))
+        elif asym is not None:
             lab = ("continuum (eq. b6): " if lat != "disk" else "continuum (eq. b7): ") + \
                 f"{asym['a']:g} + {asym['b']:g} x - {asym['c']:g} x^2"
             curves.append(Curve(lab, xx, asym["a"] + asym["b"] * xx - asym["c"] * xx**2, style="theory"))
@@ -136,7 +139,10 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
     r.reading = ("The stationary profiles of all sizes collapse in w/L_s^2 against x/L_s onto the parabola of "
                  "eq. b6 (chain) or b7 (disk); since E[q] = 1/N the mean profile is exactly the fixed model's, "
                  "4 x (L_w - x) w0 for the chain, so b = c = 4 and a = 0 exactly in these variables. The box's "
-                 "centre row is not a parabola (no closed form); its prediction is the exact profile's fit.")
+                 "centre row is not a parabola: its prediction at each size is the exact (discrete) profile's "
+                 "fit, and its L -> infinity limit the continuum solution of eq. 7 in the square, a double "
+                 "sine series (centre w / L_w^2 = 0.0737 / Gamma = 0.589; the asymptotic a, b, c are the "
+                 "parabola fitted to its centre line).")
     return r
 
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ...model.lattice import square_box_profile
 from ..fits import Fit, fit_janssen, fit_power_law, janssen_with_bootstrap
 from .points import PointData, _bootstrap_indices, _points_with, bootstrap_moments
 from .result import Row, SEED, SceneResult, _B
@@ -155,13 +156,22 @@ def _janssen(t, f: Fit):
     return f["W_s"] * (1 - np.exp(-t / f["t_s"]))
 
 
-def _profile_asymptote(p: PointData) -> dict[str, float] | None:
-    """``a, b, c`` of the continuum profile (eq. b6 / b7) in ``w / L_s^2`` against ``x / L_s``."""
+def _profile_asymptote(p: PointData) -> dict | None:
+    """``a, b, c`` of the continuum profile (eq. b6 / b7) in ``w / L_s^2`` against ``x / L_s``.
+    The box's (absorbing on both axes) is no parabola: ``a, b, c`` are then those of the parabola
+    fitted to its centre line (:func:`pipeline.model.lattice.square_box_profile` at ``Y = 1/2``), and ``curve`` is the
+    series itself."""
     g = float(p.ds.continuum_gamma)
     if p.lattice in ("chain", "chain3"):
         return {"a": 0.0, "b": 1 / (2 * g), "c": 1 / (2 * g)}
     if p.lattice == "disk":  # eq. b7, d = 2: (1 / (4 Gamma)) (1 - (r / R)^2)
         return {"a": 1 / (4 * g), "b": 0.0, "c": 1 / (4 * g)}
+    if p.lattice == "box" and set(p.boundary.split("+")) == {"absorbing"}:
+        X = np.linspace(0.0, 1.0, 401)
+        w = square_box_profile(X, 0.5, g)
+        c2, c1, c0 = np.polyfit(X, w, 2)
+        return {"a": float(c0), "b": float(c1), "c": float(-c2),
+                "curve": lambda x: square_box_profile(x, 0.5, g)}
     return None
 
 
