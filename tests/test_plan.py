@@ -144,6 +144,23 @@ def test_task_blocks_do_not_depend_on_the_total():
     assert full_a and full_a <= hb and ha - hb  # complete blocks reused, the partial one not
 
 
+def test_a_dirichlet_task_names_its_sampler_and_no_other_task_does():
+    """Results drawn by another Dirichlet sampler are never taken for this one's (the identity,
+    hence the file name, names it); other tasks' identities, and so their files, are unchanged."""
+    from pipeline.model.kernel import DIRICHLET_SAMPLER
+
+    plan = plan_sweep(parse_sweep(with_(axes__q_dist=["uniform", {"name": "dirichlet", "alpha": 2.0}])))
+    seen = set()
+    for t in plan.tasks:
+        ident = t.identity()
+        seen.add(t.point.q_dist.name)
+        if t.point.q_dist.name == "dirichlet":
+            assert ident["dirichlet_sampler"] == DIRICHLET_SAMPLER
+        else:
+            assert "dirichlet_sampler" not in ident
+    assert seen == {"uniform", "dirichlet"}
+
+
 def test_exact_method_replaces_monte_carlo_for_its_scenes():
     from pipeline.plan import plan_sweep as plan_
 
