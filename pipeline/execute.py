@@ -163,13 +163,15 @@ def warm_kernels(plan: Plan) -> None:
                  dtype=np.dtype(plan.sweep.precision))
 
 
-def calibrate(plan: Plan, seconds: float = 0.3) -> float:
-    """Measured kernel throughput (site-updates/s, one core) on a small lattice of the plan."""
+def calibrate(plan: Plan, seconds: float = 0.3, modelled: bool = False):
+    """Measured kernel throughput (site-updates/s, one core) on a small lattice of the plan; with
+    ``modelled``, ``(measured, what the cost model of pipeline.rates predicts for the same run)``."""
+    from . import rates
     from .model import Observables
 
     qmodel = [pp for pp in plan.points if not pp.point.continuum]
     if not qmodel:
-        return math.nan
+        return (math.nan, math.nan) if modelled else math.nan
     warm_kernels(plan)
     pp = max(qmodel, key=lambda p: p.site_updates)
     lat = make_lattice(pp.point.lattice, min(pp.point.L, 64), pp.point.boundary)
@@ -177,4 +179,9 @@ def calibrate(plan: Plan, seconds: float = 0.3) -> float:
     t0 = time.perf_counter()
     st = simulate(lat, pp.point.q_dist, 1.0, Observables(depths=(depth,)), range(32),
                   dtype=np.dtype(plan.sweep.precision))
-    return st.site_updates / (time.perf_counter() - t0)
+    rate = st.site_updates / (time.perf_counter() - t0)
+    if not modelled:
+        return rate
+    model = rates.task_seconds(lat.name, pp.point.q_dist.name, plan.sweep.precision, lat.sites_per_layer,
+                               depth, 32, recorded_depths=1)
+    return rate, st.site_updates / model

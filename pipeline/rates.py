@@ -62,6 +62,16 @@ def task_seconds(lattice: str, q_name: str, precision: str, sites: float, depth:
 
 
 # ------------------------------------------------------------------------------ calibration
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def _timed(fn, repeats: int) -> float:
     best = float("inf")
     for _ in range(repeats):
@@ -80,8 +90,8 @@ def calibrate(quick: bool = False, log=print) -> dict:
     reported as ``fit_residual_max``)."""
     kernel = calibrate_kernel(quick, log)
     constants, resid = calibrate_constants(kernel["chain"]["uniform"]["float64"], quick, log)
-    return {"machine": {"processor": platform.processor() or platform.machine(), "node": platform.node(),
-                        "cpu_count": os.cpu_count()},
+    return {"machine": {"cpu": _cpu_model(), "processor": platform.processor() or platform.machine(),
+                        "node": platform.node(), "cpu_count": os.cpu_count()},
             "measured": time.strftime("%Y-%m-%d"), "quick": quick, "kernel": kernel,
             "constants": constants, "fit_residual_max": resid}
 

@@ -18,8 +18,13 @@ EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
     ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
 
 
-def describe_plan(plan: Plan, rate: float | None = None) -> str:
-    """The plan as a table (``--dry-run``)."""
+def _machine() -> str:
+    m = rates.rates()["machine"]
+    return f"{m.get('cpu') or m.get('processor') or 'a machine'}, {m.get('cpu_count')} cores"
+
+
+def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
+    """The plan as a table (``--dry-run``); ``rate``: ``execute.calibrate(plan, modelled=True)``."""
     tasks = plan.tasks
     lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
              f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
@@ -39,15 +44,12 @@ def describe_plan(plan: Plan, rate: float | None = None) -> str:
     q_seconds = sum(t.seconds for t in tasks if not t.point.continuum)
     c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
     lines.append(f"estimated run time: {q_seconds + c_seconds:.1f} CPU-seconds (the cost model of "
-                 f"pipeline.rates, calibrated on {rates.rates()['machine']['processor'] or 'this machine'} "
-                 f"{rates.rates()['measured']}; continuum points {c_seconds:.1f} s by plan.CONTINUUM_SECONDS)")
-    qmodel = [pp for pp in plan.points if not pp.point.continuum and pp.site_updates]
-    if rate and math.isfinite(rate) and qmodel:
-        pp = max(qmodel, key=lambda x: x.site_updates)
-        table = rates.kernel_rate(pp.point.lattice, pp.point.q_dist.name, plan.sweep.precision)
-        lines.append(f"check: the kernel runs {pp.point.lattice} {pp.point.q_dist.label} at {rate:.3g} "
-                     f"site-updates/s now, {rate / table:.2f} x the calibration's {table:.3g}"
-                     + ("" if 0.7 < rate / table < 1.3 else
+                 f"pipeline.rates, calibrated on {_machine()} {rates.rates()['measured']}; continuum points {c_seconds:.1f} s by plan.CONTINUUM_SECONDS)")
+    if rate is not None and all(math.isfinite(r) for r in rate):
+        live, model = rate
+        lines.append(f"check: a short run of the largest point's kernel now goes at {live:.3g} site-updates/s, "
+                     f"{live / model:.2f} x the cost model's {model:.3g}"
+                     + ("" if 0.7 < live / model < 1.4 else
                         " (far from it: `python -m pipeline bench rates` recalibrates)"))
     return "\n".join(lines)
 
@@ -77,7 +79,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
     except (InputError, SchedulerLost) as e:
         return _refused(e, "; nothing was run or written" if isinstance(e, SchedulerLost) else "")
     if dry_run:
-        print(describe_plan(plan, calibrate(plan)))
+        print(describe_plan(plan, calibrate(plan, modelled=True)))
         return EXIT_OK
     try:
         res = run_sweep_to_folder(path, out, scheduler=scheduler or "local", progress=progress,
