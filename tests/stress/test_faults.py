@@ -243,7 +243,9 @@ def test_interrupts_stop_cleanly_and_a_rerun_resumes_bit_for_bit(tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it), then SIGTERM to the
     sweep alone during the resumed run: each exits 130 / 143 with one line, no traceback, no
     temporary file, no worker left; the third run completes equal to an undisturbed one."""
-    spec = _spec(tmp_path, "stopped", L=160, blocks=24)
+    # 40 tasks of ~0.3 s on 2 workers: the signal lands well before the last task (with 24, one cold
+    # run of the whole suite saw the sweep end normally, exit 0, before its Ctrl-C took effect)
+    spec = _spec(tmp_path, "stopped", L=160, blocks=40)
     out = tmp_path / "a"
     kept_before = 0
     for sig, group, status in [(signal.SIGINT, True, 130), (signal.SIGTERM, False, 143)]:
