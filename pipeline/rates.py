@@ -85,7 +85,7 @@ def calibrate(quick: bool = False, log=print) -> dict:
     """Measure the kernel rates and the model's constants in this process (one core).
 
     Kernel rates: each lattice x :data:`CALIBRATION_Q` x precision, a bare run (one recorded
-    depth), the fastest of three.  Constants: uniform q on the chain, runs that add one kind of
+    depth), the fastest of five.  Constants: uniform q on the chain, runs that add one kind of
     observation at a time, least squares over all of them (the fit's relative residuals are
     reported as ``fit_residual_max``)."""
     kernel = calibrate_kernel(quick, log)
