@@ -216,7 +216,10 @@ def _interrupt(spec, out, sig, group):
     group, as a terminal's Ctrl-C does, or to the main process only); (status, stderr)."""
     task_dir = out / load_sweep(spec)[0].name / "tasks"
     before = len(list(task_dir.glob("task-*.nc"))) if task_dir.exists() else 0
+    # SIGINT at its default in the sweep, as a shell gives a foreground command: a test run started
+    # in the background of a non-interactive shell inherits SIGINT ignored, and Python then keeps it so
     proc = subprocess.Popen(_cmd(spec, out, "--workers", "2"), env=ENV, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     assert _wait_for_files(task_dir, before + 2)
     children = _descendants(proc.pid)
@@ -243,9 +246,7 @@ def test_interrupts_stop_cleanly_and_a_rerun_resumes_bit_for_bit(tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it), then SIGTERM to the
     sweep alone during the resumed run: each exits 130 / 143 with one line, no traceback, no
     temporary file, no worker left; the third run completes equal to an undisturbed one."""
-    # 40 tasks of ~0.3 s on 2 workers: the signal lands well before the last task (with 24, one cold
-    # run of the whole suite saw the sweep end normally, exit 0, before its Ctrl-C took effect)
-    spec = _spec(tmp_path, "stopped", L=160, blocks=40)
+    spec = _spec(tmp_path, "stopped", L=160, blocks=24)
     out = tmp_path / "a"
     kept_before = 0
     for sig, group, status in [(signal.SIGINT, True, 130), (signal.SIGTERM, False, 143)]:
