@@ -23,8 +23,9 @@ import time
 from functools import lru_cache
 from pathlib import Path
 
+from .model.kernel import BLOCK
+
 RATES_FILE = Path(__file__).with_name("rates.json")
-BLOCK = 32
 CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")
 CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14}
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
@@ -49,16 +50,26 @@ def kernel_rate(lattice: str, q_name: str, precision: str = "float64") -> float:
     return float(by_p.get(precision) or by_p["float64"])
 
 
+def _terms(sites: float, depth: int, realisations: int, window_layers: int = 0, histogram: bool = False,
+           profile_depths: int = 0, recorded_depths: int = 0) -> list[float]:
+    """What multiplies each of :data:`CONSTANTS` in a task's cost (the model in the module docstring)."""
+    per_r = realisations * sites
+    return [per_r * window_layers, per_r * window_layers * histogram, per_r * profile_depths,
+            per_r * recorded_depths, -(-realisations // BLOCK) * max(depth, 1), realisations, 1.0]
+
+
+def _kernel_seconds(rate: float, sites: float, depth: int, realisations: int) -> float:
+    return -(-realisations // BLOCK) * BLOCK * sites * max(depth, 1) / rate
+
+
 def task_seconds(lattice: str, q_name: str, precision: str, sites: float, depth: int, realisations: int,
                  window_layers: int = 0, histogram: bool = False, profile_depths: int = 0,
                  recorded_depths: int = 0) -> float:
     """Estimated CPU-seconds of a task (the model in the module docstring)."""
     c = rates()["constants"]
-    blocks = -(-realisations // BLOCK)
-    kernel = blocks * max(depth, 1) * (BLOCK * sites / kernel_rate(lattice, q_name, precision) + c["c_layer"])
-    per_site = (window_layers * (c["c_window"] + (c["c_histogram"] if histogram else 0.0))
-                + profile_depths * c["c_profile"] + recorded_depths * c["c_record"])
-    return kernel + realisations * (sites * per_site + c["c_realisation"]) + c["c_task"]
+    terms = _terms(sites, depth, realisations, window_layers, histogram, profile_depths, recorded_depths)
+    return (_kernel_seconds(kernel_rate(lattice, q_name, precision), sites, depth, realisations)
+            + sum(c[k] * t for k, t in zip(CONSTANTS, terms)))
 
 
 # ------------------------------------------------------------------------------ calibration
@@ -151,10 +162,9 @@ def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[di
         simulate(lat, q, 1.0, obs, range(BLOCK))
         dt = _timed(lambda: simulate(lat, q, 1.0, obs, range(R)), repeats)
         win = (obs.window[1] - obs.window[0]) // obs.window_stride if obs.window else 0
-        blocks = -(-R // BLOCK)
-        rows.append([R * n * win, R * n * win * (obs.histogram is not None), R * n * len(obs.profile_depths),
-                     R * n * len(obs.depths), blocks * obs.depth_max, R, 1.0])
-        seconds.append(dt - blocks * BLOCK * n * obs.depth_max / rate)
+        rows.append(_terms(n, obs.depth_max, R, win, obs.histogram is not None, len(obs.profile_depths),
+                           len(obs.depths)))
+        seconds.append(dt - _kernel_seconds(rate, n, obs.depth_max, R))
         totals.append(dt)
     A, b = np.array(rows, dtype=float), np.array(seconds)
     coef = np.maximum(np.linalg.lstsq(A, b, rcond=None)[0], 0.0)
@@ -172,9 +182,10 @@ def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[di
 
 def write(calibration: dict, path: str | Path) -> Path:
     """Write a calibration atomically (what :func:`rates` reads)."""
+    from .store import atomic_path
+
     path = Path(path)
-    tmp = path.with_suffix(".json.part")
-    tmp.write_text(json.dumps(calibration, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(calibration, indent=1, sort_keys=True) + "\n")
     _load.cache_clear()
     return path

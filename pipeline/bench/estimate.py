@@ -1,8 +1,9 @@
 """``python -m pipeline bench estimate``: the planner's CPU-second estimates against what the tasks
 measured, per lattice x q-distribution x precision, on sweeps that run in a minute
 (``q_distributions``, ``d2_disk``; ``--quick``: ``smoke``).  Each sweep runs in this process
-(``scheduler="sync"``) into a temporary folder after its kernels are compiled, so the measured
-seconds are what a worker spends with a warm Numba cache, as the model assumes."""
+(``scheduler="sync"``) into a temporary folder; the sweep compiles its kernels before its first task
+(``execute.warm_kernels``), so the measured seconds are what a worker spends with a warm Numba cache,
+as the model assumes."""
 
 from __future__ import annotations
 
@@ -17,7 +18,6 @@ def bench_estimate(quick: bool = False, log=print) -> list[dict]:
     import xarray as xr
 
     from ..api import run_sweep
-    from ..execute import warm_kernels
     from ..plan import plan_sweep
     from ..spec import load_sweep, shipped_sweeps
 
@@ -25,7 +25,6 @@ def bench_estimate(quick: bool = False, log=print) -> list[dict]:
     for name in (("smoke",) if quick else SWEEPS):
         sweep, _ = load_sweep(shipped_sweeps()[name])
         plan = plan_sweep(sweep)
-        warm_kernels(plan)
         with tempfile.TemporaryDirectory() as tmp:
             run_sweep(name, out=tmp, scheduler="sync")
             est, meas = collections.defaultdict(float), collections.defaultdict(float)

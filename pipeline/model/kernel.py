@@ -135,8 +135,6 @@ def _stack_buffer(ty, size):
     return buffer
 
 
-_stack_states = _stack_buffer(types.uint64, 4 * BLOCK)
-_stack_fractions = _stack_buffer(types.float64, 16 * 3 * BLOCK)
 
 
 # A *unit draw* is ``m = 1 + u`` in [1, 2): bits of a generator output placed in the mantissa under
@@ -444,6 +442,8 @@ DIRICHLET_SAMPLER = "beta-table-1"
 task's identity, so that results of another sampler are never taken for this one's."""
 CHUNK_BEADS = 16
 """Beads whose Dirichlet fractions are drawn at once (the lanes' states are copied once per chunk)."""
+_stack_states = _stack_buffer(types.uint64, 4 * BLOCK)
+_stack_fractions = _stack_buffer(types.float64, CHUNK_BEADS * 3 * BLOCK)
 _COUNT = 2 * 4 * BLOCK
 _CHUNK = _COUNT + 8
 FRACTIONS_HEAD = _CHUNK + CHUNK_BEADS * 3 * BLOCK
@@ -991,8 +991,9 @@ def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, reco
     - ``s``: ``4 B`` uint64 generator states, advanced in place.
     - ``records`` (:class:`Records`), ``profile`` (:class:`ProfileSums`), ``window``
       (:class:`WindowSums`), ``histogram`` (:class:`HistogramBins`): what is recorded, and where.
-    - ``tables``: for Dirichlet q and ``N <= 4`` the Beta tables of
-      :func:`beta_table.dirichlet_tables` (float64), else unused (any float64 array).
+    - ``tables``: for Dirichlet q and ``N <= 4``, ``FRACTIONS_HEAD`` numbers of workspace then the
+      Beta tables of :func:`beta_table.dirichlet_tables` (float64, written to: ``engine.kernel_tables``
+      makes one), else unused (any float64 array).
 
     Returns ``(status, depth)``: ``STATUS_NONFINITE`` and the first recorded depth at which a
     lane's total weight was not finite.
@@ -1005,9 +1006,11 @@ def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, reco
     n_bins = hist_counts.shape[0] - 2
     q = np.empty(N * BLOCK, dtype=w.dtype)
     scratch = np.empty(2 * N * BLOCK + N)  # the generic path's per-lane workspace (N > 4)
-    lg = tables if dist == DIRICHLET and N <= 4 else scratch
     if dist == DIRICHLET and N <= 4:
+        lg = tables
         lg[_COUNT] = CHUNK_BEADS  # this block's lanes draw afresh (no fractions of another block)
+    else:
+        lg = scratch
     chain = chained_parities(targets, n_active, w.shape[0] // BLOCK - 1)
     runs, runs_init = paired_runs(targets, n_active, w.shape[0] // BLOCK - 1)
     swapped = False
