@@ -133,14 +133,33 @@ def calibrate_kernel(quick: bool = False, log=print) -> dict:
 
 def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[dict, float]:
     """The model's constants, given the chain's uniform kernel ``rate`` (see :func:`calibrate`):
-    design rows (per-task counts) against measured seconds less the kernel term, least squares;
-    also the largest residual relative to a run's seconds."""
-    import numpy as np
-
-    from .model import Histogram, Observables, make_lattice, parse_q_dist, simulate
+    the runs of :func:`constant_runs`, measured, fitted by :func:`fit_constants`."""
+    from .model import parse_q_dist, simulate
 
     repeats = 1 if quick else 3
     q = parse_q_dist("uniform")
+    configs = constant_runs(quick)
+    seconds = []
+    for lat, R, obs in configs:
+        simulate(lat, q, 1.0, obs, range(BLOCK))
+        seconds.append(_timed(lambda: simulate(lat, q, 1.0, obs, range(R)), repeats))
+    constants, rel = fit_constants(rate, configs, seconds)
+    for (lat, R, obs), r in zip(configs, rel):
+        log(f"    fit: {lat.name} L={lat.L} R={R} window={obs.window} histogram={obs.histogram is not None} "
+            f"profiles={len(obs.profile_depths)} records={len(obs.depths)}: residual {r:.1%}")
+    for k, v in constants.items():
+        log(f"  {k}: {v:.3g} s")
+    resid = max(rel)
+    log(f"  largest residual of the fit: {resid:.1%} of a run's seconds")
+    return constants, resid
+
+
+def constant_runs(quick: bool = False) -> list:
+    """The calibration runs of the constants, ``(lattice, realisations, Observables)``: uniform q
+    on the chain, each adding one kind of observation, and small layers where the per-layer cost
+    shows."""
+    from .model import Histogram, Observables, make_lattice
+
     big = make_lattice("chain", 64 if quick else 256, "absorbing")
     depth = 400 if quick else 4000
     hist = Histogram(lo=0.0, hi=4.0, n_bins=60, scale=1.0 / (big.L * big.L), per_depth=False)
@@ -154,30 +173,32 @@ def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[di
                     Observables(depths=many)):
             configs.append((big, R, obs))
     configs.append((big, 1024, Observables(depths=(4,))))
-    for L in (8, 16, 32):  # small layers: the per-layer cost shows
+    for L in (8, 16, 32):
         configs.append((make_lattice("chain", L, "absorbing"), 64, Observables(depths=(depth * 64 // L,))))
-    rows, seconds, totals = [], [], []
-    for lat, R, obs in configs:
-        n = lat.sites_per_layer
-        simulate(lat, q, 1.0, obs, range(BLOCK))
-        dt = _timed(lambda: simulate(lat, q, 1.0, obs, range(R)), repeats)
-        win = (obs.window[1] - obs.window[0]) // obs.window_stride if obs.window else 0
-        rows.append(_terms(n, obs.depth_max, R, win, obs.histogram is not None, len(obs.profile_depths),
-                           len(obs.depths)))
-        seconds.append(dt - _kernel_seconds(rate, n, obs.depth_max, R))
-        totals.append(dt)
-    A, b = np.array(rows, dtype=float), np.array(seconds)
+    return configs
+
+
+def design_row(lattice, realisations: int, obs) -> list[float]:
+    """:func:`_terms` of one run ``(lattice, realisations, Observables)``."""
+    win = (obs.window[1] - obs.window[0]) // obs.window_stride if obs.window else 0
+    return _terms(lattice.sites_per_layer, obs.depth_max, realisations, win, obs.histogram is not None,
+                  len(obs.profile_depths), len(obs.depths))
+
+
+def fit_constants(rate: float, configs: list, seconds: list[float],
+                  constants: tuple[str, ...] = CONSTANTS) -> tuple[dict, list[float]]:
+    """Least-squares constants (clipped at 0) from runs and their measured CPU-seconds, the kernel
+    term at ``rate`` taken off first; also each run's misfit relative to its seconds.  ``constants``
+    names the terms fitted (the others are held at 0)."""
+    import numpy as np
+
+    A = np.array([design_row(*c) for c in configs], dtype=float)[:, [CONSTANTS.index(k) for k in constants]]
+    b = np.array([dt - _kernel_seconds(rate, lat.sites_per_layer, obs.depth_max, R)
+                  for (lat, R, obs), dt in zip(configs, seconds)])
     coef = np.maximum(np.linalg.lstsq(A, b, rcond=None)[0], 0.0)
-    constants = dict(zip(CONSTANTS, map(float, coef)))
-    rel = np.abs(A @ coef - b) / np.array(totals)
-    resid = float(np.max(rel))
-    for (lat, R, obs), r in zip(configs, rel):
-        log(f"    fit: {lat.name} L={lat.L} R={R} window={obs.window} histogram={obs.histogram is not None} "
-            f"profiles={len(obs.profile_depths)} records={len(obs.depths)}: residual {r:.1%}")
-    for k, v in constants.items():
-        log(f"  {k}: {v:.3g} s")
-    log(f"  largest residual of the fit: {resid:.1%} of a run's seconds")
-    return constants, resid
+    fitted = dict.fromkeys(CONSTANTS, 0.0) | dict(zip(constants, map(float, coef)))
+    rel = np.abs(A @ coef - b) / np.asarray(seconds, dtype=float)
+    return fitted, [float(r) for r in rel]
 
 
 def write(calibration: dict, path: str | Path) -> Path:

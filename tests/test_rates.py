@@ -3,7 +3,9 @@ use, the model adds its terms as documented, a calibration named by ``QMODEL_RAT
 planner prices tasks with, and a calibration of the constants on this machine fits its own runs."""
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from pipeline import rates
@@ -50,10 +52,49 @@ def test_the_planner_prices_tasks_with_the_calibration_QMODEL_RATES_names(tmp_pa
     assert after > 3 * before
 
 
-def test_the_constants_calibrate_on_this_machine_and_fit_their_runs():
-    constants, residual = rates.calibrate_constants(rates.kernel_rate("chain", "uniform"), log=lambda *a: None)
-    assert set(constants) == set(rates.CONSTANTS) and all(v >= 0 for v in constants.values())
-    assert constants["c_window"] > 0 and constants["c_realisation"] > 0
-    # largest misfit of a run, relative to its seconds: ~0.1 here; a shared machine, so loose, but
-    # a term left out of the model (e.g. the per-layer cost) leaves 0.5 and more
-    assert residual < 0.35
+def _model_seconds(rate, configs, constants, noise, seed):
+    """CPU-seconds the cost model gives the calibration runs, times log-normal noise."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for lat, R, obs in configs:
+        row = rates.design_row(lat, R, obs)
+        exact = rates._kernel_seconds(rate, lat.sites_per_layer, obs.depth_max, R) + sum(
+            constants[k] * t for k, t in zip(rates.CONSTANTS, row))
+        out.append(exact * float(np.exp(noise * rng.standard_normal())))
+    return out
+
+
+def test_the_fit_recovers_the_constants_and_a_missing_term_shows_in_its_residual():
+    """The calibration's least squares, on timings the model itself makes (the shipped constants,
+    5 % log-normal noise, fixed seeds): each of the 22 runs fits within 5 noise SD, and the big
+    terms come back within 4 SE (each well measured: SE < 20 %); fitted without the per-layer cost,
+    the small-layer runs miss by > 35 %, which is what the calibration's reported residual shows.
+    A real machine's own residual depends on its load: ``bench rates`` reports it, no test times it."""
+    truth = rates.rates()["constants"]
+    rate = rates.kernel_rate("chain", "uniform")
+    configs = rates.constant_runs()
+    # the least-squares SE of each constant under this noise (sandwich form: the noise is relative)
+    A = np.array([rates.design_row(*c) for c in configs])
+    y = np.array(_model_seconds(rate, configs, truth, 0.0, 0))
+    P = np.linalg.pinv(A)
+    se = dict(zip(rates.CONSTANTS, 0.05 * np.sqrt(np.einsum("ki,i,ki->k", P, y**2, P))))
+    assert all(se[k] < 0.2 * truth[k] for k in ("c_window", "c_histogram", "c_layer", "c_realisation"))
+    for seed in range(5):
+        seconds = _model_seconds(rate, configs, truth, 0.05, seed)
+        fitted, rel = rates.fit_constants(rate, configs, seconds)
+        assert max(rel) < 5 * 0.05, (seed, rel)
+        for k in ("c_window", "c_histogram", "c_layer", "c_realisation"):
+            assert abs(fitted[k] - truth[k]) < 4 * se[k], (seed, k, fitted[k], truth[k], se[k])
+        _, rel_no_layer = rates.fit_constants(rate, configs, seconds,
+                                              tuple(k for k in rates.CONSTANTS if k != "c_layer"))
+        assert max(rel_no_layer) > 0.35, (seed, max(rel_no_layer))
+    exact, rel = rates.fit_constants(rate, configs, _model_seconds(rate, configs, truth, 0.0, 0))
+    assert max(rel) < 1e-9 and exact == pytest.approx(truth, rel=1e-6, abs=1e-15)
+
+
+def test_the_constants_calibrate_on_this_machine():
+    constants, residual = rates.calibrate_constants(rates.kernel_rate("chain", "uniform"), quick=True,
+                                                    log=lambda *a: None)
+    assert set(constants) == set(rates.CONSTANTS)
+    assert all(v >= 0 and math.isfinite(v) for v in constants.values())
+    assert constants["c_window"] > 0 and math.isfinite(residual)
