@@ -36,9 +36,10 @@ REALISATION_PROFILE_LIMIT = 4_000_000
 """Keep every realisation's window profile (for bootstrap errors of profile fits) up to this many
 numbers per point (32 MB); beyond it only sums are kept and fit errors assume independent sites."""
 
-# Calibrated costs (seconds) of the exact method on this machine: per layer of the mean march,
-# per layer and bead^2 of the covariance march, per bead^3 of the stationary solve.
-EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9, "cov_per_bead2": 5e-9}  # stationary: exact.STATIONARY_COST
+# Calibrated costs (seconds) of the exact method's mean march on this machine: per layer and per
+# bead and layer (the covariance march and the stationary solve: ``exact.covariance_layer_seconds``,
+# ``exact.stationary_estimate``).
+EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9}
 
 def kernel_rate(lattice: str, q_dist: QDist, precision: str = "float64") -> float:
     """Site-updates per second of one worker for this lattice, q-distribution and precision, as
@@ -282,7 +283,7 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
 
 
 def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
-    from .model.exact import stationary_estimate
+    from .model.exact import covariance_layer_seconds, stationary_estimate
 
     c = EXACT_COST
     n = lat.n_sites
@@ -290,7 +291,7 @@ def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
     if needs & {"means", "covariance"}:
         cost += layers * (c["layer"] + n * c["means_per_bead"])
     if "covariance" in needs:
-        cost += layers * n * n * c["cov_per_bead2"]
+        cost += layers * covariance_layer_seconds(lat)
     if "stationary" in needs:
         cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)
     return cost

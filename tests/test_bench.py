@@ -75,3 +75,16 @@ def test_estimate_quick_compares_the_planners_seconds_with_the_measured_ones(tmp
         assert r["ratio"] == pytest.approx(r["estimated_cpu_seconds"] / r["measured_cpu_seconds"], rel=1e-6)
         assert 1 / 3 < r["ratio"] < 3.0, r
     assert "Cost estimates" in (tmp_path / "page" / "index.html").read_text()
+
+
+def test_exact_quick_times_the_march_both_ways_and_the_stationary_solves(tmp_path):
+    """``bench exact``: the shift march and the general step give the same covariance (to
+    rounding), both timed; stationary solves of the box and the disk beside their estimates."""
+    assert bench_main("exact", True, str(tmp_path / "x.json"), str(tmp_path / "page")) == 0
+    res = json.loads((tmp_path / "x.json").read_text())["exact"]
+    assert [r["L"] for r in res["march"]] == [50, 100]
+    for r in res["march"]:
+        assert r["max_relative_difference"] < 1e-13 and r["general_ms_per_layer"] > 0 and r["shift_ms_per_layer"] > 0
+    assert {r["lattice"] for r in res["stationary"]} == {"box", "disk"}
+    assert all(r["seconds"] > 0 and r["estimated_seconds"] > 0 for r in res["stationary"])
+    assert "Exact method" in (tmp_path / "page" / "index.html").read_text()

@@ -100,6 +100,63 @@ def fit_power_law(L: np.ndarray, y: np.ndarray, se: np.ndarray) -> Fit:
     return Fit({"p": f["p"], "A": A}, {"p": f.err("p"), "A": A * f.err("c")}, f.extra)
 
 
+def local_exponents(L: np.ndarray, y: np.ndarray, se: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local exponents of ``y ~ L^a`` between successive sizes, ``a_i = ln(y_{i+1}/y_i) /
+    ln(L_{i+1}/L_i)`` at ``Lbar_i = sqrt(L_i L_{i+1})``, with their covariance (``se``: standard
+    errors of independent ``y``; neighbouring exponents share a size, so the covariance is
+    tridiagonal with negative off-diagonals).  ``L`` sorted ascending.  Returns ``(Lbar, a, cov)``."""
+    L, y, se = (np.asarray(v, dtype=float) for v in (L, y, se))
+    r = np.log(L[1:] / L[:-1])
+    a = np.log(y[1:] / y[:-1]) / r
+    rel2 = (se / y) ** 2
+    cov = np.diag((rel2[1:] + rel2[:-1]) / r**2)
+    for i in range(a.size - 1):
+        cov[i, i + 1] = cov[i + 1, i] = -rel2[i + 1] / (r[i] * r[i + 1])
+    return np.sqrt(L[1:] * L[:-1]), a, cov
+
+
+def extrapolate_in_inverse_size(Lbar: np.ndarray, a: np.ndarray, cov: np.ndarray) -> Fit:
+    """The limit ``a_inf`` of local exponents ``a(Lbar)`` as ``Lbar -> infinity``, by generalised
+    least squares (with ``cov``; equal weights where ``cov`` is 0, exact values) in ``x = 1/Lbar``.
+
+    The leading finite-size corrections of the q-model's moments are powers of ``1/L`` (the
+    wall's boundary layer: e.g. ``W_s = (2 L_w^2 + L_w) / 3`` for the chain).  With five or more
+    exponents: ``a_inf + c x + e x^2`` over the largest five, and the systematic is the distance to
+    the line ``a_inf + c x`` over the largest four; with three or four: the line over all, and the
+    systematic is its distance to the line without the smallest size; with two: the line through
+    both, and no systematic (``nan``).  ``errors["a_inf"]`` is the statistical error alone."""
+    Lbar, a = np.asarray(Lbar, dtype=float), np.asarray(a, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    n = a.size
+    if n < 2:
+        return Fit({"a_inf": math.nan}, {"a_inf": math.nan}, {"n": n, "degree": 0, "systematic": math.nan})
+
+    def gls(k, degree):
+        sel = np.arange(n - k, n)
+        X = np.vander(1.0 / Lbar[sel], degree + 1, increasing=True)
+        C = cov[np.ix_(sel, sel)]
+        noisy = np.any(C != 0)
+        if noisy:  # exact exponents among noisy ones (variance 0): known to 1e-9 of the others' variance
+            C = C + np.eye(k) * 1e-9 * np.max(np.diag(C))
+        W = np.linalg.inv(C) if noisy else np.eye(k)
+        A = X.T @ W @ X
+        beta = np.linalg.solve(A, X.T @ W @ a[sel])
+        err = math.sqrt(max(np.linalg.inv(A)[0, 0], 0.0)) if noisy else 0.0
+        return float(beta[0]), err
+
+    if n >= 5:
+        (value, err), k, degree = gls(5, 2), 5, 2
+        systematic = abs(value - gls(4, 1)[0])
+    elif n >= 3:
+        (value, err), k, degree = gls(n, 1), n, 1
+        systematic = abs(value - gls(n - 1, 1)[0])
+    else:
+        (value, err), k, degree = gls(2, 1), 2, 1
+        systematic = math.nan
+    return Fit({"a_inf": value}, {"a_inf": err},
+               {"n": k, "degree": degree, "systematic": systematic, "L_min": float(Lbar[n - k])})
+
+
 def collapse_cost(zeta: float, curves: list[tuple[np.ndarray, np.ndarray, float]], grid: np.ndarray) -> float:
     """Collapse cost of ``Delta W^2 / L^(2 zeta)`` against ``tau = t/L^2``.
 

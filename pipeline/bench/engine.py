@@ -179,7 +179,7 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
     from ..inputs import InputError, writable_dir, writable_file
 
     try:
-        known = ("engine", "accuracy", "stages", "rates", "estimate", "all")
+        known = ("engine", "accuracy", "stages", "rates", "estimate", "exact", "all")
         if argv_target not in known:
             raise InputError(f"bench: unknown target {argv_target!r} (known: {', '.join(known)})")
         if json_path:
@@ -216,6 +216,10 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
         from .estimate import bench_estimate
 
         result["estimate"] = bench_estimate(quick=quick)
+    if argv_target in ("exact", "all"):
+        from .exact import bench_exact
+
+        result["exact"] = bench_exact(quick=quick)
     if argv_target in ("stages", "all"):
         from .stages import bench_stages
 

@@ -50,6 +50,8 @@ from .lattice import Lattice
 from .qdist import QDist
 
 MAX_EXACT_SITES = 5000
+MARCH_COST = {"shift": 6e-10, "general": 5e-9}
+"""CPU-seconds per layer and bead^2 of the covariance march (:func:`covariance_layer_seconds`)."""
 MAX_SEPARABLE_SITES = 12000
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
 maps are Kronecker products of two chain maps) is solved in its product eigenbasis
@@ -145,6 +147,94 @@ def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
         out[pa[e], pb[e]] += pw[e] * (K[j, j] + m[j] * m[j])
 
 
+@njit(cache=True)
+def _shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0, layers):
+    """``layers`` layers of the centred recursion (eq. in the module doc) on a lattice whose bead
+    ``k`` rests on the beads ``k + offsets[p, s]`` that exist (the chains with walls).
+
+    ``K``, ``m``: the covariance and mean inside a zero border of width ``pad`` (shape
+    ``(n + 2 pad,) * 2``, ``(n + 2 pad,)``), so a source beyond the wall reads 0 and every read is
+    contiguous.  ``A K A^T`` is summed as ``sum_s T_ss + sum_{s<s'} (T_ss' + T_s's)`` with
+    ``T_ss'[i, k] = K[i + o_s, k + o_s']``: each pair is transposed into itself, so a symmetric
+    ``K`` gives an exactly symmetric result with no symmetrising pass.  The noise entries of parity
+    ``p`` are the first ``n_pairs[p]`` of ``pj[p], pa[p], pb[p], pw[p]``.  Returns the buffers
+    holding the result (the others are scratch)."""
+    S = offsets.shape[1]
+    inv_n2 = inv_n * inv_n
+    for t in range(layers):
+        p = (p0 + t) % offsets.shape[0]
+        for i in range(n):
+            # views: indices known non-negative, so the loops vectorise (no wraparound test)
+            o = K_next[pad + i, pad:pad + n]
+            if S == 2:  # the chain: the sum below in one pass
+                r0, r1 = K[pad + i + offsets[p, 0]], K[pad + i + offsets[p, 1]]
+                lo0, lo1 = pad + offsets[p, 0], pad + offsets[p, 1]
+                t00, t01 = r0[lo0:lo0 + n], r0[lo1:lo1 + n]
+                t10, t11 = r1[lo0:lo0 + n], r1[lo1:lo1 + n]
+                for k in range(n):
+                    o[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
+                continue
+            for k in range(n):
+                o[k] = 0.0
+            for s in range(S):
+                row = K[pad + i + offsets[p, s]]
+                a = row[pad + offsets[p, s]:pad + offsets[p, s] + n]
+                for k in range(n):
+                    o[k] += a[k]
+                for s2 in range(s + 1, S):
+                    b = row[pad + offsets[p, s2]:pad + offsets[p, s2] + n]
+                    c = K[pad + i + offsets[p, s2], pad + offsets[p, s]:pad + offsets[p, s] + n]
+                    for k in range(n):
+                        o[k] += b[k] + c[k]
+            for k in range(n):
+                o[k] *= inv_n2
+        for e in range(n_pairs[p]):
+            j = pad + pj[p, e]
+            K_next[pad + pa[p, e], pad + pb[p, e]] += pw[p, e] * (K[j, j] + m[j] * m[j])
+        for k in range(n):
+            acc = 0.0
+            for s in range(S):
+                acc += m[pad + k + offsets[p, s]]
+            m_next[pad + k] = w0 + inv_n * acc
+        K, K_next = K_next, K
+        m, m_next = m_next, m
+    return K, K_next, m, m_next
+
+
+@njit(cache=True)
+def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0,
+                          layers):
+    """:func:`_shift_march` for two sources on one side (``offsets[p]`` both <= 0 or both >= 0:
+    the chain), overwriting ``K``: row ``i`` reads rows ``i + o`` only, so rows taken in the order
+    that leaves those unread until then (descending for ``o <= 0``) need one buffer, half the
+    memory traffic (L = 400 then fits a core's L2 cache).  ``diag``, ``row``: scratch of ``n``.
+    Same sums in the same order as :func:`_shift_march`: bit-identical results."""
+    inv_n2 = inv_n * inv_n
+    for t in range(layers):
+        p = (p0 + t) % offsets.shape[0]
+        lo0, lo1 = pad + offsets[p, 0], pad + offsets[p, 1]
+        down = offsets[p, 1] <= 0
+        for j in range(n):
+            diag[j] = K[pad + j, pad + j]
+        for r in range(n):
+            i = n - 1 - r if down else r
+            r0, r1 = K[pad + i + offsets[p, 0]], K[pad + i + offsets[p, 1]]
+            t00, t01 = r0[lo0:lo0 + n], r0[lo1:lo1 + n]
+            t10, t11 = r1[lo0:lo0 + n], r1[lo1:lo1 + n]
+            for k in range(n):
+                row[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
+            o = K[pad + i, pad:pad + n]
+            for k in range(n):
+                o[k] = row[k]
+        for e in range(n_pairs[p]):
+            j = pj[p, e]
+            K[pad + pa[p, e], pad + pb[p, e]] += pw[p, e] * (diag[j] + m[pad + j] * m[pad + j])
+        for k in range(n):
+            m_next[pad + k] = w0 + inv_n * (m[lo0 + k] + m[lo1 + k])
+        m, m_next = m_next, m
+    return m
+
+
 def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
     """``A_p = E[Q]`` for each layer parity: ``(A_p)_ij = 1/N`` where bead ``j`` rests on ``i``
     (sparse, ``n_{p+1} x n_p``; the wall is dropped)."""
@@ -157,6 +247,41 @@ def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
         out.append(sparse.csr_matrix((np.full(rows.size, 1.0 / lattice.N), (tg[rows, cols], rows)),
                                      shape=(n_dst, n_src)))
     return out
+
+
+def shift_offsets(lattice: Lattice) -> np.ndarray | None:
+    """``offsets[p, s]`` (``P x N``) if, at every parity ``p``, bead ``k`` of the layer below rests
+    on exactly the beads ``k + offsets[p, s]`` that lie in the layer, all layers having one width
+    (the chains with walls), else ``None``.  Such a lattice's covariance marches by
+    :func:`_shift_march` (contiguous reads: ~10x less time per layer)."""
+    P, sink, N = lattice.n_parity, lattice.n_sites, lattice.N
+    n = int(lattice.n_active[0])
+    if any(int(lattice.n_active[p]) != n for p in range(P)) or not 2 <= N <= 4:
+        return None
+    out = []
+    for p in range(P):
+        tg = lattice.targets[p, :n]
+        j, _ = np.nonzero(tg < sink)
+        k = tg[tg < sink]
+        offs = np.unique(j - k)
+        if offs.size != N:
+            return None
+        want = np.arange(n)[:, None] + offs[None, :]
+        inside = (want >= 0) & (want < n)
+        edges = set(zip(k.tolist(), j.tolist()))  # (bead below, bead it rests on)
+        expected = {(a, a + int(offs[c])) for a, c in zip(*np.nonzero(inside))}
+        if len(edges) != k.size or edges != expected:
+            return None
+        out.append(offs)
+    return np.array(out, dtype=np.int64)
+
+
+def covariance_layer_seconds(lattice: Lattice) -> float:
+    """Estimated CPU-seconds of one layer of the covariance march (measured on this machine by
+    ``python -m pipeline bench exact``: ~5e-10 s per bead^2 with :func:`shift_offsets`, ~5e-9
+    otherwise)."""
+    n = float(lattice.n_sites)
+    return n * n * (MARCH_COST["shift"] if shift_offsets(lattice) is not None else MARCH_COST["general"])
 
 
 class _Layers:
@@ -201,6 +326,37 @@ class _Layers:
             self.sources.append(srcs)
         self.inv_n = 1.0 / N
         self._buffers: dict = {}
+        self.shifts = shift_offsets(lattice)
+
+    def march(self, p0: int, layers: int, m: np.ndarray, K: np.ndarray, w0: float):
+        """``layers`` layers from parity ``p0``: :func:`_shift_march` where the lattice allows it,
+        else :meth:`step` layer by layer."""
+        if self.shifts is None or layers == 0:
+            for t in range(layers):
+                m, K = self.step((p0 + t) % len(self.n), m, K, w0)
+            return m, K
+        n, pad = self.n[0], int(np.abs(self.shifts).max())
+        one_sided = self.shifts.shape[1] == 2 and all(o.max() <= 0 or o.min() >= 0 for o in self.shifts)
+        if "shift" not in self._buffers:  # reused by every later call: no allocation per segment
+            size = max(len(x[0]) for x in self.pairs)
+            noise = [np.zeros((len(self.n), size), dtype=d) for d in (np.int64, np.int64, np.int64, float)]
+            for p, entries in enumerate(self.pairs):
+                for table, x in zip(noise, entries):
+                    table[p, :x.size] = x
+            counts = np.array([x[0].size for x in self.pairs], dtype=np.int64)
+            Ks = [np.zeros((n + 2 * pad,) * 2) for _ in range(1 if one_sided else 2)]
+            self._buffers["shift"] = (Ks, [np.zeros(n + 2 * pad) for _ in range(2)], noise, counts)
+        Ks, ms, (pj, pa, pb, pw), counts = self._buffers["shift"]
+        inner = slice(pad, pad + n)
+        Ks[0][inner, inner], ms[0][inner] = K, m
+        if one_sided:
+            Kr = Ks[0]
+            mr = _shift_march_in_place(Kr, ms[0], ms[1], np.empty(n), np.empty(n), self.shifts, pj, pa, pb, pw,
+                                       counts, pad, n, float(w0), self.inv_n, p0, layers)
+        else:
+            Kr, _, mr, _ = _shift_march(Ks[0], Ks[1], ms[0], ms[1], self.shifts, pj, pa, pb, pw, counts, pad,
+                                        n, float(w0), self.inv_n, p0, layers)
+        return mr[inner].copy(), Kr[inner, inner].copy()
 
     def noise(self, p: int, v: np.ndarray) -> np.ndarray:
         """``S_p(v) = sum_j v_j D_j`` as a dense ``n_{p+1} x n_{p+1}`` matrix."""
@@ -250,10 +406,11 @@ def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, initial_mean=N
     t = 0
     P = lattice.n_parity
     for target in depths:
-        while t < target:
-            m, K = layers.step(t % P, m, K, w0)
-            t += 1
-            injected += w0 * m.size
+        if target > t:
+            m, K = layers.march(t % P, target - t, m, K, w0)
+            periods, rest = divmod(target - t, P)  # beads that got w0: layer u + 1 has parity (u + 1) % P
+            injected += w0 * (periods * sum(layers.n) + sum(layers.n[(t + 1 + u) % P] for u in range(rest)))
+            t = target
         out.append(Moments(t, m.copy(), K.copy(), float(injected - m.sum())))
     return out
 

@@ -81,6 +81,21 @@ def write_bench_page(result: dict, out: Path) -> Path:
                             [[r["sweep"], r["lattice"], r["q_dist"], r["precision"],
                               f"{r['estimated_cpu_seconds']:.2f}", f"{r['measured_cpu_seconds']:.2f}",
                               f"{r['ratio']:.2f}"] for r in result["estimate"]]))
+    if result.get("exact"):
+        ex = result["exact"]
+        parts.append("<h2>Exact method</h2><p class='note'>covariance march of the chain with walls, ms per "
+                     "layer: the contiguous-shift march against the general sparse step (fastest of three "
+                     "alternating repeats, one process); the planner's estimate beside.</p>")
+        parts.append(_table(["L", "layers", "general ms/layer", "shifts ms/layer", "speed-up", "max rel. diff.",
+                             "planner ms/layer"],
+                            [[r["L"], r["layers"], f"{r['general_ms_per_layer']:.4f}", f"{r['shift_ms_per_layer']:.4f}",
+                              f"{r['speedup']:.2f}", _g(r["max_relative_difference"]),
+                              f"{r['planner_ms_per_layer']:.4f}"] for r in ex["march"]]))
+        parts.append("<p class='note'>stationary solves (uniform q), seconds beside the estimate used to "
+                     "refuse a solve beyond the machine.</p>")
+        parts.append(_table(["lattice", "L", "beads", "seconds", "estimated s", "estimated GiB"],
+                            [[r["lattice"], r["L"], r["beads"], f"{r['seconds']:.2f}", f"{r['estimated_seconds']:.2f}",
+                              f"{r['estimated_bytes'] / 2**30:.2f}"] for r in ex["stationary"]]))
     for st in result.get("stages", []):
         parts.append(f"<h2>Stages around the kernel: sweep {st['sweep']}</h2><p class='note'>wall seconds, each "
                      f"command in a fresh interpreter as typed at a shell; ratios to the first run of the same "

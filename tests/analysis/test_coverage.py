@@ -2,7 +2,7 @@
 from their exact values at the same size and protocol must have unit variance.
 
 For every row with an exact prediction (W_s, Delta W^2, t_s, tau_1, b, c, a, zeta from the
-collapse and from the slope, the width and its exponent, the periodic tail rate against the finite
+collapse and from the slope, the width and its exponent, the local exponents between successive sizes (zeta_vs_d), the periodic tail rate against the finite
 layer's Beta law), ``sum z^2`` over the seeds is a chi^2 with 30 degrees of freedom if the errors
 are honest.  The band [chi^2_30(0.0005), chi^2_30(0.9995)] = [11.6, 63.4] holds it with
 probability 0.999 per quantity; errors 2x too small put the sum near 120, errors 2x too large near
@@ -31,7 +31,8 @@ SPEC = {
     "window": {"start": "auto", "length": 2, "unit": "L2", "points": 12},
     "histogram": {"bins": 40, "v_max": 3.0},
     "scenes": {s: {"method": "monte_carlo"} for s in
-               ("fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling")},
+               ("fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling",
+                "zeta_vs_d")},
 }
 LO, HI = stats.chi2.ppf([0.0005, 0.9995], SEEDS)
 
@@ -55,7 +56,8 @@ def test_every_exact_quantity_is_covered(deviations):
     kinds = {k.split(": ", 1)[1].split(" (")[0].split(" [")[0] for k in deviations}
     for q in ("b", "c", "a", "W_s / L_s^2", "t_s / L_s^2", "tau_1 / L_s^2, slowest mode", "zeta", "tail rate lambda",
               "W_s", "Delta W^2", "width^2 / L_s^4", "zeta_width", "exponent of W_s ~ L_s^a",
-              "exponent of t_s ~ L_s^b", "zeta from Delta W^2 ~ L_s^(2 zeta)"):
+              "exponent of t_s ~ L_s^b", "zeta from Delta W^2 ~ L_s^(2 zeta)", "local zeta", "local zeta_width",
+              "local exponent of W_s ~ L_s^a", "local exponent of t_s ~ L_s^b"):
         assert q in kinds, (q, sorted(kinds))
     assert all(len(v) == SEEDS for v in deviations.values())
 

@@ -154,3 +154,54 @@ def test_power_law_exponent():
     y = 0.7 * L**1.5
     f = fit_power_law(L, y * (1 + np.array([0.01, -0.01, 0.005, -0.005])), 0.01 * y)
     assert abs(f["p"] - 1.5) < 4 * f.err("p") and f.err("p") < 0.02
+
+
+def test_local_exponents_and_their_covariance_match_simulated_noise():
+    """``a_i = ln(y_{i+1}/y_i) / ln(L_{i+1}/L_i)``: exact for a pure power law; with independent
+    noise on each size, the stated covariance (tridiagonal, negative neighbours) equals the
+    sample covariance of 20 000 replicas within 5 % (4 SE of a variance at this count is ~4 %)."""
+    from pipeline.analysis.fits import local_exponents
+
+    L = np.array([8.0, 12.0, 16.0, 24.0, 32.0])
+    Lbar, a, cov = local_exponents(L, 3.0 * L**1.5, np.zeros(5))
+    np.testing.assert_allclose(a, 1.5, rtol=1e-13)
+    np.testing.assert_allclose(Lbar, np.sqrt(L[1:] * L[:-1]))
+    assert not cov.any()
+    y, se = 3.0 * L**1.5, 0.01 * 3.0 * L**1.5
+    _, _, cov = local_exponents(L, y, se)
+    rng = np.random.default_rng(7)
+    samples = np.array([local_exponents(L, y + se * rng.standard_normal(5), se)[1] for _ in range(20000)])
+    emp = np.cov(samples.T)
+    np.testing.assert_allclose(np.diag(emp), np.diag(cov), rtol=0.05)
+    np.testing.assert_allclose(np.diag(emp, 1), np.diag(cov, 1), rtol=0.08)
+    assert np.all(np.diag(cov, 1) < 0)
+
+
+def test_extrapolation_in_inverse_size_recovers_the_limit_with_honest_errors():
+    """Local exponents ``a_inf + c / Lbar (+ e / Lbar^2)`` are extrapolated to ``a_inf`` exactly
+    (quadratic with five or more exponents); from noisy power laws with 1/L corrections
+    (``y = L^2 (1 + 3/L)``, 2 % noise per size, 400 fixed seeds) the limit lies within 1 SE in
+    68 % +- 7 % (3 SE of a binomial fraction) of the replicas, unbiased within 4 SE of the mean,
+    for the quadratic (6 sizes) and the linear (4 sizes) rule."""
+    from pipeline.analysis.fits import extrapolate_in_inverse_size, local_exponents
+
+    Lbar = np.array([10.0, 14.0, 20.0, 28.0, 40.0, 56.0])
+    f = extrapolate_in_inverse_size(Lbar, 1.0 - 1.7 / Lbar + 9.0 / Lbar**2, np.zeros((6, 6)))
+    assert f["a_inf"] == pytest.approx(1.0, abs=1e-10) and f.extra["degree"] == 2 and f.extra["n"] == 5
+    assert f.err("a_inf") == 0 and f.extra["systematic"] > 0.005  # the line misses the curvature (0.009)
+    g = extrapolate_in_inverse_size(Lbar[:4], 1.0 - 1.7 / Lbar[:4], np.zeros((4, 4)))
+    assert g["a_inf"] == pytest.approx(1.0, abs=1e-12) and g.extra["degree"] == 1 and g.extra["systematic"] < 1e-12
+    assert np.isnan(extrapolate_in_inverse_size(Lbar[:2], 1.0 - 1.7 / Lbar[:2], np.zeros((2, 2))).extra["systematic"])
+
+    for L in (np.array([16.0, 32.0, 64.0, 128.0, 256.0, 512.0]), np.array([16.0, 32.0, 64.0, 128.0])):
+        y = L**2 * (1 + 3 / L)
+        se = 0.02 * y
+        rng = np.random.default_rng(11)
+        z = []
+        for _ in range(400):
+            Lb, a, cov = local_exponents(L, y + se * rng.standard_normal(L.size), se)
+            h = extrapolate_in_inverse_size(Lb, a, cov)
+            z.append((h["a_inf"] - 2.0) / h.err("a_inf"))
+        z = np.array(z)
+        assert 0.61 < np.mean(np.abs(z) < 1) < 0.75, (L.size, np.mean(np.abs(z) < 1))
+        assert abs(z.mean()) < 4 / np.sqrt(z.size), (L.size, z.mean())

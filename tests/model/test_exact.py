@@ -231,3 +231,40 @@ def test_dirichlet_monte_carlo_delta_w2_and_local_variance_equal_the_exact_value
         per_r = np.mean((w - w.mean(axis=0)) ** 2, axis=1) * R / (R - 1)
         lv, se_lv = per_r.mean(), per_r.std(ddof=1) / np.sqrt(R)
         assert abs(lv - ex.mean_local_variance) < 4 * se_lv, (depth, lv, ex.mean_local_variance, se_lv)
+
+
+@pytest.mark.parametrize("name,L", [("chain", 9), ("chain", 40), ("chain3", 11)])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("weak", 0.3)], ids=lambda q: q.label)
+def test_the_shift_march_equals_the_general_layer_step(name, L, q):
+    """The chains with walls march by contiguous shifts (``exact._shift_march``); from a random
+    symmetric start and w0 = 1.3, 1 to 3 L layers equal the general sparse step's to 1e-13
+    (rounding order differs), the covariance stays exactly symmetric, and the absorbed load is
+    the injected load less the column's."""
+    from pipeline.model import exact
+
+    lat = make_lattice(name, L, "absorbing")
+    layers = exact._Layers(lat, q)
+    assert layers.shifts is not None
+    n = layers.n[0]
+    rng = np.random.default_rng(L)
+    X = rng.standard_normal((n, n))
+    m0, K0 = 1.0 + rng.random(n), X @ X.T / n
+    for depth in (1, 2, 3 * L + 1):
+        m, K = m0, K0
+        for t in range(depth):
+            m, K = layers.step(t % lat.n_parity, m, K, 1.3)
+        (got,) = transient(lat, q, 1.3, [depth], initial_mean=m0, initial_cov=K0)
+        np.testing.assert_allclose(got.mean, m, rtol=1e-13)
+        np.testing.assert_allclose(got.cov, K, rtol=0, atol=1e-13 * np.abs(K).max())
+        assert np.array_equal(got.cov, got.cov.T)
+        assert got.absorbed == pytest.approx(m0.sum() + 1.3 * n * depth - m.sum(), rel=1e-12)
+
+
+def test_only_the_chains_with_walls_march_by_shifts():
+    from pipeline.model.exact import shift_offsets
+
+    assert shift_offsets(make_lattice("chain", 7, "absorbing")).tolist() == [[-1, 0], [0, 1]]
+    assert shift_offsets(make_lattice("chain3", 7, "absorbing")).tolist() == [[-1, 0, 1]]
+    for name, boundary in [("chain", "periodic"), ("chain3", "periodic"), ("box", "absorbing"),
+                           ("box", ("periodic", "absorbing")), ("disk", "absorbing")]:
+        assert shift_offsets(make_lattice(name, 6, boundary)) is None, (name, boundary)

@@ -1,0 +1,149 @@
+"""Scene ``zeta_vs_d``: finite-size analysis of the exponents, d = 1 and d = 2.
+
+The paper's ``zeta = (4 - d)/2`` (``Delta W^2 ~ L^(2 zeta)``), ``W_s ~ L^2`` and ``t_s ~ L^2``
+hold as ``L -> infinity``; at the sizes one can run, the exponents of fits over all sizes are
+biased by finite-size corrections (the box's exact local ``zeta`` is 0.925 from L = 16 to 32).
+This scene reads them the way a finite-size analysis does: local exponents between successive
+sizes (with their covariance: neighbours share a size), extrapolated in ``1/Lbar`` to
+``L -> infinity`` (:func:`pipeline.analysis.fits.extrapolate_in_inverse_size`), per family
+(lattice, boundary, q), beside ``(4 - d)/2`` and 2.  The width exponent (``width^2 =
+<(1/n) sum_i (w_i - <w_i>)^2>``, eq. b0, ``~ L^(2 zeta_width)``) tells mechanisms apart where
+``Delta W^2`` cannot: it is 2 when ``P(w / L^2)`` has an L-independent shape.
+
+The whole scene in one module: its declaration and its analysis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import xarray as xr
+
+from ...scene_registry import Scene, register
+from ..fits import extrapolate_in_inverse_size, local_exponents
+from .points import PointData, _fam_label, _families, _points_with
+from .quantities import janssen_fit, stationary, width2
+from .result import Curve, Row, SceneResult
+
+NAME = "zeta_vs_d"
+
+
+def _measure(p: PointData) -> dict[str, tuple[float, float, float | None]]:
+    """Per quantity ``(value, error, exact value at this size or None)``; error 0: exact."""
+    use_exact = p.method(NAME) == "exact" or p.mc()[0].size == 0
+    out = {}
+    W, v = p.scalar("exact_saturation_weight"), p.scalar("exact_stationary_weight_variance")
+    beads = np.isfinite(p.ds.position.values[..., 0])
+    lv = p.ds.exact_local_variance.values[beads] if "exact_local_variance" in p.ds else np.array([np.nan])
+    w2 = float(lv.mean()) if np.isfinite(lv).all() else None
+    if use_exact:
+        if W is not None:
+            out["W_s"] = (W, 0.0, W)
+        if v is not None:
+            out["dW2"] = (v, 0.0, v)
+        if w2 is not None:
+            out["width2"] = (w2, 0.0, w2)
+    else:
+        s = stationary(p)
+        if s:
+            out["W_s"] = (s["W_s"], s["W_s_err"], s.get("W_s_exact"))
+            out["dW2"] = (s["dW2"], s["dW2_err"], s.get("dW2_exact"))
+        w = width2(p)
+        if w:
+            out["width2"] = (w["width2"], w["width2_err"], w.get("width2_exact", w2))
+    f = janssen_fit(p, NAME)
+    if math.isfinite(f["t_s"]):
+        ex = f.extra["exact"]["t_s"] if "exact" in f.extra else None
+        out["t_s"] = (f["t_s"], 0.0 if use_exact else f.err("t_s"), f["t_s"] if use_exact else ex)
+    return out
+
+
+# quantity -> (label, exponent factor, asymptotic exponent as a function of d)
+QUANTITIES = {
+    "dW2": ("zeta (Delta W^2 ~ L_s^(2 zeta))", 0.5, lambda d: (4 - d) / 2),
+    "width2": ("zeta_width (width^2 ~ L_s^(2 zeta_width))", 0.5, lambda d: 2.0),
+    "W_s": ("exponent of W_s ~ L_s^a", 1.0, lambda d: 2.0),
+    "t_s": ("exponent of t_s ~ L_s^b", 1.0, lambda d: 2.0),
+}
+
+
+def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
+    r = SceneResult(NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2")
+    pts = _points_with(ds, ("weight_variance", "exact_stationary_weight_variance"), r,
+                       "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset")
+    if pts is None:
+        return r
+    panels = {q: {"title": lab, "xlabel": "1 / Lbar  (Lbar = sqrt(L_s L_s'))", "ylabel": "local exponent",
+                  "curves": []} for q, (lab, _, _) in QUANTITIES.items()}
+    summary = []
+    for key, fam in _families(pts).items():
+        if len(fam) < 3:
+            continue
+        d = int(fam[0].ds.dimension)
+        lab = f"d = {d}: {_fam_label(key)}"
+        Ls = np.array([p.scale_length for p in fam])
+        meas = [_measure(p) for p in fam]
+        for q, (qlab, factor, asym) in QUANTITIES.items():
+            if not all(q in m for m in meas):
+                continue
+            y = np.array([m[q][0] for m in meas])
+            se = np.array([m[q][1] for m in meas])
+            if not np.all(y > 0) or not np.all(np.isfinite(se)):
+                continue
+            Lbar, a, cov = local_exponents(Ls, y, se)
+            a, cov = a * factor, cov * factor**2
+            err = np.sqrt(np.diag(cov))
+            ex = [m[q][2] for m in meas]
+            a_ex = (None if any(e is None or not e > 0 for e in ex)
+                    else local_exponents(Ls, np.array(ex, dtype=float), np.zeros(len(ex)))[1] * factor)
+            exact_only = bool(np.all(se == 0))
+            for i in range(a.size):
+                if not exact_only:
+                    r.rows.append(Row(f"local {qlab} (L {fam[i].L} -> {fam[i + 1].L}) [{lab}]", float(a[i]),
+                                      float(err[i]), None if a_ex is None else float(a_ex[i]),
+                                      asymptotic=asym(d), key=f"{q}_local", variance=False))
+            fit = extrapolate_in_inverse_size(Lbar, a, cov)
+            largest = (f"{a[-1]:.4f}" + ("" if exact_only else f" ± {err[-1]:.4f}")
+                       + f" (L {fam[-2].L} -> {fam[-1].L})")
+            r.rows.append(Row(f"{qlab}, L -> infinity [{lab}]", fit["a_inf"], fit.err("a_inf"),
+                              asymptotic=asym(d), systematic=fit.extra.get("systematic"), key=f"{q}_extrapolated",
+                              note=(f"{'a + c/Lbar + e/Lbar^2' if fit.extra['degree'] == 2 else 'a + c/Lbar'} "
+                                    f"over the {fit.extra['n']} largest local exponents (from Lbar = "
+                                    f"{fit.extra.get('L_min', math.nan):.3g}); largest sizes: {largest}"
+                                    + ("; exact values" if exact_only else ""))))
+            summary.append((d, q, fit, exact_only))
+            x = 1.0 / Lbar
+            panels[q]["curves"].append(Curve(lab, x, a, None if exact_only else err, group=lab))
+            panels[q]["curves"].append(Curve(f"L -> infinity [{key[0]}]", np.array([0.0]), np.array([fit["a_inf"]]),
+                                             None if exact_only else np.array([fit.err("a_inf")]), group=lab))
+    if not summary:
+        r.missing = "no family (lattice, boundary, q) with three or more sizes: no local exponents"
+        return r
+    for q, (qlab, _, asym) in QUANTITIES.items():
+        ds_ = sorted({d for d, qq, _, _ in summary if qq == q})
+        for d in ds_:
+            panels[q]["curves"].append(Curve(f"(L -> infinity law, d = {d}) {asym(d):g}", np.array([0.0, 0.3]),
+                                             np.array([asym(d)] * 2), style="theory", group=f"law d = {d}"))
+    r.panels = [p for p in panels.values() if p["curves"]]
+    r.reading = ("Local exponents between successive sizes (rows 'local ...': Monte Carlo, compared with the "
+                 "exact local exponent at the same two sizes, which may flag) and their extrapolation to "
+                 "L -> infinity (rows 'L -> infinity': a reading beside the law, never a flag; the error is "
+                 "statistical, the systematic column the distance between two extrapolations: quadratic and "
+                 "linear in 1/Lbar with five or more exponents, linear with and without the smallest size with "
+                 "three or four). The variable is 1/Lbar because the finite-size corrections of the moments are "
+                 "powers of 1/L (the wall's boundary layer). What the data decide: whether the extrapolated exponent "
+                 "agrees with (4 - d)/2 (zeta) and 2 (width, W_s, t_s) within its statistical and systematic "
+                 "errors; what they cannot: corrections beyond 1/L that set in only above the largest size.")
+    r.notes.append("Exact rows carry no statistical error; their extrapolation's uncertainty is the systematic "
+                   "column alone. Monte Carlo errors: bootstrap over realisations per size, propagated into the "
+                   "local exponents with their covariance (neighbours share a size) and into the generalised "
+                   "least-squares extrapolation.")
+    return r
+
+
+SCENE = register(Scene(
+    NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2",
+    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
+    targets=("zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
+    window_in_schedule=True, exact_cost_to_window=True,
+    analyse=scene_zeta_vs_d))

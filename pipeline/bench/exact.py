@@ -1,0 +1,88 @@
+"""``python -m pipeline bench exact``: the exact method's speed and reach.
+
+- The covariance march of the chains with walls (``exact._shift_march``, contiguous shifts)
+  against the general sparse layer step it replaced for them (``exact._Layers.step``), per layer,
+  the fastest of three alternating repeats, and the largest difference of their covariances.
+- The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and
+  the disk (general), seconds beside the estimate the planner and ``exact --stationary`` use.
+"""
+
+from __future__ import annotations
+
+import time
+
+MARCH_SIZES = (100, 200, 300, 400)
+STATIONARY_SIZES = {"box": (32, 48, 64), "disk": (12, 16)}
+
+
+def _best(fn, repeats: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_march(quick: bool = False, log=print) -> list[dict]:
+    import numpy as np
+
+    from ..model import QDist, make_lattice
+    from ..model import exact
+
+    rows = []
+    for L in ((50, 100) if quick else MARCH_SIZES):
+        lat = make_lattice("chain", L, "absorbing")
+        q = QDist("uniform")
+        layers = exact._Layers(lat, q)
+        (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
+        n_layers = max(20, int(4e6 / L**2))
+
+        def general():
+            m, K = start.mean, start.cov
+            for t in range(n_layers):
+                m, K = layers.step(t % lat.n_parity, m, K, 1.0)
+            return K
+
+        def shift():
+            return layers.march(0, n_layers, start.mean, start.cov, 1.0)[1]
+
+        t_general, t_shift = float("inf"), float("inf")
+        for _ in range(3):
+            t_general = min(t_general, _best(general, 1))
+            t_shift = min(t_shift, _best(shift, 1))
+        K1, K2 = general(), shift()
+        diff = float(np.abs(K1 - K2).max() / np.abs(K1).max())
+        row = {"lattice": "chain", "L": L, "layers": n_layers,
+               "general_ms_per_layer": 1e3 * t_general / n_layers, "shift_ms_per_layer": 1e3 * t_shift / n_layers,
+               "speedup": t_general / t_shift, "max_relative_difference": diff,
+               "planner_ms_per_layer": 1e3 * exact.covariance_layer_seconds(lat)}
+        rows.append(row)
+        log(f"march chain L={L}: general {row['general_ms_per_layer']:.4f} ms/layer, shifts "
+            f"{row['shift_ms_per_layer']:.4f} ms/layer: {row['speedup']:.2f}x; difference {diff:.1e}; "
+            f"planner {row['planner_ms_per_layer']:.4f}")
+    return rows
+
+
+def bench_stationary(quick: bool = False, log=print) -> list[dict]:
+    from ..model import QDist, make_lattice
+    from ..model import exact
+
+    sizes = {"box": (16, 24), "disk": (8,)} if quick else STATIONARY_SIZES
+    rows = []
+    for name, Ls in sizes.items():
+        for L in Ls:
+            lat = make_lattice(name, L, "absorbing")
+            t0 = time.perf_counter()
+            exact.stationary(lat, QDist("uniform"), 1.0)
+            seconds = time.perf_counter() - t0
+            est_s, est_bytes = exact.stationary_estimate(lat)
+            rows.append({"lattice": name, "L": L, "beads": lat.n_sites, "seconds": seconds,
+                         "estimated_seconds": est_s, "estimated_bytes": est_bytes})
+            log(f"stationary {name} L={L} ({lat.n_sites} beads): {seconds:.2f} s (estimate {est_s:.2f} s, "
+                f"{est_bytes / 2**30:.2f} GiB)")
+    return rows
+
+
+def bench_exact(quick: bool = False, log=print) -> dict:
+    return {"march": bench_march(quick, log), "stationary": bench_stationary(quick, log)}

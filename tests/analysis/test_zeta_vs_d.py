@@ -1,0 +1,49 @@
+"""Scene ``zeta_vs_d``: the finite-size analysis gives the paper's d = 1 exponents from exact
+values, and its Monte Carlo local exponents agree with the exact ones at the same sizes."""
+
+import numpy as np
+
+import pipeline
+from pipeline.analysis.scenes import analyse
+
+
+def _sweep(method, sizes, realisations=64, name="zvd"):
+    return {"name": name, "seed": 3, "axes": {"lattice": ["chain"], "L": sizes, "boundary": ["absorbing"]},
+            "realisations": realisations, "depths": {"max": 4, "unit": "L2", "points": 20},
+            "window": {"start": "auto", "length": 1, "unit": "L2", "points": 8},
+            "scenes": {"zeta_vs_d": {"method": method}}}
+
+
+def _rows(ds):
+    (res,) = analyse(ds, ["zeta_vs_d"])
+    assert res.missing is None, res.missing
+    return res
+
+
+def test_exact_chain_extrapolates_to_the_papers_exponents():
+    """Exact values at L = 8 ... 64 (no statistical error): the extrapolation in 1/L of the local
+    exponents gives zeta = 3/2, the width exponent 2, and W_s, t_s exponents 2, each within 0.002
+    and within twice its systematic plus 0.0005, where the largest local exponents are still
+    0.006-0.05 off (W_s = (2 L_w^2 + L_w) / 3 exactly)."""
+    res = _rows(pipeline.run_sweep(_sweep("exact", [8, 12, 16, 24, 32, 48, 64])))
+    ext = {r.key: r for r in res.rows if r.key.endswith("_extrapolated")}
+    assert set(ext) == {"dW2_extrapolated", "width2_extrapolated", "W_s_extrapolated", "t_s_extrapolated"}
+    for key, law in (("dW2", 1.5), ("width2", 2.0), ("W_s", 2.0), ("t_s", 2.0)):
+        r = ext[f"{key}_extrapolated"]
+        assert r.error == 0 and r.asymptotic == law and r.prediction is None and not r.flagged
+        assert abs(r.value - law) < min(0.002, 2 * r.systematic + 5e-4), (key, r.value, r.systematic)
+    assert not [r for r in res.rows if r.key.endswith("_local")]  # exact: no Monte Carlo rows to judge
+    assert res.panels and all(p["curves"] for p in res.panels)
+
+
+def test_monte_carlo_local_exponents_agree_with_the_exact_ones_within_4_se():
+    """Monte Carlo at L = 8, 12, 16, 24 (512 realisations, fixed seed): every local exponent is
+    compared with the exact local exponent at the same two sizes and lies within 4 SE of it."""
+    res = _rows(pipeline.run_sweep(_sweep("monte_carlo", [8, 12, 16, 24], 512)))
+    local = [r for r in res.rows if r.key.endswith("_local")]
+    assert len(local) == 4 * 3
+    for r in local:
+        assert r.prediction is not None and r.error > 0, r.quantity
+        assert abs(r.deviation) < 4, (r.quantity, r.value, r.prediction, r.error)
+    ext = [r for r in res.rows if r.key.endswith("_extrapolated")]
+    assert len(ext) == 4 and all(r.error > 0 and np.isfinite(r.value) for r in ext)
