@@ -282,27 +282,37 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     return np.unique(np.concatenate([[0], np.round(t)]).astype(np.int64))
 
 
+def covariance_depth(lat: Lattice, schedule) -> int:
+    """The depth the covariance march stops at: the deepest ``t / L_s^2`` a scene reads from the
+    exact ``Delta W^2(t)`` (:data:`COLLAPSE_DEPTH`, the collapse's range), within the schedule.
+    Deeper, ``Delta W^2`` is stationary to the window's tolerance and read from the stationary
+    state; fig4's exact curves stop there."""
+    return min(max(schedule, default=0), int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2)) + 1)
+
+
 def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
     from .model.exact import covariance_layer_seconds, stationary_estimate
 
     c = EXACT_COST
     n = lat.n_sites
     cost = 0.0
-    if needs & {"means", "covariance"}:
+    if "means" in needs:
         cost += layers * (c["layer"] + n * c["means_per_bead"])
-    if "covariance" in needs:
-        cost += layers * covariance_layer_seconds(lat)
+    if "covariance" in needs:  # the means march with it
+        cost += covariance_depth(lat, [layers]) * covariance_layer_seconds(lat)
     if "stationary" in needs:
         cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)
     return cost
 
 
 def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, ...]) -> tuple[str, ...]:
-    """The scenes of ``point`` done by the exact method (``auto``: where it is cheaper)."""
+    """The scenes of ``point`` done by the exact method.  ``auto``: where the exact parts it needs
+    beyond those other exact scenes of the point already compute (its marginal cost: e.g. fig4's
+    means come with fig1's) cost less than Monte Carlo of the scene at the sweep's realisations."""
     from .model.exact import max_sites
 
-    exact = []
     R = sweep.realisations_for(point.L)
+    exact, auto = [], {}
     for s in scenes:
         opt = sweep.scenes[s]
         method = opt.method if opt is not None else "auto"
@@ -316,18 +326,23 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
                    f"the {lat.n_sites}-bead layers exceed the exact method's {limit}")
             raise PlanError(f"scenes.{s}.method: exact is not available for {point.lattice} L = {point.L} "
                             f"{point.boundary_label} ({why})")
-        if method == "monte_carlo" or not available:
-            continue
         if method == "exact":
             exact.append(s)
-            continue
-        layers = float(depth_schedule(sweep, point).max())
-        if SCENES[s].exact_cost_to_window:
-            layers = max(layers, window_for(sweep, point)[1])
-        mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist, sweep.precision)
-        if _exact_cost(needs, lat, layers) < mc:
-            exact.append(s)
-    return tuple(exact)
+        elif method == "auto" and available:
+            layers = float(depth_schedule(sweep, point).max())
+            if SCENES[s].exact_cost_to_window:
+                layers = max(layers, window_for(sweep, point)[1])
+            mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist, sweep.precision)
+            auto[s] = (needs, layers, mc)
+    chosen = set()
+    while True:  # a scene taken exactly can make another's marginal cost smaller: repeat until none changes
+        bought = set().union(*(SCENES[s].exact for s in exact + sorted(chosen)))
+        more = {s for s, (needs, layers, mc) in auto.items()
+                if s not in chosen and _exact_cost(set(needs) - bought, lat, layers) < mc}
+        if not more:
+            break
+        chosen |= more
+    return tuple(s for s in scenes if s in exact or s in chosen)
 
 
 REFERENCE_SECONDS = 30.0
@@ -356,7 +371,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
         if "stationary" in wanted and lat.n_sites <= max_sites(lat, True):
             needs.add("stationary")
         if "covariance" in wanted and schedule and lat.n_sites <= MAX_EXACT_SITES:
-            depth = min(max(schedule), int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2)) + 1)
+            depth = covariance_depth(lat, schedule)
             if _exact_cost({"covariance"}, lat, depth) <= REFERENCE_SECONDS:
                 needs.add("covariance")
             else:
@@ -408,7 +423,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
         full_schedule = tuple(sorted(schedule | depths))
         ref, cov_depth = reference_needs(point, lat, mc_scenes, full_schedule)
         if "covariance" in exact_needs:
-            cov_depth = max(full_schedule, default=0)
+            cov_depth = covariance_depth(lat, full_schedule)
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth))
     return Plan(sweep, plans, skipped)

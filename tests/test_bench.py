@@ -88,3 +88,20 @@ def test_exact_quick_times_the_march_both_ways_and_the_stationary_solves(tmp_pat
     assert {r["lattice"] for r in res["stationary"]} == {"box", "disk"}
     assert all(r["seconds"] > 0 and r["estimated_seconds"] > 0 for r in res["stationary"])
     assert "Exact method" in (tmp_path / "page" / "index.html").read_text()
+
+
+def test_paper_quick_runs_both_routes_and_sets_their_errors_side_by_side(tmp_path):
+    """``bench paper``: fig.yaml and fig_paper.yaml (quick: L = 12, 16) from scratch; the fast
+    route's profile, zeta and W_s are exact (error 0, b = c = 4 to rounding), the paper's
+    protocol has Monte Carlo errors for the same quantities, P(v) has errors in both."""
+    assert bench_main("paper", True, str(tmp_path / "p.json"), str(tmp_path / "page")) == 0
+    res = json.loads((tmp_path / "p.json").read_text())["paper"]
+    assert res["fig_seconds"] > 0 and res["ratio"] == pytest.approx(res["fig_paper_seconds"] / res["fig_seconds"])
+    rows = {r["quantity"]: r for r in res["rows"]}
+    for q in ("fig2_profile: b (all L, collapse)", "fig4_fluctuations: zeta (collapse)",
+              "table_scaling: W_s (L = 16) [chain, absorbing, q: uniform, w0 = 1]"):
+        assert rows[q]["fig_error"] == 0 and rows[q]["fig_paper_error"] > 0, q
+    assert rows["fig2_profile: b (all L, collapse)"]["fig_value"] == pytest.approx(4.0, abs=1e-9)
+    tail = rows["fig5_distribution: tail rate lambda (absorbing, L = 16)"]
+    assert tail["fig_error"] > 0 and tail["fig_paper_error"] > 0
+    assert "fast route" in (tmp_path / "page" / "index.html").read_text()

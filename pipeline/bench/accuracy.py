@@ -229,7 +229,7 @@ def paper_protocol(rate: float, log=print, replicas: int = 6) -> dict:
     configuration reaching the paper's stated precision (b, c +- 0.1; zeta +- 0.05).
 
     The paper: L = 50, 100, 200, 400 with 1000, 1000, 1000, 100 realisations.  Its cost is its
-    site-updates (``sweeps/fig.yaml``'s plan) at the measured kernel ``rate``.  The cheapest
+    site-updates (``sweeps/fig_paper.yaml``'s plan) at the measured kernel ``rate``.  The cheapest
     configuration: a pilot at L = 50, 100 (zeta from these two sizes) whose replica spread fixes
     the error per realisation; errors scale as ``R^(-1/2)``, so ``R = R_pilot (err/target)^2``.
     The exact method's finite-size zeta at the same sizes is reported beside it (bias).
@@ -237,7 +237,7 @@ def paper_protocol(rate: float, log=print, replicas: int = 6) -> dict:
     from ..plan import plan_sweep
     from ..spec import load_sweep, shipped_sweeps
 
-    plan = plan_sweep(load_sweep(shipped_sweeps()["fig"])[0])
+    plan = plan_sweep(load_sweep(shipped_sweeps()["fig_paper"])[0])
     paper_cpu = plan.site_updates / rate
     pilot = Config((50, 100), 64)
     ests, cpus = [], []

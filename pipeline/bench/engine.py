@@ -179,7 +179,7 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
     from ..inputs import InputError, writable_dir, writable_file
 
     try:
-        known = ("engine", "accuracy", "stages", "rates", "estimate", "exact", "all")
+        known = ("engine", "accuracy", "stages", "rates", "estimate", "exact", "paper", "all")
         if argv_target not in known:
             raise InputError(f"bench: unknown target {argv_target!r} (known: {', '.join(known)})")
         if json_path:
@@ -220,6 +220,10 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
         from .exact import bench_exact
 
         result["exact"] = bench_exact(quick=quick)
+    if argv_target in ("paper", "all"):
+        from .paper import bench_paper
+
+        result["paper"] = bench_paper(quick=quick)
     if argv_target in ("stages", "all"):
         from .stages import bench_stages
 

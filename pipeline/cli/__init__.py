@@ -53,11 +53,12 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost, the stages around the kernel")
     b.add_argument("target", nargs="?", default="engine",
-                   choices=["engine", "accuracy", "stages", "rates", "estimate", "exact", "all"],
+                   choices=["engine", "accuracy", "stages", "rates", "estimate", "exact", "paper", "all"],
                    help="rates: calibrate the planner's cost model on this machine (with --json FILE, "
                         "written there: set QMODEL_RATES=FILE to use it); estimate: the planner's "
                         "CPU-seconds against measured ones; exact: the exact method's covariance march "
-                        "and stationary solve")
+                        "and stationary solve; paper: sweeps fig and fig_paper from scratch, wall time "
+                        "and errors side by side")
     b.add_argument("--quick", action="store_true", help="tiny sizes, seconds")
     b.add_argument("--json", metavar="FILE", help="write the results as JSON")
     b.add_argument("--out", default="reports/bench", help="folder of the HTML page (default reports/bench)")

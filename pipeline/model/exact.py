@@ -50,8 +50,8 @@ from .lattice import Lattice
 from .qdist import QDist
 
 MAX_EXACT_SITES = 5000
-MARCH_COST = {"shift": 6e-10, "general": 5e-9}
-"""CPU-seconds per layer and bead^2 of the covariance march (:func:`covariance_layer_seconds`)."""
+MARCH_COST = {"shift": 4.5e-10, "general": 5e-9, "general_layer": 2e-5}
+"""CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
 MAX_SEPARABLE_SITES = 12000
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
 maps are Kronecker products of two chain maps) is solved in its product eigenbasis
@@ -277,11 +277,14 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
 
 
 def covariance_layer_seconds(lattice: Lattice) -> float:
-    """Estimated CPU-seconds of one layer of the covariance march (measured on this machine by
-    ``python -m pipeline bench exact``: ~5e-10 s per bead^2 with :func:`shift_offsets`, ~5e-9
-    otherwise)."""
+    """Estimated CPU-seconds of one layer of the covariance march, means included (measured on
+    this machine by ``python -m pipeline bench exact``: 3.7-5.3e-10 s per bead^2 at L = 100-400 with
+    :func:`shift_offsets`, all layers in one compiled loop; ~5e-9 s per bead^2 and 2e-5 s of
+    Python per layer otherwise)."""
     n = float(lattice.n_sites)
-    return n * n * (MARCH_COST["shift"] if shift_offsets(lattice) is not None else MARCH_COST["general"])
+    if shift_offsets(lattice) is not None:
+        return n * n * MARCH_COST["shift"]
+    return n * n * MARCH_COST["general"] + MARCH_COST["general_layer"]
 
 
 class _Layers:

@@ -96,6 +96,20 @@ def write_bench_page(result: dict, out: Path) -> Path:
         parts.append(_table(["lattice", "L", "beads", "seconds", "estimated s", "estimated GiB"],
                             [[r["lattice"], r["L"], r["beads"], f"{r['seconds']:.2f}", f"{r['estimated_seconds']:.2f}",
                               f"{r['estimated_bytes'] / 2**30:.2f}"] for r in ex["stationary"]]))
+    if result.get("paper"):
+        pa = result["paper"]
+
+        def ve(v, e):
+            return "" if v is None else (_g(v) if not e or e != e else f"{_g(v)} ± {_g(e)}")
+
+        parts.append(f"<h2>The fast route against the paper's protocol</h2><p class='note'>sweeps/fig.yaml "
+                     f"(exact moments wherever they apply, Monte Carlo for P(v)): {pa['fig_seconds']:.1f} s wall; "
+                     f"sweeps/fig_paper.yaml (Monte Carlo throughout): {pa['fig_paper_seconds']:.1f} s; ratio "
+                     f"{pa['ratio']:.2f}. Each from scratch in a fresh interpreter, report included, one after "
+                     f"the other in this call{' (quick: L = 12, 16)' if pa['quick'] else ''}. Error 0: exact.</p>")
+        parts.append(_table(["quantity", "fig.yaml", "fig_paper.yaml"],
+                            [[r["quantity"], ve(r["fig_value"], r["fig_error"]),
+                              ve(r["fig_paper_value"], r["fig_paper_error"])] for r in pa["rows"]]))
     for st in result.get("stages", []):
         parts.append(f"<h2>Stages around the kernel: sweep {st['sweep']}</h2><p class='note'>wall seconds, each "
                      f"command in a fresh interpreter as typed at a shell; ratios to the first run of the same "

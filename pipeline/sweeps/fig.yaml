@@ -1,8 +1,13 @@
-# The paper's figures 1-5 at the paper's sizes and statistics (Vazquez, Marin-Antuna and
-# Sotolongo-Costa): d = 1, N = 2, uniform q, w0 = 1, L = 50, 100, 200, 400, 1000 realisations for
-# the three smaller sizes and 100 for L = 400.
+# The paper's figures 1-5 and the scaling table (Vazquez, Marin-Antuna and Sotolongo-Costa) by the
+# fastest route: d = 1, N = 2, uniform q, w0 = 1, L = 50, 100, 200, 400, as in the paper.
+# Every figure but P(v) is served by the exact-moment method (no statistical error at all: the
+# profile's b, c, zeta, W_s, t_s, Delta W^2 and the width are exact at each size and protocol;
+# fig4's exact Delta W^2(t) runs to t = 2 L_s^2, the collapse's range). Monte Carlo runs for
+# fig5 only, with realisations sized for the tail rate of P(v) (~1 % relative error at L = 400;
+# the paper's protocol, sweeps/fig_paper.yaml, has ~0.3 %).  Compare both:
+# python -m pipeline bench paper.
 name: fig
-description: The paper's figures 1-5 and the scaling table, at the paper's sizes and statistics.
+description: The paper's figures 1-5 and the scaling table; exact moments wherever they apply, Monte Carlo for P(v).
 seed: 1999
 precision: float64
 axes:
@@ -11,17 +16,15 @@ axes:
   boundary: [periodic, absorbing]
   q_dist: [uniform]
   w0: [1.0]
-realisations: {50: 1000, 100: 1000, 200: 1000, 400: 100}
+realisations: {50: 1024, 100: 256, 200: 64, 400: 32}  # multiples of 32: the kernel advances 32 at once
 depths: {max: 7.6, unit: L2, spacing: log, points: 60}
 # auto start: tau ln(1/tol) with tau = 8 (L + 1/2)^2 / pi^2 (slowest mode) -> ~5.6 L^2
 window: {start: auto, length: 2, unit: L2, transient_tolerance: 1.0e-3, points: 20}
 histogram: {bins: 80, v_max: 4.0}
-# method: monte_carlo -- the paper's protocol; leave it out (auto) to let the exact-moment
-# method take every scene it can do more cheaply (see sweeps/fig_auto.yaml).
 scenes:
-  fig1_mean_weight: {method: monte_carlo}
-  fig2_profile: {method: monte_carlo}
-  fig3_transient: {method: monte_carlo}
-  fig4_fluctuations: {method: monte_carlo}
+  fig1_mean_weight: {method: exact}
+  fig2_profile: {method: exact}
+  fig3_transient: {method: exact}
+  fig4_fluctuations: {method: exact}
   fig5_distribution: {method: monte_carlo}
-  table_scaling: {method: monte_carlo}
+  table_scaling: {method: exact}
