@@ -138,6 +138,19 @@ class ExactTask:
     def filename(self) -> str:
         return f"exact-{self.hash[:32]}.nc"
 
+    @property
+    def seconds(self) -> float:
+        """Estimated CPU-seconds (the exact method's cost model, as the planner prices it)."""
+        if self.point.continuum:
+            return 0.0
+        lat = self.point.build_lattice()
+        cost = _exact_cost(set(self.needs) - {"covariance"}, lat, float(max(self.depths, default=0)))
+        if "covariance" in self.needs:
+            from .model.exact import covariance_layer_seconds
+
+            cost += self.covariance_depth * covariance_layer_seconds(lat)
+        return cost
+
 
 @dataclass(frozen=True)
 class Task:

@@ -316,7 +316,7 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
                                  retries=2, key=f"qmodel-{t.hash[:24]}",
                                  priority=int(t.seconds * 1000)): t for t in todo}
         futures.update({client.submit(execute_exact, t, str(exact_dir / t.filename), pure=False,
-                                      retries=2, key=f"exact-{t.hash[:24]}", priority=10**9): t
+                                      retries=2, key=f"exact-{t.hash[:24]}", priority=int(t.seconds * 1000)): t
                         for t in exact_todo})
         with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
                   dynamic_ncols=True, mininterval=0.5) as bar:

@@ -36,7 +36,7 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
         q = QDist("uniform")
         layers = exact._Layers(lat, q)
         (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
-        n_layers = max(20, int(4e6 / L**2))
+        n_layers = max(200, int(4e7 / L**2))  # enough that copying K in and out is small
 
         def general():
             m, K = start.mean, start.cov

@@ -50,7 +50,7 @@ from .lattice import Lattice
 from .qdist import QDist
 
 MAX_EXACT_SITES = 5000
-MARCH_COST = {"shift": 4.5e-10, "general": 5e-9, "general_layer": 2e-5}
+MARCH_COST = {"shift": 3.5e-10, "general": 5e-9, "general_layer": 2e-5}
 """CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
 MAX_SEPARABLE_SITES = 12000
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
@@ -235,6 +235,62 @@ def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pa
     return m
 
 
+@njit(cache=True)
+def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj, pb, pw, pad, n, w0, inv_n, p0,
+                       pairs):
+    """Two layers per pass of :func:`_shift_march_in_place` (the chain: parity ``p0``'s sources
+    on one side, the next parity's on the other): each row of the first layer is made, with its
+    noise, in a ring of two rows as the second layer's row that needs it is; ``K`` is read and
+    written once per two layers.  Noise entries by row: those of row ``r`` at parity ``p`` are
+    ``row_start[p, r] .. row_start[p, r + 1]`` of ``pj[p], pb[p], pw[p]`` (sorted stably by row).
+    The same sums in the same order as two single layers: bit-identical results."""
+    inv_n2 = inv_n * inv_n
+    P = offsets.shape[0]
+    for t in range(pairs):
+        p1, p2 = (p0 + 2 * t) % P, (p0 + 2 * t + 1) % P
+        a0, a1 = offsets[p1, 0], offsets[p1, 1]
+        b0, b1 = offsets[p2, 0], offsets[p2, 1]
+        d = 1 if a1 <= 0 else -1  # the direction in which rows of K are no longer read
+        for k in range(n):
+            diag0[k] = K[pad + k, pad + k]
+            m1[pad + k] = w0 + inv_n * (m[pad + k + a0] + m[pad + k + a1])
+        for k in range(n):
+            m2[pad + k] = w0 + inv_n * (m1[pad + k + b0] + m1[pad + k + b1])
+        for idx in range(-1, n):
+            i = idx if d == 1 else n - 1 - idx
+            r = i + d  # the first layer's row made now
+            slot = ring[(idx + 1) % 2]
+            o = slot[pad:pad + n]
+            if 0 <= r < n:
+                r0, r1 = K[pad + r + a0], K[pad + r + a1]
+                t00, t01 = r0[pad + a0:pad + a0 + n], r0[pad + a1:pad + a1 + n]
+                t10, t11 = r1[pad + a0:pad + a0 + n], r1[pad + a1:pad + a1 + n]
+                for k in range(n):
+                    o[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
+                for e in range(row_start[p1, r], row_start[p1, r + 1]):
+                    j = pj[p1, e]
+                    slot[pad + pb[p1, e]] += pw[p1, e] * (diag0[j] + m[pad + j] * m[pad + j])
+                diag1[r] = slot[pad + r]
+            else:
+                for k in range(n):
+                    o[k] = 0.0
+            if idx < 0:
+                continue
+            # rows i + b0, i + b1 of the first layer are rows i and i + d: the two ring slots
+            q0 = ring[idx % 2] if b0 == 0 else slot
+            q1 = ring[idx % 2] if b1 == 0 else slot
+            s00, s01 = q0[pad + b0:pad + b0 + n], q0[pad + b1:pad + b1 + n]
+            s10, s11 = q1[pad + b0:pad + b0 + n], q1[pad + b1:pad + b1 + n]
+            out = K[pad + i, pad:pad + n]
+            for k in range(n):
+                out[k] = ((s00[k] + (s01[k] + s10[k])) + s11[k]) * inv_n2
+            for e in range(row_start[p2, i], row_start[p2, i + 1]):
+                j = pj[p2, e]
+                K[pad + i, pad + pb[p2, e]] += pw[p2, e] * (diag1[j] + m1[pad + j] * m1[pad + j])
+        m, m2 = m2, m
+    return m
+
+
 def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
     """``A_p = E[Q]`` for each layer parity: ``(A_p)_ij = 1/N`` where bead ``j`` rests on ``i``
     (sparse, ``n_{p+1} x n_p``; the wall is dropped)."""
@@ -278,7 +334,7 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
 
 def covariance_layer_seconds(lattice: Lattice) -> float:
     """Estimated CPU-seconds of one layer of the covariance march, means included (measured on
-    this machine by ``python -m pipeline bench exact``: 3.7-5.3e-10 s per bead^2 at L = 100-400 with
+    this machine by ``python -m pipeline bench exact``: 3.1-5.1e-10 s per bead^2 at L = 100-400 with
     :func:`shift_offsets`, all layers in one compiled loop; ~5e-9 s per bead^2 and 2e-5 s of
     Python per layer otherwise)."""
     n = float(lattice.n_sites)
@@ -354,8 +410,29 @@ class _Layers:
         Ks[0][inner, inner], ms[0][inner] = K, m
         if one_sided:
             Kr = Ks[0]
-            mr = _shift_march_in_place(Kr, ms[0], ms[1], np.empty(n), np.empty(n), self.shifts, pj, pa, pb, pw,
-                                       counts, pad, n, float(w0), self.inv_n, p0, layers)
+            P = len(self.n)
+            a, b = self.shifts[0], self.shifts[-1]
+            opposite = P == 2 and ((a.max() <= 0 <= b.min()) or (b.max() <= 0 <= a.min()))
+            pairs = layers // 2 if opposite else 0  # the two parities' sources on opposite sides
+            mr = ms[0]
+            if pairs:
+                if "rows" not in self._buffers:  # the noise entries by row, for the two-layer pass
+                    order = [np.argsort(x[1], kind="stable") for x in self.pairs]
+                    row_start = np.array([np.searchsorted(x[1][o], np.arange(n + 1)) for x, o in zip(self.pairs, order)])
+                    by_row = [np.zeros_like(t) for t in (pj, pb, pw)]
+                    for q, (x, o) in enumerate(zip(self.pairs, order)):
+                        for table, src in zip(by_row, (x[0], x[2], x[3])):
+                            table[q, :o.size] = src[o]
+                    self._buffers["rows"] = (row_start, *by_row, np.zeros(n + 2 * pad), np.zeros(n + 2 * pad),
+                                             np.zeros((2, n + 2 * pad)))
+                row_start, rj, rb, rw, m1, m2, ring = self._buffers["rows"]
+                mr = _shift_march_pairs(Kr, mr, m1, m2, np.empty(n), np.empty(n), ring, self.shifts, row_start,
+                                        rj, rb, rw, pad, n, float(w0), self.inv_n, p0, pairs)
+            if layers % 2 or not pairs:
+                other = ms[1] if mr is ms[0] else ms[0]
+                mr = _shift_march_in_place(Kr, mr, other, np.empty(n), np.empty(n), self.shifts, pj, pa, pb, pw,
+                                           counts, pad, n, float(w0), self.inv_n, (p0 + 2 * pairs) % P,
+                                           layers - 2 * pairs)
         else:
             Kr, _, mr, _ = _shift_march(Ks[0], Ks[1], ms[0], ms[1], self.shifts, pj, pa, pb, pw, counts, pad,
                                         n, float(w0), self.inv_n, p0, layers)

@@ -268,3 +268,22 @@ def test_only_the_chains_with_walls_march_by_shifts():
     for name, boundary in [("chain", "periodic"), ("chain3", "periodic"), ("box", "absorbing"),
                            ("box", ("periodic", "absorbing")), ("disk", "absorbing")]:
         assert shift_offsets(make_lattice(name, 6, boundary)) is None, (name, boundary)
+
+
+@pytest.mark.parametrize("p0", [0, 1])
+def test_two_layers_per_pass_are_bit_identical_to_single_layers(p0):
+    """The chain marches two layers per pass (``exact._shift_march_pairs``): the same sums in the
+    same order as layer by layer, so the result is bit-identical (7 layers: 3 pairs and 1 single)."""
+    from pipeline.model import exact
+
+    lat = make_lattice("chain", 21, "absorbing")
+    layers = exact._Layers(lat, QDist("weak", 0.3))
+    n = layers.n[0]
+    rng = np.random.default_rng(p0)
+    X = rng.standard_normal((n, n))
+    m0, K0 = 1.0 + rng.random(n), X @ X.T / n
+    m_pairs, K_pairs = layers.march(p0, 7, m0, K0, 1.3)
+    m, K = m0, K0
+    for t in range(7):
+        m, K = layers.march((p0 + t) % 2, 1, m, K, 1.3)
+    assert np.array_equal(K_pairs, K) and np.array_equal(m_pairs, m)
