@@ -64,7 +64,7 @@ VARIABLES: dict[str, Var] = {
     "local_variance": Var(("parity", "site"), "variance of the local weight in the window", WEIGHT2, "<w_i^2> - <w_i>^2"),
     # exact moments (model/exact.py): no statistical error
     "exact_mean_weight": Var(("depth_index",), "global mean weight, exact (eq. c1)", WEIGHT, "W(t)"),
-    "exact_weight_variance": Var(("depth_index",), "variance of the spatially averaged weight, exact", WEIGHT2, "Delta W^2(t)"),
+    "exact_weight_variance": Var(("depth_index",), "variance of the spatially averaged weight, exact (up to the covariance march's depth, 2 L_s^2 with walls; NaN deeper)", WEIGHT2, "Delta W^2(t)"),
     "exact_absorbed": Var(("depth_index",), "mean cumulative absorbed weight, exact", WEIGHT, "A(t)"),
     "exact_profile": Var(("parity", "site"), "stationary mean weight profile, exact", WEIGHT, "<w_i>"),
     "exact_local_variance": Var(("parity", "site"), "stationary local variance, exact", WEIGHT2, "Var w_i"),

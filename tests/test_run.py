@@ -195,6 +195,10 @@ def test_external_scheduler_and_worker(tmp_path):
 
 
 def test_exact_scenes_end_to_end(tmp_path):
+    from pipeline.model import QDist, make_lattice
+    from pipeline.model.exact import stationary
+    from pipeline.plan import covariance_depth
+
     spec = _spec(tmp_path, "exactly", axes={"lattice": ["chain"], "L": [8, 12], "boundary": ["absorbing"]},
                  scenes={"fig1_mean_weight": {"method": "exact"}, "fig2_profile": {"method": "exact"},
                          "fig4_fluctuations": {"method": "exact"}, "table_scaling": {"method": "exact"}})
@@ -207,10 +211,12 @@ def test_exact_scenes_end_to_end(tmp_path):
         p = ds.sel(lattice="chain", L=L, boundary="absorbing", q_dist="uniform", w0=1.0)
         assert abs(float(p.exact_saturation_weight) - (L + 1) * (2 * L + 1) / 3) < 1e-9 * L * L
         t = p.depth.values[np.isfinite(p.depth.values)]
-        assert np.all(np.diff(t) > 0) and np.isfinite(p.exact_weight_variance.values[: t.size]).all()
+        # the covariance march runs to the collapse's range, 2 L_s^2 (plan.covariance_depth), no deeper
+        marched = t <= covariance_depth(make_lattice("chain", L, "absorbing"), t)
+        assert marched.sum() > 10 and not marched.all()
+        v = p.exact_weight_variance.values[: t.size]
+        assert np.all(np.diff(t) > 0) and np.isfinite(v[marched]).all() and np.isnan(v[~marched]).all()
         assert str(p.scene_method.sel(scene="fig2_profile").values) == "exact"
-        from pipeline.model import QDist, make_lattice
-        from pipeline.model.exact import stationary
 
         ref = stationary(make_lattice("chain", L, "absorbing"), QDist("uniform"), 1.0)
         nn = np.mean([m.nn_correlation for m in ref])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -34,7 +35,7 @@ def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
         print(f"error: {e}", file=sys.stderr)
         return ExitStatus.INVALID
     try:
-        index = make_report(ds, rdir)
+        index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1))
     except OSError as e:
         print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
         return ExitStatus.IO

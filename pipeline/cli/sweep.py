@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -121,7 +122,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
             ds = ds.load()
         current = is_current(ds, rdir)
         try:
-            index = make_report(ds, rdir)
+            index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1))
         except OSError as e:
             return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
         print(f"report: {index}" + (" (current: nothing redrawn)" if current else ""))

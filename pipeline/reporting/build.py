@@ -116,12 +116,42 @@ def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
     return _matches(_stored_state(out), _inputs(dataset), out)
 
 
-def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False) -> Path:
+def _draw_one(i: int) -> None:
+    panels, stem = _PENDING[i]
+    draw_panels(panels, stem)
+
+
+_PENDING: list = []
+
+
+def _draw_all(pending: list, jobs: int) -> None:
+    """Draw ``(panels, stem)`` figures; with ``jobs > 1`` in forked processes (matplotlib is
+    single-threaded; the figures are independent files, each written atomically)."""
+    import multiprocessing as mp
+
+    global _PENDING
+    if jobs <= 1 or len(pending) < 2 or "fork" not in mp.get_all_start_methods():
+        for panels, stem in pending:
+            draw_panels(panels, stem)
+        return
+    _PENDING = pending
+    try:
+        # the figures with the most curves first, so that the last to finish are small
+        order = sorted(range(len(pending)), key=lambda i: -sum(len(p["curves"]) for p in pending[i][0]))
+        with mp.get_context("fork").Pool(min(jobs, len(pending))) as pool:
+            for _ in pool.imap_unordered(_draw_one, order):
+                pass
+    finally:
+        _PENDING = []
+
+
+def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False, jobs: int = 1) -> Path:
     """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
     ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically.
     Nothing is rewritten when the report of this very dataset and code is already there
     (:func:`is_current`; ``force`` rebuilds it), and figures whose data did not change are
-    not redrawn."""
+    not redrawn.  ``jobs``: processes that draw the figures (forked; the command line uses
+    one per core, the default 1 forks nothing, as suits a notebook or a threaded caller)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if isinstance(dataset, xr.Dataset):
@@ -141,6 +171,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     from ..analysis.scenes import analyse  # here: checking that a report is current needs none of it
 
     results = analyse(ds)
+    pending: list = []  # figures to draw, after the loop (in parallel where jobs > 1)
     parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
              f"<style>{_CSS}</style></head><body>",
              f"<h1>{html.escape(ds.attrs.get('title', 'q-model sweep'))}</h1>"]
@@ -161,7 +192,8 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
                     f.is_file() for f in figure_paths(out / res.name)):
                 files = figure_paths(out / res.name)
             else:
-                files = draw_panels(res.panels, out / res.name)
+                files = figure_paths(out / res.name)
+                pending.append((res.panels, out / res.name))
             written += [f.name for f in files]
             parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
                          f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
@@ -185,6 +217,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
         for r in res.rows:
             all_rows.append([res.name, r.key, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
                              r.paper, r.systematic, r.deviation, r.flagged, r.note])
+    _draw_all(pending, jobs)  # before index.html: the page never points at a figure not yet drawn
     _write_csv(out / "tables.csv", ["scene", "key", "quantity", "value", "error", "prediction_exact",
                                     "asymptotic", "paper", "systematic", "deviation_sigma", "flagged", "note"],
                all_rows)

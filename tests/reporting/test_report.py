@@ -197,3 +197,21 @@ def test_a_figure_digest_changes_with_its_data_only():
     a = panels_digest(panel(np.array([1.0, 2.0, 3.0])))
     assert a == panels_digest(panel(np.array([1.0, 2.0, 3.0])))
     assert a != panels_digest(panel(np.array([1.0, 2.0, 3.0 + 1e-12])))  # same labels, other data
+
+
+def test_figures_drawn_in_parallel_are_the_figures_drawn_in_turn(smoke_report, tmp_path):
+    """``make_report(..., jobs=2)`` (what the command line does) forks processes to draw the
+    figures: the same files, the same PNG bytes and the same page as drawing them in turn."""
+    import xarray as xr
+
+    from pipeline.reporting import make_report
+
+    with xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc") as ds:
+        ds = ds.load()
+    make_report(ds, tmp_path / "one", jobs=1)
+    make_report(ds, tmp_path / "two", jobs=2)
+    one, two = (sorted(f.name for f in (tmp_path / d).iterdir()) for d in ("one", "two"))
+    assert one == two and sum(n.endswith(".png") for n in one) >= 5
+    for name in one:
+        if name.endswith((".png", ".html", ".csv")):
+            assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
