@@ -36,10 +36,6 @@ REALISATION_PROFILE_LIMIT = 4_000_000
 """Keep every realisation's window profile (for bootstrap errors of profile fits) up to this many
 numbers per point (32 MB); beyond it only sums are kept and fit errors assume independent sites."""
 
-# Calibrated costs (seconds) of the exact method's mean march on this machine: per layer and per
-# bead and layer (the covariance march and the stationary solve: ``exact.covariance_layer_seconds``,
-# ``exact.stationary_estimate``).
-EXACT_COST = {"layer": 2e-5, "means_per_bead": 2e-9}
 
 def kernel_rate(lattice: str, q_dist: QDist, precision: str = "float64") -> float:
     """Site-updates per second of one worker for this lattice, q-distribution and precision, as
@@ -144,8 +140,9 @@ class ExactTask:
         if self.point.continuum:
             return 0.0
         lat = self.point.build_lattice()
-        cost = _exact_cost(set(self.needs) - {"covariance"}, lat, float(max(self.depths, default=0)))
-        if "covariance" in self.needs:
+        base = set(self.needs) - {"covariance"} | ({"means"} if "covariance" in self.needs else set())
+        cost = _exact_cost(base, lat, float(max(self.depths, default=0)))
+        if "covariance" in self.needs:  # to its own depth, not the schedule's
             from .model.exact import covariance_layer_seconds
 
             cost += self.covariance_depth * covariance_layer_seconds(lat)
@@ -304,14 +301,12 @@ def covariance_depth(lat: Lattice, schedule) -> int:
 
 
 def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
-    from .model.exact import covariance_layer_seconds, stationary_estimate
+    from .model.exact import covariance_layer_seconds, means_seconds, stationary_estimate
 
-    c = EXACT_COST
-    n = lat.n_sites
     cost = 0.0
-    if "means" in needs:
-        cost += layers * (c["layer"] + n * c["means_per_bead"])
-    if "covariance" in needs:  # the means march with it
+    if needs & {"means", "covariance"}:  # the task computes W(t) for either (execute.compute_exact)
+        cost += means_seconds(lat, layers)
+    if "covariance" in needs:
         cost += covariance_depth(lat, [layers]) * covariance_layer_seconds(lat)
     if "stationary" in needs:
         cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)

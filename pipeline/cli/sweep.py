@@ -30,22 +30,29 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
     lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
              f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
     hdr = f"  {'lattice':7s} {'L':>5s} {'boundary':9s} {'q_dist':14s} {'w0':>5s} {'R':>5s} " \
-          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s} {'CPU-s':>7s}  scenes"
+          f"{'depth':>9s} {'window':>19s} {'tasks':>5s} {'site-updates':>12s} {'CPU-s':>7s} {'exact s':>7s}  scenes"
     lines.append(hdr)
+    exact_seconds = {}
+    for t in plan.exact_tasks:
+        exact_seconds[t.point] = exact_seconds.get(t.point, 0.0) + t.seconds
     for pp in plan.points:
         p = pp.point
         w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
         mine = [t for t in tasks if t.point == p]
         lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
                      f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
-                     f"{len(mine):5d} {pp.site_updates:12.3g} {sum(t.seconds for t in mine):7.2f}  "
+                     f"{len(mine):5d} {pp.site_updates:12.3g} {sum(t.seconds for t in mine):7.2f} "
+                     f"{exact_seconds.get(p, 0.0):7.2f}  "
                      + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
     q_seconds = sum(t.seconds for t in tasks if not t.point.continuum)
     c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
-    lines.append(f"estimated run time: {q_seconds + c_seconds:.1f} CPU-seconds (the cost model of "
-                 f"pipeline.rates, calibrated on {_machine()} {rates.rates()['measured']}; continuum points {c_seconds:.1f} s by plan.CONTINUUM_SECONDS)")
+    e_seconds = sum(exact_seconds.values())
+    lines.append(f"estimated run time: {q_seconds + c_seconds + e_seconds:.1f} CPU-seconds: Monte Carlo "
+                 f"{q_seconds:.1f} s (the cost model of pipeline.rates, calibrated on {_machine()} "
+                 f"{rates.rates()['measured']}), continuum points {c_seconds:.1f} s (plan.CONTINUUM_SECONDS), "
+                 f"exact moments {e_seconds:.1f} s (the exact method's cost model)")
     if rate is not None and all(math.isfinite(r) for r in rate):
         live, model = rate
         lines.append(f"check: a short run of the largest point's kernel now goes at {live:.3g} site-updates/s, "

@@ -700,6 +700,20 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
     return _cycle_moments(means, cycle(v, True, final=True)[0], layers, w0)
 
 
+MEANS_COST = {"eigen_per_bead3": 1e-9, "eigen_fixed": 0.05, "layer": 2e-5, "per_bead_layer": 2e-9}
+"""CPU-seconds of the means (:func:`mean_at_depths`): its eigenbasis (``n^3``) with walls, else
+the layer march (per layer, per bead and layer); measured on this machine (``n = 100 .. 2000``)."""
+
+
+def means_seconds(lattice: Lattice, depth: float, max_dense: int = 2500) -> float:
+    """Estimated CPU-seconds of :func:`mean_at_depths` down to ``depth``."""
+    c = MEANS_COST
+    n = float(lattice.n_active[0])
+    if lattice.absorbing and n <= max_dense:
+        return c["eigen_fixed"] + c["eigen_per_bead3"] * n**3
+    return depth * (c["layer"] + lattice.n_sites * c["per_bead_layer"])
+
+
 def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -> list[tuple[int, np.ndarray, float]]:
     """:func:`mean_transient` at any depths in ``O(n^2)`` each, from the eigenbasis of the period map.
 
