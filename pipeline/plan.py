@@ -293,11 +293,13 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
 
 
 def covariance_depth(lat: Lattice, schedule) -> int:
-    """The depth the covariance march stops at: the deepest ``t / L_s^2`` a scene reads from the
-    exact ``Delta W^2(t)`` (:data:`COLLAPSE_DEPTH`, the collapse's range), within the schedule.
-    Deeper, ``Delta W^2`` is stationary to the window's tolerance and read from the stationary
-    state; fig4's exact curves stop there."""
-    return min(max(schedule, default=0), int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2)) + 1)
+    """The depth the covariance march stops at: the first recorded depth at or beyond the deepest
+    ``t / L_s^2`` a scene reads from the exact ``Delta W^2(t)`` (:data:`COLLAPSE_DEPTH`, the
+    collapse's range, which must be covered to its end), within the schedule.  Deeper,
+    ``Delta W^2`` is stationary to the window's tolerance and read from the stationary state."""
+    need = int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2))
+    beyond = [t for t in schedule if t >= need]
+    return int(min(beyond)) if beyond else int(max(schedule, default=0))
 
 
 def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
@@ -306,8 +308,8 @@ def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
     cost = 0.0
     if needs & {"means", "covariance"}:  # the task computes W(t) for either (execute.compute_exact)
         cost += means_seconds(lat, layers)
-    if "covariance" in needs:
-        cost += covariance_depth(lat, [layers]) * covariance_layer_seconds(lat)
+    if "covariance" in needs:  # to the collapse's end, ~1.25 of it on a log schedule
+        cost += min(layers, 1.25 * COLLAPSE_DEPTH * lat.scale_length**2) * covariance_layer_seconds(lat)
     if "stationary" in needs:
         cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)
     return cost
