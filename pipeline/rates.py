@@ -83,7 +83,8 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _timed(fn, repeats: int) -> float:
+def fastest_cpu_seconds(fn, repeats: int) -> float:
+    """The least CPU-seconds of this process over ``repeats`` calls of ``fn``."""
     best = float("inf")
     for _ in range(repeats):
         c0 = time.process_time()
@@ -125,7 +126,7 @@ def calibrate_kernel(quick: bool = False, log=print) -> dict:
                 depth = max(8, int(target / cost / (lat.sites_per_layer * 64)))
                 obs = Observables(depths=(depth,))
                 simulate(lat, q, 1.0, Observables(depths=(2,)), range(BLOCK), dtype=precision)  # compile
-                dt = _timed(lambda: simulate(lat, q, 1.0, obs, range(64), dtype=precision), repeats)
+                dt = fastest_cpu_seconds(lambda: simulate(lat, q, 1.0, obs, range(64), dtype=precision), repeats)
                 kernel[name][q.name][precision] = lat.sites_per_layer * depth * 64 / dt
                 log(f"  {name:6s} {label:16s} {precision}: {kernel[name][q.name][precision]:.3g} site-updates/s")
     return kernel
@@ -142,7 +143,7 @@ def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[di
     seconds = []
     for lat, R, obs in configs:
         simulate(lat, q, 1.0, obs, range(BLOCK))
-        seconds.append(_timed(lambda: simulate(lat, q, 1.0, obs, range(R)), repeats))
+        seconds.append(fastest_cpu_seconds(lambda: simulate(lat, q, 1.0, obs, range(R)), repeats))
     constants, rel = fit_constants(rate, configs, seconds)
     for (lat, R, obs), r in zip(configs, rel):
         log(f"    fit: {lat.name} L={lat.L} R={R} window={obs.window} histogram={obs.histogram is not None} "

@@ -2,7 +2,7 @@
 
 - The covariance march of the chains with walls (``exact._shift_march``, contiguous shifts)
   against the general sparse layer step it replaced for them (``exact._Layers.step``), per layer,
-  the fastest of three alternating repeats, and the largest difference of their covariances.
+  the least CPU time of three alternating repeats, and the largest difference of their covariances.
 - The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and
   the disk (general), seconds beside the estimate the planner and ``exact --stationary`` use.
 """
@@ -15,20 +15,12 @@ MARCH_SIZES = (100, 200, 300, 400)
 STATIONARY_SIZES = {"box": (32, 48, 64), "disk": (12, 16)}
 
 
-def _best(fn, repeats: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def bench_march(quick: bool = False, log=print) -> list[dict]:
     import numpy as np
 
     from ..model import QDist, make_lattice
     from ..model import exact
+    from ..rates import fastest_cpu_seconds
 
     rows = []
     for L in ((50, 100) if quick else MARCH_SIZES):
@@ -48,9 +40,9 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
             return layers.march(0, n_layers, start.mean, start.cov, 1.0)[1]
 
         t_general, t_shift = float("inf"), float("inf")
-        for _ in range(3):
-            t_general = min(t_general, _best(general, 1))
-            t_shift = min(t_shift, _best(shift, 1))
+        for _ in range(3):  # alternating: a change of the machine's load reaches both alike
+            t_general = min(t_general, fastest_cpu_seconds(general, 1))
+            t_shift = min(t_shift, fastest_cpu_seconds(shift, 1))
         K1, K2 = general(), shift()
         diff = float(np.abs(K1 - K2).max() / np.abs(K1).max())
         row = {"lattice": "chain", "L": L, "layers": n_layers,

@@ -84,7 +84,7 @@ def write_bench_page(result: dict, out: Path) -> Path:
     if result.get("exact"):
         ex = result["exact"]
         parts.append("<h2>Exact method</h2><p class='note'>covariance march of the chain with walls, ms per "
-                     "layer: the contiguous-shift march against the general sparse step (fastest of three "
+                     "layer: the contiguous-shift march against the general sparse step (least CPU time of three "
                      "alternating repeats, one process); the planner's estimate beside.</p>")
         parts.append(_table(["L", "layers", "general ms/layer", "shifts ms/layer", "speed-up", "max rel. diff.",
                              "planner ms/layer"],
