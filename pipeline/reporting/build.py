@@ -121,6 +121,15 @@ def _draw_one(i: int) -> None:
     draw_panels(panels, stem)
 
 
+def _drawing_process() -> None:
+    """A forked drawing process leaves interrupts to its parent and ends quietly when stopped (it
+    would otherwise inherit the sweep's handlers, which turn SIGTERM into an exception)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 _PENDING: list = []
 
 
@@ -138,9 +147,11 @@ def _draw_all(pending: list, jobs: int) -> None:
     try:
         # the figures with the most curves first, so that the last to finish are small
         order = sorted(range(len(pending)), key=lambda i: -sum(len(p["curves"]) for p in pending[i][0]))
-        with mp.get_context("fork").Pool(min(jobs, len(pending))) as pool:
+        with mp.get_context("fork").Pool(min(jobs, len(pending)), initializer=_drawing_process) as pool:
             for _ in pool.imap_unordered(_draw_one, order):
                 pass
+            pool.close()  # the processes end by themselves: nothing to terminate on the way out
+            pool.join()
     finally:
         _PENDING = []
 

@@ -333,3 +333,36 @@ def test_a_stationary_solve_beyond_the_machine_is_refused_with_its_estimate(monk
     assert exact_command(40, "absorbing", "uniform", d=2, N=4, stationary_only=True) == 2
     err = capsys.readouterr().err
     assert "--stationary" in err and "GiB" in err and "min" in err
+
+
+def test_the_processes_that_draw_a_report_do_not_inherit_the_commands_signal_handlers(tmp_path, monkeypatch):
+    """The command line turns SIGTERM into an exception (``errors.install_terminate_handler``); a
+    forked drawing process must not keep that (stopped at the end, it printed a ``Terminated``
+    traceback each) nor take Ctrl-C, which is its parent's to handle."""
+    import signal
+
+    from pipeline.errors import install_terminate_handler
+    from pipeline.reporting import build
+
+    def record(panels, stem):
+        stem.with_suffix(".txt").write_text(f"{signal.getsignal(signal.SIGTERM) is signal.SIG_DFL} "
+                                            f"{signal.getsignal(signal.SIGINT) is signal.SIG_IGN}")
+
+    monkeypatch.setattr(build, "draw_panels", record)
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        install_terminate_handler()
+        build._draw_all([([{"curves": [1]}], tmp_path / "a"), ([{"curves": []}], tmp_path / "b")], jobs=2)
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    assert [(tmp_path / f"{x}.txt").read_text() for x in "ab"] == ["True True", "True True"]
+
+
+def test_a_sweep_with_its_report_exits_cleanly_with_nothing_on_stderr(tmp_path):
+    """The command as typed: tasks, dataset, report with its figures drawn in forked processes."""
+    r = subprocess.run([sys.executable, "-m", "pipeline", "sweep", str(TINY), "--out", str(tmp_path / "o"),
+                        "--report-dir", str(tmp_path / "r"), "--no-progress"],
+                       env=ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr and "Terminated" not in r.stderr, r.stderr
+    assert (tmp_path / "r" / "index.html").is_file() and len(list((tmp_path / "r").glob("*.png"))) >= 5
