@@ -47,3 +47,13 @@ def test_monte_carlo_local_exponents_agree_with_the_exact_ones_within_4_se():
         assert abs(r.deviation) < 4, (r.quantity, r.value, r.prediction, r.error)
     ext = [r for r in res.rows if r.key.endswith("_extrapolated")]
     assert len(ext) == 4 and all(r.error > 0 and np.isfinite(r.value) for r in ext)
+
+
+def test_a_channel_is_a_family_of_its_own_beside_the_box():
+    """Walls on one axis only (the channel) have a stationary state too: the scene reads both
+    boundaries of the box as two families, each with its local exponents and extrapolations."""
+    spec = _sweep("exact", [6, 8, 10, 12])
+    spec["axes"] = {"lattice": ["box"], "L": [6, 8, 10, 12], "boundary": ["absorbing", ["periodic", "absorbing"]]}
+    res = _rows(pipeline.run_sweep(spec))
+    ext = [r.quantity for r in res.rows if r.key == "dW2_extrapolated"]
+    assert len(ext) == 2 and any("periodic+absorbing" in q for q in ext), ext

@@ -21,7 +21,7 @@ import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import extrapolate_in_inverse_size, local_exponents
-from .points import PointData, _fam_label, _families, _points_with
+from .points import PointData, _fam_label, _families, points
 from .quantities import janssen_fit, stationary, width2
 from .result import Curve, Row, SceneResult
 
@@ -69,9 +69,11 @@ QUANTITIES = {
 
 def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
     r = SceneResult(NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2")
-    pts = _points_with(ds, ("weight_variance", "exact_stationary_weight_variance"), r,
-                       "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset")
-    if pts is None:
+    # every point with walls on some axis has a stationary state: the box, and the channel too
+    pts = [p for p in points(ds) if "absorbing" in p.boundary
+           and (p.has("weight_variance") or p.has("exact_stationary_weight_variance"))]
+    if not pts:
+        r.missing = "no point with walls and a stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset"
         return r
     panels = {q: {"title": lab, "xlabel": "1 / Lbar  (Lbar = sqrt(L_s L_s'))", "ylabel": "local exponent",
                   "curves": []} for q, (lab, _, _) in QUANTITIES.items()}
