@@ -208,3 +208,16 @@ def test_the_box_beyond_the_dense_limit_is_exact_where_no_covariance_march_is_ne
     assert not plan.tasks  # no Monte Carlo
     with pytest.raises(PlanError, match="fig4_fluctuations.*exceed the exact method's 5000"):
         plan_sweep(parse_sweep(with_(scenes={"fig4_fluctuations": {"method": "exact"}}, **base)))
+
+
+def test_the_covariance_march_covers_the_collapse_range_and_stops_soon_after():
+    """fig4's exact Delta W^2(t) must reach t = 2 L_s^2 (the collapse reads [0.05, 2]): the march
+    stops at the first recorded depth at or beyond it, or at the schedule's end if that is sooner."""
+    from pipeline.model import make_lattice
+    from pipeline.plan import COLLAPSE_DEPTH, covariance_depth
+
+    lat = make_lattice("chain", 50, "absorbing")
+    need = COLLAPSE_DEPTH * lat.scale_length**2
+    schedule = [0, 10, 1000, 4000, 5200, 6000, 19000]
+    assert covariance_depth(lat, schedule) == 5200 and 5200 >= need > 4000
+    assert covariance_depth(lat, [0, 10, 1000]) == 1000
