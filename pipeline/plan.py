@@ -139,14 +139,8 @@ class ExactTask:
         """Estimated CPU-seconds (the exact method's cost model, as the planner prices it)."""
         if self.point.continuum:
             return 0.0
-        lat = self.point.build_lattice()
-        base = set(self.needs) - {"covariance"} | ({"means"} if "covariance" in self.needs else set())
-        cost = _exact_cost(base, lat, float(max(self.depths, default=0)))
-        if "covariance" in self.needs:  # to its own depth, not the schedule's
-            from .model.exact import covariance_layer_seconds
-
-            cost += self.covariance_depth * covariance_layer_seconds(lat)
-        return cost
+        return _exact_cost(set(self.needs), self.point.build_lattice(), float(max(self.depths, default=0)),
+                           self.covariance_depth)
 
 
 @dataclass(frozen=True)
@@ -302,14 +296,18 @@ def covariance_depth(lat: Lattice, schedule) -> int:
     return int(min(beyond)) if beyond else int(max(schedule, default=0))
 
 
-def _exact_cost(needs: set, lat: Lattice, layers: float) -> float:
+def _exact_cost(needs: set, lat: Lattice, layers: float, march_depth: int | None = None) -> float:
+    """Estimated CPU-seconds of the exact ``needs`` of a point to depth ``layers``; the covariance
+    march to ``march_depth`` (default: the collapse's end, ~1.25 of it on a log schedule)."""
     from .model.exact import covariance_layer_seconds, means_seconds, stationary_estimate
 
     cost = 0.0
     if needs & {"means", "covariance"}:  # the task computes W(t) for either (execute.compute_exact)
         cost += means_seconds(lat, layers)
-    if "covariance" in needs:  # to the collapse's end, ~1.25 of it on a log schedule
-        cost += min(layers, 1.25 * COLLAPSE_DEPTH * lat.scale_length**2) * covariance_layer_seconds(lat)
+    if "covariance" in needs:
+        if march_depth is None:
+            march_depth = min(layers, 1.25 * COLLAPSE_DEPTH * lat.scale_length**2)
+        cost += march_depth * covariance_layer_seconds(lat)
     if "stationary" in needs:
         cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)
     return cost
@@ -382,7 +380,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
             needs.add("stationary")
         if "covariance" in wanted and schedule and lat.n_sites <= MAX_EXACT_SITES:
             depth = covariance_depth(lat, schedule)
-            if _exact_cost({"covariance"}, lat, depth) <= REFERENCE_SECONDS:
+            if _exact_cost({"covariance"}, lat, depth, depth) <= REFERENCE_SECONDS:
                 needs.add("covariance")
             else:
                 depth = 0
