@@ -388,8 +388,10 @@ class _Layers:
         self.shifts = shift_offsets(lattice)
 
     def march(self, p0: int, layers: int, m: np.ndarray, K: np.ndarray, w0: float):
-        """``layers`` layers from parity ``p0``: :func:`_shift_march` where the lattice allows it,
-        else :meth:`step` layer by layer."""
+        """``layers`` layers from parity ``p0``.  A lattice with :func:`shift_offsets` marches by
+        shifts: the chain two layers per pass in place (:func:`_shift_march_pairs`, an odd layer
+        by :func:`_shift_march_in_place`), others with a second buffer (:func:`_shift_march`);
+        any other lattice by :meth:`step`, layer by layer."""
         if self.shifts is None or layers == 0:
             for t in range(layers):
                 m, K = self.step((p0 + t) % len(self.n), m, K, w0)
