@@ -1,6 +1,6 @@
 """``python -m pipeline bench exact``: the exact method's speed and reach.
 
-- The covariance march of the chains with walls (``exact._shift_march``, contiguous shifts)
+- The covariance march of the chain with walls by contiguous shifts (``exact._Layers.march``)
   against the general sparse layer step it replaced for them (``exact._Layers.step``), per layer,
   the least CPU time of three alternating repeats, and the largest difference of their covariances.
 - The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and

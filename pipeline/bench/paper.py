@@ -3,7 +3,7 @@ exact moments wherever they apply, Monte Carlo for P(v)) against the paper's Mon
 (``sweeps/fig_paper.yaml``), each run from scratch as a user types it (a fresh interpreter, its
 own empty output folder, the report included), one after the other in this call: wall seconds,
 their ratio, and the achieved errors of every quantity the report gives, side by side.
-``--quick``: both sweeps at L = 12, 16 with a tenth of the realisations (seconds).
+``--quick``: both sweeps at L = 12, 16 with ~0.4 of their fewest realisations, at least 32 (seconds).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def _quick_file(name: str, folder: Path) -> Path:
     spec = yaml.safe_load(sweep_path(name).read_text())
     spec["axes"]["L"] = [12, 16]
     R = spec["realisations"]
-    spec["realisations"] = {12: max(32, min(R.values()) // 10 * 4), 16: max(32, min(R.values()) // 10 * 4)}
+    spec["realisations"] = max(32, min(R.values() if isinstance(R, dict) else [R]) // 10 * 4)
     path = folder / f"{name}.yaml"
     path.write_text(yaml.safe_dump(spec))
     return path

@@ -150,7 +150,8 @@ def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
 @njit(cache=True)
 def _shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0, layers):
     """``layers`` layers of the centred recursion (eq. in the module doc) on a lattice whose bead
-    ``k`` rests on the beads ``k + offsets[p, s]`` that exist (the chains with walls).
+    ``k`` rests on the beads ``k + offsets[p, s]`` that exist (:func:`shift_offsets`: chain3 with
+    walls; the chain, two sources on one side, goes by :func:`_shift_march_pairs`).
 
     ``K``, ``m``: the covariance and mean inside a zero border of width ``pad`` (shape
     ``(n + 2 pad,) * 2``, ``(n + 2 pad,)``), so a source beyond the wall reads 0 and every read is
@@ -166,14 +167,6 @@ def _shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n,
         for i in range(n):
             # views: indices known non-negative, so the loops vectorise (no wraparound test)
             o = K_next[pad + i, pad:pad + n]
-            if S == 2:  # the chain: the sum below in one pass
-                r0, r1 = K[pad + i + offsets[p, 0]], K[pad + i + offsets[p, 1]]
-                lo0, lo1 = pad + offsets[p, 0], pad + offsets[p, 1]
-                t00, t01 = r0[lo0:lo0 + n], r0[lo1:lo1 + n]
-                t10, t11 = r1[lo0:lo0 + n], r1[lo1:lo1 + n]
-                for k in range(n):
-                    o[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
-                continue
             for k in range(n):
                 o[k] = 0.0
             for s in range(S):

@@ -199,11 +199,8 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             continue
         if res.panels:
             figures[res.name] = panels_digest(res.panels)
-            if drawn.get(res.name) == figures[res.name] and all(
-                    f.is_file() for f in figure_paths(out / res.name)):
-                files = figure_paths(out / res.name)
-            else:
-                files = figure_paths(out / res.name)
+            files = figure_paths(out / res.name)
+            if drawn.get(res.name) != figures[res.name] or not all(f.is_file() for f in files):
                 pending.append((res.panels, out / res.name))
             written += [f.name for f in files]
             parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"

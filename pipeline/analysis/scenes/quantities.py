@@ -43,6 +43,15 @@ def stationary(p: PointData, B: int | None = None) -> dict[str, float]:
     return out
 
 
+def exact_width2(p: PointData) -> float | None:
+    """The exact stationary width ``tr K / n``, pooled over the beads that exist (None where the
+    point has no exact local variances)."""
+    beads = np.isfinite(p.ds.position.values[..., 0])  # (parity, site): beads that exist
+    if "exact_local_variance" in p.ds and np.isfinite(p.ds.exact_local_variance.values[beads]).all():
+        return float(p.ds.exact_local_variance.values[beads].mean())
+    return None
+
+
 def width2(p: PointData, B: int | None = None) -> dict[str, float]:
     """Stationary width ``<(1/n) sum_i (w_i - <w_i>)^2>`` over the window (the mean-square
     deviation from the mean profile; the paper's ``Delta w^2``, eq. b0), with a bootstrap error
@@ -54,9 +63,7 @@ def width2(p: PointData, B: int | None = None) -> dict[str, float]:
     """
     R = int(p.ds.n_realisations)
     beads = np.isfinite(p.ds.position.values[..., 0])  # (parity, site): beads that exist
-    exact = None
-    if "exact_local_variance" in p.ds and np.isfinite(p.ds.exact_local_variance.values[beads]).all():
-        exact = float(p.ds.exact_local_variance.values[beads].mean())  # pooled over beads, as below
+    exact = exact_width2(p)  # pooled over beads, as below
     if p.method("fig4_fluctuations") == "exact" and exact is not None:
         return {"width2": exact, "width2_err": 0.0, "exact": True}
     if R < 2 or "realisation_mean_sq" not in p.ds or "realisation_profile" not in p.ds:

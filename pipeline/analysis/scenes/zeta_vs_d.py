@@ -22,7 +22,7 @@ import xarray as xr
 from ...scene_registry import Scene, register
 from ..fits import extrapolate_in_inverse_size, local_exponents
 from .points import PointData, _fam_label, _families, points
-from .quantities import janssen_fit, stationary, width2
+from .quantities import exact_width2, janssen_fit, stationary, width2
 from .result import Curve, Row, SceneResult
 
 NAME = "zeta_vs_d"
@@ -33,9 +33,7 @@ def _measure(p: PointData) -> dict[str, tuple[float, float, float | None]]:
     use_exact = p.method(NAME) == "exact" or p.mc()[0].size == 0
     out = {}
     W, v = p.scalar("exact_saturation_weight"), p.scalar("exact_stationary_weight_variance")
-    beads = np.isfinite(p.ds.position.values[..., 0])
-    lv = p.ds.exact_local_variance.values[beads] if "exact_local_variance" in p.ds else np.array([np.nan])
-    w2 = float(lv.mean()) if np.isfinite(lv).all() else None
+    w2 = exact_width2(p)
     if use_exact:
         if W is not None:
             out["W_s"] = (W, 0.0, W)
