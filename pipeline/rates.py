@@ -27,7 +27,7 @@ from .model.kernel import BLOCK
 
 RATES_FILE = Path(__file__).with_name("rates.json")
 CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")
-CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14}
+CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 24}
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
 
 

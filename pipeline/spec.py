@@ -123,9 +123,10 @@ class ContinuumSpec(_Model):
 class Axes(_Model):
     """Axes of the sweep; the sweep is their cartesian product (see ``Sweep.zip``)."""
 
-    lattice: list[Union[Literal["chain", "chain3", "box", "disk"], LatticeSpec]] = Field(
+    lattice: list[Union[Literal["chain", "chain3", "box", "disk", "hcp"], LatticeSpec]] = Field(
         default_factory=lambda: ["chain"], min_length=1,
-        description="chain (d=1,N=2), chain3 (d=1,N=3), box (d=2,N=4), disk (d=2,N=4)")
+        description="chain (d=1,N=2), chain3 (d=1,N=3), box (d=2,N=4), disk (d=2,N=4), "
+                    "hcp (d=2,N=3: close-packed triangular layers, a rhombic silo)")
     L: list[int] = Field(min_length=1, description="linear size in beads (disk: radius R), >= 3")
     boundary: list[Union[Literal["periodic", "absorbing"], list[Literal["periodic", "absorbing"]]]] = Field(
         default_factory=lambda: ["absorbing"], min_length=1,
@@ -293,6 +294,9 @@ class Sweep(_Model):
             seen |= set(group)
         for lat in self.axes.lattice:
             d = LATTICE_SHAPE[lat][0]
+            if lat == "hcp" and any(isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
+                raise ValueError("axes.q_dist: the continuum model has no grid for lattice hcp (chain, "
+                                 "chain3, box and disk have one); sweep hcp with q-distributions only")
             for b in self.axes.boundary:
                 if isinstance(b, list) and len(b) != d:
                     raise ValueError(f"boundary {b} has {len(b)} entries but lattice {lat} has d = {d}")

@@ -11,8 +11,8 @@ import pytest
 
 from pipeline.model import make_lattice
 
-ALL_LATTICES = [("chain", 12), ("chain3", 12), ("box", 5), ("disk", 4)]
-PERIODIC_LATTICES = [("chain", 40), ("chain3", 40), ("box", 8)]
+ALL_LATTICES = [("chain", 12), ("chain3", 12), ("box", 5), ("disk", 4), ("hcp", 5)]
+PERIODIC_LATTICES = [("chain", 40), ("chain3", 40), ("box", 8), ("hcp", 7)]
 
 
 def boundaries(name):

@@ -44,6 +44,8 @@ def test_the_shipped_sweeps_are_valid():
     ({"name": "../escape"}, "name: String should match pattern"),
     ({"realisations": {8: 10}}, "realisations gives no count for L = [12]"),
     ({"axes__lattice": ["disk"], "axes__boundary": ["periodic"]}, "absorbing wall only"),
+    ({"axes__lattice": ["hcp"], "axes__q_dist": [{"model": "continuum", "noise": "white", "sigma": 0.1}]},
+     "no grid for lattice hcp"),
     ({"seed": "abc"}, "seed"),
     ({"scenes": {}}, "scenes"),
     ({"zip": [["L", "w0"]]}, "different lengths"),
@@ -98,3 +100,11 @@ def test_q_dist_labels_are_accepted_and_a_bare_parameterised_name_is_refused():
                           ([{"name": "weak", "alpha": 0.3}], "takes epsilon, not alpha")):
         with pytest.raises(SpecError, match=fragment):
             parse_sweep(with_(axes__q_dist=bad))
+
+
+def test_a_lattice_by_dimension_and_neighbours():
+    """``{d: 2, N: 3}`` is the close-packed hcp lattice, ``{d: 2, N: 4}`` the box, with its disk
+    by geometry."""
+    for spec, name in (({"d": 2, "N": 3}, "hcp"), ({"d": 2, "N": 4}, "box"),
+                       ({"d": 2, "N": 4, "geometry": "disk"}, "disk"), ({"d": 1, "N": 3}, "chain3")):
+        assert parse_sweep(with_(axes__lattice=[spec], axes__boundary=["absorbing"])).axes.lattice == [name]

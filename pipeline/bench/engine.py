@@ -25,6 +25,7 @@ CASES = [  # (lattice, boundary, L for the full run, L for --quick)
     ("chain3", "periodic", 400, 64),
     ("box", "periodic", 32, 8),
     ("disk", "absorbing", 18, 5),
+    ("hcp", "periodic", 28, 6),
 ]
 
 

@@ -764,9 +764,9 @@ def slowest_mode_depth(lattice: Lattice) -> float:
 
 
 def translation_invariant(lattice: Lattice) -> bool:
-    """Periodic on every axis with every bead alike (chain, chain3, box): the covariance is
+    """Periodic on every axis with every bead alike (chain, chain3, box, hcp): the covariance is
     circulant and :func:`periodic_local_variance` applies."""
-    return lattice.name in ("chain", "chain3", "box") and all(b == "periodic" for b in lattice.boundary)
+    return lattice.name in ("chain", "chain3", "box", "hcp") and all(b == "periodic" for b in lattice.boundary)
 
 
 @njit(cache=True)

@@ -25,6 +25,22 @@ Conventions (positions in bead spacings, depth ``t`` in layers, top layer ``t = 
     ``L x L`` beads per layer, stacked body-centred: each bead passes to the four beads at offsets
     ``(+-1/2, +-1/2)`` below.  Along each axis positions alternate as for ``chain``; each axis is
     periodic or absorbing on its own (a channel mixes them).  ``Gamma = 1/8`` per axis.
+``hcp`` (d = 2, N = 3) -- close-packed triangular layers, as Coppersmith et al. (PRE 53, 4673,
+    1996) simulate in 2+1 dimensions.
+    ``L x L`` beads per layer on a triangular lattice of unit spacing (axes ``a1 = (1, 0)``,
+    ``a2 = (1/2, sqrt(3)/2)``), stacked ABAB (hexagonal close packing): each bead rests on the
+    three beads of the layer below whose triangle it sits on.  Positions are stored in *oblique*
+    coordinates, along ``a1`` and ``a2`` (the rhombus's own axes): even layers at
+    ``(i + 2/3, j + 2/3)``, odd layers at ``(i + 1, j + 1)``.  An even-layer bead passes to the
+    beads ``(i, j), (i - 1, j), (i, j - 1)`` below (displacements ``(1/3, 1/3), (-2/3, 1/3),
+    (1/3, -2/3)``), an odd-layer bead to ``(i, j), (i + 1, j), (i, j + 1)`` (their negatives), so
+    ``A_1 = A_0^T`` as for the chain.  Each displacement has length ``1/sqrt(3)``; their variance
+    is 1/6 per Cartesian axis: ``Gamma = 1/12``.  Each axis is periodic (a rhombic torus) or
+    absorbing, with walls at oblique ``x = 0`` and ``x = L + 2/3``, the first missing positions (as
+    for the chain): a 60-degree rhombic silo of side ``L_w = L + 2/3``.  There the channel's
+    (walls on one axis) exact stationary mean is the parabola ``(9/2) w0 x (L_w - x)``, which
+    vanishes on the walls (eq. b6 across the strip: ``Gamma = 1/12`` on the distance ``x sqrt(3)/2``
+    from the wall); the rhombus's has no closed form, and the exact method's is its prediction.
 ``disk`` (d = 2, N = 4) -- the cylindrical silo of eq. b7.
     The ``box`` stacking restricted to beads strictly within radius ``R`` (the sweep's ``L``) of
     the axis: even layers at integer points ``(i, j)``, odd layers at ``(i + 1/2, j + 1/2)``.  Load
@@ -104,13 +120,20 @@ class Lattice:
         """Layers per e-fold of the slowest mode of the mean with absorbing walls (eq. 7).
 
         ``tau = 1 / (Gamma k_1^2)``: ``k_1 = pi / span`` per absorbing axis (so ``8 L^2 / pi^2``
-        for ``chain``), ``j_01 / R`` for the disk (``j_01`` the first zero of ``J_0``).
+        for ``chain``), ``j_01 / R`` for the disk (``j_01`` the first zero of ``J_0``);
+        ``k_1^2 = kappa / L_w^2`` in the rhombus of ``hcp`` (:data:`RHOMBUS_EIGENVALUE`), ``pi / h``
+        across its strip (one axis periodic: walls ``h = L_w sqrt(3)/2`` apart).
         Periodic lattices never become stationary: ``inf``.
         """
         if not self.absorbing:
             return math.inf
         if self.name == "disk":
             return (self.wall_span / 2) ** 2 / (self.gamma * 2.404825557695773**2)
+        if self.name == "hcp":
+            if all(b == "absorbing" for b in self.boundary):
+                return self.wall_span**2 / (self.gamma * RHOMBUS_EIGENVALUE)
+            # a strip between parallel walls L_w sqrt(3)/2 apart, periodic along them
+            return 0.75 * self.wall_span**2 / (self.gamma * math.pi**2)
         k2 = sum((math.pi / self.wall_span) ** 2 for b in self.boundary if b == "absorbing")
         return 1.0 / (self.gamma * k2)
 
@@ -118,6 +141,9 @@ class Lattice:
         """Continuum stationary mean profile (eq. b6 / b7) at positions ``x`` (``... x d``)."""
         if not self.absorbing:
             raise ValueError("a stationary profile exists only with absorbing walls")
+        if self.name == "hcp":
+            raise ValueError("the rhombic silo's stationary profile has no closed form; the exact "
+                             "method's stationary mean is its prediction")
         if self.name == "disk":
             R = self.wall_span / 2
             return w0 / (2 * self.d * self.gamma) * (R**2 - np.sum(x**2, axis=-1))
@@ -219,6 +245,37 @@ def box(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
                    positions, gamma=1 / 8, wall_span=L + 0.5)
 
 
+RHOMBUS_EIGENVALUE = 24.8986
+"""``kappa``: the first Dirichlet eigenvalue of the 60-degree rhombus of unit side
+(``-lap u = kappa u``).  From ``hcp``'s own slowest mode, ``kappa(L) = L_w^2 / (Gamma tau_1)`` with
+the exact ``tau_1`` (:func:`pipeline.model.exact.slowest_mode_depth`): 24.9495, 24.9113, 24.9018,
+24.8994 at L = 16, 32, 64, 128, extrapolated in ``1/L`` (quadratic or cubic, from L = 16, 32 or
+48): 24.89850 ... 24.89859.  Between the equilateral triangle's ``16 pi^2 / 3 = 52.6`` (a subset)
+and the Faber-Krahn bound ``pi j_01^2 / (sqrt(3)/2) = 21.0``."""
+
+
+def hcp(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 2, N = 3: triangular layers in ABAB (hexagonal close-packed) stacking; boundary per
+    oblique axis (see the module doc)."""
+    bx, by = _check_boundary(tuple(boundary), 2)
+    i, j = (a.ravel() for a in np.meshgrid(np.arange(L), np.arange(L), indexing="ij"))
+    steps = (((0, 0), (-1, 0), (0, -1)), ((0, 0), (1, 0), (0, 1)))
+    targets = np.empty((2, L * L, 3), dtype=np.int64)
+    positions = np.empty((2, L * L, 2))
+    for p, step in enumerate(steps):
+        for k, (di, dj) in enumerate(step):
+            ti, tj = i + di, j + dj
+            wall = np.zeros(ti.shape, dtype=bool)
+            for t, b in ((ti, bx), (tj, by)):
+                if b == "absorbing":
+                    wall |= (t < 0) | (t >= L)
+            targets[p, :, k] = np.where(wall, -1, (ti % L) * L + tj % L)
+        positions[p, :, 0] = i + (p + 2) / 3
+        positions[p, :, 1] = j + (p + 2) / 3
+    return _finish("hcp", 2, 3, L, (bx, by), targets, np.full(2, L * L), positions,
+                   gamma=1 / 12, wall_span=L + 2 / 3)
+
+
 def disk(R: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
     """d = 2, N = 4 cylindrical silo of radius ``R``, absorbing cylindrical wall (eq. b7)."""
     if tuple(boundary) not in (("absorbing",), ("absorbing", "absorbing")):
@@ -256,10 +313,11 @@ def _finish(name, d, N, L, boundary, targets, n_active, positions, gamma, wall_s
                    float(gamma), float(wall_span))
 
 
-LATTICES: dict[str, Callable[..., Lattice]] = {"chain": chain, "chain3": chain3, "box": box, "disk": disk}
+LATTICES: dict[str, Callable[..., Lattice]] = {"chain": chain, "chain3": chain3, "box": box, "disk": disk,
+                                               "hcp": hcp}
 """Registry: lattice name -> builder ``f(L, boundary) -> Lattice``."""
 
-LATTICE_SHAPE = {"chain": (1, 2), "chain3": (1, 3), "box": (2, 4), "disk": (2, 4)}
+LATTICE_SHAPE = {"chain": (1, 2), "chain3": (1, 3), "box": (2, 4), "disk": (2, 4), "hcp": (2, 3)}
 """Lattice name -> ``(d, N)``."""
 
 

@@ -57,7 +57,7 @@ EXACT_BAD = [
     (["--L", "20", "--q-dist", "dirichlet(abc)"], "--q-dist"),
     (["--L", "20", "--q-dist", "dirichlet(-1)"], "alpha"),
     (["--L", "20", "--q-dist", "gaussian"], "unknown q_dist"),
-    (["--L", "20", "--d", "2", "--N", "3"], "no lattice has d = 2, N = 3"),
+    (["--L", "20", "--d", "2", "--N", "5"], "no lattice has d = 2, N = 5"),
     (["--L", "20", "--depths", "1,-3"], "negative"),
     (["--L", "20", "--depths", "1,x"], "'x'"),
     (["--L", "20", "--depths", ","], "no depth"),

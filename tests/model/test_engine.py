@@ -69,6 +69,19 @@ def fixed_recursion(name, L, boundary, depth, w0):
                         new[i] += w[j] / 4
             w = new
         return w
+    if name == "hcp":  # by geometry: the three beads of the next layer at distance 1/sqrt(3)
+        a, b = (x.ravel() for x in np.meshgrid(np.arange(L), np.arange(L), indexing="ij"))
+        w = np.full(L * L, float(w0))
+        for t in range(depth):
+            shift = 1 / 3 if t % 2 == 0 else -1 / 3  # odd layers sit (1/3, 1/3) beyond even ones
+            dx = a[None, :] - a[:, None] + shift  # [source, destination], oblique units
+            dy = b[None, :] - b[:, None] + shift
+            if periodic:
+                dx, dy = (dx + L / 2) % L - L / 2, (dy + L / 2) % L - L / 2
+            near = np.isclose(dx**2 + dx * dy + dy**2, 1 / 3)  # |dx a1 + dy a2|^2, a1 . a2 = 1/2
+            assert np.all(near.sum(axis=1) <= 3)
+            w = w0 + (w[:, None] * near / 3).sum(axis=0)
+        return w
     raise ValueError(name)
 
 

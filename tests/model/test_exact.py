@@ -100,7 +100,7 @@ def test_periodic_identities():
         assert abs(m.weight_variance) < 1e-13 * m.mean_local_variance
 
 
-@pytest.mark.parametrize("name", ["chain", "chain3", "box"])
+@pytest.mark.parametrize("name", ["chain", "chain3", "box", "hcp"])
 def test_weightless_gamma_state_has_no_neighbour_correlation(name):
     """w0 = 0, top layer i.i.d. Gamma(N) (mean 1): uniform fractions keep it i.i.d. exactly."""
     lat = make_lattice(name, 6, "periodic")
@@ -111,7 +111,7 @@ def test_weightless_gamma_state_has_no_neighbour_correlation(name):
         assert abs(m.nn_correlation) < 1e-13
 
 
-@pytest.mark.parametrize("name,L", [("chain", 8), ("chain", 9), ("chain3", 8), ("box", 4), ("disk", 3)])
+@pytest.mark.parametrize("name,L", [("chain", 8), ("chain", 9), ("chain3", 8), ("box", 4), ("disk", 3), ("hcp", 4)])
 @pytest.mark.parametrize("q", [QDist("uniform"), QDist("singular"), QDist("dirichlet", 0.5)], ids=lambda q: q.label)
 def test_stationary_solve_equals_a_long_march(name, L, q):
     lat = make_lattice(name, L, "absorbing")
@@ -134,7 +134,7 @@ def test_stationary_refuses_periodic():
         stationary(make_lattice("chain", 8, "periodic"), QDist("uniform"), 1.0)
 
 
-@pytest.mark.parametrize("name,L", [("chain", 12), ("chain3", 9), ("box", 5)])
+@pytest.mark.parametrize("name,L", [("chain", 12), ("chain3", 9), ("box", 5), ("hcp", 5)])
 @pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.3), QDist("singular")])
 def test_periodic_variance_by_fourier_equals_the_covariance_march(name, L, q):
     """The circulant march (O(n) per layer) gives the full covariance march's Var w_i to rounding,
@@ -151,7 +151,7 @@ def test_periodic_variance_by_fourier_equals_the_covariance_march(name, L, q):
     assert all(abs(m.weight_variance) <= 1e-9 * max(1.0, np.diag(m.cov).max()) for m in march)
 
 
-@pytest.mark.parametrize("name,L", [("chain", 13), ("chain3", 9), ("box", 5), ("disk", 5)])
+@pytest.mark.parametrize("name,L", [("chain", 13), ("chain3", 9), ("box", 5), ("disk", 5), ("hcp", 5)])
 def test_means_from_the_eigenbasis_equal_the_layer_march(name, L):
     from pipeline.model.exact import mean_at_depths, mean_transient
 
@@ -287,3 +287,55 @@ def test_two_layers_per_pass_are_bit_identical_to_single_layers(p0):
     for t in range(7):
         m, K = layers.march((p0 + t) % 2, 1, m, K, 1.3)
     assert np.array_equal(K_pairs, K) and np.array_equal(m_pairs, m)
+
+
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("two_valued", 0.8)], ids=lambda q: q.label)
+@pytest.mark.parametrize("boundary", ["absorbing", ("periodic", "absorbing"), "periodic"])
+def test_hcp_monte_carlo_agrees_with_exact_moments(q, boundary):
+    """The close-packed 2+1-dimensional lattice (N = 3) through the same kernel and exact method:
+    mean profile (max of 36 z-scores < 4.5), Delta W^2 within 4 SE (its SE from the fourth moment;
+    small enough that a 10 % error fails) and the mean local variance within 6 % of the exact
+    values, at depths from the first layers to past saturation (L = 6: tau_1 = 17 layers)."""
+    L, R = 6, 8192
+    lat = make_lattice("hcp", L, boundary)
+    depths = [3, 40, 301]
+    ex = transient(lat, q, 1.0, depths)
+    st = simulate(lat, q, 1.0, Observables(depths=depths, profile_depths=depths), range(R), seed=7)
+    for k, e in enumerate(ex):
+        n = e.mean.size
+        mean = st.profile_w.total()[k, :n] / R
+        var = (st.profile_w2.total()[k, :n] / R - mean**2) * R / (R - 1)
+        z = (mean - e.mean) / np.sqrt(var / R)
+        assert np.max(np.abs(z)) < 4.5, np.max(np.abs(z))
+        W = st.mean_weight[:, k]
+        if boundary == "periodic":
+            assert np.allclose(W, depths[k] + 1.0, rtol=1e-12) and abs(e.weight_variance) < 1e-9 * e.mean_local_variance
+        else:
+            v = W.var(ddof=1)
+            d = W - W.mean()
+            se = np.sqrt(np.mean(d**4) - v**2) / np.sqrt(R)
+            assert abs(v - e.weight_variance) < 4 * se, (v, e.weight_variance, se)
+            assert se < 0.025 * e.weight_variance
+        # the mean local variance within 6 %: 4 SE of a variance from 8192 realisations (relative
+        # SE sqrt(2 / R) = 1.6 % for Gaussian loads, its sites counted as one sample)
+        assert abs(var.mean() - e.mean_local_variance) < 0.06 * e.mean_local_variance
+
+
+@pytest.mark.parametrize("name,L", [("chain", 12), ("chain3", 9), ("box", 6), ("hcp", 6), ("hcp", 10)])
+def test_periodic_v_variance_tends_to_the_weightless_dirichlet_law(name, L):
+    """Periodic walls, uniform q: deep down the grains' own weight is a vanishing part of the load,
+    and v = w / (w0 (t + 1)) of one bead tends to the weightless layer's law, the Dirichlet(N, ..., N)
+    marginal n Beta(N, N (n - 1)) (the product Gamma(N) state conditioned on the conserved sum:
+    exact for any lattice where every bead gets one uniform share from each of N beads), with
+    Var v = (n - 1) / (N n + 1).  The exact variance reaches it with a clean 1/t tail: the relative
+    deviation at t = 1e6 is ten times smaller than at t = 1e5 (to 0.1 %), and its extrapolation
+    to t -> infinity (Richardson in 1/t) is zero within 1e-8."""
+    from pipeline.model.exact import periodic_local_variance
+
+    lat = make_lattice(name, L, "periodic")
+    n, N = lat.n_sites, lat.N
+    t = np.array([10**5, 10**6])
+    var_v = periodic_local_variance(lat, QDist("uniform"), 1.0, t) / (t + 1.0) ** 2
+    rel = var_v / ((n - 1) / (N * n + 1)) - 1
+    assert np.all(rel < 0) and rel[0] / rel[1] == pytest.approx(10.0, rel=1e-3)
+    assert abs((t[1] * rel[1] - t[0] * rel[0]) / (t[1] - t[0])) < 1e-8

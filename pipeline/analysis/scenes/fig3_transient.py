@@ -10,6 +10,7 @@ import math
 import numpy as np
 import xarray as xr
 
+from ...model.lattice import RHOMBUS_EIGENVALUE
 from ...scene_registry import Scene, register
 from ..fits import Fit, fit_slowest_mode, slowest_mode_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, _B
@@ -61,7 +62,7 @@ def _mean_asymptote(p: PointData) -> float | None:
 
 def _tau1_asymptote(p: PointData) -> float | None:
     """``tau_1 / L_s^2`` of eq. 7: ``1 / (Gamma k_1^2)``, ``k_1 = pi / L_w`` per absorbing axis,
-    ``j_01 / R`` for the disk."""
+    ``j_01 / R`` for the disk, ``k_1^2 = kappa / L_w^2`` in hcp's rhombus."""
     g = float(p.ds.continuum_gamma)
     if p.lattice == "disk":
         return 1 / (g * 2.404825557695773**2)
@@ -69,6 +70,8 @@ def _tau1_asymptote(p: PointData) -> float | None:
         return 1 / (g * math.pi**2)
     if p.lattice == "box" and p.boundary == "absorbing":
         return 1 / (2 * g * math.pi**2)
+    if p.lattice == "hcp" and p.boundary == "absorbing":  # the 60-degree rhombus
+        return 1 / (g * RHOMBUS_EIGENVALUE)
     return None
 
 

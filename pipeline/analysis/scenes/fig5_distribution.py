@@ -5,6 +5,8 @@ method gives it, its target quantities) and its analysis."""
 
 from __future__ import annotations
 
+import math
+
 import re
 
 import numpy as np
@@ -44,6 +46,18 @@ def _gamma_shape_of(p: PointData) -> float | None:
         return float(N)
     m = re.fullmatch(r"dirichlet\(([^)]+)\)", p.q_dist)
     return N * float(m.group(1)) if m else None
+
+
+def _mean_field_words(k: float) -> str:
+    """The Gamma(k) law written out for integer shapes: the mean-field law of Coppersmith et al.,
+    ``N^N v^(N-1) e^(-N v) / (N-1)!`` (uniform q: k = N)."""
+    if k != int(k) or k < 1:
+        return ""
+    k = int(k)
+    if k == 1:
+        return " = exp(-v)"
+    power = "v" if k == 2 else f"v^{k - 1}"
+    return f" = {k ** k / math.factorial(k - 1):.4g} {power} exp(-{k}v)" + ("" if k == 2 else f" (= {k}^{k} {power} e^(-{k}v)/{k - 1}!)")
 
 
 def scene_fig5(ds: xr.Dataset) -> SceneResult:
@@ -115,7 +129,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
             k = _gamma_shape_of(fam[0])
             if k is not None:
                 vv = np.linspace(1e-3, v[-1], 300)
-                curves.append(Curve(f"L -> infinity: Gamma({k:g}) law" + (" = 4 v exp(-2v)" if k == 2 else ""),
+                curves.append(Curve(f"L -> infinity: Gamma({k:g}) law" + _mean_field_words(k),
                                     vv, sps.gamma(k, scale=1 / k).pdf(vv), style="theory"))
         xl = "v = w / (w0 (t + 1))" if b == "periodic" else "v = w / (w0 L^2)"
         r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "P(v)", "xscale": "linear",
