@@ -12,7 +12,7 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -35,6 +35,9 @@ SCHEMA_VERSION = 5
 REALISATION_PROFILE_LIMIT = 4_000_000
 """Keep every realisation's window profile (for bootstrap errors of profile fits) up to this many
 numbers per point (32 MB); beyond it only sums are kept and fit errors assume independent sites."""
+REALISATION_PROFILE_DATASET_BYTES = 2**30
+"""...and only while the dataset's array of them, dense over the axes' product with the largest
+realisation count and layer of any point, stays within this (1 GiB); else no point keeps them."""
 
 
 def kernel_rate(lattice: str, q_dist: QDist, precision: str = "float64") -> float:
@@ -434,7 +437,41 @@ def plan_sweep(sweep: Sweep) -> Plan:
             cov_depth = covariance_depth(lat, full_schedule)
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth))
-    return Plan(sweep, plans, skipped)
+    plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
+    _check_dataset_fits(plan)
+    return plan
+
+
+def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointPlan]:
+    """:data:`REALISATION_PROFILE_DATASET_BYTES`: a sweep that zips small and large lattices, or
+    many realisations with large layers, keeps no per-realisation profiles at all."""
+    if not any(pp.keep_realisation_profiles for pp in plans):
+        return plans
+    ax = sweep.axes
+    slots = len(set(ax.lattice)) * len(set(ax.L)) * len({repr(b) for b in ax.boundary}) \
+        * len({repr(q) for q in ax.q_dist}) * len(set(ax.w0))
+    R = max(pp.realisations for pp in plans if pp.mc_scenes)
+    n = max(pp.point.build_lattice().n_sites for pp in plans)
+    if 8.0 * slots * R * 2 * n <= REALISATION_PROFILE_DATASET_BYTES:
+        return plans
+    return [replace(pp, keep_realisation_profiles=False) for pp in plans]
+
+
+def _check_dataset_fits(plan: Plan) -> None:
+    """Refuse, before any work, a sweep whose dataset could not be built in this machine's memory
+    (its arrays are dense over the axes' product: see :func:`pipeline.dataset.dense_bytes`)."""
+    from .dataset import dense_bytes, point_coords
+    from .spec import machine_memory_bytes
+
+    ram = machine_memory_bytes()
+    need = dense_bytes(plan)
+    if ram is not None and need > 0.5 * ram:
+        slots = math.prod(len(v) for v in point_coords(plan).values())
+        raise PlanError(
+            f"the dataset would need ~{need / 2**30:.1f} GiB (this machine has {ram / 2**30:.1f} GiB): its "
+            f"arrays are dense over the axes' product ({slots} slots for {len(plan.points)} points), "
+            f"sized by the largest realisation count, schedule and layer of any point; split the sweep "
+            f"(e.g. one file per lattice), or drop the scenes that keep per-realisation profiles (fig2_profile)")
 
 
 CONTINUUM_SECONDS = {"site_step": 7e-9, "mode_event": 2e-9, "site_event": 5e-8}

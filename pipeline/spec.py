@@ -142,8 +142,6 @@ class Axes(_Model):
         for L in v:
             if L < 3:
                 raise ValueError(f"L must be >= 3, got {L}")
-        if len(set(v)) != len(v):
-            raise ValueError(f"L values repeat: {v}")
         return v
 
     @field_validator("q_dist", mode="before")
@@ -292,27 +290,36 @@ class Sweep(_Model):
             if seen & set(group):
                 raise ValueError(f"axis in more than one zip group: {sorted(seen & set(group))}")
             seen |= set(group)
-        for lat in self.axes.lattice:
+            combos = list(zip(*(map(repr, getattr(self.axes, a)) for a in group)))
+            if len(set(combos)) != len(combos):
+                again = sorted({c for c in combos if combos.count(c) > 1})[0]
+                raise ValueError(f"zip group {group} repeats the combination ({', '.join(again)}): "
+                                 f"every point must differ")
+        for axis in ("L", "lattice", "boundary", "q_dist", "w0"):
+            values = list(map(repr, getattr(self.axes, axis)))
+            if axis not in seen and len(set(values)) != len(values):
+                raise ValueError(f"axes.{axis}: values repeat ({', '.join(values)}); a value may repeat "
+                                 f"only in a zip group, where it pairs with another axis")
+        if any(lat == "hcp" for lat in self.axes.lattice) and any(
+                isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
+            raise ValueError("axes.q_dist: the continuum model has no grid for lattice hcp (chain, "
+                             "chain3, box and disk have one); sweep hcp with q-distributions only")
+        ram = machine_memory_bytes()
+        for lat, L, b in self._lattice_size_boundary():
             d = LATTICE_SHAPE[lat][0]
-            if lat == "hcp" and any(isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
-                raise ValueError("axes.q_dist: the continuum model has no grid for lattice hcp (chain, "
-                                 "chain3, box and disk have one); sweep hcp with q-distributions only")
-            for b in self.axes.boundary:
-                if isinstance(b, list) and len(b) != d:
-                    raise ValueError(f"boundary {b} has {len(b)} entries but lattice {lat} has d = {d}")
-                if lat == "disk" and "periodic" in (b if isinstance(b, list) else [b]):
-                    raise ValueError("the disk silo has an absorbing wall only; sweep it separately "
-                                     "from periodic boundaries")
-            ram = machine_memory_bytes()
-            for L in self.axes.L:
-                sites = L**d if lat != "disk" else math.pi * L * L
-                need = sites * BYTES_PER_BEAD
-                if sites > MAX_SITES or (ram is not None and need > 0.8 * ram):
-                    have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
-                    raise ValueError(
-                        f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
-                        f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
-                        f"(limit {MAX_SITES} beads)")
+            if isinstance(b, list) and len(b) != d:
+                raise ValueError(f"boundary {b} has {len(b)} entries but lattice {lat} has d = {d}")
+            if lat == "disk" and "periodic" in (b if isinstance(b, list) else [b]):
+                raise ValueError("the disk silo has an absorbing wall only; sweep it separately "
+                                 "from periodic boundaries")
+            sites = L**d if lat != "disk" else math.pi * L * L
+            need = sites * BYTES_PER_BEAD
+            if sites > MAX_SITES or (ram is not None and need > 0.8 * ram):
+                have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
+                raise ValueError(
+                    f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
+                    f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
+                    f"(limit {MAX_SITES} beads)")
         known = registered_scenes()
         for scene in self.scenes:
             if scene not in known:
@@ -336,6 +343,23 @@ class Sweep(_Model):
             raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
                              f"split it into several sweeps")
         return self
+
+    def _lattice_size_boundary(self) -> list[tuple]:
+        """Every ``(lattice, L, boundary)`` combination the sweep's points take (a zip group pairs
+        its axes instead of crossing them)."""
+        axes = ("lattice", "L", "boundary")
+        cols = {a: [getattr(self.axes, a)[i] for i in range(len(getattr(self.axes, a)))] for a in axes}
+        combos = [{}]
+        done = set()
+        for a in axes:
+            if a in done:
+                continue
+            group = next((g for g in self.zip if a in g), [a])
+            members = [x for x in group if x in axes]
+            rows = list(zip(*(cols[x] for x in members)))
+            combos = [dict(c, **dict(zip(members, r))) for c in combos for r in rows]
+            done |= set(members)
+        return [(c["lattice"], c["L"], c["boundary"]) for c in combos]
 
     def targets(self) -> dict[str, dict[str, float]]:
         """``{scene: {quantity: target standard error}}`` of the scenes that set any."""

@@ -221,3 +221,37 @@ def test_the_covariance_march_covers_the_collapse_range_and_stops_soon_after():
     schedule = [0, 10, 1000, 4000, 5200, 6000, 19000]
     assert covariance_depth(lat, schedule) == 5200 and 5200 >= need > 4000
     assert covariance_depth(lat, [0, 10, 1000]) == 1000
+
+
+def test_a_dataset_too_large_for_the_machine_is_refused_before_any_work(monkeypatch):
+    """The dataset is dense over the axes' product: a plan whose arrays would take more than half
+    the machine's memory is refused at planning time, with the size and what to do, not after
+    its tasks ran (here with the machine's memory made small)."""
+    import pytest
+
+    from pipeline import spec
+    from pipeline.dataset import dense_bytes
+    from pipeline.errors import PlanError
+
+    s = parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}}))
+    need = dense_bytes(plan_sweep(s))
+    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(1.5 * need))
+    with pytest.raises(PlanError, match=r"the dataset would need ~.* GiB .* dense over the axes' product"):
+        plan_sweep(s)
+    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(2.5 * need))
+    plan_sweep(s)
+
+
+def test_per_realisation_profiles_are_dropped_when_their_dense_array_would_be_too_large(monkeypatch):
+    """Each point keeps its realisations' window profiles only while the dataset's array of them
+    (every slot of the axes' product, with the largest realisation count and layer) stays within
+    REALISATION_PROFILE_DATASET_BYTES; past it, no point keeps them, and the task identities say so."""
+    from pipeline import plan as plan_module
+
+    s = parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}}))
+    kept = plan_sweep(s)
+    assert all(pp.keep_realisation_profiles for pp in kept.points)
+    monkeypatch.setattr(plan_module, "REALISATION_PROFILE_DATASET_BYTES", 1000)
+    dropped = plan_sweep(s)
+    assert not any(pp.keep_realisation_profiles for pp in dropped.points)
+    assert {t.hash for t in kept.tasks}.isdisjoint({t.hash for t in dropped.tasks})

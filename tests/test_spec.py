@@ -49,6 +49,11 @@ def test_the_shipped_sweeps_are_valid():
     ({"seed": "abc"}, "seed"),
     ({"scenes": {}}, "scenes"),
     ({"zip": [["L", "w0"]]}, "different lengths"),
+    ({"axes__L": [8, 12, 8]}, "axes.L: values repeat"),
+    ({"axes__lattice": ["chain", "chain"], "axes__L": [8, 8], "zip": [["lattice", "L"]]},
+     "repeats the combination ('chain', 8)"),
+    ({"axes__lattice": ["chain", "box"], "axes__boundary": [["periodic", "absorbing"], "absorbing"],
+      "zip": [["lattice", "boundary"]]}, "has 2 entries but lattice chain has d = 1"),
     ({"axes__q_dist": [{"model": "continuum", "noise": "ou", "sigma": 1.0}]}, "t_c is required for ou"),
     ({"axes__q_dist": [{"model": "continuum", "noise": "white", "sigma": 1.0, "step": 0.5}]},
      "integrated exactly"),
@@ -108,3 +113,18 @@ def test_a_lattice_by_dimension_and_neighbours():
     for spec, name in (({"d": 2, "N": 3}, "hcp"), ({"d": 2, "N": 4}, "box"),
                        ({"d": 2, "N": 4, "geometry": "disk"}, "disk"), ({"d": 1, "N": 3}, "chain3")):
         assert parse_sweep(with_(axes__lattice=[spec], axes__boundary=["absorbing"])).axes.lattice == [name]
+
+
+def test_a_zip_group_may_repeat_a_value_paired_with_another():
+    """Families of different sizes in one sweep: lattice and L zipped, each L repeated across
+    lattices (and the realisations mapping has one count per L)."""
+    from pipeline.plan import expand_points
+
+    s = parse_sweep(with_(axes__lattice=["chain", "chain", "box"], axes__L=[8, 12, 8], axes__boundary=["absorbing"],
+                          zip=[["lattice", "L"]], realisations={8: 32, 12: 32}))
+    assert [(p.lattice, p.L) for p in expand_points(s)] == [("chain", 8), ("chain", 12), ("box", 8)]
+    # zipped with the boundary, a channel's two entries pair with the box only
+    s = parse_sweep(with_(axes__lattice=["chain", "box"], axes__L=[8, 8], zip=[["lattice", "L", "boundary"]],
+                          axes__boundary=["absorbing", ["periodic", "absorbing"]], realisations={8: 32, 12: 32}))
+    assert [(p.lattice, p.boundary) for p in expand_points(s)] == [("chain", ("absorbing",)),
+                                                                   ("box", ("periodic", "absorbing"))]

@@ -1,0 +1,50 @@
+# d = 2 settled beside d = 1: the paper's zeta = (4 - d)/2, W_s ~ L^2 and t_s ~ L^2 and the width
+# exponent, for every two-dimensional silo the pipeline has, uniform q, each family at the sizes
+# where its numbers decide:
+# - chain (d = 1), absorbing walls, L = 8 ... 96: the d = 1 row;
+# - the square box with walls on both axes, L = 8 ... 96 exact (its stationary state in the
+#   product eigenbasis), L = 128 by Monte Carlo (beyond the exact method's 12000 beads);
+# - the channel (box with one axis periodic), L = 8 ... 64 exact: zeta must not depend on the
+#   boundary;
+# - the cylindrical silo (disk, eq. b7), R = 8 ... 32 exact (general solve, ~3 minutes at R = 32),
+#   R = 40, 56 by Monte Carlo (beyond the general solve's 5000 beads);
+# - close-packed triangular layers (hcp, N = 3) in the rhombic silo, L = 8 ... 48 exact.
+# Every scene is `auto`: the planner takes the cheaper method at the realisations asked, and 4096
+# realisations at the exact method's sizes make it the exact one there (but for the smallest
+# sizes, where 4096 Monte Carlo realisations cost less and are precise); the Monte Carlo points
+# above carry their errors into their local exponents. zeta_vs_d reads the local exponents
+# between successive sizes of each family and their extrapolation in 1/L.
+# Cost on 2 cores: see the issue's note (python -m pipeline sweep sweeps/d2.yaml --dry-run).
+name: d2
+description: zeta, the width exponent, W_s and t_s in d = 2 (box, channel, disk, hcp) beside d = 1 (chain); exact wherever it applies, Monte Carlo above.
+seed: 17
+axes:
+  lattice: [chain, chain, chain, chain, chain, chain, chain, chain,
+            box, box, box, box, box, box, box, box, box,
+            box, box, box, box,
+            disk, disk, disk, disk, disk, disk, disk,
+            hcp, hcp, hcp, hcp, hcp, hcp]
+  L: [8, 12, 16, 24, 32, 48, 64, 96,
+      8, 12, 16, 24, 32, 48, 64, 96, 128,
+      8, 16, 32, 64,
+      8, 12, 16, 24, 32, 40, 56,
+      8, 12, 16, 24, 32, 48]
+  boundary: [absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing,
+             absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing,
+             [periodic, absorbing], [periodic, absorbing], [periodic, absorbing], [periodic, absorbing],
+             absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing,
+             absorbing, absorbing, absorbing, absorbing, absorbing, absorbing]
+  q_dist: [uniform]
+zip: [[lattice, L, boundary]]
+# Monte Carlo points: box L = 128 and disk R = 40, 56 (each L its own count)
+realisations: {8: 4096, 12: 4096, 16: 4096, 24: 4096, 32: 8192, 48: 4096, 64: 4096, 96: 4096,
+               128: 64, 40: 512, 56: 256}
+depths: {max: 4, unit: L2, points: 30}
+window: {start: auto, length: 1, unit: L2, points: 8}
+# No profile or P(v) scene: the dataset is a dense array over the zipped axes' product, and
+# per-realisation profiles of 16384-bead layers would not fit (the profiles of these silos are in
+# d2_box.yaml, d2_disk.yaml and hcp.yaml).
+scenes:
+  fig3_transient: {}
+  table_scaling: {}
+  zeta_vs_d: {}
