@@ -43,7 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--boundary", default="absorbing", choices=["periodic", "absorbing"])
     e.add_argument("--q-dist", default="uniform", help="uniform, fixed, singular, dirichlet(ALPHA)")
     e.add_argument("--d", type=int, default=1, choices=[1, 2])
-    e.add_argument("--N", type=int, default=None)
+    e.add_argument("--N", type=int, default=None, help="beads below each bead (d = 1: 2 or 3; d = 2: 4, box or disk, or 3, hcp)")
     e.add_argument("--geometry", default="box", choices=["box", "disk"])
     e.add_argument("--w0", type=float, default=1.0)
     g = e.add_mutually_exclusive_group()
