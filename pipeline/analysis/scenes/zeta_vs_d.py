@@ -114,15 +114,17 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
             summary.append((d, q, fit, exact_only))
             x = 1.0 / Lbar
             panels[q]["curves"].append(Curve(lab, x, a, None if exact_only else err, group=lab))
-            panels[q]["curves"].append(Curve(f"L -> infinity [{key[0]}]", np.array([0.0]), np.array([fit["a_inf"]]),
+            where = key[0] if key[1] == "absorbing" else f"{key[0]}, {key[1]}"  # the channel is a box too
+            panels[q]["curves"].append(Curve(f"L -> infinity [{where}]", np.array([0.0]), np.array([fit["a_inf"]]),
                                              None if exact_only else np.array([fit.err("a_inf")]), group=lab))
     if not summary:
         r.missing = "no family (lattice, boundary, q) with three or more sizes: no local exponents"
         return r
     for q, (qlab, _, asym) in QUANTITIES.items():
         ds_ = sorted({d for d, qq, _, _ in summary if qq == q})
+        x_max = max([float(np.max(c.x)) for c in panels[q]["curves"]] + [0.05])  # the data's range
         for d in ds_:
-            panels[q]["curves"].append(Curve(f"(L -> infinity law, d = {d}) {asym(d):g}", np.array([0.0, 0.3]),
+            panels[q]["curves"].append(Curve(f"(L -> infinity law, d = {d}) {asym(d):g}", np.array([0.0, x_max]),
                                              np.array([asym(d)] * 2), style="theory", group=f"law d = {d}"))
     r.panels = [p for p in panels.values() if p["curves"]]
     r.reading = ("Local exponents between successive sizes (rows 'local ...': Monte Carlo, compared with the "
