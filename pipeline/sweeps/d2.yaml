@@ -9,10 +9,9 @@
 # - the cylindrical silo (disk, eq. b7), R = 8 ... 32 exact (general solve, ~3 minutes at R = 32),
 #   R = 40, 56 by Monte Carlo (beyond the general solve's 5000 beads);
 # - close-packed triangular layers (hcp, N = 3) in the rhombic silo, L = 8 ... 48 exact.
-# Every scene is `auto`: the planner takes the cheaper method at the realisations asked, and 4096
-# realisations at the exact method's sizes make it the exact one there (but for the smallest
-# sizes, where 4096 Monte Carlo realisations cost less and are precise); the Monte Carlo points
-# above carry their errors into their local exponents. zeta_vs_d reads the local exponents
+# Every scene is `auto`: the planner takes the cheaper method at the realisations asked, and large
+# counts at the exact method's sizes make it the exact one there (they are never simulated); the
+# Monte Carlo points above carry their errors into their local exponents. zeta_vs_d reads the local exponents
 # between successive sizes of each family and their extrapolation in 1/L.
 # Cost on 2 cores: see the issue's note (python -m pipeline sweep sweeps/d2.yaml --dry-run).
 name: d2
@@ -37,7 +36,7 @@ axes:
   q_dist: [uniform]
 zip: [[lattice, L, boundary]]
 # Monte Carlo points: box L = 128 and disk R = 40, 56 (each L its own count)
-realisations: {8: 4096, 12: 4096, 16: 4096, 24: 4096, 32: 8192, 48: 4096, 64: 4096, 96: 4096,
+realisations: {8: 65536, 12: 65536, 16: 4096, 24: 4096, 32: 8192, 48: 4096, 64: 4096, 96: 4096,
                128: 64, 40: 512, 56: 256}
 depths: {max: 4, unit: L2, points: 30}
 window: {start: auto, length: 1, unit: L2, points: 8}
