@@ -17,10 +17,9 @@ then ``p.mean_weight`` against ``p.depth`` (``dropna("depth_index")``).
 
 from __future__ import annotations
 
-import math
-
 import dataclasses
 import json
+import math
 
 from pathlib import Path
 import numpy as np
@@ -99,20 +98,24 @@ def _geometry(arr, ix, lat, pp: PointPlan) -> None:
         arr("window_stop")[ix] = pp.window[1]
 
 
+def slots(plan: Plan) -> int:
+    """Slots of the dataset's point dimensions: the product of the axes' distinct values (a zip
+    group's included), every variable being dense over them."""
+    return math.prod(len(v) for v in point_coords(plan).values())
+
+
 def dense_bytes(plan: Plan) -> float:
     """Bytes of the largest arrays :func:`build_dataset` will allocate for ``plan`` (estimated
-    from the plan alone): every variable is dense over the product of the axes' values, a zip
-    group's product included, with the largest realisation count, schedule and layer of any point
-    (per-realisation depth records and, where kept, per-realisation profiles dominate)."""
-    coords = point_coords(plan)
-    slots = math.prod(len(v) for v in coords.values())
+    from the plan alone): every variable is dense over the :func:`slots`, with the largest
+    realisation count, schedule and layer of any point (per-realisation depth records and, where
+    kept, per-realisation profiles dominate)."""
     mc = [pp for pp in plan.points if pp.mc_scenes]
     n_real = max([pp.realisations for pp in mc] + [1])
     n_depth = max([len(pp.schedule) + len(pp.observables.depths) for pp in plan.points] + [1])
     n_site = max([pp.point.build_lattice().n_sites for pp in plan.points] + [1])
     keep = any(pp.keep_realisation_profiles for pp in mc)
     per_slot = n_real * (2 * n_depth + 2 + (2 * n_site if keep else 0)) + 24 * n_site + 16 * n_depth
-    return 8.0 * slots * per_slot
+    return 8.0 * slots(plan) * per_slot
 
 
 def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,

@@ -9,7 +9,6 @@ never simulated for its own sake, and no histogram is made unless a distribution
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 from dataclasses import dataclass, field, replace
@@ -226,19 +225,9 @@ def _jsonable(x):
 
 
 def expand_points(sweep: Sweep) -> list[Point]:
-    """Cartesian product of the axes, with ``zip`` groups varying together."""
-    ax = sweep.axes
-    names = ["lattice", "L", "boundary", "q_dist", "w0"]
-    groups: list[list[str]] = [list(g) for g in sweep.zip]
-    grouped = {a for g in groups for a in g}
-    groups += [[a] for a in names if a not in grouped]
-    factors = []
-    for g in groups:
-        lists = [getattr(ax, a) for a in g]
-        factors.append([dict(zip(g, vals)) for vals in zip(*lists)])
+    """Cartesian product of the axes, with ``zip`` groups varying together (:meth:`Sweep.combinations`)."""
     points = []
-    for combo in itertools.product(*factors):
-        v = {k: val for part in combo for k, val in part.items()}
+    for v in sweep.combinations():
         b = v["boundary"]
         boundary = (b,) if isinstance(b, str) else tuple(b)
         points.append(Point(v["lattice"], int(v["L"]), boundary, q_dist_of(v["q_dist"]), float(v["w0"])))
@@ -445,14 +434,13 @@ def plan_sweep(sweep: Sweep) -> Plan:
 def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointPlan]:
     """:data:`REALISATION_PROFILE_DATASET_BYTES`: a sweep that zips small and large lattices, or
     many realisations with large layers, keeps no per-realisation profiles at all."""
+    from .dataset import slots
+
     if not any(pp.keep_realisation_profiles for pp in plans):
         return plans
-    ax = sweep.axes
-    slots = len(set(ax.lattice)) * len(set(ax.L)) * len({repr(b) for b in ax.boundary}) \
-        * len({repr(q) for q in ax.q_dist}) * len(set(ax.w0))
     R = max(pp.realisations for pp in plans if pp.mc_scenes)
     n = max(pp.point.build_lattice().n_sites for pp in plans)
-    if 8.0 * slots * R * 2 * n <= REALISATION_PROFILE_DATASET_BYTES:
+    if 8.0 * slots(Plan(sweep, plans)) * R * 2 * n <= REALISATION_PROFILE_DATASET_BYTES:
         return plans
     return [replace(pp, keep_realisation_profiles=False) for pp in plans]
 
@@ -460,16 +448,15 @@ def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointP
 def _check_dataset_fits(plan: Plan) -> None:
     """Refuse, before any work, a sweep whose dataset could not be built in this machine's memory
     (its arrays are dense over the axes' product: see :func:`pipeline.dataset.dense_bytes`)."""
-    from .dataset import dense_bytes, point_coords
+    from .dataset import dense_bytes, slots
     from .spec import machine_memory_bytes
 
     ram = machine_memory_bytes()
     need = dense_bytes(plan)
     if ram is not None and need > 0.5 * ram:
-        slots = math.prod(len(v) for v in point_coords(plan).values())
         raise PlanError(
             f"the dataset would need ~{need / 2**30:.1f} GiB (this machine has {ram / 2**30:.1f} GiB): its "
-            f"arrays are dense over the axes' product ({slots} slots for {len(plan.points)} points), "
+            f"arrays are dense over the axes' product ({slots(plan)} slots for {len(plan.points)} points), "
             f"sized by the largest realisation count, schedule and layer of any point; split the sweep "
             f"(e.g. one file per lattice), or drop the scenes that keep per-realisation profiles (fig2_profile)")
 

@@ -10,6 +10,7 @@ weights in units of the grain weight ``w0``.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from pathlib import Path
@@ -305,7 +306,12 @@ class Sweep(_Model):
             raise ValueError("axes.q_dist: the continuum model has no grid for lattice hcp (chain, "
                              "chain3, box and disk have one); sweep hcp with q-distributions only")
         ram = machine_memory_bytes()
-        for lat, L, b in self._lattice_size_boundary():
+        seen_geometry = set()
+        for c in self.combinations():
+            lat, L, b = c["lattice"], c["L"], c["boundary"]
+            if (lat, L, repr(b)) in seen_geometry:
+                continue
+            seen_geometry.add((lat, L, repr(b)))
             d = LATTICE_SHAPE[lat][0]
             if isinstance(b, list) and len(b) != d:
                 raise ValueError(f"boundary {b} has {len(b)} entries but lattice {lat} has d = {d}")
@@ -344,22 +350,16 @@ class Sweep(_Model):
                              f"split it into several sweeps")
         return self
 
-    def _lattice_size_boundary(self) -> list[tuple]:
-        """Every ``(lattice, L, boundary)`` combination the sweep's points take (a zip group pairs
-        its axes instead of crossing them)."""
-        axes = ("lattice", "L", "boundary")
-        cols = {a: [getattr(self.axes, a)[i] for i in range(len(getattr(self.axes, a)))] for a in axes}
-        combos = [{}]
-        done = set()
-        for a in axes:
-            if a in done:
-                continue
-            group = next((g for g in self.zip if a in g), [a])
-            members = [x for x in group if x in axes]
-            rows = list(zip(*(cols[x] for x in members)))
-            combos = [dict(c, **dict(zip(members, r))) for c in combos for r in rows]
-            done |= set(members)
-        return [(c["lattice"], c["L"], c["boundary"]) for c in combos]
+    def combinations(self) -> list[dict]:
+        """The axis values of every parameter point, ``{axis: value}``: the cartesian product of
+        the axes, each ``zip`` group varying together (zip groups first, then the other axes in
+        the order of :class:`Axes`)."""
+        names = list(Axes.model_fields)
+        groups: list[list[str]] = [list(g) for g in self.zip]
+        grouped = {a for g in groups for a in g}
+        groups += [[a] for a in names if a not in grouped]
+        factors = [[dict(zip(g, vals)) for vals in zip(*(getattr(self.axes, a) for a in g))] for g in groups]
+        return [{k: v for part in combo for k, v in part.items()} for combo in itertools.product(*factors)]
 
     def targets(self) -> dict[str, dict[str, float]]:
         """``{scene: {quantity: target standard error}}`` of the scenes that set any."""
