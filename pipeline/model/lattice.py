@@ -121,7 +121,7 @@ class Lattice:
 
         ``tau = 1 / (Gamma k_1^2)``: ``k_1 = pi / span`` per absorbing axis (so ``8 L^2 / pi^2``
         for ``chain``), ``j_01 / R`` for the disk (``j_01`` the first zero of ``J_0``);
-        ``k_1^2 = kappa / L_w^2`` in the rhombus of ``hcp`` (:data:`RHOMBUS_EIGENVALUE`), ``pi / h``
+        ``k_1^2 = kappa / L_w^2`` in the rhombus of ``hcp`` (:data:`RHOMBUS_EIGENVALUE`), ``k_1 = pi / h``
         across its strip (one axis periodic: walls ``h = L_w sqrt(3)/2`` apart).
         Periodic lattices never become stationary: ``inf``.
         """

@@ -6,7 +6,6 @@ method gives it, its target quantities) and its analysis."""
 from __future__ import annotations
 
 import math
-
 import re
 
 import numpy as np
