@@ -296,7 +296,7 @@ class Sweep(_Model):
                 again = sorted({c for c in combos if combos.count(c) > 1})[0]
                 raise ValueError(f"zip group {group} repeats the combination ({', '.join(again)}): "
                                  f"every point must differ")
-        for axis in ("L", "lattice", "boundary", "q_dist", "w0"):
+        for axis in Axes.model_fields:
             values = list(map(repr, getattr(self.axes, axis)))
             if axis not in seen and len(set(values)) != len(values):
                 raise ValueError(f"axes.{axis}: values repeat ({', '.join(values)}); a value may repeat "
@@ -305,6 +305,11 @@ class Sweep(_Model):
                 isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
             raise ValueError("axes.q_dist: the continuum model has no grid for lattice hcp (chain, "
                              "chain3, box and disk have one); sweep hcp with q-distributions only")
+        # before the checks below walk every point
+        n_points = self.n_points()
+        if n_points > MAX_POINTS:
+            raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
+                             f"split it into several sweeps")
         ram = machine_memory_bytes()
         seen_geometry = set()
         for c in self.combinations():
@@ -344,10 +349,6 @@ class Sweep(_Model):
                                  f"statistical error)")
         if self.budget is not None and not self.targets():
             raise ValueError("budget is given but no scene has targets")
-        n_points = self.n_points()
-        if n_points > MAX_POINTS:
-            raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
-                             f"split it into several sweeps")
         return self
 
     def combinations(self) -> list[dict]:
