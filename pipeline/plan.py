@@ -428,6 +428,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     _check_dataset_fits(plan)
+    _check_exact_fits(plan)
     return plan
 
 
@@ -459,6 +460,25 @@ def _check_dataset_fits(plan: Plan) -> None:
             f"arrays are dense over the axes' product ({slots(plan)} slots for {len(plan.points)} points), "
             f"sized by the largest realisation count, schedule and layer of any point; split the sweep "
             f"(e.g. one file per lattice), or drop the scenes that keep per-realisation profiles (fig2_profile)")
+
+
+def _check_exact_fits(plan: Plan) -> None:
+    """Refuse, before any work, a point whose exact stationary solve would not fit in 80 % of this
+    machine's memory (:func:`pipeline.model.exact.stationary_estimate`), with the estimate."""
+    from .model.exact import stationary_estimate
+    from .spec import machine_memory_bytes
+
+    ram = machine_memory_bytes()
+    if ram is None:
+        return
+    for pp in plan.points:
+        if "stationary" in pp.exact_needs | pp.reference_needs:
+            seconds, need = stationary_estimate(pp.point.build_lattice())
+            if need > 0.8 * ram:
+                p = pp.point
+                raise PlanError(f"L: the exact stationary solve of {p.lattice} L = {p.L} {p.boundary_label} would "
+                                f"need ~{need / 2**30:.1f} GiB and ~{seconds / 60:.2g} min (this machine has "
+                                f"{ram / 2**30:.1f} GiB); drop that size or give its scenes method: monte_carlo")
 
 
 CONTINUUM_SECONDS = {"site_step": 7e-9, "mode_event": 2e-9, "site_event": 5e-8}

@@ -89,6 +89,8 @@ def test_exact_quick_times_the_march_both_ways_and_the_stationary_solves(tmp_pat
         assert r["max_relative_difference"] < 1e-13 and r["general_ms_per_layer"] > 0 and r["shift_ms_per_layer"] > 0
     assert {r["lattice"] for r in res["stationary"]} == {"box", "disk"}
     assert all(r["seconds"] > 0 and r["estimated_seconds"] > 0 for r in res["stationary"])
+    # the structured solves (box: product eigenbasis; disk: D4-adapted basis) against the general one
+    assert all(r["max_relative_difference"] < 1e-12 and r["general_seconds"] > 0 for r in res["stationary"])
     assert "Exact method" in (tmp_path / "page" / "index.html").read_text()
 
 

@@ -255,3 +255,24 @@ def test_per_realisation_profiles_are_dropped_when_their_dense_array_would_be_to
     dropped = plan_sweep(s)
     assert not any(pp.keep_realisation_profiles for pp in dropped.points)
     assert {t.hash for t in kept.tasks}.isdisjoint({t.hash for t in dropped.tasks})
+
+
+def test_an_exact_stationary_solve_too_large_for_the_machine_is_refused_with_its_estimate(monkeypatch):
+    """The disk's stationary solve (its D4-adapted basis, up to MAX_SYMMETRIC_SITES beads) is priced
+    in memory before any work: a point whose estimate exceeds 80 % of the machine is refused with
+    the estimate and what to do (here with the machine's memory made small)."""
+    import pytest
+
+    from pipeline import spec
+    from pipeline.errors import PlanError
+    from pipeline.model.exact import stationary_estimate
+    from pipeline.model.lattice import make_lattice
+
+    s = parse_sweep(with_(axes__lattice=["disk"], axes__L=[24], axes__boundary=["absorbing"],
+                          scenes={"table_scaling": {"method": "exact"}}))
+    need = stationary_estimate(make_lattice("disk", 24, "absorbing"))[1]
+    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(need))
+    with pytest.raises(PlanError, match=r"^L: the exact stationary solve of disk L = 24 .* would need ~.* GiB"):
+        plan_sweep(s)
+    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(1.3 * need))
+    assert "stationary" in plan_sweep(s).points[0].exact_needs

@@ -4,7 +4,9 @@
   against the general sparse layer step it replaced for them (``exact._Layers.step``), per layer,
   the least CPU time of three alternating repeats, and the largest difference of their covariances.
 - The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and
-  the disk (general), seconds beside the estimate the planner and ``exact --stationary`` use.
+  the disk (D4-adapted basis), wall seconds beside the estimate the planner and ``exact
+  --stationary`` use, and, up to the general solve's reach at moderate cost, the general solve of
+  the same lattice in the same run (its seconds, the speed-up, the largest difference).
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from __future__ import annotations
 import time
 
 MARCH_SIZES = (100, 200, 300, 400)
-STATIONARY_SIZES = {"box": (32, 48, 64), "disk": (12, 16)}
+STATIONARY_SIZES = {"box": (32, 48, 64, 96), "disk": (16, 24, 32, 48, 64)}
+GENERAL_UP_TO = 2000
+"""Beads per layer up to which the general solve is timed beside the structured one."""
 
 
 def bench_march(quick: bool = False, log=print) -> list[dict]:
@@ -57,22 +61,36 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
 
 
 def bench_stationary(quick: bool = False, log=print) -> list[dict]:
+    import numpy as np
+
     from ..model import QDist, make_lattice
     from ..model import exact
 
-    sizes = {"box": (16, 24), "disk": (8,)} if quick else STATIONARY_SIZES
+    sizes = {"box": (16, 24), "disk": (8, 12)} if quick else STATIONARY_SIZES
     rows = []
     for name, Ls in sizes.items():
         for L in Ls:
             lat = make_lattice(name, L, "absorbing")
             t0 = time.perf_counter()
-            exact.stationary(lat, QDist("uniform"), 1.0)
+            fast = exact.stationary(lat, QDist("uniform"), 1.0)
             seconds = time.perf_counter() - t0
             est_s, est_bytes = exact.stationary_estimate(lat)
-            rows.append({"lattice": name, "L": L, "beads": lat.n_sites, "seconds": seconds,
-                         "estimated_seconds": est_s, "estimated_bytes": est_bytes})
+            row = {"lattice": name, "L": L, "beads": lat.n_sites, "seconds": seconds,
+                   "estimated_seconds": est_s, "estimated_bytes": est_bytes}
+            text = ""
+            if lat.n_sites <= GENERAL_UP_TO:
+                t0 = time.perf_counter()
+                general = exact.stationary(lat, QDist("uniform"), 1.0, structure=False)
+                row["general_seconds"] = time.perf_counter() - t0
+                row["speedup"] = row["general_seconds"] / seconds
+                row["max_relative_difference"] = max(
+                    float(np.abs(a.cov - b.cov).max() / np.abs(b.cov).max()) for a, b in zip(fast, general))
+                text = (f"; general solve {row['general_seconds']:.2f} s ({row['speedup']:.1f}x), "
+                        f"difference {row['max_relative_difference']:.1e}")
+            del fast
+            rows.append(row)
             log(f"stationary {name} L={L} ({lat.n_sites} beads): {seconds:.2f} s (estimate {est_s:.2f} s, "
-                f"{est_bytes / 2**30:.2f} GiB)")
+                f"{est_bytes / 2**30:.2f} GiB){text}")
     return rows
 
 

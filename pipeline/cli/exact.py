@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ExitStatus
 from ..inputs import InputError, positive_float, positive_int, writable_file
 from ..model import make_lattice, parse_q_dist
-from ..model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, max_sites, stationary, transient
+from ..model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES, max_sites, stationary, transient
 from ..spec import LatticeSpec
 from ..store import atomic_path
 
@@ -61,8 +61,10 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
     if lat.n_sites > limit:
         raise InputError(f"--L {L}: {name} has {lat.n_sites} beads per layer; the exact method stores an "
                          f"n x n covariance and stops at {limit} beads"
-                         + (f" (the box's stationary state: {MAX_SEPARABLE_SITES})"
-                            if limit == MAX_EXACT_SITES and name == "box" else ""))
+                         + (f" (its stationary state, --stationary: {MAX_SEPARABLE_SITES})"
+                            if limit == MAX_EXACT_SITES and name == "box" else
+                            f" (its stationary state, --stationary: {MAX_SYMMETRIC_SITES})"
+                            if limit == MAX_EXACT_SITES and name == "disk" else ""))
     try:
         q = parse_q_dist(q_dist)
     except ValueError as e:

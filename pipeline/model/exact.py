@@ -30,7 +30,10 @@ them converges in tens of iterations), ``K`` following from them in that eigenba
 avoids marching ~20 L^2 layers and the ``1e-16 L^2`` stall of time stepping near the fixed point.
 
 Memory: ``K`` is ``n x n`` (``n`` beads per layer): every lattice and boundary in d = 1, and in
-d = 2 up to ``n ~ 5000`` beads (L ~ 70; ``K`` then takes 200 MB).
+d = 2 up to ``n ~ 5000`` beads (L ~ 70; ``K`` then takes 200 MB).  The stationary state reaches
+further where the lattice has structure: the box's mean maps are Kronecker products of two chain
+maps (its product eigenbasis, :data:`MAX_SEPARABLE_SITES`), the disk has the square's eight
+symmetries (its adapted basis, :mod:`.symmetry`, :data:`MAX_SYMMETRIC_SITES`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from scipy.sparse import linalg as spla
 from . import _numba_env  # noqa: F401
 from numba import njit
 
+from . import symmetry
 from .lattice import Lattice
 from .qdist import QDist
 
@@ -53,6 +57,10 @@ MAX_EXACT_SITES = 5000
 MARCH_COST = {"shift": 3.5e-10, "general": 5e-9, "general_layer": 2e-5}
 """CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
 MAX_SEPARABLE_SITES = 12000
+MAX_SYMMETRIC_SITES = 16000
+"""Beads per layer up to which the stationary state of a D4-symmetric lattice (the disk, R <= 71)
+is solved in its symmetry-adapted basis (:func:`_stationary_symmetric`): ``O(n^3 / 50)`` work, two
+``n x n`` covariances at the end (R = 64: 1.3 GB each)."""
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
 maps are Kronecker products of two chain maps) is solved in its product eigenbasis
 (:func:`stationary`): ``O(n^2.5)`` work and a few ``n x n`` arrays (L = 96: 0.7 GB each)."""
@@ -508,18 +516,23 @@ def mean_transient(lattice: Lattice, w0: float, depths) -> list[tuple[int, np.nd
     return out
 
 
-def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) -> list[Moments]:
+def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
+               structure: bool = True) -> list[Moments]:
     """The stationary state with absorbing walls: one :class:`Moments` per layer parity.
 
     Direct solves (see the module doc); ``depth`` is the parity and ``absorbed`` the mean load
-    absorbed per layer of that parity.
+    absorbed per layer of that parity.  ``structure=False`` takes the general solve even where
+    the box's product eigenbasis or the disk's symmetries apply (benchmarks compare with it).
     """
     if not lattice.absorbing:
         raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
-    factors = separable_factors(lattice)
-    layers = _Layers(lattice, q_dist, MAX_SEPARABLE_SITES if factors else MAX_EXACT_SITES)
+    factors = separable_factors(lattice) if structure else None
+    perms = _d4_permutations(lattice.name, lattice.L, tuple(lattice.boundary)) if structure and not factors else None
+    layers = _Layers(lattice, q_dist, max_sites(lattice, True) if structure else MAX_EXACT_SITES)
     if factors:
         return _stationary_separable(layers, factors, w0, rtol)
+    if perms is not None:
+        return _stationary_symmetric(layers, perms, w0, rtol)
     P = lattice.n_parity
     A = layers.A
     n0 = layers.n[0]
@@ -566,6 +579,70 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13) 
     return _cycle_moments(means, cycle(v, True)[0], layers, w0)
 
 
+def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> list[Moments]:
+    """:func:`stationary` for a D4-symmetric lattice (the disk): the same cycle and GMRES on the
+    diagonals, in the symmetry-adapted basis (:mod:`.symmetry`), where every map of the cycle is
+    five dense blocks of about ``n/8 .. n/4`` beads; the unknowns are the diagonals on one bead
+    per orbit (the stationary state is D4-invariant).  ``O(n^3 / 50)`` work, the full ``K`` only at
+    the end."""
+    A, P = layers.A, len(layers.n)
+    U = [symmetry.adapted_basis(perms[p]) for p in range(P)]
+    Ab = [{b: symmetry.block(U[(p + 1) % P], A[p], U[p], b) for b in symmetry.BLOCKS} for p in range(P)]
+    eig, H = {}, {}
+    for b in symmetry.BLOCKS:
+        Bb = np.eye(Ab[0][b].shape[1])
+        for p in range(P):
+            Bb = Ab[p][b] @ Bb
+        lam, V = np.linalg.eigh(0.5 * (Bb + Bb.T))
+        eig[b], H[b] = (lam, V), 1.0 / (1.0 - np.outer(lam, lam))
+    # the means are invariant: the A1 block alone
+    c = np.zeros(layers.n[0])
+    for p in range(P):
+        c = w0 + A[p] @ c
+    lam, V = eig["A1"]
+    C = U[0].columns["A1"]
+    means = [C @ (V @ ((V.T @ (C.T @ c)) / (1.0 - lam)))]
+    for p in range(P - 1):
+        means.append(w0 + A[p] @ means[-1])
+    reps = [u.representative for u in U]
+    sizes = [r.size for r in reps]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+
+    def noise_blocks(p: int, v: np.ndarray) -> dict[str, np.ndarray]:
+        src, ta, tb, wt = layers.pairs[p]
+        n_dst = layers.n[(p + 1) % P]
+        S = sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
+        return {b: symmetry.block(U[(p + 1) % P], S, U[(p + 1) % P], b) for b in symmetry.BLOCKS}
+
+    def cycle(v: np.ndarray, with_source: bool) -> tuple[list[dict], np.ndarray]:
+        vs = [v[offsets[p]:offsets[p + 1]][U[p].orbit] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
+        S = [noise_blocks(p, vs[p]) for p in range(P)]
+        Ks = [{}]
+        for b in symmetry.BLOCKS:
+            R = np.zeros_like(H[b])
+            for p in range(P):
+                X = S[p][b]
+                for q in range(p + 1, P):
+                    X = Ab[q][b] @ X @ Ab[q][b].T
+                R += X
+            lam, V = eig[b]
+            K0 = V @ ((V.T @ R @ V) * H[b]) @ V.T
+            Ks[0][b] = 0.5 * (K0 + K0.T)
+        for p in range(P - 1):
+            Ks.append({b: Ab[p][b] @ Ks[p][b] @ Ab[p][b].T + S[p][b] for b in symmetry.BLOCKS})
+        diags = [symmetry.diagonal(U[p], Ks[p])[reps[p]] for p in range(P)]
+        return Ks, np.concatenate(diags)
+
+    v = _solve_diagonals(cycle, offsets[-1], rtol)
+    blocks = cycle(v, True)[0]
+    covariances = []
+    for p in range(P):
+        K = symmetry.assemble(U[p], blocks[p])
+        covariances.append(0.5 * (K + K.T))
+        blocks[p] = None
+    return _cycle_moments(means, covariances, layers, w0)
+
+
 def _solve_diagonals(cycle, n: int, rtol: float) -> np.ndarray:
     """The stationary diagonals ``v = diag(cycle(v))`` (``n`` unknowns), by GMRES."""
     _, rhs = cycle(np.zeros(n), True)
@@ -588,14 +665,17 @@ def _cycle_moments(means, covariances, layers: "_Layers", w0: float) -> list[Mom
     return res
 
 
-STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (2.5e-8, 2.5, 9.0)}
-"""Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (2
-cores; separable box measured at L = 48, 64, 96: 8.0, 25, 126 s and 0.47, 1.25, 5.8 GiB)."""
+STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 7.5), "symmetric": (5.8e-10, 2.8, 4.6)}
+"""Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (wall,
+2 cores).  Separable (the box), measured at L = 48, 64, 96: 3.1, 12.0, 66.6 s and 0.38, 0.93, 4.8
+GB; symmetric (the disk), at R = 32, 48, 64: 6.2, 40, 185 s and 0.69, 1.9, 5.2 GB."""
 
 
 def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
     """``(seconds, bytes)`` a :func:`stationary` solve of ``lattice`` is expected to take."""
-    a, k, b = STATIONARY_COST["separable" if separable_factors(lattice) is not None else "general"]
+    kind = ("separable" if separable_factors(lattice) is not None else
+            "symmetric" if d4_symmetric(lattice) else "general")
+    a, k, b = STATIONARY_COST[kind]
     n = float(lattice.n_sites)
     return a * n**k, b * n * n * 8.0
 
@@ -603,10 +683,25 @@ def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
 def max_sites(lattice: Lattice, no_march: bool) -> int:
     """Beads per layer up to which the exact method takes this lattice.  Without the covariance
     march (``no_march``: the stationary state and the means, which march only ``m``), a separable
-    lattice reaches :data:`MAX_SEPARABLE_SITES`; everything else stops at :data:`MAX_EXACT_SITES`."""
+    lattice reaches :data:`MAX_SEPARABLE_SITES` and a D4-symmetric one :data:`MAX_SYMMETRIC_SITES`;
+    everything else stops at :data:`MAX_EXACT_SITES`."""
     if no_march and separable_factors(lattice) is not None:
         return MAX_SEPARABLE_SITES
+    if no_march and d4_symmetric(lattice):
+        return MAX_SYMMETRIC_SITES
     return MAX_EXACT_SITES
+
+
+def d4_symmetric(lattice: Lattice) -> bool:
+    """Whether the stationary solve runs in the D4-adapted basis (:mod:`.symmetry`: the disk)."""
+    return _d4_permutations(lattice.name, lattice.L, tuple(lattice.boundary)) is not None
+
+
+@lru_cache(maxsize=16)  # the planner asks once per scene and point; the lattice is rebuilt from the same key
+def _d4_permutations(name: str, L: int, boundary: tuple[str, ...]):
+    from .lattice import make_lattice
+
+    return symmetry.d4_permutations(make_lattice(name, L, boundary))
 
 
 def separable_factors(lattice: Lattice) -> list[tuple[np.ndarray, np.ndarray]] | None:
@@ -672,23 +767,34 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
     sizes = [layers.n[p] for p in range(P)]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
 
+    M = np.kron(Vx, Vy)  # the eigenbasis itself: the iterations multiply sparse maps into it
+
+    def noise(p: int, v: np.ndarray) -> sparse.csr_matrix:
+        src, ta, tb, wt = layers.pairs[p]
+        n_dst = layers.n[(p + 1) % P]
+        return sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
+
     def cycle(v: np.ndarray, with_source: bool, final: bool = False) -> tuple[list[np.ndarray], np.ndarray]:
-        """As in :func:`stationary`; the covariances are symmetrised only for the ``final`` call
-        (the iterations read the diagonals)."""
+        """As in :func:`stationary`, with ``K_0 = M Y M^T``, ``Y = (M^T R M) * H``: the noise ``R``
+        and its propagation stay sparse (``M^T R M`` is one Kronecker product after the sparse
+        ``R M``), and the iterations read only ``diag K_0 = rowdot(M Y, M)`` and ``diag K_1 =
+        rowdot(A_0 M Y, A_0 M) + diag S_0`` (``O(n^2)`` beyond the one product ``M Y``).  The
+        ``final`` call makes ``K_0`` and ``K_1`` themselves, symmetrised."""
         vs = [v[offsets[p]:offsets[p + 1]] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
-        S0 = layers.noise(0, vs[0])
-        R = layers.noise(1, vs[1])
-        R += A[1] @ (A[1] @ S0).T
-        X = _to_basis(R, Vx, Vy)
-        X *= H
-        K0 = _to_basis(X, Vx.T, Vy.T)
-        del R, X
-        if final:
-            K0 = 0.5 * (K0 + K0.T)
+        S0 = noise(0, vs[0])
+        R = noise(1, vs[1]) + A[1] @ S0 @ A[1].T
+        Y = _left_kron(R @ M, Vx, Vy)
+        Y *= H
+        if not final:
+            Z = _left_kron(Y, Vx.T, Vy.T)
+            d0 = np.einsum("ij,ij->i", Z, M)
+            d1 = np.einsum("ij,ij->i", A[0] @ Z, A[0] @ M) + S0.diagonal()
+            return [], np.concatenate([d0, d1])
+        K0 = _to_basis(Y, Vx.T, Vy.T)
+        K0 = 0.5 * (K0 + K0.T)
         K1 = A[0] @ (A[0] @ K0).T
-        if final:
-            K1 = 0.5 * (K1 + K1.T)
-        K1 += S0
+        K1 = 0.5 * (K1 + K1.T)
+        K1 += S0.toarray()
         return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
 
     v = _solve_diagonals(cycle, offsets[-1], rtol)

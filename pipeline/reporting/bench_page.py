@@ -91,11 +91,20 @@ def write_bench_page(result: dict, out: Path) -> Path:
                             [[r["L"], r["layers"], f"{r['general_ms_per_layer']:.4f}", f"{r['shift_ms_per_layer']:.4f}",
                               f"{r['speedup']:.2f}", _g(r["max_relative_difference"]),
                               f"{r['planner_ms_per_layer']:.4f}"] for r in ex["march"]]))
-        parts.append("<p class='note'>stationary solves (uniform q), seconds beside the estimate used to "
-                     "refuse a solve beyond the machine.</p>")
-        parts.append(_table(["lattice", "L", "beads", "seconds", "estimated s", "estimated GiB"],
+        parts.append("<p class='note'>stationary solves (uniform q), wall seconds beside the estimate used to "
+                     "refuse a solve beyond the machine; the box in its product eigenbasis, the disk in its "
+                     "D4-adapted basis, and where it is cheap the general solve of the same lattice in the same "
+                     "run.</p>")
+
+        def general(r, key, fmt):
+            return fmt(r[key]) if key in r else ""
+
+        parts.append(_table(["lattice", "L", "beads", "seconds", "estimated s", "estimated GiB", "general s",
+                             "speed-up", "max rel. diff."],
                             [[r["lattice"], r["L"], r["beads"], f"{r['seconds']:.2f}", f"{r['estimated_seconds']:.2f}",
-                              f"{r['estimated_bytes'] / 2**30:.2f}"] for r in ex["stationary"]]))
+                              f"{r['estimated_bytes'] / 2**30:.2f}", general(r, "general_seconds", "{:.2f}".format),
+                              general(r, "speedup", "{:.1f}".format), general(r, "max_relative_difference", _g)]
+                             for r in ex["stationary"]]))
     if result.get("paper"):
         pa = result["paper"]
 

@@ -6,12 +6,12 @@
 #   product eigenbasis), L = 128 by Monte Carlo (beyond the exact method's 12000 beads);
 # - the channel (box with one axis periodic), L = 8 ... 64 exact: zeta must not depend on the
 #   boundary;
-# - the cylindrical silo (disk, eq. b7), R = 8 ... 32 exact (general solve, ~3 minutes at R = 32),
-#   R = 40, 56 by Monte Carlo (beyond the general solve's 5000 beads);
+# - the cylindrical silo (disk, eq. b7), R = 8 ... 64 exact (its stationary state in the basis of
+#   the square's eight symmetries: R = 48 in ~40 s, R = 64 in ~3 minutes and 5 GB);
 # - close-packed triangular layers (hcp, N = 3) in the rhombic silo, L = 8 ... 48 exact.
 # Every scene is `auto`: the planner takes the cheaper method at the realisations asked, and large
 # counts at the exact method's sizes make it the exact one there (they are never simulated); the
-# Monte Carlo points above carry their errors into their local exponents. zeta_vs_d reads the local exponents
+# Monte Carlo point above carries its errors into its local exponents. zeta_vs_d reads the local exponents
 # between successive sizes of each family and their extrapolation in 1/L.
 # Cost on 2 cores: see the issue's note (python -m pipeline sweep sweeps/d2.yaml --dry-run).
 name: d2
@@ -26,7 +26,7 @@ axes:
   L: [8, 12, 16, 24, 32, 48, 64, 96,
       8, 12, 16, 24, 32, 48, 64, 96, 128,
       8, 16, 32, 64,
-      8, 12, 16, 24, 32, 40, 56,
+      8, 12, 16, 24, 32, 48, 64,
       8, 12, 16, 24, 32, 48]
   boundary: [absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing,
              absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing, absorbing,
@@ -35,9 +35,9 @@ axes:
              absorbing, absorbing, absorbing, absorbing, absorbing, absorbing]
   q_dist: [uniform]
 zip: [[lattice, L, boundary]]
-# Monte Carlo points: box L = 128 and disk R = 40, 56 (each L its own count)
+# The Monte Carlo point: box L = 128 (the other counts only make the exact method the cheaper one)
 realisations: {8: 65536, 12: 65536, 16: 4096, 24: 4096, 32: 8192, 48: 4096, 64: 4096, 96: 4096,
-               128: 64, 40: 512, 56: 256}
+               128: 64}
 depths: {max: 4, unit: L2, points: 30}
 window: {start: auto, length: 1, unit: L2, points: 8}
 # No profile or P(v) scene: the dataset is a dense array over the zipped axes' product, and

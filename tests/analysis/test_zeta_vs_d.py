@@ -57,3 +57,21 @@ def test_a_channel_is_a_family_of_its_own_beside_the_box():
     res = _rows(pipeline.run_sweep(spec))
     ext = [r.quantity for r in res.rows if r.key == "dW2_extrapolated"]
     assert len(ext) == 2 and any("periodic+absorbing" in q for q in ext), ext
+
+
+def test_a_size_without_a_quantity_leaves_only_that_size_out_of_its_exponents():
+    """A family whose largest point has no width (a Monte Carlo point without per-realisation
+    profiles, as d2.yaml's box at L = 128) keeps its width exponents from the other sizes, and the
+    note names the size left out; the other quantities still use every size."""
+    ds = pipeline.run_sweep(_sweep("exact", [8, 12, 16, 24, 32]))
+    full = {r.key: r for r in _rows(ds).rows}
+    lv = ds["exact_local_variance"].copy()
+    lv.loc[{"L": 32}] = np.nan
+    ds["exact_local_variance"] = lv
+    ext = {r.key: r for r in _rows(ds).rows if r.key.endswith("_extrapolated")}
+    assert set(ext) == {"dW2_extrapolated", "width2_extrapolated", "W_s_extrapolated", "t_s_extrapolated"}
+    assert "L = 32 left out" in ext["width2_extrapolated"].note
+    assert "(L 16 -> 24)" in ext["width2_extrapolated"].note
+    assert "left out" not in ext["dW2_extrapolated"].note
+    assert ext["dW2_extrapolated"].value == full["dW2_extrapolated"].value
+    assert abs(ext["width2_extrapolated"].value - 2.0) < 0.02

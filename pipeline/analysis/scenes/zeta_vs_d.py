@@ -81,11 +81,16 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
             continue
         d = int(fam[0].ds.dimension)
         lab = f"d = {d}: {_fam_label(key)}"
-        Ls = np.array([p.scale_length for p in fam])
-        meas = [_measure(p) for p in fam]
+        measured = [_measure(p) for p in fam]
         for q, (qlab, factor, asym) in QUANTITIES.items():
-            if not all(q in m for m in meas):
+            # the sizes that have the quantity (a Monte Carlo point without per-realisation
+            # profiles has no width), at least three of them; the note names those left out
+            have = [i for i, m in enumerate(measured) if q in m]
+            if len(have) < 3:
                 continue
+            fam_q, meas = [fam[i] for i in have], [measured[i] for i in have]
+            left_out = [p.L for i, p in enumerate(fam) if i not in have]
+            Ls = np.array([p.scale_length for p in fam_q])
             y = np.array([m[q][0] for m in meas])
             se = np.array([m[q][1] for m in meas])
             if not np.all(y > 0) or not np.all(np.isfinite(se)):
@@ -99,18 +104,20 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
             exact_only = bool(np.all(se == 0))
             for i in range(a.size):
                 if not exact_only:
-                    r.rows.append(Row(f"local {qlab} (L {fam[i].L} -> {fam[i + 1].L}) [{lab}]", float(a[i]),
+                    r.rows.append(Row(f"local {qlab} (L {fam_q[i].L} -> {fam_q[i + 1].L}) [{lab}]", float(a[i]),
                                       float(err[i]), None if a_ex is None else float(a_ex[i]),
                                       asymptotic=asym(d), key=f"{q}_local", variance=False))
             fit = extrapolate_in_inverse_size(Lbar, a, cov)
             largest = (f"{a[-1]:.4f}" + ("" if exact_only else f" ± {err[-1]:.4f}")
-                       + f" (L {fam[-2].L} -> {fam[-1].L})")
+                       + f" (L {fam_q[-2].L} -> {fam_q[-1].L})")
             r.rows.append(Row(f"{qlab}, L -> infinity [{lab}]", fit["a_inf"], fit.err("a_inf"),
                               asymptotic=asym(d), systematic=fit.extra.get("systematic"), key=f"{q}_extrapolated",
                               note=(f"{'a + c/Lbar + e/Lbar^2' if fit.extra['degree'] == 2 else 'a + c/Lbar'} "
                                     f"over the {fit.extra['n']} largest local exponents (from Lbar = "
                                     f"{fit.extra.get('L_min', math.nan):.3g}); largest sizes: {largest}"
-                                    + ("; exact values" if exact_only else ""))))
+                                    + ("; exact values" if exact_only else "")
+                                    + (f"; L = {', '.join(map(str, left_out))} left out (no value there)"
+                                       if left_out else ""))))
             summary.append((d, q, fit, exact_only))
             x = 1.0 / Lbar
             panels[q]["curves"].append(Curve(lab, x, a, None if exact_only else err, group=lab))
