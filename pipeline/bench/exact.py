@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 
 MARCH_SIZES = (100, 200, 300, 400)
-STATIONARY_SIZES = {"box": (32, 48, 64, 96), "disk": (16, 24, 32, 48, 64)}
+STATIONARY_SIZES = {"box": (32, 48, 64, 96, 128), "disk": (16, 24, 32, 48, 64)}
 GENERAL_UP_TO = 2000
 """Beads per layer up to which the general solve is timed beside the structured one."""
 

@@ -56,14 +56,14 @@ from .qdist import QDist
 MAX_EXACT_SITES = 5000
 MARCH_COST = {"shift": 3.5e-10, "general": 5e-9, "general_layer": 2e-5}
 """CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
-MAX_SEPARABLE_SITES = 12000
+MAX_SEPARABLE_SITES = 16384
+"""Beads per layer up to which the stationary state of a separable lattice (the box: its mean
+maps are Kronecker products of two chain maps) is solved in its product eigenbasis
+(:func:`stationary`): ``O(n^2.5)`` work, four ``n x n`` arrays at most (L = 128: 2.1 GB each)."""
 MAX_SYMMETRIC_SITES = 16000
 """Beads per layer up to which the stationary state of a D4-symmetric lattice (the disk, R <= 71)
 is solved in its symmetry-adapted basis (:func:`_stationary_symmetric`): ``O(n^3 / 50)`` work, two
 ``n x n`` covariances at the end (R = 64: 1.3 GB each)."""
-"""Beads per layer up to which the stationary state of a separable lattice (the box: its mean
-maps are Kronecker products of two chain maps) is solved in its product eigenbasis
-(:func:`stationary`): ``O(n^2.5)`` work and a few ``n x n`` arrays (L = 96: 0.7 GB each)."""
 
 
 @dataclass(frozen=True)
@@ -638,7 +638,8 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
     covariances = []
     for p in range(P):
         K = symmetry.assemble(U[p], blocks[p])
-        covariances.append(0.5 * (K + K.T))
+        _symmetrise(K)
+        covariances.append(K)
         blocks[p] = None
     return _cycle_moments(means, covariances, layers, w0)
 
@@ -665,10 +666,11 @@ def _cycle_moments(means, covariances, layers: "_Layers", w0: float) -> list[Mom
     return res
 
 
-STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 7.5), "symmetric": (5.8e-10, 2.8, 4.6)}
+STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5), "symmetric": (5.8e-10, 2.8, 4.6)}
 """Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (wall,
-2 cores).  Separable (the box), measured at L = 48, 64, 96: 3.1, 12.0, 66.6 s and 0.38, 0.93, 4.8
-GB; symmetric (the disk), at R = 32, 48, 64: 6.2, 40, 185 s and 0.69, 1.9, 5.2 GB."""
+2 cores).  Separable (the box), measured at L = 48, 64, 96, 128: 3.1, 12.0 (17.3 in a slower hour),
+66.6, 276 s, and 0.71 GB at L = 64, 8.6 GB at L = 128; symmetric (the disk), at R = 32, 48, 64: 6.2,
+40, 185 s and 0.69, 1.9, 5.2 GB."""
 
 
 def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
@@ -746,6 +748,30 @@ def _to_basis(X: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
     return _left_kron(np.ascontiguousarray(_left_kron(X, U, W).T), U, W)
 
 
+@njit(cache=True, nogil=True)
+def _divide_by_one_minus_outer(Y, lam):
+    """``Y /= 1 - lam lam^T`` in place (the solve of ``(I - T) K = R`` in the eigenbasis of ``B``)."""
+    n = lam.size
+    for a in range(n):
+        la = lam[a]
+        for b in range(n):
+            Y[a, b] /= 1.0 - la * lam[b]
+
+
+@njit(cache=True, nogil=True)
+def _symmetrise(K):
+    """``K <- (K + K^T) / 2`` in place, in tiles (no second ``n x n`` array)."""
+    n = K.shape[0]
+    tile = 64
+    for i0 in range(0, n, tile):
+        for j0 in range(i0, n, tile):
+            for i in range(i0, min(i0 + tile, n)):
+                for j in range(max(j0, i + 1), min(j0 + tile, n)):
+                    x = 0.5 * (K[i, j] + K[j, i])
+                    K[i, j] = x
+                    K[j, i] = x
+
+
 def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) -> list[Moments]:
     """:func:`stationary` for a separable lattice: the period map ``B = B_x (x) B_y`` has the
     eigenbasis ``V_x (x) V_y`` (each ``B_.`` symmetric), so every solve in it is a division and
@@ -763,38 +789,46 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
     ct = (Vx.T @ c.reshape(nx, ny) @ Vy).ravel() / (1.0 - lam)
     m0 = (Vx @ ct.reshape(nx, ny) @ Vy.T).ravel()
     means = [m0, w0 + A[0] @ m0]
-    H = 1.0 / (1.0 - np.outer(lam, lam))
     sizes = [layers.n[p] for p in range(P)]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
-
-    M = np.kron(Vx, Vy)  # the eigenbasis itself: the iterations multiply sparse maps into it
+    AVx, AVy = factors[0][0] @ Vx, factors[0][1] @ Vy  # A_0 M = (A_x V_x) (x) (A_y V_y)
+    basis = {"M": np.kron(Vx, Vy)}  # the eigenbasis itself, dropped before the final K's are made
 
     def noise(p: int, v: np.ndarray) -> sparse.csr_matrix:
         src, ta, tb, wt = layers.pairs[p]
         n_dst = layers.n[(p + 1) % P]
         return sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
 
+    def kron_diagonal(Z: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """``diag(Z (U (x) W)^T)``: row ``(i, j)`` of ``Z`` against ``U[i] (x) W[j]``, ``O(n^2)``."""
+        T = np.einsum("ijcd,jd->ijc", Z.reshape(nx, ny, nx, ny), W)
+        return np.einsum("ijc,ic->ij", T, U).ravel()
+
     def cycle(v: np.ndarray, with_source: bool, final: bool = False) -> tuple[list[np.ndarray], np.ndarray]:
-        """As in :func:`stationary`, with ``K_0 = M Y M^T``, ``Y = (M^T R M) * H``: the noise ``R``
-        and its propagation stay sparse (``M^T R M`` is one Kronecker product after the sparse
-        ``R M``), and the iterations read only ``diag K_0 = rowdot(M Y, M)`` and ``diag K_1 =
-        rowdot(A_0 M Y, A_0 M) + diag S_0`` (``O(n^2)`` beyond the one product ``M Y``).  The
-        ``final`` call makes ``K_0`` and ``K_1`` themselves, symmetrised."""
+        """As in :func:`stationary`, with ``K_0 = M Y M^T`` and ``K_1 = G Y G^T + S_0`` (``G = A_0 M``),
+        ``Y = (M^T R M) / (1 - lam lam^T)``: the noise ``R`` and its propagation stay sparse
+        (``M^T R M`` is one Kronecker product after the sparse ``R M``), and the iterations read
+        only the diagonals, ``diag(M Y M^T)`` and ``diag(G Y G^T)``, each one Kronecker product
+        and an ``O(n^2)`` contraction.  At most four ``n x n`` arrays at once (L = 128: 8.6 GB).
+        The ``final`` call (once) makes ``K_0`` and ``K_1 = A_0 K_0 A_0^T + S_0`` themselves,
+        symmetrised in place, after dropping ``M``."""
         vs = [v[offsets[p]:offsets[p + 1]] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
         S0 = noise(0, vs[0])
         R = noise(1, vs[1]) + A[1] @ S0 @ A[1].T
-        Y = _left_kron(R @ M, Vx, Vy)
-        Y *= H
+        Y = _left_kron(R @ basis["M"], Vx, Vy)
+        _divide_by_one_minus_outer(Y, lam)
         if not final:
-            Z = _left_kron(Y, Vx.T, Vy.T)
-            d0 = np.einsum("ij,ij->i", Z, M)
-            d1 = np.einsum("ij,ij->i", A[0] @ Z, A[0] @ M) + S0.diagonal()
+            d0 = kron_diagonal(_left_kron(Y, Vx.T, Vy.T), Vx, Vy)
+            d1 = kron_diagonal(_left_kron(Y, AVx.T, AVy.T), AVx, AVy) + S0.diagonal()
             return [], np.concatenate([d0, d1])
+        del basis["M"]
         K0 = _to_basis(Y, Vx.T, Vy.T)
-        K0 = 0.5 * (K0 + K0.T)
-        K1 = A[0] @ (A[0] @ K0).T
-        K1 = 0.5 * (K1 + K1.T)
-        K1 += S0.toarray()
+        del Y
+        _symmetrise(K0)
+        K1 = _to_basis(K0, factors[0][0].T, factors[0][1].T)  # A_0 K_0 A_0^T
+        _symmetrise(K1)
+        S = S0.tocoo()
+        np.add.at(K1, (S.row, S.col), S.data)
         return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
 
     v = _solve_diagonals(cycle, offsets[-1], rtol)

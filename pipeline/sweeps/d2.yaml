@@ -2,20 +2,20 @@
 # exponent, for every two-dimensional silo the pipeline has, uniform q, each family at the sizes
 # where its numbers decide:
 # - chain (d = 1), absorbing walls, L = 8 ... 96: the d = 1 row;
-# - the square box with walls on both axes, L = 8 ... 96 exact (its stationary state in the
-#   product eigenbasis), L = 128 by Monte Carlo (beyond the exact method's 12000 beads);
+# - the square box with walls on both axes, L = 8 ... 128 exact (its stationary state in the
+#   product eigenbasis: L = 128 in ~5 minutes and 8.6 GB);
 # - the channel (box with one axis periodic), L = 8 ... 64 exact: zeta must not depend on the
 #   boundary;
 # - the cylindrical silo (disk, eq. b7), R = 8 ... 64 exact (its stationary state in the basis of
 #   the square's eight symmetries: R = 48 in ~40 s, R = 64 in ~3 minutes and 5 GB);
 # - close-packed triangular layers (hcp, N = 3) in the rhombic silo, L = 8 ... 48 exact.
-# Every scene is `auto`: the planner takes the cheaper method at the realisations asked, and large
-# counts at the exact method's sizes make it the exact one there (they are never simulated); the
-# Monte Carlo point above carries its errors into its local exponents. zeta_vs_d reads the local exponents
+# Every scene is `auto`: the planner takes the cheaper method at the realisations asked, and the
+# large counts make it the exact one at every point (they are never simulated; a size beyond the
+# exact method's reach would be simulated with them). zeta_vs_d reads the local exponents
 # between successive sizes of each family and their extrapolation in 1/L.
 # Cost on 2 cores: see the issue's note (python -m pipeline sweep sweeps/d2.yaml --dry-run).
 name: d2
-description: zeta, the width exponent, W_s and t_s in d = 2 (box, channel, disk, hcp) beside d = 1 (chain); exact wherever it applies, Monte Carlo above.
+description: zeta, the width exponent, W_s and t_s in d = 2 (box, channel, disk, hcp) beside d = 1 (chain); every number exact.
 seed: 17
 axes:
   lattice: [chain, chain, chain, chain, chain, chain, chain, chain,
@@ -35,9 +35,9 @@ axes:
              absorbing, absorbing, absorbing, absorbing, absorbing, absorbing]
   q_dist: [uniform]
 zip: [[lattice, L, boundary]]
-# The Monte Carlo point: box L = 128 (the other counts only make the exact method the cheaper one)
+# These counts only make the exact method the cheaper one at every point
 realisations: {8: 65536, 12: 65536, 16: 4096, 24: 4096, 32: 8192, 48: 4096, 64: 4096, 96: 4096,
-               128: 64}
+               128: 4096}
 depths: {max: 4, unit: L2, points: 30}
 window: {start: auto, length: 1, unit: L2, points: 8}
 # No profile or P(v) scene: the dataset is a dense array over the zipped axes' product, and

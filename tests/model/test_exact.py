@@ -180,22 +180,16 @@ def test_disk_effective_radius_matches_eq_b7():
 
 @pytest.mark.parametrize("L,boundary", [(6, "absorbing"), (9, "absorbing"), (8, ("absorbing", "periodic"))])
 @pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("weak", 0.3)], ids=lambda q: q.label)
-def test_the_box_stationary_state_in_its_product_eigenbasis_equals_the_general_solve(L, boundary, q, monkeypatch):
+def test_the_box_stationary_state_in_its_product_eigenbasis_equals_the_general_solve(L, boundary, q):
     """The box's mean maps are Kronecker products of two chain maps, so its stationary state is
     solved in the product eigenbasis (``O(n^2.5)``); the general solve (dense eigenbasis of the
     whole period map) must give the same moments to rounding."""
     from pipeline.model import exact as E
+    from tests.model.helpers import assert_same_stationary
 
     lat = make_lattice("box", L, boundary)
     assert E.separable_factors(lat) is not None
-    fast = E.stationary(lat, q, 1.0)
-    monkeypatch.setattr(E, "separable_factors", lambda lattice: None)
-    general = E.stationary(lat, q, 1.0)
-    for a, b in zip(fast, general):
-        np.testing.assert_allclose(a.mean, b.mean, rtol=1e-12)
-        np.testing.assert_allclose(a.cov, b.cov, rtol=0, atol=1e-12 * np.abs(b.cov).max())
-        assert np.array_equal(a.cov, a.cov.T)
-        assert abs(a.absorbed - b.absorbed) < 1e-10 * b.absorbed
+    assert_same_stationary(E.stationary(lat, q, 1.0), E.stationary(lat, q, 1.0, structure=False))
 
 
 def test_only_the_box_is_separable():

@@ -8,6 +8,7 @@ from pipeline.model import exact as E
 from pipeline.model import symmetry as S
 from pipeline.model.lattice import make_lattice
 from pipeline.model.qdist import QDist
+from tests.model.helpers import assert_same_stationary
 
 ROWS = ("A1", "A2", "B1", "B2", "E1", "E2")
 
@@ -91,12 +92,7 @@ def test_the_disk_stationary_state_in_the_adapted_basis_equals_the_general_solve
     lat = make_lattice("disk", R, "absorbing")
     assert E.d4_symmetric(lat)
     fast = E.stationary(lat, q, 1.0)
-    general = E.stationary(lat, q, 1.0, structure=False)
-    for a, b in zip(fast, general):
-        np.testing.assert_allclose(a.mean, b.mean, rtol=1e-12)
-        np.testing.assert_allclose(a.cov, b.cov, rtol=0, atol=1e-12 * np.abs(b.cov).max())
-        assert np.array_equal(a.cov, a.cov.T)
-        assert abs(a.absorbed - b.absorbed) < 1e-10 * b.absorbed
+    assert_same_stationary(fast, E.stationary(lat, q, 1.0, structure=False))
 
 
 def test_the_symmetric_reach():
