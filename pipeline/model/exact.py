@@ -443,11 +443,13 @@ class _Layers:
 
     def noise(self, p: int, v: np.ndarray) -> np.ndarray:
         """``S_p(v) = sum_j v_j D_j`` as a dense ``n_{p+1} x n_{p+1}`` matrix."""
+        return self.sparse_noise(p, v).toarray()
+
+    def sparse_noise(self, p: int, v: np.ndarray) -> sparse.csr_matrix:
+        """``S_p(v)`` as a sparse matrix (each bead's entries summed)."""
         src, ta, tb, wt = self.pairs[p]
         n_dst = self.n[(p + 1) % len(self.n)]
-        out = np.zeros((n_dst, n_dst))
-        np.add.at(out, (ta, tb), wt * v[src])
-        return out
+        return sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
 
     def step(self, p: int, m: np.ndarray, K: np.ndarray, w0: float):
         """One layer of parity ``p``: ``(m, K) -> (m', K')`` (Numba, ``O(n^2 N)``)."""
@@ -609,9 +611,7 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
     offsets = np.concatenate([[0], np.cumsum(sizes)])
 
     def noise_blocks(p: int, v: np.ndarray) -> dict[str, np.ndarray]:
-        src, ta, tb, wt = layers.pairs[p]
-        n_dst = layers.n[(p + 1) % P]
-        S = sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
+        S = layers.sparse_noise(p, v)
         return {b: symmetry.block(U[(p + 1) % P], S, U[(p + 1) % P], b) for b in symmetry.BLOCKS}
 
     def cycle(v: np.ndarray, with_source: bool) -> tuple[list[dict], np.ndarray]:
@@ -794,11 +794,6 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
     AVx, AVy = factors[0][0] @ Vx, factors[0][1] @ Vy  # A_0 M = (A_x V_x) (x) (A_y V_y)
     basis = {"M": np.kron(Vx, Vy)}  # the eigenbasis itself, dropped before the final K's are made
 
-    def noise(p: int, v: np.ndarray) -> sparse.csr_matrix:
-        src, ta, tb, wt = layers.pairs[p]
-        n_dst = layers.n[(p + 1) % P]
-        return sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
-
     def kron_diagonal(Z: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
         """``diag(Z (U (x) W)^T)``: row ``(i, j)`` of ``Z`` against ``U[i] (x) W[j]``, ``O(n^2)``."""
         T = np.einsum("ijcd,jd->ijc", Z.reshape(nx, ny, nx, ny), W)
@@ -813,8 +808,8 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
         The ``final`` call (once) makes ``K_0`` and ``K_1 = A_0 K_0 A_0^T + S_0`` themselves,
         symmetrised in place, after dropping ``M``."""
         vs = [v[offsets[p]:offsets[p + 1]] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
-        S0 = noise(0, vs[0])
-        R = noise(1, vs[1]) + A[1] @ S0 @ A[1].T
+        S0 = layers.sparse_noise(0, vs[0])
+        R = layers.sparse_noise(1, vs[1]) + A[1] @ S0 @ A[1].T
         Y = _left_kron(R @ basis["M"], Vx, Vy)
         _divide_by_one_minus_outer(Y, lam)
         if not final:
