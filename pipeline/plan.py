@@ -358,7 +358,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     transient ``Delta W^2`` (if the march is affordable) and, with periodic walls, the variance of
     ``v`` for P(v).  A flag in the report compares a measurement with these exact values at the
     point's own size and protocol, never with an asymptotic law only."""
-    from .model.exact import MAX_EXACT_SITES, max_sites, translation_invariant
+    from .model.exact import MAX_EXACT_SITES, max_sites, stationary_fits, translation_invariant
 
     if point.continuum:
         return frozenset(), 0
@@ -368,7 +368,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     if point.is_absorbing:
         if "means" in wanted and schedule:
             needs.add("means")
-        if "stationary" in wanted and lat.n_sites <= max_sites(lat, True):
+        if "stationary" in wanted and lat.n_sites <= max_sites(lat, True) and stationary_fits(lat):
             needs.add("stationary")
         if "covariance" in wanted and schedule and lat.n_sites <= MAX_EXACT_SITES:
             depth = covariance_depth(lat, schedule)
@@ -463,22 +463,23 @@ def _check_dataset_fits(plan: Plan) -> None:
 
 
 def _check_exact_fits(plan: Plan) -> None:
-    """Refuse, before any work, a point whose exact stationary solve would not fit in 80 % of this
-    machine's memory (:func:`pipeline.model.exact.stationary_estimate`), with the estimate."""
-    from .model.exact import stationary_estimate
+    """Refuse, before any work, a point whose exact scenes need a stationary solve that would not fit
+    in this machine's memory (:func:`pipeline.model.exact.stationary_fits`), with the estimate.  (A
+    Monte Carlo point's reference solve that would not fit is not planned: :func:`reference_needs`.)"""
+    from .model.exact import stationary_estimate, stationary_fits
     from .spec import machine_memory_bytes
 
-    ram = machine_memory_bytes()
-    if ram is None:
-        return
     for pp in plan.points:
-        if "stationary" in pp.exact_needs | pp.reference_needs:
-            seconds, need = stationary_estimate(pp.point.build_lattice())
-            if need > 0.8 * ram:
-                p = pp.point
-                raise PlanError(f"L: the exact stationary solve of {p.lattice} L = {p.L} {p.boundary_label} would "
-                                f"need ~{need / 2**30:.1f} GiB and ~{seconds / 60:.2g} min (this machine has "
-                                f"{ram / 2**30:.1f} GiB); drop that size or give its scenes method: monte_carlo")
+        if "stationary" not in pp.exact_needs:
+            continue
+        lat = pp.point.build_lattice()
+        if not stationary_fits(lat):
+            seconds, need = stationary_estimate(lat)
+            p = pp.point
+            raise PlanError(f"L: the exact stationary solve of {p.lattice} L = {p.L} {p.boundary_label} would "
+                            f"need ~{need / 2**30:.1f} GiB and ~{seconds / 60:.2g} min (this machine has "
+                            f"{machine_memory_bytes() / 2**30:.1f} GiB); drop that size or give its scenes "
+                            f"method: monte_carlo")
 
 
 CONTINUUM_SECONDS = {"site_step": 7e-9, "mode_event": 2e-9, "site_event": 5e-8}

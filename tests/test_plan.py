@@ -274,5 +274,10 @@ def test_an_exact_stationary_solve_too_large_for_the_machine_is_refused_with_its
     monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(need))
     with pytest.raises(PlanError, match=r"^L: the exact stationary solve of disk L = 24 .* would need ~.* GiB"):
         plan_sweep(s)
+    # a Monte Carlo point's reference solve that would not fit is left out, not refused
+    mc = parse_sweep(with_(axes__lattice=["disk"], axes__L=[24], axes__boundary=["absorbing"],
+                           scenes={"table_scaling": {"method": "monte_carlo"}}))
+    assert "stationary" not in plan_sweep(mc).points[0].reference_needs
     monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(1.3 * need))
     assert "stationary" in plan_sweep(s).points[0].exact_needs
+    assert "stationary" in plan_sweep(mc).points[0].reference_needs

@@ -673,6 +673,15 @@ STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5
 40, 185 s and 0.69, 1.9, 5.2 GB."""
 
 
+def stationary_fits(lattice: Lattice) -> bool:
+    """Whether :func:`stationary_estimate`'s memory is within 80 % of this machine's (the limit the
+    planner and ``exact --stationary`` both apply; True where the memory is unknown)."""
+    from ..spec import machine_memory_bytes
+
+    ram = machine_memory_bytes()
+    return ram is None or stationary_estimate(lattice)[1] <= 0.8 * ram
+
+
 def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
     """``(seconds, bytes)`` a :func:`stationary` solve of ``lattice`` is expected to take."""
     kind = ("separable" if separable_factors(lattice) is not None else
