@@ -170,20 +170,41 @@ def collapse_cost(zeta: float, curves: list[tuple[np.ndarray, np.ndarray, float]
     return float(np.mean(np.var(np.array(ys), axis=0)))
 
 
-def fit_collapse(curves: list[tuple[np.ndarray, np.ndarray, float]], tau_range=(0.05, 2.0)) -> tuple[float, np.ndarray]:
-    """``zeta`` minimising :func:`collapse_cost` over the common ``tau`` range (grid of 40 points)."""
+ZETA_BOUNDS = (-1.0, 4.0)
+"""The range :func:`fit_collapse` searches."""
+
+
+def _collapse_minimum(Y: np.ndarray, log_L: np.ndarray) -> np.ndarray:
+    """The ``zeta`` minimising :func:`collapse_cost` given the interpolated ``log DeltaW2`` values
+    ``Y`` (``(..., sizes, grid)``) and ``log L`` per size.  The cost is a quadratic in ``zeta``,
+    ``mean_g [Var_i y - 4 zeta Cov_i(y, log L) + 4 zeta^2 Var_i log L]``, so its minimum is
+    ``mean_g Cov_i(y, log L) / (2 Var_i log L)``, clipped to :data:`ZETA_BOUNDS` (where the
+    cost, convex, is least on the interval)."""
+    dl = log_L - log_L.mean()
+    var_l = float(np.mean(dl**2))
+    if not var_l > 0:
+        raise ValueError("a collapse needs at least two sizes")
+    cov = np.mean((Y - Y.mean(axis=-2, keepdims=True)) * dl[:, None], axis=(-2, -1))
+    return np.clip(cov / (2.0 * var_l), *ZETA_BOUNDS)
+
+
+def _collapse_grid(curves, tau_range) -> np.ndarray:
     lo = max(tau_range[0], max(np.min(t[d > 0]) for t, d, _ in curves))
     hi = min(tau_range[1], min(np.max(t[d > 0]) for t, d, _ in curves))
     if not hi > lo:
         raise ValueError(f"the sizes' depth ranges do not overlap in tau in {tau_range}")
-    grid = np.linspace(math.log(lo), math.log(hi), 40)
-    clean = []
+    return np.linspace(math.log(lo), math.log(hi), 40)
+
+
+def fit_collapse(curves: list[tuple[np.ndarray, np.ndarray, float]], tau_range=(0.05, 2.0)) -> tuple[float, np.ndarray]:
+    """``zeta`` minimising :func:`collapse_cost` over the common ``tau`` range (grid of 40 points),
+    in closed form (:func:`_collapse_minimum`), and the grid (log tau)."""
+    grid = _collapse_grid(curves, tau_range)
+    Y = []
     for t, d, L in curves:
         ok = (d > 0) & np.isfinite(d)
-        clean.append((t[ok], d[ok], L))
-    res = optimize.minimize_scalar(lambda z: collapse_cost(z, clean, grid), bounds=(-1.0, 4.0),
-                                   method="bounded", options={"xatol": 1e-6})
-    return float(res.x), grid
+        Y.append(np.interp(grid, np.log(t[ok]), np.log(d[ok])))
+    return float(_collapse_minimum(np.array(Y), np.log([float(L) for _, _, L in curves]))), grid
 
 
 def _poisson_glm(x: np.ndarray, counts: np.ndarray, iterations: int = 50) -> np.ndarray:
@@ -278,29 +299,34 @@ def _gauss_newton(model, t: np.ndarray, Y: np.ndarray, p0: np.ndarray, iteration
 
 
 def _gauss_newton_steps(model, t, Y, p0, iterations):
+    # rows leave the iteration once converged (or hopeless), so late iterations are cheap
     P = np.array(np.broadcast_to(p0, (Y.shape[0], len(p0))), dtype=float)
+    eye = np.eye(P.shape[1])
+    act = np.arange(Y.shape[0])
+    Ya = Y
     mu = np.full(Y.shape[0], 1e-3)
     f, J = model(t, P)
     cost = np.sum((Y - f) ** 2, axis=1)
     for _ in range(iterations):
-        r = Y - f
-        JtJ = np.einsum("btk,btl->bkl", J, J)
-        g = np.einsum("btk,bt->bk", J, r)
-        D = np.einsum("bkk->bk", JtJ)
-        A = JtJ + (mu[:, None] * np.maximum(D, 1e-300))[:, :, None] * np.eye(P.shape[1])
-        step = np.linalg.solve(A, g[..., None])[..., 0]
-        trial = P + step
+        Jt = J.transpose(0, 2, 1)
+        JtJ = Jt @ J
+        g = (Jt @ (Ya - f)[..., None])[..., 0]
+        D = np.diagonal(JtJ, axis1=1, axis2=2)
+        A = JtJ + (mu[:, None] * np.maximum(D, 1e-300))[:, :, None] * eye
+        trial = P[act] + np.linalg.solve(A, g[..., None])[..., 0]
         f2, J2 = model(t, trial)
-        c2 = np.sum((Y - f2) ** 2, axis=1)
+        c2 = np.sum((Ya - f2) ** 2, axis=1)
         better = np.isfinite(c2) & (c2 <= cost)
-        P = np.where(better[:, None], trial, P)
+        P[act[better]] = trial[better]
         f = np.where(better[:, None], f2, f)
         J = np.where(better[:, None, None], J2, J)
         done = better & (np.abs(cost - c2) <= 1e-14 * np.maximum(cost, 1e-300))
         cost = np.where(better, c2, cost)
         mu = np.where(better, mu / 3, mu * 4)
-        if np.all(done | (mu > 1e12)):
+        going = ~(done | (mu > 1e12))
+        if not going.any():
             break
+        act, Ya, f, J, cost, mu = act[going], Ya[going], f[going], J[going], cost[going], mu[going]
     return P
 
 
@@ -360,18 +386,46 @@ def variance_curves(items: list[tuple[np.ndarray, np.ndarray, float]], index=Non
     return out
 
 
+def _interpolation_matrix(grid: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``M`` (``len(grid) x len(x)``) with ``M @ y == np.interp(grid, x, y)`` for every ``y``."""
+    return np.stack([np.interp(grid, x, e) for e in np.eye(x.size)], axis=1)
+
+
 def zeta_with_bootstrap(items: list[tuple[np.ndarray, np.ndarray, float]], B: int, seed: int,
                         tau_range=(0.05, 2.0)) -> Fit:
     """ζ from the collapse of ``Delta W^2 / L^(2 zeta)`` against ``t/L^2`` (:func:`fit_collapse`),
-    error from ``B`` bootstrap resamples of each size's realisations."""
-    zeta, grid = fit_collapse(variance_curves(items), tau_range)
+    error from ``B`` bootstrap resamples of each size's realisations.
+
+    All resamples at once: a resample's variance per depth is a weighted sum over realisations
+    (its multiplicities; realisations centred on the full sample's mean first, so the sum does
+    not cancel), its interpolated ``log Delta W^2`` a fixed linear map of the logs, and its ζ the
+    closed-form minimum.  A resample whose variance vanishes at some depth the full sample has
+    (then its curve keeps fewer points) is fitted on its own, as :func:`fit_collapse` would."""
+    curves = variance_curves(items)
+    zeta, grid = fit_collapse(curves, tau_range)
     rng = np.random.default_rng(seed)
-    bs = []
-    for _ in range(B):
-        idx = [rng.integers(0, Wr.shape[0], Wr.shape[0]) for _, Wr, _ in items]
+    idx = [[rng.integers(0, Wr.shape[0], Wr.shape[0]) for _, Wr, _ in items] for _ in range(B)]
+    logs, regular = [], np.ones(B, dtype=bool)
+    for k, (t, Wr, L) in enumerate(items):
+        R = Wr.shape[0]
+        keep = (t > 0) & (Wr.var(axis=0, ddof=1) > 0)  # variance_curves' points of the full sample
+        X = Wr[:, keep] - Wr[:, keep].mean(axis=0)
+        C = np.stack([np.bincount(i[k], minlength=R) for i in idx]).astype(float)
+        S1 = C @ X
+        v = (C @ X**2 - S1**2 / R) / (R - 1)
+        regular &= np.all(v > 0, axis=1)
+        M = _interpolation_matrix(grid, np.log(t[keep] / L**2))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logs.append(np.log(v) @ M.T)
+    bs = np.full(B, np.nan)
+    if regular.any():
+        Y = np.stack([y[regular] for y in logs], axis=1)  # (resamples, sizes, grid)
+        bs[regular] = _collapse_minimum(Y, np.log([float(L) for _, _, L in items]))
+    for b in np.flatnonzero(~regular):
         try:
-            bs.append(fit_collapse(variance_curves(items, idx), tau_range)[0])
+            bs[b] = fit_collapse(variance_curves(items, idx[b]), tau_range)[0]
         except ValueError:
             continue
+    bs = bs[np.isfinite(bs)]
     return Fit({"zeta": zeta}, {"zeta": float(np.std(bs, ddof=1))},
                {"tau_range": (math.exp(grid[0]), math.exp(grid[-1]))})

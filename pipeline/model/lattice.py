@@ -166,7 +166,7 @@ def square_box_profile(X, Y, gamma: float, terms: int = 399) -> np.ndarray:
     coef = 16.0 / (np.pi**4 * k[:, None] * k[None, :] * (k[:, None] ** 2 + k[None, :] ** 2))
     sx = np.sin(np.pi * np.multiply.outer(X.ravel(), k))
     sy = np.sin(np.pi * np.multiply.outer(Y.ravel(), k))
-    return (np.einsum("im,mn,in->i", sx, coef, sy) / gamma).reshape(X.shape)
+    return (np.sum((sx @ coef) * sy, axis=1) / gamma).reshape(X.shape)
 
 
 def _axis_tables(L: int, boundary: str, half_step: bool):

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 
@@ -12,6 +13,62 @@ DPI = 160
 
 def _colour(L, sizes):
     return OKABE_ITO[sizes.index(L) % len(OKABE_ITO)] if L in sizes else "#444444"
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def power_of_ten(x: float) -> str:
+    """``x`` as ``10\u207f`` or ``m\u00d710\u207f`` in plain text (Unicode superscripts): a log axis's
+    tick label without mathtext, whose parser costs more than the rest of a figure's text."""
+    if x == 0 or not math.isfinite(x):
+        return f"{x:g}"
+    e = math.floor(math.log10(abs(x)) + 1e-9)
+    m = x / 10.0**e
+    power = "10" + str(e).translate(_SUPERSCRIPT)
+    return power if abs(m - round(m)) < 1e-6 and round(m) == 1 else f"{m:.2g}\u00d7{power}"
+
+
+def _log_formatters():
+    from matplotlib import ticker
+
+    class PlainLogFormatter(ticker.LogFormatter):
+        def _num_to_string(self, x, vmin, vmax):
+            return power_of_ten(x)
+
+    # the same labels as matplotlib's defaults for a log axis: decades, and minor ticks where
+    # the axis spans few decades
+    return PlainLogFormatter(), PlainLogFormatter(labelOnlyBase=False)
+
+
+def _decades(axis, limits) -> float:
+    """Decades a log axis spans (0 for a linear one)."""
+    lo, hi = limits
+    return math.log10(hi / lo) if axis.get_scale() == "log" and lo > 0 else 0.0
+
+
+WIDE_LOG_DECADES = 3
+"""Over more decades a log axis has no minor ticks or grid lines: they would be unlabelled
+clutter, and each is an artist drawn in every output format (most of a figure's drawing time)."""
+
+
+def tidy_log_axes(ax) -> None:
+    """Plain-text labels on log axes (:func:`power_of_ten`); minor ticks and grid lines only on a
+    log axis of at most :data:`WIDE_LOG_DECADES` decades; the major grid everywhere.  Call once
+    the data are plotted (the decades are read from the limits)."""
+    from matplotlib import ticker
+
+    wide = []
+    for axis, limits in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+        decades = _decades(axis, limits)
+        if axis.get_scale() == "log":
+            major, minor = _log_formatters()
+            axis.set_major_formatter(major)
+            axis.set_minor_formatter(minor)
+            if decades > WIDE_LOG_DECADES:
+                axis.set_minor_locator(ticker.NullLocator())
+        wide.append(decades)
+    ax.grid(alpha=0.3, which="both" if 0 < wide[1] <= WIDE_LOG_DECADES else "major")
 
 
 def figure_paths(stem: Path) -> list[Path]:
@@ -73,7 +130,7 @@ def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
         ax.set_xlabel(panel["xlabel"])
         ax.set_ylabel(panel["ylabel"])
         ax.set_title(panel["title"], fontsize=10)
-        ax.grid(alpha=0.3, which="both" if panel.get("yscale") == "log" else "major")
+        tidy_log_axes(ax)
         handles, labels = ax.get_legend_handles_labels()
         if len(labels) > 12:  # keep the legend readable: data and theory, not every fit line
             keep = [i for i, l in enumerate(labels) if not l.startswith(("Janssen", "exp fit"))]

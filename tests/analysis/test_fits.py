@@ -101,6 +101,80 @@ def test_collapse_cost_is_minimal_at_the_true_exponent():
     assert abs(z - 1.5) < 1e-4
 
 
+def _noisy_collapse_items(seed, R=60):
+    rng = np.random.default_rng(seed)
+    items = []
+    for L in (16, 24, 40):
+        t = np.unique(np.round(np.geomspace(1, 2.5 * L * L, 30)))
+        sd = np.sqrt(L**2.8 * (1 - np.exp(-t / (0.4 * L * L))))
+        Wr = 5.0 * L * L + rng.normal(0, 1, (R, t.size)) * sd[None, :]  # a large mean, as W(t)
+        items.append((t, Wr, float(L)))
+    return items
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_closed_form_collapse_is_the_minimum_of_the_collapse_cost(seed):
+    """The cost is quadratic in zeta: its closed-form minimum equals a numerical minimisation of
+    :func:`collapse_cost` (to the minimiser's tolerance) and no nearby zeta does better."""
+    from scipy import optimize
+
+    from pipeline.analysis.fits import collapse_cost, variance_curves
+
+    curves = variance_curves(_noisy_collapse_items(seed))
+    z, grid = fit_collapse(curves)
+    res = optimize.minimize_scalar(lambda x: collapse_cost(x, curves, grid), bounds=(-1, 4),
+                                   method="bounded", options={"xatol": 1e-9})
+    assert abs(z - res.x) < 1e-7
+    for dz in (1e-4, -1e-4):
+        assert collapse_cost(z, curves, grid) < collapse_cost(z + dz, curves, grid)
+
+
+def test_a_collapse_of_one_size_is_refused_and_the_bounds_hold():
+    tau = np.geomspace(0.01, 3, 30)
+    with pytest.raises(ValueError, match="two sizes"):
+        fit_collapse([(tau, 1 - np.exp(-tau), 10.0), (tau, 2 - np.exp(-tau), 10.0)])
+    z, _ = fit_collapse([(tau, L**12.0 * (1 - np.exp(-tau)), float(L)) for L in (10, 20)])
+    assert z == 4.0  # the true 6 lies beyond the searched range
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_the_vectorised_zeta_bootstrap_equals_one_fit_per_resample(seed):
+    """The same resamples (same random stream) fitted one at a time with :func:`fit_collapse`."""
+    from pipeline.analysis.fits import variance_curves
+
+    items = _noisy_collapse_items(seed)
+    B = 30
+    res = zeta_with_bootstrap(items, B=B, seed=seed)
+    rng = np.random.default_rng(seed)
+    one = []
+    for _ in range(B):
+        idx = [rng.integers(0, Wr.shape[0], Wr.shape[0]) for _, Wr, _ in items]
+        one.append(fit_collapse(variance_curves(items, idx), (0.05, 2.0))[0])
+    assert res["zeta"] == pytest.approx(fit_collapse(variance_curves(items))[0], abs=0)
+    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+
+
+def test_a_resample_with_a_vanishing_variance_is_fitted_on_its_own():
+    """Two realisations that agree at one depth: a resample drawing one of them twice has zero
+    variance at every depth and is left out; the others keep every point (as fit by fit)."""
+    from pipeline.analysis.fits import variance_curves
+
+    items = _noisy_collapse_items(6, R=3)
+    t, Wr, L = items[1]
+    Wr[1, 5] = Wr[0, 5]  # depth 5: a resample of realisations {0, 1} only has zero variance there
+    B = 40
+    res = zeta_with_bootstrap(items, B=B, seed=8)
+    rng = np.random.default_rng(8)
+    one = []
+    for _ in range(B):
+        idx = [rng.integers(0, W.shape[0], W.shape[0]) for _, W, _ in items]
+        try:
+            one.append(fit_collapse(variance_curves(items, idx), (0.05, 2.0))[0])
+        except ValueError:
+            pass
+    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+
+
 def test_exponential_tail_rate():
     rng = np.random.default_rng(5)
     lam = 1.8

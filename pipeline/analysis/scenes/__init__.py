@@ -21,7 +21,7 @@ import pkgutil
 import xarray as xr
 
 from ...scene_registry import SCENES
-from .points import PointData, points
+from .points import PointData, points, shared_points
 from .result import BOOTSTRAP, FLAG_SIGMAS, SEED, Curve, Row, SceneResult
 
 _SHARED = {"result", "points", "quantities"}
@@ -51,13 +51,14 @@ def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult
     with no analysis, or whose analysis fails, is reported as missing and the others still run."""
     names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(SCENES)
     out = []
-    for name in names:
-        fn = SCENES[name].analyse if name in SCENES else None
-        if fn is None:
-            out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
-            continue
-        try:
-            out.append(fn(ds))
-        except Exception as e:  # a failing scene is reported, the others still render
-            out.append(SceneResult(name, name, missing=f"analysis failed: {type(e).__name__}: {e}"))
+    with shared_points():
+        for name in names:
+            fn = SCENES[name].analyse if name in SCENES else None
+            if fn is None:
+                out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
+                continue
+            try:
+                out.append(fn(ds))
+            except Exception as e:  # a failing scene is reported, the others still render
+                out.append(SceneResult(name, name, missing=f"analysis failed: {type(e).__name__}: {e}"))
     return out

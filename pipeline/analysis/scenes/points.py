@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,7 +97,34 @@ class PointData:
         return (t >= a) & (t < b)
 
 
+_SHARED_POINTS: ContextVar[dict | None] = ContextVar("shared_points", default=None)
+
+
+@contextmanager
+def shared_points():
+    """Within this context :func:`points` selects each dataset's points once (the scenes of one
+    analysis all ask for them; each selection is an xarray ``sel`` per point)."""
+    token = _SHARED_POINTS.set({})
+    try:
+        yield
+    finally:
+        _SHARED_POINTS.reset(token)
+
+
 def points(ds: xr.Dataset, boundary: str | None = None) -> list[PointData]:
+    """The points of ``ds`` that were simulated or computed exactly (any, or one boundary's)."""
+    shared = _SHARED_POINTS.get()
+    if shared is not None:
+        held = shared.get((id(ds), boundary))
+        if held is not None and held[0] is ds:
+            return list(held[1])
+    out = _select_points(ds, boundary)
+    if shared is not None:
+        shared[(id(ds), boundary)] = (ds, out)
+    return list(out)
+
+
+def _select_points(ds: xr.Dataset, boundary: str | None) -> list[PointData]:
     out = []
     for lat in ds.lattice.values:
         for L in ds.L.values:

@@ -1,0 +1,36 @@
+"""Figure drawing details (pipeline/reporting/figures.py)."""
+
+import numpy as np
+import pytest
+
+from pipeline.reporting.figures import WIDE_LOG_DECADES, power_of_ten, tidy_log_axes
+
+
+@pytest.mark.parametrize("x,label", [(1.0, "10\u2070"), (100.0, "10\u00b2"), (1e-10, "10\u207b\u00b9\u2070"),
+                                     (0.002, "2\u00d710\u207b\u00b3"), (3e5, "3\u00d710\u2075"),
+                                     (1000.0, "10\u00b3"), (0.3, "3\u00d710\u207b\u00b9")])
+def test_log_tick_labels_are_plain_text_powers_of_ten(x, label):
+    assert power_of_ten(x) == label
+
+
+def _axes(y):
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+    ax.plot(np.arange(y.size) + 1.0, y)
+    ax.set_yscale("log")
+    tidy_log_axes(ax)
+    ax.figure.canvas.draw()  # ticks exist once drawn
+    return ax
+
+
+def test_a_wide_log_axis_has_no_minor_ticks_and_a_narrow_one_keeps_its_minor_grid():
+    wide = _axes(np.geomspace(1e-8, 1e2, 30))  # 10 decades
+    assert wide.yaxis.get_minor_locator()() == []  # no minor tick at all
+    assert any(t.gridline.get_visible() for t in wide.yaxis.get_major_ticks())
+    narrow = _axes(np.geomspace(0.05, 2.0, 30))  # under 2 decades
+    assert np.log10(narrow.get_ylim()[1] / narrow.get_ylim()[0]) <= WIDE_LOG_DECADES
+    minor = narrow.yaxis.get_minor_ticks()
+    assert minor and all(t.gridline.get_visible() for t in minor)
+    labels = [t.get_text() for t in narrow.yaxis.get_majorticklabels() if t.get_text()]
+    assert labels and not any("$" in s for s in labels), labels  # no mathtext
