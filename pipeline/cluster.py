@@ -64,7 +64,13 @@ def _client(workers: int | None, scheduler, log, memory_limit: str | None = None
         log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
         return client, None, True
     n = workers or os.cpu_count() or 1
-    with _signals_ignored():
+    import dask
+
+    # worker-saturation 1: a worker holds one task at a time and the rest wait at the scheduler,
+    # which hands them out longest first (the tasks' priorities).  Dask's default (1.1) sends
+    # each single-threaded worker two at once, so a long task could wait behind another long one
+    # while the other worker ran dry, until work stealing moved it (fig.yaml: ~6 s idle, ~10 %).
+    with _signals_ignored(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
         # silence_logs=CRITICAL: a worker whose heartbeat races the shutdown logs a traceback;
         # what matters (a failed task, a worker killed over its memory) the sweep reports itself
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,

@@ -291,6 +291,22 @@ def _text_hash(sweep_text: str, sweep=None) -> str:
         return "unparsed-" + hashlib.sha256(sweep_text.encode()).hexdigest()[:16]
 
 
+def submission_order(todo, exact_todo, task_dir: Path, exact_dir: Path) -> list[tuple[str, tuple]]:
+    """``(key, (function, task, path))`` of every task, Monte Carlo and exact together, longest
+    first by the planner's estimate (``Task.seconds``, ``ExactTask.seconds``); ties keep the
+    plan's order."""
+    jobs = [(t.seconds, f"qmodel-{t.hash[:24]}", (execute_task, t, str(task_dir / t.filename))) for t in todo]
+    jobs += [(t.seconds, f"exact-{t.hash[:24]}", (execute_exact, t, str(exact_dir / t.filename))) for t in exact_todo]
+    return [(key, job) for _, key, job in sorted(jobs, key=lambda j: -j[0])]
+
+
+def _run_job(job) -> dict:
+    """``execute_task`` or ``execute_exact`` of ``(function, task, path)``: one function for
+    every task of a sweep, so that they are submitted together (:func:`_compute`)."""
+    fn, task, path = job
+    return fn(task, path)
+
+
 def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
              memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
     """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
@@ -311,13 +327,15 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
     client_level = client_log.level
     client_log.setLevel(logging.CRITICAL)
     try:
-        # longest first, so that the last tasks to finish are short ones
-        futures = {client.submit(execute_task, t, str(task_dir / t.filename), pure=False,
-                                 retries=2, key=f"qmodel-{t.hash[:24]}",
-                                 priority=int(t.seconds * 1000)): t for t in todo}
-        futures.update({client.submit(execute_exact, t, str(exact_dir / t.filename), pure=False,
-                                      retries=2, key=f"exact-{t.hash[:24]}", priority=int(t.seconds * 1000)): t
-                        for t in exact_todo})
+        # Longest first, so that the last tasks to finish are short ones.  One graph for all of
+        # them (one client.map): the scheduler then sees every task group whole, queues the tasks
+        # and hands them to free workers in this order.  Submitted one by one, the first of each
+        # group were sent to workers at once, two or more to one worker, and a long task could
+        # wait there while the other worker ran dry (fig.yaml: ~6 s idle, ~15 % of the run).
+        jobs = submission_order(todo, exact_todo, task_dir, exact_dir)
+        submitted = client.map(_run_job, [job for _, job in jobs], key=[key for key, _ in jobs],
+                               pure=False, retries=2)
+        futures = {fut: job[1] for fut, (_, job) in zip(submitted, jobs)}
         with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
                   dynamic_ncols=True, mininterval=0.5) as bar:
             t0 = time.perf_counter()

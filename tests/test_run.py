@@ -284,3 +284,23 @@ def test_a_stored_sweep_text_that_no_longer_parses_is_another_version(tmp_path):
     assert stored.startswith("unparsed-") and stored != _text_hash(text, sweep)
     xr.Dataset(attrs={"sweep_yaml": text, "history": "same"}).to_netcdf(path)
     assert _previous_attrs(path)["sweep_hash"] == _text_hash(text, sweep)
+
+
+def test_tasks_are_submitted_together_longest_first(tmp_path):
+    """fig.yaml: the exact L = 400 task (the longest) first, then the Monte Carlo L = 400 ones,
+    Monte Carlo and exact interleaved by the planner's estimate, every task once."""
+    from pipeline.plan import plan_sweep
+    from pipeline.run import submission_order
+    from pipeline.spec import load_sweep, sweep_path
+
+    plan = plan_sweep(load_sweep(sweep_path("fig"))[0])
+    todo, exact = plan.tasks, plan.exact_tasks
+    order = submission_order(todo, exact, tmp_path / "tasks", tmp_path / "exact")
+    tasks = [job[1] for _, job in order]
+    assert sorted(map(id, tasks)) == sorted(map(id, todo + exact))
+    seconds = [t.seconds for t in tasks]
+    assert seconds == sorted(seconds, reverse=True)
+    assert order[0][0].startswith("exact-") and tasks[0].point.L == 400
+    assert [t.point.L for t in tasks[1:3]] == [400, 400] and order[1][0].startswith("qmodel-")
+    assert all(path == str((tmp_path / ("exact" if key.startswith("exact") else "tasks")) / t.filename)
+               for key, (_, t, path) in order)
