@@ -67,9 +67,9 @@ def _client(workers: int | None, scheduler, log, memory_limit: str | None = None
     import dask
 
     # worker-saturation 1: a worker holds one task at a time and the rest wait at the scheduler,
-    # which hands them out longest first (the tasks' priorities).  Dask's default (1.1) sends
-    # each single-threaded worker two at once, so a long task could wait behind another long one
-    # while the other worker ran dry, until work stealing moved it (fig.yaml: ~6 s idle, ~10 %).
+    # which hands them out in the order submitted (longest first, run.submission_order).  Dask's
+    # default (1.1) lets a single-threaded worker hold two, so a long task could wait behind
+    # another long one while the other worker ran dry, until work stealing moved it.
     with _signals_ignored(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
         # silence_logs=CRITICAL: a worker whose heartbeat races the shutdown logs a traceback;
         # what matters (a failed task, a worker killed over its memory) the sweep reports itself

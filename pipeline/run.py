@@ -331,7 +331,7 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
         # them (one client.map): the scheduler then sees every task group whole, queues the tasks
         # and hands them to free workers in this order.  Submitted one by one, the first of each
         # group were sent to workers at once, two or more to one worker, and a long task could
-        # wait there while the other worker ran dry (fig.yaml: ~6 s idle, ~15 % of the run).
+        # wait there while the other worker ran dry (fig.yaml: one worker idle ~6 s of ~37).
         jobs = submission_order(todo, exact_todo, task_dir, exact_dir)
         submitted = client.map(_run_job, [job for _, job in jobs], key=[key for key, _ in jobs],
                                pure=False, retries=2)
