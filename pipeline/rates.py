@@ -9,8 +9,10 @@ A q-model task's CPU-seconds are modelled as
 
 (``blocks`` = realisations / 32 rounded up; the kernel advances 32 at a time).  The rates and
 constants are measured by ``python -m pipeline bench rates`` (:func:`calibrate`) on the machine at
-hand and kept in ``pipeline/rates.json`` (shipped: measured on the machine this package is developed
-on) or in the file named by ``QMODEL_RATES``.  A warm Numba cache is assumed: a first compile of a
+hand and kept in a per-machine file (:func:`machine_file`: the user's cache folder, one file per CPU
+model and core count), used from then on whenever the planner runs on that machine; the file
+named by ``QMODEL_RATES`` wins over it, and without either the shipped ``pipeline/rates.json``
+(measured on the machine this package is developed on) is used.  A warm Numba cache is assumed: a first compile of a
 kernel specialisation (seconds) is not in the model.
 """
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -36,9 +39,28 @@ def _load(path: str) -> dict:
     return json.loads(Path(path).read_text())
 
 
+def machine_file() -> Path:
+    """Where ``bench rates`` keeps this machine's calibration: in ``$QMODEL_CACHE``, else
+    ``$XDG_CACHE_HOME/qmodel`` (default ``~/.cache/qmodel``), ``rates-<cpu model>-<cores>.json``."""
+    cache = Path(os.environ.get("QMODEL_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+                 / "qmodel")
+    slug = re.sub(r"[^A-Za-z0-9]+", "-", _cpu_model()).strip("-").lower() or "cpu"
+    return cache / f"rates-{slug}-{os.cpu_count()}.json"
+
+
+def rates_file() -> Path:
+    """The calibration in use: ``QMODEL_RATES`` if set, else this machine's (:func:`machine_file`)
+    if it was measured, else the shipped ``rates.json``."""
+    named = os.environ.get("QMODEL_RATES")
+    if named:
+        return Path(named)
+    mine = machine_file()
+    return mine if mine.is_file() else RATES_FILE
+
+
 def rates() -> dict:
-    """The calibration in use (``QMODEL_RATES`` if set, else the shipped ``rates.json``)."""
-    return _load(os.environ.get("QMODEL_RATES", str(RATES_FILE)))
+    """The calibration in use (:func:`rates_file`)."""
+    return _load(str(rates_file()))
 
 
 def kernel_rate(lattice: str, q_name: str, precision: str = "float64") -> float:
@@ -73,6 +95,7 @@ def task_seconds(lattice: str, q_name: str, precision: str, sites: float, depth:
 
 
 # ------------------------------------------------------------------------------ calibration
+@lru_cache(maxsize=1)
 def _cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

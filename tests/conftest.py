@@ -2,14 +2,20 @@
 
 import contextlib
 import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
 import pytest
 
 from pipeline.model import make_lattice
+
+# No test reads a calibration that `bench rates` kept on this machine (tests and their
+# subprocesses plan with the shipped rates.json unless they name another)
+os.environ["QMODEL_CACHE"] = tempfile.mkdtemp(prefix="qmodel-test-cache-")
 
 ALL_LATTICES = [("chain", 12), ("chain3", 12), ("box", 5), ("disk", 4), ("hcp", 5)]
 PERIODIC_LATTICES = [("chain", 40), ("chain3", 40), ("box", 8), ("hcp", 7)]

@@ -52,6 +52,42 @@ def test_the_planner_prices_tasks_with_the_calibration_QMODEL_RATES_names(tmp_pa
     assert after > 3 * before
 
 
+def test_a_calibration_measured_on_this_machine_is_kept_and_used_there(tmp_path, monkeypatch):
+    """``bench rates`` keeps its calibration in this machine's file (``QMODEL_CACHE``), which the
+    planner then uses without being told; ``QMODEL_RATES`` still wins; a quick calibration is not
+    kept; another machine's file (another CPU) is never read."""
+    from pipeline.bench.estimate import bench_rates
+
+    monkeypatch.delenv("QMODEL_RATES", raising=False)
+    monkeypatch.setenv("QMODEL_CACHE", str(tmp_path / "cache"))
+    mine = rates.machine_file()
+    assert mine.parent == tmp_path / "cache" and str(rates.os.cpu_count()) in mine.name
+    assert rates.rates_file() == rates.RATES_FILE  # nothing measured here yet
+    sweep, _ = load_sweep(shipped_sweeps()["smoke"])
+    before = sum(t.seconds for t in plan_sweep(sweep).tasks)
+    cal = json.loads(rates.RATES_FILE.read_text())  # stands in for a measurement (minutes)
+    for by_q in cal["kernel"].values():
+        for by_p in by_q.values():
+            for p in by_p:
+                by_p[p] /= 10.0
+    monkeypatch.setattr(rates, "calibrate", lambda quick=False, log=print: cal)
+    log = []
+    bench_rates(quick=True, log=log.append)
+    assert not mine.exists() and "not kept" in log[-1]
+    bench_rates(log=log.append)
+    assert mine.is_file() and str(mine) in log[-1]
+    assert rates.rates_file() == mine
+    assert sum(t.seconds for t in plan_sweep(sweep).tasks) > 3 * before
+    other = mine.with_name("rates-another-cpu-64.json")
+    mine.rename(other)
+    rates._load.cache_clear()
+    assert rates.rates_file() == rates.RATES_FILE
+    other.rename(mine)
+    monkeypatch.setenv("QMODEL_RATES", str(rates.RATES_FILE))
+    assert rates.rates_file() == rates.RATES_FILE
+    assert sum(t.seconds for t in plan_sweep(sweep).tasks) == pytest.approx(before)
+
+
 def _model_seconds(rate, configs, constants, noise, seed):
     """CPU-seconds the cost model gives the calibration runs, times log-normal noise."""
     rng = np.random.default_rng(seed)

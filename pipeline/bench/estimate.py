@@ -53,4 +53,10 @@ def bench_rates(quick: bool = False, path: str | None = None, log=print) -> dict
     if path:
         rates.write(cal, path)
         log(f"calibration written to {path}; the planner reads it when QMODEL_RATES={path}")
+    elif quick:
+        log("a quick calibration is not kept (name a file with --json to keep it)")
+    else:
+        mine = rates.write(cal, rates.machine_file())
+        log(f"calibration written to {mine}: the planner uses it on this machine from now on "
+            f"(QMODEL_RATES=FILE still wins; delete the file to go back to the shipped one)")
     return cal

@@ -54,8 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost, the stages around the kernel")
     b.add_argument("target", nargs="?", default="engine",
                    choices=["engine", "accuracy", "stages", "rates", "estimate", "exact", "paper", "all"],
-                   help="rates: calibrate the planner's cost model on this machine (with --json FILE, "
-                        "written there: set QMODEL_RATES=FILE to use it); estimate: the planner's "
+                   help="rates: calibrate the planner's cost model on this machine, kept in the user's "
+                        "cache (~/.cache/qmodel) and used on this machine from then on (with --json FILE, "
+                        "written there instead: set QMODEL_RATES=FILE to use it); estimate: the planner's "
                         "CPU-seconds against measured ones; exact: the exact method's covariance march "
                         "and stationary solve; paper: sweeps fig and fig_paper from scratch, wall time "
                         "and errors side by side")
