@@ -19,6 +19,7 @@ kernel specialisation (seconds) is not in the model.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import re
@@ -26,6 +27,7 @@ import time
 from functools import lru_cache
 from pathlib import Path
 
+from .errors import InputError
 from .model.kernel import BLOCK
 
 RATES_FILE = Path(__file__).with_name("rates.json")
@@ -34,9 +36,49 @@ CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
 
 
+def _origin(path: str) -> tuple[str, str]:
+    if os.environ.get("QMODEL_RATES"):
+        return (f"QMODEL_RATES={path}", "name a file that `python -m pipeline bench rates --json FILE` wrote, "
+                "or unset QMODEL_RATES")
+    if Path(path) != RATES_FILE:
+        return (f"this machine's calibration {path}", "delete it, or measure again: python -m pipeline bench rates")
+    return (f"the shipped calibration {path}", "reinstall the package")
+
+
+def _checked(cal, path: str) -> dict:
+    """``cal`` if it is a calibration the cost model can use, else :class:`InputError` naming what is wrong."""
+    def positive(x) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+    if not isinstance(cal, dict):
+        raise ValueError("not a JSON object")
+    for key in ("kernel", "constants", "machine", "measured"):
+        if key not in cal:
+            raise ValueError(f"no {key!r}")
+    kernel = cal["kernel"]
+    if not isinstance(kernel, dict) or not positive(kernel.get("chain", {}).get("uniform", {}).get("float64")):
+        raise ValueError("no positive kernel rate for chain, uniform, float64 (the fallback of every other)")
+    for lattice, by_q in kernel.items():
+        for q, by_p in (by_q.items() if isinstance(by_q, dict) else [(None, None)]):
+            for precision, rate in (by_p.items() if isinstance(by_p, dict) else [(None, None)]):
+                if not positive(rate):
+                    raise ValueError(f"kernel.{lattice}.{q}.{precision} = {rate!r} is not a positive rate")
+    constants = cal["constants"]
+    for k in CONSTANTS:
+        v = constants.get(k) if isinstance(constants, dict) else None
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"constants.{k} = {v!r} is not a non-negative number")
+    return cal
+
+
 @lru_cache(maxsize=4)
 def _load(path: str) -> dict:
-    return json.loads(Path(path).read_text())
+    try:
+        return _checked(json.loads(Path(path).read_text()), path)
+    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        where, fix = _origin(path)
+        raise InputError(f"{where}: not a usable calibration of the cost model ({type(e).__name__}: {e}); "
+                         f"{fix}") from None
 
 
 def machine_file() -> Path:

@@ -134,3 +134,39 @@ def test_the_constants_calibrate_on_this_machine():
     assert set(constants) == set(rates.CONSTANTS)
     assert all(v >= 0 and math.isfinite(v) for v in constants.values())
     assert constants["c_window"] > 0 and math.isfinite(residual)
+
+
+@pytest.mark.parametrize("content,reason", [
+    (None, "FileNotFoundError"), ("{bad", "JSONDecodeError"), ("[1, 2]", "not a JSON object"),
+    ('{"kernel": {}, "constants": {}, "machine": {}}', "no 'measured'"),
+    ("NEGATIVE", "no positive kernel rate for chain, uniform, float64"),
+    ("NO_CONSTANT", "constants.c_window = None"), ("BOOL_RATE", "kernel.box.uniform.float64 = True")])
+def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tmp_path, monkeypatch, capsys,
+                                                                             content, reason):
+    from pipeline.cli.sweep import EXIT_INVALID, sweep_command
+
+    path = tmp_path / "rates.json"
+    if content is not None:
+        cal = json.loads(rates.RATES_FILE.read_text())
+        if content == "NEGATIVE":
+            cal["kernel"]["chain"]["uniform"]["float64"] = -1.0
+        elif content == "NO_CONSTANT":
+            del cal["constants"]["c_window"]
+        elif content == "BOOL_RATE":
+            cal["kernel"]["box"]["uniform"]["float64"] = True
+        path.write_text(json.dumps(cal) if content.isupper() else content)
+    monkeypatch.setenv("QMODEL_RATES", str(path))
+    rates._load.cache_clear()
+    out = tmp_path / "out"
+    assert sweep_command("smoke", out=str(out), report=False, progress=False) == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: QMODEL_RATES={path}: not a usable calibration") and reason in err, err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    monkeypatch.delenv("QMODEL_RATES")
+    monkeypatch.setenv("QMODEL_CACHE", str(tmp_path / "cache"))
+    rates.machine_file().parent.mkdir()
+    rates.machine_file().write_text("{bad")
+    rates._load.cache_clear()
+    assert sweep_command("smoke", dry_run=True) == EXIT_INVALID
+    assert "this machine's calibration" in capsys.readouterr().err
+    rates._load.cache_clear()

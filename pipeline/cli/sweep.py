@@ -80,6 +80,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
 
     try:
         sweep, _ = load_sweep(path)
+        rates.rates()  # a calibration the planner cannot use is refused here, before anything runs
         plan = plan_sweep(sweep)
         if workers is not None:
             positive_int(workers, "--workers", maximum=1024)
