@@ -96,7 +96,10 @@ def rates_file() -> Path:
     named = os.environ.get("QMODEL_RATES")
     if named:
         return Path(named)
-    mine = machine_file()
+    try:
+        mine = machine_file()
+    except (RuntimeError, KeyError):  # no home folder to find a cache in
+        return RATES_FILE
     return mine if mine.is_file() else RATES_FILE
 
 
