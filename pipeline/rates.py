@@ -36,19 +36,29 @@ CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
 
 
-def _origin(path: str) -> tuple[str, str]:
+def origin(path: Path | None = None) -> str:
+    """What the calibration at ``path`` (default: the one in use) is, in words: ``QMODEL_RATES=PATH``,
+    ``this machine's calibration PATH`` or ``the shipped calibration PATH``."""
+    return _origin_and_fix(rates_file() if path is None else Path(path))[0]
+
+
+def _origin_and_fix(path: Path) -> tuple[str, str]:
     if os.environ.get("QMODEL_RATES"):
         return (f"QMODEL_RATES={path}", "name a file that `python -m pipeline bench rates --json FILE` wrote, "
                 "or unset QMODEL_RATES")
-    if Path(path) != RATES_FILE:
-        return (f"this machine's calibration {path}", "delete it, or measure again: python -m pipeline bench rates")
-    return (f"the shipped calibration {path}", "reinstall the package")
+    if path != RATES_FILE:
+        return f"this machine's calibration {path}", "delete it, or measure again: python -m pipeline bench rates"
+    return f"the shipped calibration {path}", "reinstall the package"
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _checked(cal, path: str) -> dict:
-    """``cal`` if it is a calibration the cost model can use, else :class:`InputError` naming what is wrong."""
+    """``cal`` if it is a calibration the cost model can use, else ``ValueError`` naming what is wrong."""
     def positive(x) -> bool:
-        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+        return _number(x) and x > 0
 
     if not isinstance(cal, dict):
         raise ValueError("not a JSON object")
@@ -66,7 +76,7 @@ def _checked(cal, path: str) -> dict:
     constants = cal["constants"]
     for k in CONSTANTS:
         v = constants.get(k) if isinstance(constants, dict) else None
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+        if not (_number(v) and v >= 0):
             raise ValueError(f"constants.{k} = {v!r} is not a non-negative number")
     return cal
 
@@ -76,7 +86,7 @@ def _load(path: str) -> dict:
     try:
         return _checked(json.loads(Path(path).read_text()), path)
     except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        where, fix = _origin(path)
+        where, fix = _origin_and_fix(Path(path))
         raise InputError(f"{where}: not a usable calibration of the cost model ({type(e).__name__}: {e}); "
                          f"{fix}") from None
 
@@ -93,7 +103,14 @@ def machine_file() -> Path:
 def rates_file() -> Path:
     """The calibration in use: ``QMODEL_RATES`` if set, else this machine's (:func:`machine_file`)
     if it was measured, else the shipped ``rates.json``."""
-    named = os.environ.get("QMODEL_RATES")
+    env = os.environ
+    return _resolved(env.get("QMODEL_RATES"), env.get("QMODEL_CACHE"), env.get("XDG_CACHE_HOME"))
+
+
+@lru_cache(maxsize=8)
+def _resolved(named, cache, xdg) -> Path:
+    # cached by the variables that decide it: the planner asks per task, and the answer is a stat;
+    # write() clears it, so a calibration just kept is the one used
     if named:
         return Path(named)
     try:
@@ -278,4 +295,5 @@ def write(calibration: dict, path: str | Path) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(calibration, indent=1, sort_keys=True) + "\n")
     _load.cache_clear()
+    _resolved.cache_clear()
     return path

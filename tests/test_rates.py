@@ -81,6 +81,7 @@ def test_a_calibration_measured_on_this_machine_is_kept_and_used_there(tmp_path,
     other = mine.with_name("rates-another-cpu-64.json")
     mine.rename(other)
     rates._load.cache_clear()
+    rates._resolved.cache_clear()
     assert rates.rates_file() == rates.RATES_FILE
     other.rename(mine)
     monkeypatch.setenv("QMODEL_RATES", str(rates.RATES_FILE))
@@ -157,6 +158,7 @@ def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tm
         path.write_text(json.dumps(cal) if content.isupper() else content)
     monkeypatch.setenv("QMODEL_RATES", str(path))
     rates._load.cache_clear()
+    rates._resolved.cache_clear()
     out = tmp_path / "out"
     assert sweep_command("smoke", out=str(out), report=False, progress=False) == EXIT_INVALID
     err = capsys.readouterr().err
@@ -167,6 +169,8 @@ def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tm
     rates.machine_file().parent.mkdir()
     rates.machine_file().write_text("{bad")
     rates._load.cache_clear()
+    rates._resolved.cache_clear()
     assert sweep_command("smoke", dry_run=True) == EXIT_INVALID
     assert "this machine's calibration" in capsys.readouterr().err
     rates._load.cache_clear()
+    rates._resolved.cache_clear()

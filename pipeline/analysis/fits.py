@@ -374,14 +374,20 @@ def slowest_mode_with_bootstrap(t: np.ndarray, Wr: np.ndarray, tau0: float, B: i
     return f
 
 
+def _variances(t: np.ndarray, Wr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ok, v)``: the variance over the realisations per depth, and the depths a collapse reads
+    (``t > 0``, ``v > 0``)."""
+    v = Wr.var(axis=0, ddof=1)
+    return (t > 0) & (v > 0), v
+
+
 def variance_curves(items: list[tuple[np.ndarray, np.ndarray, float]], index=None):
     """``(t/L^2, Delta W^2, L)`` per size from ``(t, W_r, L)`` items (``W_r``: ``R x len(t)``)."""
     out = []
     for k, (t, Wr, L) in enumerate(items):
         if index is not None:
             Wr = Wr[index[k]]
-        v = Wr.var(axis=0, ddof=1)
-        ok = (t > 0) & (v > 0)
+        ok, v = _variances(t, Wr)
         out.append((t[ok] / L**2, v[ok], float(L)))
     return out
 
@@ -408,7 +414,7 @@ def zeta_with_bootstrap(items: list[tuple[np.ndarray, np.ndarray, float]], B: in
     logs, regular = [], np.ones(B, dtype=bool)
     for k, (t, Wr, L) in enumerate(items):
         R = Wr.shape[0]
-        keep = (t > 0) & (Wr.var(axis=0, ddof=1) > 0)  # variance_curves' points of the full sample
+        keep = _variances(t, Wr)[0]  # variance_curves' points of the full sample
         X = Wr[:, keep] - Wr[:, keep].mean(axis=0)
         C = np.stack([np.bincount(i[k], minlength=R) for i in idx]).astype(float)
         S1 = C @ X

@@ -24,13 +24,6 @@ def _machine() -> str:
     return f"{m.get('cpu') or m.get('processor') or 'a machine'}, {m.get('cpu_count')} cores"
 
 
-def _calibration_source() -> str:
-    used = rates.rates_file()
-    if used == rates.RATES_FILE:
-        return ", shipped"
-    return f", this machine's: {used}" if used == rates.machine_file() else f", QMODEL_RATES={used}"
-
-
 def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
     """The plan as a table (``--dry-run``); ``rate``: ``execute.calibrate(plan, modelled=True)``."""
     tasks = plan.tasks
@@ -58,7 +51,7 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
     e_seconds = sum(exact_seconds.values())
     lines.append(f"estimated run time: {q_seconds + c_seconds + e_seconds:.1f} CPU-seconds: Monte Carlo "
                  f"{q_seconds:.1f} s (the cost model of pipeline.rates, calibrated on {_machine()} "
-                 f"{rates.rates()['measured']}{_calibration_source()}), continuum points {c_seconds:.1f} s (plan.CONTINUUM_SECONDS), "
+                 f"{rates.rates()['measured']}: {rates.origin()}), continuum points {c_seconds:.1f} s (plan.CONTINUUM_SECONDS), "
                  f"exact moments {e_seconds:.1f} s (the exact method's cost model)")
     if rate is not None and all(math.isfinite(r) for r in rate):
         live, model = rate
