@@ -54,7 +54,7 @@ from .lattice import Lattice
 from .qdist import QDist
 
 MAX_EXACT_SITES = 5000
-MARCH_COST = {"shift": 3.5e-10, "general": 5e-9, "general_layer": 2e-5}
+MARCH_COST = {"shift": 2.8e-10, "general": 5e-9, "general_layer": 2e-5}
 """CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
 MAX_SEPARABLE_SITES = 16384
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
@@ -236,15 +236,29 @@ def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pa
     return m
 
 
+@njit(cache=True, inline="always")
+def _combine(out, t00, t01, t10, t11, scale):
+    """``out = ((t00 + (t01 + t10)) + t11) * scale``, one row of ``A K A^T`` (a loop from 0: no
+    negative index to wrap, so it vectorises)."""
+    for k in range(out.shape[0]):
+        out[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * scale
+
+
 @njit(cache=True)
 def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj, pb, pw, pad, n, w0, inv_n, p0,
                        pairs):
     """Two layers per pass of :func:`_shift_march_in_place` (the chain: parity ``p0``'s sources
     on one side, the next parity's on the other): each row of the first layer is made, with its
     noise, in a ring of two rows as the second layer's row that needs it is; ``K`` is read and
-    written once per two layers.  Noise entries by row: those of row ``r`` at parity ``p`` are
-    ``row_start[p, r] .. row_start[p, r + 1]`` of ``pj[p], pb[p], pw[p]`` (sorted stably by row).
-    The same sums in the same order as two single layers: bit-identical results."""
+    written once per two layers.  ``K`` is symmetric, so only one triangle is made: with the rows
+    taken in direction ``d`` (+1: ascending), row ``i``'s columns from ``i`` on in direction ``d``
+    (the upper triangle for +1, the lower for -1; half the work).  Every entry read lies in that
+    triangle but ``(x, x + 1)``-type ones beside the diagonal, whose twin across it is read instead
+    (bit-identical: ``K`` is exactly symmetric).  On return only that triangle of ``K`` holds the
+    result (:func:`_mirror` completes it).  Noise entries by row, of that triangle only: those of
+    row ``r`` at parity ``p`` are ``row_start[p, r] .. row_start[p, r + 1]`` of ``pj[p], pb[p],
+    pw[p]`` (sorted stably by row).  The same sums in the same order as two single layers:
+    bit-identical results."""
     inv_n2 = inv_n * inv_n
     P = offsets.shape[0]
     for t in range(pairs):
@@ -266,8 +280,13 @@ def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj,
                 r0, r1 = K[pad + r + a0], K[pad + r + a1]
                 t00, t01 = r0[pad + a0:pad + a0 + n], r0[pad + a1:pad + a1 + n]
                 t10, t11 = r1[pad + a0:pad + a0 + n], r1[pad + a1:pad + a1 + n]
-                for k in range(n):
-                    o[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
+                lo, hi = (r + 1, n) if d == 1 else (0, r)
+                _combine(o[lo:hi], t00[lo:hi], t01[lo:hi], t10[lo:hi], t11[lo:hi], inv_n2)
+                # (r + a0, r + a1) and its twin: one of them in the triangle kept
+                x, y = (min(r + a0, r + a1), max(r + a0, r + a1)) if d == 1 else \
+                    (max(r + a0, r + a1), min(r + a0, r + a1))
+                v = K[pad + x, pad + y]
+                o[r] = ((t00[r] + (v + v)) + t11[r]) * inv_n2
                 for e in range(row_start[p1, r], row_start[p1, r + 1]):
                     j = pj[p1, e]
                     slot[pad + pb[p1, e]] += pw[p1, e] * (diag0[j] + m[pad + j] * m[pad + j])
@@ -278,18 +297,32 @@ def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj,
             if idx < 0:
                 continue
             # rows i + b0, i + b1 of the first layer are rows i and i + d: the two ring slots
-            q0 = ring[idx % 2] if b0 == 0 else slot
-            q1 = ring[idx % 2] if b1 == 0 else slot
+            here = ring[idx % 2]
+            q0 = here if b0 == 0 else slot
+            q1 = here if b1 == 0 else slot
             s00, s01 = q0[pad + b0:pad + b0 + n], q0[pad + b1:pad + b1 + n]
             s10, s11 = q1[pad + b0:pad + b0 + n], q1[pad + b1:pad + b1 + n]
             out = K[pad + i, pad:pad + n]
-            for k in range(n):
-                out[k] = ((s00[k] + (s01[k] + s10[k])) + s11[k]) * inv_n2
+            lo, hi = (i + 1, n) if d == 1 else (0, i)
+            _combine(out[lo:hi], s00[lo:hi], s01[lo:hi], s10[lo:hi], s11[lo:hi], inv_n2)
+            v = here[pad + i + d]  # (i, i + d) of the first layer, the twin of (i + d, i)
+            out[i] = ((s00[i] + (v + v)) + s11[i]) * inv_n2
             for e in range(row_start[p2, i], row_start[p2, i + 1]):
                 j = pj[p2, e]
                 K[pad + i, pad + pb[p2, e]] += pw[p2, e] * (diag1[j] + m1[pad + j] * m1[pad + j])
         m, m2 = m2, m
     return m
+
+
+@njit(cache=True)
+def _mirror(K, pad, n, upper):
+    """Complete a symmetric ``K`` (padded by ``pad``) from its upper (``upper``) or lower triangle."""
+    for i in range(n):
+        for k in range(i + 1, n):
+            if upper:
+                K[pad + k, pad + i] = K[pad + i, pad + k]
+            else:
+                K[pad + i, pad + k] = K[pad + k, pad + i]
 
 
 def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
@@ -335,7 +368,7 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
 
 def covariance_layer_seconds(lattice: Lattice) -> float:
     """Estimated CPU-seconds of one layer of the covariance march, means included (measured on
-    this machine by ``python -m pipeline bench exact``: 3.1-5.1e-10 s per bead^2 at L = 100-400 with
+    this machine by ``python -m pipeline bench exact``: 2.6-5.2e-10 s per bead^2 at L = 400-100 with
     :func:`shift_offsets`, all layers in one compiled loop; ~5e-9 s per bead^2 and 2e-5 s of
     Python per layer otherwise)."""
     n = float(lattice.n_sites)
@@ -419,18 +452,24 @@ class _Layers:
             pairs = layers // 2 if opposite else 0  # the two parities' sources on opposite sides
             mr = ms[0]
             if pairs:
-                if "rows" not in self._buffers:  # the noise entries by row, for the two-layer pass
-                    order = [np.argsort(x[1], kind="stable") for x in self.pairs]
-                    row_start = np.array([np.searchsorted(x[1][o], np.arange(n + 1)) for x, o in zip(self.pairs, order)])
+                d = 1 if self.shifts[p0].max() <= 0 else -1  # the rows' direction: the triangle made
+                if ("rows", d) not in self._buffers:  # that triangle's noise entries by row
+                    keep = [d * (x[2] - x[1]) >= 0 for x in self.pairs]
+                    order = [np.argsort(x[1][k], kind="stable") for x, k in zip(self.pairs, keep)]
+                    row_start = np.array([np.searchsorted(x[1][k][o], np.arange(n + 1))
+                                          for x, k, o in zip(self.pairs, keep, order)])
                     by_row = [np.zeros_like(t) for t in (pj, pb, pw)]
-                    for q, (x, o) in enumerate(zip(self.pairs, order)):
+                    for q, (x, k, o) in enumerate(zip(self.pairs, keep, order)):
                         for table, src in zip(by_row, (x[0], x[2], x[3])):
-                            table[q, :o.size] = src[o]
-                    self._buffers["rows"] = (row_start, *by_row, np.zeros(n + 2 * pad), np.zeros(n + 2 * pad),
-                                             np.zeros((2, n + 2 * pad)))
-                row_start, rj, rb, rw, m1, m2, ring = self._buffers["rows"]
+                            table[q, :o.size] = src[k][o]
+                    self._buffers["rows", d] = (row_start, *by_row)
+                if "ring" not in self._buffers:
+                    self._buffers["ring"] = (np.zeros(n + 2 * pad), np.zeros(n + 2 * pad), np.zeros((2, n + 2 * pad)))
+                row_start, rj, rb, rw = self._buffers["rows", d]
+                m1, m2, ring = self._buffers["ring"]
                 mr = _shift_march_pairs(Kr, mr, m1, m2, np.empty(n), np.empty(n), ring, self.shifts, row_start,
                                         rj, rb, rw, pad, n, float(w0), self.inv_n, p0, pairs)
+                _mirror(Kr, pad, n, d == 1)
             if layers % 2 or not pairs:
                 other = ms[1] if mr is ms[0] else ms[0]
                 mr = _shift_march_in_place(Kr, mr, other, np.empty(n), np.empty(n), self.shifts, pj, pa, pb, pw,

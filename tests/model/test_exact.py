@@ -264,13 +264,16 @@ def test_only_the_chains_with_walls_march_by_shifts():
         assert shift_offsets(make_lattice(name, 6, boundary)) is None, (name, boundary)
 
 
+@pytest.mark.parametrize("L", [3, 21])
 @pytest.mark.parametrize("p0", [0, 1])
-def test_two_layers_per_pass_are_bit_identical_to_single_layers(p0):
-    """The chain marches two layers per pass (``exact._shift_march_pairs``): the same sums in the
-    same order as layer by layer, so the result is bit-identical (7 layers: 3 pairs and 1 single)."""
+def test_two_layers_per_pass_are_bit_identical_to_single_layers(p0, L):
+    """The chain marches two layers per pass (``exact._shift_march_pairs``), making one triangle
+    of the symmetric covariance (the upper one for ``p0`` = 0, the lower for 1): the same sums in
+    the same order as layer by layer, so the result is bit-identical (7 layers: 3 pairs and 1
+    single), L = 3 included (every row beside a wall)."""
     from pipeline.model import exact
 
-    lat = make_lattice("chain", 21, "absorbing")
+    lat = make_lattice("chain", L, "absorbing")
     layers = exact._Layers(lat, QDist("weak", 0.3))
     n = layers.n[0]
     rng = np.random.default_rng(p0)
