@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .model.engine import Statistics
+from .model.records import Statistics
 from .inputs import InputError, readable_file
 from .plan import Plan, PointPlan
 from .model.continuum import Noise

@@ -13,14 +13,16 @@ import xarray as xr
 
 from .errors import TaskFileInvalid
 from .model.continuum import simulate_continuum
-from .model.engine import Statistics, simulate, stream_key
 from .model.lattice import make_lattice
+from .model.records import Statistics, stream_key
 from .plan import Plan, Task
 from .store import read_task, write_netcdf, write_task
 
 
 def compute_task(task: Task) -> Statistics:
     """The Monte Carlo statistics of one task, in memory (no files)."""
+    from .model.engine import simulate  # here: checking that a sweep's tasks are done loads no kernel
+
     pt = task.point
     key = stream_key(*pt.key())
     if pt.continuum:  # eq. 7 on the lattice's geometry, float64 always
@@ -148,6 +150,7 @@ def warm_kernels(plan: Plan) -> None:
     """Compile (or load from Numba's cache) every kernel specialisation the plan uses, once, here,
     so that worker processes only load cached machine code."""
     from .model import Observables
+    from .model.engine import simulate
 
     seen = set()
     for pp in plan.points:
@@ -168,6 +171,7 @@ def calibrate(plan: Plan, seconds: float = 0.3, modelled: bool = False):
     ``modelled``, ``(measured, what the cost model of pipeline.rates predicts for the same run)``."""
     from . import rates
     from .model import Observables
+    from .model.engine import simulate
 
     qmodel = [pp for pp in plan.points if not pp.point.continuum]
     if not qmodel:

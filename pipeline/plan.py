@@ -20,8 +20,7 @@ from . import rates
 from .errors import PlanError
 from .scene_registry import SCENES, scenes as registered_scenes
 from .model.continuum import Noise, continuum_lattice
-from .model.engine import Histogram, Observables
-from .model.kernel import BLOCK, DIRICHLET_SAMPLER
+from .model.records import BLOCK, DIRICHLET_SAMPLER, Histogram, Observables
 from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of

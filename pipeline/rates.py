@@ -28,7 +28,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from .errors import InputError
-from .model.kernel import BLOCK
+from .model.records import BLOCK
 
 RATES_FILE = Path(__file__).with_name("rates.json")
 CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")

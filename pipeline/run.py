@@ -19,8 +19,7 @@ from .cluster import (CONNECT_TIMEOUT, LOST_TIMEOUT, _client, _completed, _memor
                       _signals_ignored, connect)
 from .errors import InputError, SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
 from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
-from .model.engine import Statistics
-from .model.kernel import BLOCK
+from .model.records import BLOCK, Statistics
 from .plan import Plan, Task, plan_sweep
 from .store import read_task, write_netcdf
 

@@ -17,7 +17,7 @@ import numpy as np
 import xarray as xr
 
 from .errors import OutputWriteError, TaskFileInvalid
-from .model.engine import Statistics
+from .model.records import Statistics
 from .model.stats import DyadicSum
 
 _UMASK = os.umask(0o022)

@@ -147,7 +147,7 @@ def test_task_blocks_do_not_depend_on_the_total():
 def test_a_dirichlet_task_names_its_sampler_and_no_other_task_does():
     """Results drawn by another Dirichlet sampler are never taken for this one's (the identity,
     hence the file name, names it); other tasks' identities, and so their files, are unchanged."""
-    from pipeline.model.kernel import DIRICHLET_SAMPLER
+    from pipeline.model.records import DIRICHLET_SAMPLER
 
     plan = plan_sweep(parse_sweep(with_(axes__q_dist=["uniform", {"name": "dirichlet", "alpha": 2.0}])))
     seen = set()

@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize
 
 
 @dataclass
@@ -29,6 +28,8 @@ class Fit:
 
 
 def _curve_fit(f, x, y, sigma, p0, names, bounds=(-np.inf, np.inf)) -> Fit:
+    from scipy import optimize  # here: planning a sweep imports the scenes, and so this module
+
     sigma = np.asarray(sigma, dtype=float)
     popt, pcov = optimize.curve_fit(f, x, y, p0=p0, sigma=sigma, absolute_sigma=True, bounds=bounds,
                                     maxfev=20000)

@@ -46,12 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
-
-from numba import njit
-
-from .engine import Observables, Statistics, seed_states, stream_key
-from .kernel import xoshiro_step
+from .records import Observables, Statistics, seed_states, stream_key
 from .lattice import Lattice, make_lattice
 from .stats import DyadicSum
 
@@ -352,7 +347,7 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
     else:
         _run_multiplicative(g, noise, w0, events, gens, w, record)
     if not np.all(np.isfinite(mean_w)):
-        from .engine import NonFiniteWeight
+        from .records import NonFiniteWeight
 
         raise NonFiniteWeight(f"non-finite weight in the continuum model ({noise.label}, "
                               f"lattice {lattice.name}, L = {lattice.L})")
@@ -422,9 +417,11 @@ def stable_step(g: Grid, noise: Noise) -> float:
 
 
 def _run_multiplicative(g, noise, w0, events, seeds, w, record):
-    """Ito simplified weak Euler in real space (Numba, :func:`_euler_segment`); one xoshiro256+
+    """Ito simplified weak Euler in real space (Numba, :func:`.continuum_euler._euler_segment`); one xoshiro256+
     stream per realisation, seeded as the q-model's (``seeds``: ``(4, R)`` states)."""
     from scipy import sparse
+
+    from .continuum_euler import _euler_segment  # Numba: loaded where a continuum run needs it
 
     gam = (noise.gamma or g.gamma) / noise.lam
     tau = noise.step if noise.step is not None else 1.0
@@ -455,58 +452,6 @@ def _run_multiplicative(g, noise, w0, events, seeds, w, record):
                        w0 / noise.lam, noise.sigma / noise.lam, conserved, bi, bj, steps, (t_next - t) / steps)
         t = t_next
         record(t_next, W)
-
-
-@njit(inline="always")
-def _xo_bits(S, r):
-    """One xoshiro256+ step of realisation ``r``'s state ``S[r]``: the raw 64-bit output."""
-    result, s0, s1, s2, s3 = xoshiro_step(S[r, 0], S[r, 1], S[r, 2], S[r, 3])
-    S[r, 0], S[r, 1], S[r, 2], S[r, 3] = s0, s1, s2, s3
-    return result
-
-
-@njit(cache=True, nogil=True)
-def _euler_segment(W, S, indptr, indices, data, src, sig, conserved, bi, bj, steps, dt):
-    """``steps`` Ito Euler steps of ``dt`` for every realisation (rows of ``W``, in place):
-    ``w += dt (src - A w) + kick``, ``kick_i = sig w_i sqrt(dt) z_i`` (multiplicative) or the
-    bond transfers ``J_b = sig w_b sqrt(dt) z_b`` moved from ``bi`` to ``bj`` (conserved).
-
-    ``z = +-1`` with probability 1/2 each (the simplified weak Euler scheme, Kloeden & Platen
-    1992 sec. 14.1: the two-point increments match the Gaussian's first moments, so the weak
-    order stays 1), 32 signs from the upper half of each generator output.  A multiplicative
-    step ``w (1 +- sig sqrt(dt))`` then never turns a weight negative while ``sig sqrt(dt) < 1``.
-    """
-    R, n = W.shape
-    sq = math.sqrt(dt)
-    nz = bi.size if conserved else n
-    z = np.empty(nz)
-    new = np.empty(n)
-    for r in range(R):
-        w = W[r]
-        for _ in range(steps):
-            for k0 in range(0, nz, 32):
-                bits = _xo_bits(S, r) >> np.uint64(32)
-                for k in range(k0, min(k0 + 32, nz)):
-                    z[k] = 1.0 if (bits & np.uint64(1)) else -1.0
-                    bits >>= np.uint64(1)
-            for i in range(n):
-                acc = 0.0
-                for k in range(indptr[i], indptr[i + 1]):
-                    acc += data[k] * w[indices[k]]
-                new[i] = w[i] + dt * (src - acc)
-            if conserved:
-                for b in range(nz):
-                    i, j = bi[b], bj[b]
-                    wj = w[j] if j < n else 0.0
-                    J = sig * 0.5 * (w[i] + wj) * sq * z[b]
-                    new[i] -= J
-                    if j < n:
-                        new[j] += J
-            else:
-                for i in range(n):
-                    new[i] += sig * w[i] * sq * z[i]
-            for i in range(n):
-                w[i] = new[i]
 
 
 def stationary_mean(g: Grid, noise: Noise, w0: float) -> np.ndarray:

@@ -46,9 +46,6 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import linalg as spla
 
-from . import _numba_env  # noqa: F401
-from numba import njit
-
 from . import symmetry
 from .lattice import Lattice
 from .qdist import QDist
@@ -107,224 +104,6 @@ class Moments:
             return float(np.mean(c / np.sqrt(d[:-1] * d[1:])))
 
 
-@njit(cache=True)
-def _gather_rows(K, src, inv_n, out):
-    """``out[i, :] = inv_n * sum_k K[src[i, k], :]`` (``src = -1``: none): one side of ``A K A^T``."""
-    n = K.shape[1]
-    for i in range(out.shape[0]):
-        row = out[i]
-        for c in range(n):
-            row[c] = 0.0
-        for k in range(src.shape[1]):
-            a = src[i, k]
-            if a >= 0:
-                ka = K[a]
-                for c in range(n):
-                    row[c] += ka[c]
-        for c in range(n):
-            row[c] *= inv_n
-
-
-@njit(cache=True)
-def _transpose(X, out):
-    """Blocked transpose (cache-friendly) of ``X`` into ``out``."""
-    r, c = X.shape
-    bs = 32
-    for i0 in range(0, r, bs):
-        for j0 in range(0, c, bs):
-            for i in range(i0, min(i0 + bs, r)):
-                for j in range(j0, min(j0 + bs, c)):
-                    out[j, i] = X[i, j]
-
-
-@njit(cache=True)
-def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
-    """One layer of the centred recursion: ``out = A K A^T + sum_j (K_jj + m_j^2) D_j``
-    (``A`` by its source table ``src``; ``D_j`` by the entries ``(pa, pb, pw)`` of bead ``pj``)."""
-    _gather_rows(K, src, inv_n, scratch)  # A K   (n' x n)
-    _transpose(scratch, scratch_t)        # (A K)^T
-    _gather_rows(scratch_t, src, inv_n, out)  # A (A K)^T = A K A^T
-    n = out.shape[0]
-    for i in range(n):
-        for k in range(i + 1, n):
-            x = 0.5 * (out[i, k] + out[k, i])
-            out[i, k] = x
-            out[k, i] = x
-    for e in range(pj.shape[0]):
-        j = pj[e]
-        out[pa[e], pb[e]] += pw[e] * (K[j, j] + m[j] * m[j])
-
-
-@njit(cache=True)
-def _shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0, layers):
-    """``layers`` layers of the centred recursion (eq. in the module doc) on a lattice whose bead
-    ``k`` rests on the beads ``k + offsets[p, s]`` that exist (:func:`shift_offsets`: chain3 with
-    walls; the chain, two sources on one side, goes by :func:`_shift_march_pairs`).
-
-    ``K``, ``m``: the covariance and mean inside a zero border of width ``pad`` (shape
-    ``(n + 2 pad,) * 2``, ``(n + 2 pad,)``), so a source beyond the wall reads 0 and every read is
-    contiguous.  ``A K A^T`` is summed as ``sum_s T_ss + sum_{s<s'} (T_ss' + T_s's)`` with
-    ``T_ss'[i, k] = K[i + o_s, k + o_s']``: each pair is transposed into itself, so a symmetric
-    ``K`` gives an exactly symmetric result with no symmetrising pass.  The noise entries of parity
-    ``p`` are the first ``n_pairs[p]`` of ``pj[p], pa[p], pb[p], pw[p]``.  Returns the buffers
-    holding the result (the others are scratch)."""
-    S = offsets.shape[1]
-    inv_n2 = inv_n * inv_n
-    for t in range(layers):
-        p = (p0 + t) % offsets.shape[0]
-        for i in range(n):
-            # views: indices known non-negative, so the loops vectorise (no wraparound test)
-            o = K_next[pad + i, pad:pad + n]
-            for k in range(n):
-                o[k] = 0.0
-            for s in range(S):
-                row = K[pad + i + offsets[p, s]]
-                a = row[pad + offsets[p, s]:pad + offsets[p, s] + n]
-                for k in range(n):
-                    o[k] += a[k]
-                for s2 in range(s + 1, S):
-                    b = row[pad + offsets[p, s2]:pad + offsets[p, s2] + n]
-                    c = K[pad + i + offsets[p, s2], pad + offsets[p, s]:pad + offsets[p, s] + n]
-                    for k in range(n):
-                        o[k] += b[k] + c[k]
-            for k in range(n):
-                o[k] *= inv_n2
-        for e in range(n_pairs[p]):
-            j = pad + pj[p, e]
-            K_next[pad + pa[p, e], pad + pb[p, e]] += pw[p, e] * (K[j, j] + m[j] * m[j])
-        for k in range(n):
-            acc = 0.0
-            for s in range(S):
-                acc += m[pad + k + offsets[p, s]]
-            m_next[pad + k] = w0 + inv_n * acc
-        K, K_next = K_next, K
-        m, m_next = m_next, m
-    return K, K_next, m, m_next
-
-
-@njit(cache=True)
-def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0,
-                          layers):
-    """:func:`_shift_march` for two sources on one side (``offsets[p]`` both <= 0 or both >= 0:
-    the chain), overwriting ``K``: row ``i`` reads rows ``i + o`` only, so rows taken in the order
-    that leaves those unread until then (descending for ``o <= 0``) need one buffer, half the
-    memory traffic (L = 400 then fits a core's L2 cache).  ``diag``, ``row``: scratch of ``n``.
-    Same sums in the same order as :func:`_shift_march`: bit-identical results."""
-    inv_n2 = inv_n * inv_n
-    for t in range(layers):
-        p = (p0 + t) % offsets.shape[0]
-        lo0, lo1 = pad + offsets[p, 0], pad + offsets[p, 1]
-        down = offsets[p, 1] <= 0
-        for j in range(n):
-            diag[j] = K[pad + j, pad + j]
-        for r in range(n):
-            i = n - 1 - r if down else r
-            r0, r1 = K[pad + i + offsets[p, 0]], K[pad + i + offsets[p, 1]]
-            t00, t01 = r0[lo0:lo0 + n], r0[lo1:lo1 + n]
-            t10, t11 = r1[lo0:lo0 + n], r1[lo1:lo1 + n]
-            for k in range(n):
-                row[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
-            o = K[pad + i, pad:pad + n]
-            for k in range(n):
-                o[k] = row[k]
-        for e in range(n_pairs[p]):
-            j = pj[p, e]
-            K[pad + pa[p, e], pad + pb[p, e]] += pw[p, e] * (diag[j] + m[pad + j] * m[pad + j])
-        for k in range(n):
-            m_next[pad + k] = w0 + inv_n * (m[lo0 + k] + m[lo1 + k])
-        m, m_next = m_next, m
-    return m
-
-
-@njit(cache=True, inline="always")
-def _combine(out, t00, t01, t10, t11, scale):
-    """``out = ((t00 + (t01 + t10)) + t11) * scale``, one row of ``A K A^T`` (a loop from 0: no
-    negative index to wrap, so it vectorises)."""
-    for k in range(out.shape[0]):
-        out[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * scale
-
-
-@njit(cache=True)
-def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj, pb, pw, pad, n, w0, inv_n, p0,
-                       pairs):
-    """Two layers per pass of :func:`_shift_march_in_place` (the chain: parity ``p0``'s sources
-    on one side, the next parity's on the other): each row of the first layer is made, with its
-    noise, in a ring of two rows as the second layer's row that needs it is; ``K`` is read and
-    written once per two layers.  ``K`` is symmetric, so only one triangle is made: with the rows
-    taken in direction ``d`` (+1: ascending), row ``i``'s columns from ``i`` on in direction ``d``
-    (the upper triangle for +1, the lower for -1; half the work).  Every entry read lies in that
-    triangle but ``(x, x + 1)``-type ones beside the diagonal, whose twin across it is read instead
-    (bit-identical: ``K`` is exactly symmetric).  On return only that triangle of ``K`` holds the
-    result (:func:`_mirror` completes it).  Noise entries by row, of that triangle only: those of
-    row ``r`` at parity ``p`` are ``row_start[p, r] .. row_start[p, r + 1]`` of ``pj[p], pb[p],
-    pw[p]`` (sorted stably by row).  The same sums in the same order as two single layers:
-    bit-identical results."""
-    inv_n2 = inv_n * inv_n
-    P = offsets.shape[0]
-    for t in range(pairs):
-        p1, p2 = (p0 + 2 * t) % P, (p0 + 2 * t + 1) % P
-        a0, a1 = offsets[p1, 0], offsets[p1, 1]
-        b0, b1 = offsets[p2, 0], offsets[p2, 1]
-        d = 1 if a1 <= 0 else -1  # the direction in which rows of K are no longer read
-        for k in range(n):
-            diag0[k] = K[pad + k, pad + k]
-            m1[pad + k] = w0 + inv_n * (m[pad + k + a0] + m[pad + k + a1])
-        for k in range(n):
-            m2[pad + k] = w0 + inv_n * (m1[pad + k + b0] + m1[pad + k + b1])
-        for idx in range(-1, n):
-            i = idx if d == 1 else n - 1 - idx
-            r = i + d  # the first layer's row made now
-            slot = ring[(idx + 1) % 2]
-            o = slot[pad:pad + n]
-            if 0 <= r < n:
-                r0, r1 = K[pad + r + a0], K[pad + r + a1]
-                t00, t01 = r0[pad + a0:pad + a0 + n], r0[pad + a1:pad + a1 + n]
-                t10, t11 = r1[pad + a0:pad + a0 + n], r1[pad + a1:pad + a1 + n]
-                lo, hi = (r + 1, n) if d == 1 else (0, r)
-                _combine(o[lo:hi], t00[lo:hi], t01[lo:hi], t10[lo:hi], t11[lo:hi], inv_n2)
-                # (r + a0, r + a1) and its twin: one of them in the triangle kept
-                x, y = (min(r + a0, r + a1), max(r + a0, r + a1)) if d == 1 else \
-                    (max(r + a0, r + a1), min(r + a0, r + a1))
-                v = K[pad + x, pad + y]
-                o[r] = ((t00[r] + (v + v)) + t11[r]) * inv_n2
-                for e in range(row_start[p1, r], row_start[p1, r + 1]):
-                    j = pj[p1, e]
-                    slot[pad + pb[p1, e]] += pw[p1, e] * (diag0[j] + m[pad + j] * m[pad + j])
-                diag1[r] = slot[pad + r]
-            else:
-                for k in range(n):
-                    o[k] = 0.0
-            if idx < 0:
-                continue
-            # rows i + b0, i + b1 of the first layer are rows i and i + d: the two ring slots
-            here = ring[idx % 2]
-            q0 = here if b0 == 0 else slot
-            q1 = here if b1 == 0 else slot
-            s00, s01 = q0[pad + b0:pad + b0 + n], q0[pad + b1:pad + b1 + n]
-            s10, s11 = q1[pad + b0:pad + b0 + n], q1[pad + b1:pad + b1 + n]
-            out = K[pad + i, pad:pad + n]
-            lo, hi = (i + 1, n) if d == 1 else (0, i)
-            _combine(out[lo:hi], s00[lo:hi], s01[lo:hi], s10[lo:hi], s11[lo:hi], inv_n2)
-            v = here[pad + i + d]  # (i, i + d) of the first layer, the twin of (i + d, i)
-            out[i] = ((s00[i] + (v + v)) + s11[i]) * inv_n2
-            for e in range(row_start[p2, i], row_start[p2, i + 1]):
-                j = pj[p2, e]
-                K[pad + i, pad + pb[p2, e]] += pw[p2, e] * (diag1[j] + m1[pad + j] * m1[pad + j])
-        m, m2 = m2, m
-    return m
-
-
-@njit(cache=True)
-def _mirror(K, pad, n, upper):
-    """Complete a symmetric ``K`` (padded by ``pad``) from its upper (``upper``) or lower triangle."""
-    for i in range(n):
-        for k in range(i + 1, n):
-            if upper:
-                K[pad + k, pad + i] = K[pad + i, pad + k]
-            else:
-                K[pad + i, pad + k] = K[pad + k, pad + i]
-
-
 def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
     """``A_p = E[Q]`` for each layer parity: ``(A_p)_ij = 1/N`` where bead ``j`` rests on ``i``
     (sparse, ``n_{p+1} x n_p``; the wall is dropped)."""
@@ -343,7 +122,7 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
     """``offsets[p, s]`` (``P x N``) if, at every parity ``p``, bead ``k`` of the layer below rests
     on exactly the beads ``k + offsets[p, s]`` that lie in the layer, all layers having one width
     (the chains with walls), else ``None``.  Such a lattice's covariance marches by
-    :func:`_shift_march` (contiguous reads: ~10x less time per layer)."""
+    :func:`~.exact_kernels._shift_march` (contiguous reads: ~10x less time per layer)."""
     P, sink, N = lattice.n_parity, lattice.n_sites, lattice.N
     n = int(lattice.n_active[0])
     if any(int(lattice.n_active[p]) != n for p in range(P)) or not 2 <= N <= 4:
@@ -423,9 +202,11 @@ class _Layers:
 
     def march(self, p0: int, layers: int, m: np.ndarray, K: np.ndarray, w0: float):
         """``layers`` layers from parity ``p0``.  A lattice with :func:`shift_offsets` marches by
-        shifts: the chain two layers per pass in place (:func:`_shift_march_pairs`, an odd layer
-        by :func:`_shift_march_in_place`), others with a second buffer (:func:`_shift_march`);
+        shifts (:mod:`.exact_kernels`): the chain two layers per pass in place (``_shift_march_pairs``,
+        an odd layer by ``_shift_march_in_place``), others with a second buffer (``_shift_march``);
         any other lattice by :meth:`step`, layer by layer."""
+        from .exact_kernels import _mirror, _shift_march, _shift_march_in_place, _shift_march_pairs
+
         if self.shifts is None or layers == 0:
             for t in range(layers):
                 m, K = self.step((p0 + t) % len(self.n), m, K, w0)
@@ -492,6 +273,8 @@ class _Layers:
 
     def step(self, p: int, m: np.ndarray, K: np.ndarray, w0: float):
         """One layer of parity ``p``: ``(m, K) -> (m', K')`` (Numba, ``O(n^2 N)``)."""
+        from .exact_kernels import _covariance_step
+
         n_dst = self.n[(p + 1) % len(self.n)]
         key = (n_dst, K.shape[0])
         if key not in self._buffers:  # reused layer after layer: no allocation in the march
@@ -626,6 +409,8 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
     five dense blocks of about ``n/8 .. n/4`` beads; the unknowns are the diagonals on one bead
     per orbit (the stationary state is D4-invariant).  ``O(n^3 / 50)`` work, the full ``K`` only at
     the end."""
+    from .exact_kernels import _symmetrise
+
     A, P = layers.A, len(layers.n)
     U = [symmetry.adapted_basis(perms[p]) for p in range(P)]
     Ab = [{b: symmetry.block(U[(p + 1) % P], A[p], U[p], b) for b in symmetry.BLOCKS} for p in range(P)]
@@ -796,35 +581,13 @@ def _to_basis(X: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
     return _left_kron(np.ascontiguousarray(_left_kron(X, U, W).T), U, W)
 
 
-@njit(cache=True, nogil=True)
-def _divide_by_one_minus_outer(Y, lam):
-    """``Y /= 1 - lam lam^T`` in place (the solve of ``(I - T) K = R`` in the eigenbasis of ``B``)."""
-    n = lam.size
-    for a in range(n):
-        la = lam[a]
-        for b in range(n):
-            Y[a, b] /= 1.0 - la * lam[b]
-
-
-@njit(cache=True, nogil=True)
-def _symmetrise(K):
-    """``K <- (K + K^T) / 2`` in place, in tiles (no second ``n x n`` array)."""
-    n = K.shape[0]
-    tile = 64
-    for i0 in range(0, n, tile):
-        for j0 in range(i0, n, tile):
-            for i in range(i0, min(i0 + tile, n)):
-                for j in range(max(j0, i + 1), min(j0 + tile, n)):
-                    x = 0.5 * (K[i, j] + K[j, i])
-                    K[i, j] = x
-                    K[j, i] = x
-
-
 def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) -> list[Moments]:
     """:func:`stationary` for a separable lattice: the period map ``B = B_x (x) B_y`` has the
     eigenbasis ``V_x (x) V_y`` (each ``B_.`` symmetric), so every solve in it is a division and
     every change of basis four small matrix products; the same unknowns (the diagonals) and the
     same GMRES as the general path."""
+    from .exact_kernels import _divide_by_one_minus_outer, _symmetrise
+
     A = layers.A
     P = 2
     Bx = factors[1][0] @ factors[0][0]
@@ -952,33 +715,6 @@ def translation_invariant(lattice: Lattice) -> bool:
     return lattice.name in ("chain", "chain3", "box", "hcp") and all(b == "periodic" for b in lattice.boundary)
 
 
-@njit(cache=True)
-def _circulant_march(gain, noise, w0, n, t_stop, record, out):
-    """March the symbol ``k`` of the circulant covariance: ``k' = |a_p|^2 k + (K_jj + m^2) s_p``
-    (``gain[p]``, ``noise[p]``), ``K_jj = mean(k)``, ``m = w0 (t + 1)``; ``out[i] = K_jj`` at
-    depth ``record[i]`` (ascending)."""
-    P = gain.shape[0]
-    M = gain.shape[1]
-    k = np.zeros(M)
-    i = 0
-    for t in range(t_stop + 1):
-        c0 = 0.0
-        for l in range(M):
-            c0 += k[l]
-        c0 /= M
-        while i < record.shape[0] and record[i] == t:
-            out[i] = c0
-            i += 1
-        if t == t_stop:
-            break
-        m = w0 * (t + 1.0)
-        src = c0 + m * m
-        g = gain[t % P]
-        s = noise[t % P]
-        for l in range(M):
-            k[l] = g[l] * k[l] + src * s[l]
-
-
 def periodic_local_variance(lattice: Lattice, q_dist: QDist, w0: float, depths) -> np.ndarray:
     """Exact ``Var w_i`` (the same for every bead) at each of ``depths``, periodic walls.
 
@@ -987,6 +723,8 @@ def periodic_local_variance(lattice: Lattice, q_dist: QDist, w0: float, depths) 
     size), with ``Delta W^2 = 0`` exactly (the k = 0 mode carries no noise: ``sum_i w_i`` is
     conserved).  Returns an array in the order of ``depths``.
     """
+    from .exact_kernels import _circulant_march
+
     if not translation_invariant(lattice):
         raise ValueError(f"{lattice.name} with boundary {lattice.boundary} is not translation invariant")
     n = lattice.n_sites

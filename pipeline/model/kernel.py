@@ -43,13 +43,9 @@ from . import beta_table as _bt
 
 from .qdist import DIRICHLET, FIXED, SINGULAR, TWO_VALUED, UNIFORM, WEAK
 
-BLOCK = 32
-"""Realisations advanced together (the SIMD lanes); a compile-time constant of the loops."""
+from .records import BLOCK, STATUS_NONFINITE, STATUS_OK
 
 _TWO_M53 = 1.0 / 9007199254740992.0
-
-STATUS_OK = 0
-STATUS_NONFINITE = 1
 
 
 _U = np.uint64
@@ -437,9 +433,6 @@ def _side_offset(tab, off):
     return _U(r - _bt.HEADER) if r > 0 else _U(0)
 
 
-DIRICHLET_SAMPLER = "beta-table-1"
-"""Names the Dirichlet draws (their law and their use of each lane's stream); part of a Dirichlet
-task's identity, so that results of another sampler are never taken for this one's."""
 CHUNK_BEADS = 16
 """Beads whose Dirichlet fractions are drawn at once (the lanes' states are copied once per chunk)."""
 _stack_states = _stack_buffer(types.uint64, 4 * BLOCK)

@@ -25,9 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from . import _numba_env  # noqa: F401
-from numba import njit
-
 from .lattice import Lattice
 
 D4_MATRICES = np.array([
@@ -180,25 +177,10 @@ def sandwich_diagonal(K: np.ndarray, idx: np.ndarray, val: np.ndarray) -> np.nda
     return out
 
 
-@njit(cache=True, nogil=True)
-def _add_block(out, Kb, idx, val):
-    """``out += C K_b C^T`` for the columns ``C`` given by row (:func:`rows`): ``O(n^2)``."""
-    n, r = idx.shape
-    for i in range(n):
-        for s in range(r):
-            vi = val[i, s]
-            if vi == 0.0:
-                continue
-            row = Kb[idx[i, s]]
-            for j in range(n):
-                acc = 0.0
-                for t in range(r):
-                    acc += val[j, t] * row[idx[j, t]]
-                out[i, j] += vi * acc
-
-
 def assemble(U: AdaptedBasis, blocks: dict[str, np.ndarray]) -> np.ndarray:
     """The dense ``n x n`` matrix ``sum_b U_b K_b U_b^T`` (``E`` on both rows)."""
+    from .exact_kernels import _add_block
+
     n = U.orbit.size
     out = np.zeros((n, n))
     for b, Kb in blocks.items():

@@ -358,11 +358,26 @@ def test_the_processes_that_draw_a_report_do_not_inherit_the_commands_signal_han
     assert [(tmp_path / f"{x}.txt").read_text() for x in "ab"] == ["True True", "True True"]
 
 
+def _without_numba(*argv: str) -> subprocess.CompletedProcess:
+    """``python -m pipeline ARGV`` with ``import numba`` failing (``sys.modules["numba"] = None``)."""
+    code = ("import runpy, sys; sys.modules['numba'] = None; sys.argv = ['pipeline', *sys.argv[1:]]; "
+            "runpy.run_module('pipeline', run_name='__main__')")
+    return subprocess.run([sys.executable, "-c", code, *argv], env=ENV, capture_output=True, text=True,
+                          timeout=300)
+
+
 def test_a_sweep_with_its_report_exits_cleanly_with_nothing_on_stderr(tmp_path):
-    """The command as typed: tasks, dataset, report with its figures drawn in forked processes."""
-    r = subprocess.run([sys.executable, "-m", "pipeline", "sweep", str(TINY), "--out", str(tmp_path / "o"),
-                        "--report-dir", str(tmp_path / "r"), "--no-progress"],
-                       env=ENV, capture_output=True, text=True, timeout=300)
+    """The command as typed: tasks, dataset, report with its figures drawn in forked processes.  Then
+    what needs no simulation loads no compiler (start-up: Numba and the kernels are ~0.5 s of
+    imports): the rerun with every task done, and a report of the dataset from scratch, both with
+    ``import numba`` made to fail."""
+    cmd = ["sweep", str(TINY), "--out", str(tmp_path / "o"), "--report-dir", str(tmp_path / "r"), "--no-progress"]
+    r = subprocess.run([sys.executable, "-m", "pipeline", *cmd], env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr and "Terminated" not in r.stderr, r.stderr
     assert (tmp_path / "r" / "index.html").is_file() and len(list((tmp_path / "r").glob("*.png"))) >= 5
+    again = _without_numba(*cmd)
+    assert again.returncode == 0 and "is current" in again.stdout, again.stderr
+    report = _without_numba("report", str(tmp_path / "o" / "tiny" / "dataset.nc"), "--out", str(tmp_path / "r2"))
+    assert report.returncode == 0, report.stderr
+    assert len(list((tmp_path / "r2").glob("*.png"))) == len(list((tmp_path / "r").glob("*.png")))

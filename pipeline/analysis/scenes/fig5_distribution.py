@@ -13,7 +13,7 @@ import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import fit_tail, tail_with_bootstrap
-from scipy import stats as sps
+from scipy import special
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
 from .points import PointData, _fam_label, _families, _points_with
 
@@ -25,7 +25,17 @@ def _beta_law_pdf(edges: np.ndarray, n: int, var_v: float) -> np.ndarray:
     law (``sum v = n`` is conserved); with the exact variance at the window's depths it carries
     the finite-depth correction to second order."""
     s = (n - 1) / var_v - 1.0
-    return np.diff(sps.beta(s / n, s - s / n).cdf(edges / n))
+    return np.diff(special.betainc(s / n, s - s / n, np.clip(edges / n, 0.0, 1.0)))
+
+
+def _gamma_cdf(k: float, v: np.ndarray) -> np.ndarray:
+    """CDF of Gamma(k) with mean 1 (shape ``k``, scale ``1 / k``) at ``v``."""
+    return special.gammainc(k, k * np.maximum(v, 0.0))
+
+
+def _gamma_pdf(k: float, v: np.ndarray) -> np.ndarray:
+    """Density of Gamma(k) with mean 1: ``k^k v^(k-1) e^(-k v) / (k-1)!`` (the mean-field law)."""
+    return k * np.exp(special.xlogy(k - 1.0, k * v) - k * v - special.gammaln(k))
 
 
 def _singular_exponent(d: int) -> float | None:
@@ -113,7 +123,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                     note += (f"; prediction: the finite layer's Beta law (n = {n}, exact Var v = {var_v:.5f} "
                              f"at the window's depths) fitted the same way")
                 if k is not None:
-                    gamma_counts = total * np.diff(sps.gamma(k, scale=1 / k).cdf(edges))
+                    gamma_counts = total * np.diff(_gamma_cdf(k, edges))
                     asym = fit_tail(v, gamma_counts, v_lo, v_hi, law)["lambda"]
                     note += f"; L -> infinity: Gamma({k:g}) fitted the same way"
             else:
@@ -129,7 +139,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
             if k is not None:
                 vv = np.linspace(1e-3, v[-1], 300)
                 curves.append(Curve(f"L -> infinity: Gamma({k:g}) law" + _mean_field_words(k),
-                                    vv, sps.gamma(k, scale=1 / k).pdf(vv), style="theory"))
+                                    vv, _gamma_pdf(k, vv), style="theory"))
         xl = "v = w / (w0 (t + 1))" if b == "periodic" else "v = w / (w0 L^2)"
         r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "P(v)", "xscale": "linear",
                          "yscale": "log", "curves": curves})
