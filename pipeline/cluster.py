@@ -89,6 +89,44 @@ def _memory_limits(client) -> str:
     return ", ".join(f"{x / 2**30:.3g} GiB" if x else "none" for x in sorted(limits, key=lambda v: v or 0)) or "unknown"
 
 
+class WorkerWatch:
+    """Whether a scheduler has been left without workers for ``lost_timeout`` seconds, from polls
+    of its worker count.  A worker that joined since the last poll counts as one present: a nanny
+    restarting workers that a task kills (memory limit) may leave none alive at most polls, each
+    such worker living less than a poll interval; the sampled count alone took that for a cluster
+    with no workers at all."""
+
+    def __init__(self, lost_timeout: float):
+        self.lost_timeout = lost_timeout
+        self.idle_since: float | None = None
+        self.joined: int | None = None
+
+    def busy(self) -> None:
+        """A task finished: workers are there."""
+        self.idle_since = None
+
+    def lost(self, n_workers: int, joined: int | None, now: float) -> bool:
+        """One poll: ``n_workers`` present, ``joined`` workers ever added (``None``: unknown)."""
+        if n_workers or (joined is not None and self.joined is not None and joined > self.joined):
+            self.idle_since = None
+        self.joined = joined if joined is not None else self.joined
+        if n_workers:
+            return False
+        if self.idle_since is None:
+            self.idle_since = now
+            return False
+        return now - self.idle_since > self.lost_timeout
+
+
+def _workers_joined(client) -> int | None:
+    """How many workers have ever joined the scheduler (its ``add-worker`` events), or ``None``."""
+    try:
+        return sum(1 for _, msg in client.get_events("all")
+                   if isinstance(msg, dict) and msg.get("action") == "add-worker")
+    except Exception:  # an older or remote scheduler without the event log: the count alone decides
+        return None
+
+
 def _completed(client, futures, address: str, lost_timeout: float):
     """Yield the futures as they finish; :class:`SchedulerLost` when the scheduler goes away
     (its futures are cancelled at once) or no worker is left for ``lost_timeout`` seconds."""
@@ -98,7 +136,7 @@ def _completed(client, futures, address: str, lost_timeout: float):
     from distributed.client import FuturesCancelledError
 
     pending = set(futures)
-    idle_since = None
+    watch = WorkerWatch(lost_timeout)
     while pending:
         try:
             done, pending = wait(pending, timeout=POLL_SECONDS, return_when="FIRST_COMPLETED")
@@ -124,18 +162,14 @@ def _completed(client, futures, address: str, lost_timeout: float):
                                     f"({type(e).__name__}): its running tasks are gone") from None
             yield fut, info
         if done:
-            idle_since = None
+            watch.busy()
             continue
         try:
             n_workers = len(client.nthreads())
         except (OSError, TimeoutError, RuntimeError) as e:
             raise SchedulerLost(f"lost the connection to the Dask scheduler at {address} "
                                 f"({type(e).__name__}: {e})") from None
-        if n_workers:
-            idle_since = None
-        elif idle_since is None:
-            idle_since = time.monotonic()
-        elif time.monotonic() - idle_since > lost_timeout:
+        if watch.lost(n_workers, _workers_joined(client) if not n_workers else None, time.monotonic()):
             raise SchedulerLost(f"the Dask scheduler at {address} has had no worker for {lost_timeout:g} s")
 
 

@@ -1,0 +1,32 @@
+"""The Dask layer (``pipeline.cluster``): when a scheduler counts as left without workers."""
+
+from pipeline.cluster import WorkerWatch
+
+
+def test_no_worker_for_the_timeout_is_lost():
+    w = WorkerWatch(4.0)
+    assert not w.lost(0, 2, 0.0) and not w.lost(0, 2, 3.0)
+    assert w.lost(0, 2, 4.5)
+
+
+def test_a_worker_present_or_a_finished_task_restarts_the_clock():
+    w = WorkerWatch(4.0)
+    assert not w.lost(0, 1, 0.0)
+    assert not w.lost(1, None, 3.0)  # present at this poll
+    assert not w.lost(0, 1, 5.0) and not w.lost(0, 1, 8.0)
+    w.busy()
+    assert not w.lost(0, 1, 9.5) and not w.lost(0, 1, 13.0) and w.lost(0, 1, 13.6)
+
+
+def test_workers_that_joined_and_died_between_polls_are_not_a_lost_cluster():
+    """A nanny restarting workers that a task kills: every poll may find none alive, but the
+    scheduler's count of workers ever added grows; without a growing count the clock runs."""
+    w = WorkerWatch(4.0)
+    for k in range(20):  # a new worker every 3 s, never seen alive: 60 s, never lost
+        assert not w.lost(0, 1 + k, 3.0 * k), k
+    assert not w.lost(0, 20, 61.0) and w.lost(0, 20, 62.5)  # then none joins: lost 4 s later
+
+
+def test_without_the_event_log_the_count_alone_decides():
+    w = WorkerWatch(4.0)
+    assert not w.lost(0, None, 0.0) and not w.lost(0, None, 2.0) and w.lost(0, None, 4.1)
