@@ -92,9 +92,9 @@ def _memory_limits(client) -> str:
 class WorkerWatch:
     """Whether a scheduler has been left without workers for ``lost_timeout`` seconds, from polls
     of its worker count.  A worker that joined since the last poll counts as one present: a nanny
-    restarting workers that a task kills (memory limit) may leave none alive at most polls, each
-    such worker living less than a poll interval; the sampled count alone took that for a cluster
-    with no workers at all."""
+    restarting workers that a task kills (memory limit) may leave none alive at a poll, and a worker
+    living less than a poll interval is never counted; the sampled count alone could take that for
+    a cluster with no workers at all."""
 
     def __init__(self, lost_timeout: float):
         self.lost_timeout = lost_timeout

@@ -310,12 +310,27 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
              memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
     """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
     outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps)."""
+    if scheduler == "sync":
+        return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
+    import dask
+
+    # Dask's LocalCluster closes a nanny whose worker is not registered when it looks, 15 s
+    # (distributed.deploy.lost-worker-timeout) after that worker's removal: with a task that kills
+    # every worker running it (memory limit), that look can fall between two restarts, and the
+    # cluster was left with no nanny at all.  Whether workers are lost is the sweep's to say
+    # (lost_timeout, cluster.WorkerWatch).
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(lost_timeout, 1.0) * 10:g}s"}):
+        _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
+                         lost_timeout, progress, log, files)
+
+
+def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
+                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
+    """:func:`_compute` on a Dask cluster."""
     import logging
 
     from tqdm.auto import tqdm
 
-    if scheduler == "sync":
-        return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
     client, cluster, owned = _client(workers, scheduler, log, memory_limit)
     limits = _memory_limits(client)  # now, while every worker is up
     futures: dict = {}

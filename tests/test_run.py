@@ -304,3 +304,25 @@ def test_tasks_are_submitted_together_longest_first(tmp_path):
     assert [t.point.L for t in tasks[1:3]] == [400, 400] and order[1][0].startswith("qmodel-")
     assert all(path == str((tmp_path / ("exact" if key.startswith("exact") else "tasks")) / t.filename)
                for key, (_, t, path) in order)
+
+
+def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, tmp_path):
+    """Dask's LocalCluster closes a nanny whose worker is not registered 15 s after its removal
+    (``distributed.deploy.lost-worker-timeout``), which can fall between two restarts of workers
+    that a task over the memory limit kills (seen: the cluster left with no worker, the sweep giving
+    up after 60 s). While the sweep computes on Dask that timeout is well above ``lost_timeout``,
+    and restored after."""
+    import dask
+
+    import pipeline.run as run
+
+    seen = {}
+
+    def record(*args, **kwargs):
+        seen["timeout"] = dask.utils.parse_timedelta(dask.config.get("distributed.deploy.lost-worker-timeout"))
+
+    before = dask.config.get("distributed.deploy.lost-worker-timeout", None)
+    monkeypatch.setattr(run, "_compute_on_dask", record)
+    run._compute([], [], tmp_path, tmp_path, None, 1, "local", None, 60.0, False, print, [])
+    assert seen["timeout"] >= 5 * 60.0
+    assert dask.config.get("distributed.deploy.lost-worker-timeout", None) == before
