@@ -42,7 +42,6 @@ from numba.extending import intrinsic, overload
 from . import beta_table as _bt
 
 from .qdist import DIRICHLET, FIXED, SINGULAR, TWO_VALUED, UNIFORM, WEAK
-
 from .records import BLOCK, STATUS_NONFINITE, STATUS_OK
 
 _TWO_M53 = 1.0 / 9007199254740992.0
@@ -433,6 +432,8 @@ def _side_offset(tab, off):
     return _U(r - _bt.HEADER) if r > 0 else _U(0)
 
 
+# A change to the Dirichlet draws' law or to their use of a lane's stream must rename them:
+# records.DIRICHLET_SAMPLER is part of a Dirichlet task's identity.
 CHUNK_BEADS = 16
 """Beads whose Dirichlet fractions are drawn at once (the lanes' states are copied once per chunk)."""
 _stack_states = _stack_buffer(types.uint64, 4 * BLOCK)
