@@ -307,10 +307,13 @@ def _exact_cost(needs: set, lat: Lattice, layers: float, march_depth: int | None
 def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, ...]) -> tuple[str, ...]:
     """The scenes of ``point`` done by the exact method.  ``auto``: where the exact parts it needs
     beyond those other exact scenes of the point already compute (its marginal cost: e.g. fig4's
-    means come with fig1's) cost less than Monte Carlo of the scene at the sweep's realisations."""
+    means come with fig1's) cost less than Monte Carlo of the scene at the sweep's realisations
+    together with the exact references that Monte Carlo would be compared with
+    (:func:`reference_needs`; e.g. a march affordable as fig4's reference makes fig4 exact)."""
     from .model.exact import max_sites
 
     R = sweep.realisations_for(point.L)
+    schedule = tuple(depth_schedule(sweep, point).tolist())
     exact, auto = [], {}
     for s in scenes:
         opt = sweep.scenes[s]
@@ -332,12 +335,16 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
             if SCENES[s].exact_cost_to_window:
                 layers = max(layers, window_for(sweep, point)[1])
             mc = lat.sites_per_layer * layers * R / kernel_rate(point.lattice, point.q_dist, sweep.precision)
-            auto[s] = (needs, layers, mc)
+            # left to Monte Carlo, the scene still has its exact references computed (its flags
+            # compare with them): those come with that choice
+            refs, march = reference_needs(point, lat, (s,), schedule)
+            auto[s] = (needs, layers, mc, refs, march)
     chosen = set()
     while True:  # a scene taken exactly can make another's marginal cost smaller: repeat until none changes
         bought = set().union(*(SCENES[s].exact for s in exact + sorted(chosen)))
-        more = {s for s, (needs, layers, mc) in auto.items()
-                if s not in chosen and _exact_cost(set(needs) - bought, lat, layers) < mc}
+        more = {s for s, (needs, layers, mc, refs, march) in auto.items()
+                if s not in chosen and _exact_cost(set(needs) - bought, lat, layers)
+                < mc + _exact_cost(set(refs) - bought, lat, layers, march)}
         if not more:
             break
         chosen |= more

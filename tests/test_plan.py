@@ -192,6 +192,33 @@ def test_auto_takes_the_cheap_exact_stationary_state_and_keeps_monte_carlo_for_t
     assert refs and all(pp.reference_needs == {"stationary"} and pp.point.is_absorbing for pp in refs)
 
 
+def test_auto_counts_the_references_that_monte_carlo_would_bring():
+    """An ``auto`` scene left to Monte Carlo still gets its exact references (its flags compare
+    with them), so they come with that choice: chain L = 16 with 32 realisations, where Monte
+    Carlo of fig4 alone is cheaper than its covariance march but the march is affordable as a
+    reference, takes fig4 exactly (before: Monte Carlo *and* the same march as a reference).  At
+    L = 800 the march is beyond a reference's budget (plan.REFERENCE_SECONDS), and Monte Carlo
+    stays the cheaper choice."""
+    from pipeline.plan import REFERENCE_SECONDS, _exact_cost, kernel_rate, reference_needs
+
+    base = dict(axes__lattice=["chain"], axes__boundary=["absorbing"], realisations=32)
+    scenes = {"fig4_fluctuations": {}, "fig5_distribution": {"method": "monte_carlo"}}
+    (pp,) = plan_sweep(parse_sweep(with_(scenes=scenes, axes__L=[16], **base))).points
+    assert pp.exact_scenes == ("fig4_fluctuations",) and pp.mc_scenes == ("fig5_distribution",)
+    assert "covariance" in pp.exact_needs and "covariance" not in pp.reference_needs
+    # the premise: alone, Monte Carlo of fig4 is the cheaper method here
+    lat = pp.point.build_lattice()
+    layers = max(pp.schedule)
+    mc = pp.sites * layers * 32 / kernel_rate("chain", pp.point.q_dist)
+    assert mc < _exact_cost({"means", "covariance"}, lat, layers)
+    assert "covariance" in reference_needs(pp.point, lat, ("fig4_fluctuations",), pp.schedule)[0]
+
+    (big,) = plan_sweep(parse_sweep(with_(scenes=scenes, axes__L=[800], **base))).points
+    assert big.exact_scenes == () and "covariance" not in big.reference_needs
+    lat = big.point.build_lattice()
+    assert _exact_cost({"covariance"}, lat, max(big.schedule), big.covariance_depth or None) > REFERENCE_SECONDS
+
+
 def test_the_box_beyond_the_dense_limit_is_exact_where_no_covariance_march_is_needed():
     """Box L = 80 (6400 beads): its stationary state and means are exact (separable solve), the
     covariance march of fig4 is not (the dense limit, 5000 beads), and saying so is an error."""
