@@ -127,8 +127,7 @@ def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pa
             r0, r1 = K[pad + i + offsets[p, 0]], K[pad + i + offsets[p, 1]]
             t00, t01 = r0[lo0:lo0 + n], r0[lo1:lo1 + n]
             t10, t11 = r1[lo0:lo0 + n], r1[lo1:lo1 + n]
-            for k in range(n):
-                row[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * inv_n2
+            _combine(row, t00, t01, t10, t11, inv_n2)
             o = K[pad + i, pad:pad + n]
             for k in range(n):
                 o[k] = row[k]
