@@ -313,6 +313,8 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
     if scheduler == "sync":
         return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
     import dask
+    import distributed  # noqa: F401  (its defaults enter dask.config now: imported inside the
+    # config.set below, they would be dropped with the key that set restores on the way out)
 
     # Dask's LocalCluster closes a nanny whose worker is not registered when it looks, 15 s
     # (distributed.deploy.lost-worker-timeout) after that worker's removal: with a task that kills
