@@ -12,6 +12,7 @@ import pytest
 import xarray as xr
 import yaml
 
+from pipeline import plan as plan_module
 from pipeline.cli.sweep import EXIT_BUSY, EXIT_INVALID, EXIT_OK, EXIT_TASKS_FAILED, sweep_command
 from tests.conftest import dask_processes
 
@@ -137,13 +138,16 @@ def test_corrupted_task_file_is_detected_and_recomputed(tmp_path, capsys):
     xr.testing.assert_equal(ref, _data_vars(tmp_path / "data/tiny/dataset.nc"))
 
 
-def test_failing_tasks_are_reported_and_the_rest_completes(tmp_path, capsys):
+def test_failing_tasks_are_reported_and_the_rest_completes(tmp_path, capsys, monkeypatch):
+    # w0 = 1e307 is refused at planning (test_plan); here the planner's check is bypassed, so the
+    # task fails in its worker, where the engine refuses it again
+    monkeypatch.setattr(plan_module, "_check_weight_range", lambda *a, **k: None)
     spec = _spec(tmp_path, "fails", axes={"lattice": ["chain"], "L": [8], "boundary": ["absorbing"],
                                           "w0": [1.0, 1e307]}, scenes={"fig3_transient": {"method": "monte_carlo"}})
     status = sweep_command(str(spec), out=str(tmp_path / "d"), workers=1, report=False, progress=False)
     assert status == EXIT_TASKS_FAILED
     err = capsys.readouterr().err
-    assert "NonFiniteWeight" in err and "w0=1e+307" in err and "non-finite weight at depth" in err
+    assert "ValueError" in err and "w0=1e+307" in err and "puts the weights at" in err
     ds = xr.open_dataset(tmp_path / "d/fails/dataset.nc")
     assert ds.attrs["complete"] == "false"
     assert int(ds.sel(w0=1.0).n_realisations.squeeze()) == 70
@@ -304,6 +308,31 @@ def test_tasks_are_submitted_together_longest_first(tmp_path):
     assert [t.point.L for t in tasks[1:3]] == [400, 400] and order[1][0].startswith("qmodel-")
     assert all(path == str((tmp_path / ("exact" if key.startswith("exact") else "tasks")) / t.filename)
                for key, (_, t, path) in order)
+
+
+_CONFIG_SCRIPT = """
+import sys
+import dask
+assert "distributed" not in sys.modules
+import pipeline.run as run
+def compute_on_dask(*args, **kwargs):
+    import distributed  # what the real one imports first, in a process that had not
+run._compute_on_dask = compute_on_dask
+run._compute([], [], ".", ".", None, 1, "local", None, 60.0, False, print, [])
+print(dask.config.get("distributed.comm.timeouts.connect"))
+"""
+
+
+def test_a_sweep_leaves_dask_s_distributed_configuration_whole(tmp_path):
+    """The lost-worker timeout is set around the Dask run by ``dask.config.set``, which on the way
+    out drops the keys it created: with ``distributed`` imported inside, all of its configuration
+    went (a later ``dask.config.get("distributed....")`` raised KeyError: a second sweep or any
+    distributed work in a notebook after ``api.sweep`` failed).  Run in a fresh interpreter, where
+    ``distributed`` is not yet imported."""
+    r = subprocess.run([sys.executable, "-c", _CONFIG_SCRIPT], capture_output=True, text=True, cwd=tmp_path,
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().endswith("s")
 
 
 def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, tmp_path):
