@@ -20,7 +20,7 @@ from . import rates
 from .errors import PlanError
 from .scene_registry import SCENES, scenes as registered_scenes
 from .model.continuum import Noise, continuum_lattice
-from .model.records import BLOCK, DIRICHLET_SAMPLER, Histogram, Observables
+from .model.records import BLOCK, DIRICHLET_SAMPLER, Histogram, Observables, check_weights
 from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, q_dist_of
@@ -430,12 +430,27 @@ def plan_sweep(sweep: Sweep) -> Plan:
         ref, cov_depth = reference_needs(point, lat, mc_scenes, full_schedule)
         if "covariance" in exact_needs:
             cov_depth = covariance_depth(lat, full_schedule)
+        _check_weight_range(sweep, point, lat, obs.depth_max if mc_scenes else None,
+                            max(full_schedule + ((window[1] - 1,) if window else ()), default=0))
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     _check_dataset_fits(plan)
     _check_exact_fits(plan)
     return plan
+
+
+def _check_weight_range(sweep: Sweep, point: Point, lat: Lattice, mc_depth: int | None, depth: int) -> None:
+    """Refuse, before any work, a point whose weights would leave the range its arithmetic keeps
+    exact (:func:`pipeline.model.records.check_weights`): the Monte Carlo state in the sweep's
+    ``precision`` to ``mc_depth`` (``None``: no Monte Carlo), the exact moments (float64) to ``depth``."""
+    try:
+        if mc_depth is not None:
+            check_weights(lat, point.w0, mc_depth, sweep.precision)
+        check_weights(lat, point.w0, depth, "float64")
+    except ValueError as e:
+        raise PlanError(f"{e} ({point.lattice} L = {point.L} {point.boundary_label} "
+                        f"{point.q_dist.label} w0 = {point.w0:g})") from None
 
 
 def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointPlan]:

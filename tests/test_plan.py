@@ -308,3 +308,26 @@ def test_an_exact_stationary_solve_too_large_for_the_machine_is_refused_with_its
     monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(1.3 * need))
     assert "stationary" in plan_sweep(s).points[0].exact_needs
     assert "stationary" in plan_sweep(mc).points[0].reference_needs
+
+
+def test_weights_outside_the_arithmetic_s_range_are_refused_at_planning():
+    """A grain weight whose weights' squares would overflow (or be subnormal), and a float32 run
+    whose weights outgrow its mantissa, are refused before any work, naming the field: they used
+    to run, giving inf variances, variances of 0, or a task that failed in its worker."""
+    import re
+
+    import pytest
+
+    from pipeline.errors import PlanError
+
+    for w0 in (1e300, 1e-310):
+        value = re.escape(f"{w0:g}")
+        with pytest.raises(PlanError, match=rf"^w0: {value} puts the weights at .* \(chain L = 8 absorbing"):
+            plan_sweep(parse_sweep(with_(axes__L=[8], axes__w0=[w0], axes__boundary=["absorbing"])))
+    deep = with_(axes__L=[8], axes__boundary=["periodic"], precision="float32",
+                 window={"start": 2**25, "length": 100, "unit": "layers"},
+                 scenes={"fig5_distribution": {"method": "monte_carlo"}})
+    with pytest.raises(PlanError, match=r"^precision: float32 is unsafe here: .* > 2\^24 w0 .*L = 8 periodic"):
+        plan_sweep(parse_sweep(deep))
+    plan_sweep(parse_sweep({**deep, "precision": "float64"}))
+    plan_sweep(parse_sweep({**deep, "axes": {**deep["axes"], "boundary": ["absorbing"]}}))  # saturates

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 from ..errors import ExitStatus
 from ..inputs import InputError, positive_float, positive_int, writable_file
 from ..model import make_lattice, parse_q_dist
+from ..model.records import check_weights
 from ..model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES, max_sites, stationary, transient
 from ..spec import LatticeSpec
 from ..store import atomic_path
@@ -72,6 +74,10 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
     if ds is None and not lat.absorbing:
         raise InputError("--stationary: no stationary state with periodic boundaries "
                          "(W grows as w0 (t + 1)); give --depths")
+    try:
+        check_weights(lat, w0, max(ds) if ds is not None else math.inf)
+    except ValueError as e:
+        raise InputError(f"--{e}") from None
     if ds is not None:
         seconds = max(ds) * lat.n_sites**2 * _SECONDS_PER_ENTRY_LAYER
         if seconds > MAX_SECONDS:

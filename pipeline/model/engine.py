@@ -16,16 +16,12 @@ import numpy as np
 from . import beta_table, kernel
 from .lattice import Lattice
 from .qdist import QDist
-from .records import (BLOCK, STATUS_OK, Histogram, NonFiniteWeight, Observables, Statistics, seed_states,
-                      stream_key)
+from .records import (BLOCK, STATUS_OK, Histogram, NonFiniteWeight, Observables, Statistics, check_weights,
+                      seed_states, stream_key)
 from .stats import DyadicSum
 
-__all__ = ["Histogram", "NonFiniteWeight", "Observables", "Statistics", "check_float32", "seed_states",
+__all__ = ["Histogram", "NonFiniteWeight", "Observables", "Statistics", "check_weights", "seed_states",
            "simulate", "stream_key"]
-
-FLOAT32_EXACT = 2.0**24
-"""Beyond this magnitude float32 weights lose the grain weight ``w0 = 1`` to rounding."""
-
 
 _NO_TABLES = np.zeros(1)
 
@@ -38,19 +34,6 @@ def kernel_tables(q_dist: QDist, N: int) -> np.ndarray:
         return np.concatenate([np.zeros(kernel.FRACTIONS_HEAD),
                                beta_table.dirichlet_tables(N, q_dist.kernel_alpha)])
     return _NO_TABLES
-
-
-def check_float32(lattice: Lattice, w0: float, observables: Observables) -> None:
-    """Refuse a float32 run whose weights would exceed 2^24 grain weights (rounding eats w0)."""
-    t = observables.depth_max
-    layers = t + 1.0
-    if lattice.absorbing:  # the stationary mean's maximum, eq. b6/b7
-        layers = min(layers, lattice.wall_span**2 / (8 * lattice.gamma))
-    bound = layers * abs(w0)
-    if w0 != 0 and bound / abs(w0) > FLOAT32_EXACT:
-        raise ValueError(
-            f"float32 is unsafe here: weights reach ~{bound:.3g} = {bound / abs(w0):.3g} w0 "
-            f"> 2^24 w0 at depth {t}; use float64")
 
 
 def simulate(
@@ -86,8 +69,7 @@ def simulate(
         raise ValueError("no realisations to run")
     if np.any(np.diff(realisations) <= 0) or realisations[0] < 0:
         raise ValueError("realisations must be distinct, ascending and >= 0")
-    if dtype == np.float32:
-        check_float32(lattice, w0, observables)
+    check_weights(lattice, w0, observables.depth_max, dtype.name)
     obs = observables
     n = lattice.n_sites
     P = lattice.n_parity

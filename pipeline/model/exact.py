@@ -49,6 +49,7 @@ from scipy.sparse import linalg as spla
 from . import symmetry
 from .lattice import Lattice
 from .qdist import QDist
+from .records import check_weights
 
 MAX_EXACT_SITES = 5000
 MARCH_COST = {"shift": 2.8e-10, "general": 5e-9, "general_layer": 2e-5}
@@ -306,6 +307,8 @@ def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, initial_mean=N
     depths = sorted(set(int(t) for t in depths))
     if depths and depths[0] < 0:
         raise ValueError("depths must be >= 0")
+    if initial_mean is None:
+        check_weights(lattice, w0, max(depths, default=0))
     layers = _Layers(lattice, q_dist)
     m, K = _initial(lattice, w0, initial_mean, initial_cov)
     injected = m.sum()
@@ -326,6 +329,7 @@ def mean_transient(lattice: Lattice, w0: float, depths) -> list[tuple[int, np.nd
     """``(depth, mean profile, mean absorbed)`` at each of ``depths``: the first moments alone,
     ``m' = w0 + A m``, at ``O(n N)`` per layer (no covariance)."""
     depths = sorted(set(int(t) for t in depths))
+    check_weights(lattice, w0, max(depths, default=0))
     A = mean_maps(lattice)
     P = lattice.n_parity
     m = np.full(int(lattice.n_active[0]), float(w0))
@@ -350,6 +354,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     """
     if not lattice.absorbing:
         raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
+    check_weights(lattice, w0, math.inf)
     factors = separable_factors(lattice) if structure else None
     perms = _d4_permutations(lattice.name, lattice.L, tuple(lattice.boundary)) if structure and not factors else None
     layers = _Layers(lattice, q_dist, max_sites(lattice, True) if structure else MAX_EXACT_SITES)

@@ -32,6 +32,45 @@ class NonFiniteWeight(FloatingPointError):
     """A weight stopped being finite; names the realisation and the depth."""
 
 
+WEIGHT_RANGE = {"float64": (1e-100, 1e100), "float32": (1e-30, 1e30)}
+"""Where the weights of a run may lie, per precision: far inside the normal floating-point range,
+so that their squares, their sums over beads, layers and realisations, and the exact method's
+covariances (``~ w0^2``) neither overflow nor lose precision as subnormals (float64's normal range
+is ``2.2e-308 .. 1.8e308``, float32's ``1.2e-38 .. 3.4e38``; float32 runs keep float64 sums)."""
+
+FLOAT32_EXACT = 2.0**24
+"""Beyond this magnitude float32 weights lose the grain weight ``w0 = 1`` to rounding."""
+
+
+def weight_scale(lattice, depth_max: float) -> float:
+    """The weights' scale to depth ``depth_max``, in units of ``w0``: ``t + 1`` (a bead carries at
+    most the mean's growth, eq. 1 summed over a periodic layer), with absorbing walls at most the
+    stationary mean's maximum ``L_w^2 / (8 Gamma)`` (eqs. b6, b7)."""
+    layers = float(depth_max) + 1.0
+    if lattice.absorbing:
+        layers = min(layers, lattice.wall_span**2 / (8 * lattice.gamma))
+    return layers
+
+
+def check_weights(lattice, w0: float, depth_max: float, precision: str = "float64") -> None:
+    """Refuse a run whose weights leave :data:`WEIGHT_RANGE` (``w0`` too small or too large: every
+    weight is ``w0`` times those of ``w0 = 1``, so ``w0`` only sets the unit) or, in float32, outgrow
+    its mantissa (more than 2^24 grain weights: rounding eats ``w0``).  ``ValueError`` names the
+    field (``w0`` or ``precision``) and the value."""
+    if w0 == 0:  # weightless layer: the weights are those given at the top, not bounded here
+        return
+    scale = weight_scale(lattice, depth_max)
+    lo, hi = WEIGHT_RANGE[precision]
+    if precision == "float32" and scale > FLOAT32_EXACT:
+        raise ValueError(f"precision: float32 is unsafe here: weights reach ~{scale * abs(w0):.3g} = "
+                         f"{scale:.3g} w0 > 2^24 w0 at depth {depth_max}; use float64")
+    if not lo <= abs(w0) <= hi / scale:
+        raise ValueError(f"w0: {w0!r} puts the weights at ~{abs(w0):.3g} .. {abs(w0) * scale:.3g}, outside "
+                         f"[{lo:g}, {hi:g}], the range in which {precision} holds their squares and sums "
+                         f"without overflow or loss of precision; every weight is w0 times those of "
+                         f"w0 = 1, so choose a unit of weight that puts w0 near 1")
+
+
 @dataclass(frozen=True)
 class Histogram:
     """Uniform bins of the normalised weight ``v`` on ``[lo, hi)`` (plus under/overflow).

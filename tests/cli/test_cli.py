@@ -63,6 +63,8 @@ EXACT_BAD = [
     (["--L", "20", "--depths", ","], "no depth"),
     (["--L", "20", "--depths", "100000000000"], "would take"),
     (["--L", "20", "--boundary", "periodic"], "no stationary state"),
+    (["--L", "20", "--w0", "1e300"], "--w0: 1e+300 puts the weights at"),
+    (["--L", "20", "--w0", "1e-320", "--depths", "10"], "--w0: 1e-320 puts the weights at"),
     (["--L", "abc"], "invalid int value"),
     (["--L", "20", "--boundary", "wall"], "invalid choice"),
 ]

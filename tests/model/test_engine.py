@@ -6,7 +6,8 @@ from scipy import stats
 
 from pipeline.model import (Histogram, NonFiniteWeight, Observables, QDist, make_lattice,
                             simulate, stream_key)
-from pipeline.model.engine import check_float32
+from pipeline.model import exact
+from pipeline.model.records import WEIGHT_RANGE, check_weights, weight_scale
 from tests.conftest import PERIODIC_LATTICES, build, lattice_cases
 
 
@@ -298,15 +299,41 @@ def test_float32_agrees_with_float64_within_rounding():
 
 def test_float32_refused_where_weights_outgrow_its_mantissa():
     lat = make_lattice("chain", 50, "periodic")
+    with pytest.raises(ValueError, match="^precision: float32 is unsafe"):
+        check_weights(lat, 1.0, 2**25, "float32")
+    check_weights(lat, 1.0, 2**24 - 2, "float32")
+    check_weights(lat, 1.0, 2**25, "float64")
+    check_weights(make_lattice("chain", 50, "absorbing"), 1.0, 2**25, "float32")  # saturates at ~L^2
     with pytest.raises(ValueError, match="float32 is unsafe"):
-        check_float32(lat, 1.0, Observables(depths=(2**25,)))
-    check_float32(make_lattice("chain", 50, "absorbing"), 1.0, Observables(depths=(2**25,)))
+        simulate(lat, QDist("uniform"), 1.0, Observables(depths=(2**25,)), range(1), dtype=np.float32)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_grain_weights_outside_the_safe_range_are_refused_naming_w0(precision):
+    """Weights whose squares would overflow, or that would be subnormal, are refused before a run
+    (w0 = 1e307 used to run into inf variances, 1e-310 into variances of 0)."""
+    lo, hi = WEIGHT_RANGE[precision]
+    absorbing, periodic = make_lattice("chain", 50, "absorbing"), make_lattice("chain", 50, "periodic")
+    scale = weight_scale(absorbing, 10**9)  # the stationary mean's maximum, in units of w0
+    assert scale == pytest.approx(exact.stationary(absorbing, QDist("uniform"), 1.0)[0].mean.max(), rel=0.01)
+    for w0 in (lo, 1.0, 0.99 * hi / scale):
+        check_weights(absorbing, w0, 10**9, precision)
+    for w0 in (0.5 * lo, 1.01 * hi / scale, 1e307):
+        with pytest.raises(ValueError, match=r"^w0: .* outside \["):
+            check_weights(absorbing, w0, 10**9, precision)
+    with pytest.raises(ValueError, match="^w0: "):  # periodic weights grow like w0 (t + 1)
+        check_weights(periodic, hi / 1e3, 10**4, precision)
+    check_weights(periodic, hi / 1e5, 10**4, precision)
+    with pytest.raises(ValueError, match="^w0: "):
+        simulate(periodic, QDist("uniform"), 0.5 * lo, Observables(depths=(10,)), range(1),
+                 dtype=np.dtype(precision))
 
 
 def test_non_finite_weights_stop_the_run_and_name_the_depth():
     lat = make_lattice("chain", 10, "periodic")
     with pytest.raises(NonFiniteWeight, match=r"depth \d+ in realisation\(s\) \[0, 1, 2\]"):
-        simulate(lat, QDist("uniform"), 1e307, Observables(depths=tuple(range(0, 100, 10))), range(3))
+        simulate(lat, QDist("uniform"), 1.0, Observables(depths=tuple(range(0, 100, 10))), range(3),
+                 initial_weights=np.full((3, lat.n_sites), 1.7e308))
 
 
 def test_bad_arguments_are_refused():
