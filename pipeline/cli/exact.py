@@ -100,6 +100,17 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
     return name, lat, q, ds
 
 
+def _argv(L, boundary, q_dist, d, N, geometry, w0, depths) -> list[str]:
+    """The options that name this computation, as typed on the command line."""
+    out = ["--L", str(L), "--boundary", boundary, "--q-dist", q_dist, "--d", str(d)]
+    if N is not None:
+        out += ["--N", str(N)]
+    if d == 2:
+        out += ["--geometry", geometry]
+    out += ["--w0", repr(float(w0))]
+    return out + (["--depths", depths] if depths is not None else ["--stationary"])
+
+
 def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None = None,
                   geometry: str = "box", w0: float = 1.0, stationary_only: bool = False,
                   depths: str | None = None, json_path: str | None = None) -> int:
@@ -136,6 +147,11 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
         print(f"error: exact moments of {name} L={L} {boundary} q={q.label}: {e}", file=sys.stderr)
         return ExitStatus.TASKS_FAILED
     out.update(lattice=name, L=L, boundary=boundary, q_dist=q.label, w0=w0, seconds=seconds)
+    from ..provenance import attrs
+
+    out["provenance"] = attrs(f"q-model exact moments: {name} L = {L} {boundary} q = {q.label} w0 = {w0:g}",
+                              "python -m pipeline exact " + " ".join(_argv(L, boundary, q_dist, d, N, geometry, w0,
+                                                                           depths)))
     print(f"exact moments: {name} L={L} {boundary} q={q.label} w0={w0:g} ({seconds:.2f} s)")
     if "depths" in out:
         print(f"{'t':>9} {'W(t)':>14} {'DeltaW^2':>14} {'<local var>':>14} {'absorbed':>14}")

@@ -76,11 +76,55 @@ def _rows_html(res) -> str:
     return "\n".join(out)
 
 
-def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
+def _write_csv(path: Path, header: list[str], rows: list[list], columns: dict[str, str], about: dict) -> list[str]:
+    """Write ``path`` and, beside it, its W3C CSV-on-the-Web metadata ``<name>-metadata.json``
+    (what each column means and what the table was made from: a CSV has no room of its own for
+    provenance); returns both names."""
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         w.writerows(rows)
+    meta = {"@context": "http://www.w3.org/ns/csvw", "url": path.name, **about,
+            "tableSchema": {"columns": [{"name": h, "titles": h, "dc:description": columns[h]} for h in header]}}
+    side = path.with_name(path.name + "-metadata.json")
+    with atomic_path(side) as tmp:
+        tmp.write_text(json.dumps(meta, indent=1))
+    return [path.name, side.name]
+
+
+def _table_columns() -> dict[str, str]:
+    """The columns of ``tables.csv``, in order, with what each means."""
+    from ..analysis.scenes import FLAG_SIGMAS
+
+    return {
+        "scene": "the scene (figure or table of the report) the row belongs to",
+        "key": "the quantity's short name (what accuracy targets name: b, zeta, tail_rate, ...)",
+        "quantity": "what is measured, and at which point (L, boundary, q-distribution)",
+        "value": "the measured (Monte Carlo) or exact value; weights in units of w0, depths in layers",
+        "error": "one standard error of value, from resampling whole realisations (0: an exact value)",
+        "prediction_exact": "the exact value at the point's own size, depths, window and fit protocol "
+                            "(empty: none); deviation_sigma and flagged compare with it alone",
+        "asymptotic": "the law as L -> infinity (a finite-size gap to it is a reading, never a flag)",
+        "paper": "the number the paper gives, where it gives one",
+        "systematic": "a protocol systematic (e.g. a fit's spread over windows), beside the statistical error",
+        "deviation_sigma": "(value - prediction_exact) / error; for a variance the error it would have if "
+                           "the prediction held",
+        "flagged": f"True where |deviation_sigma| > {FLAG_SIGMAS:g} and the error is not known to be a lower "
+                   "bound: a real discrepancy",
+        "note": "how the value was obtained",
+    }
+
+
+PER_L_COLUMNS = {
+    "family": "lattice, boundary, q-distribution and w0 of the row",
+    "L": "the sweep's size L", "L_s": "the scale length L_s (the wall span; the disk: R_eff)",
+    "R": "realisations (Monte Carlo)",
+    "W_s": "the stationary mean weight W_s, in units of w0 (window average, or exact)",
+    "W_s_err": "one standard error of W_s (0: exact)",
+    "t_s": "the saturation depth t_s in layers (Janssen fit of W(t))", "t_s_err": "one standard error of t_s",
+    "dW2": "the stationary Delta W^2 in units of w0^2 (window average, or exact)",
+    "dW2_err": "one standard error of dW2 (0: exact)",
+}
 
 
 STATE = "report_inputs.json"
@@ -94,6 +138,38 @@ def _inputs(ds: xr.Dataset) -> dict:
     from ..provenance import code_hash
 
     return {"dataset": content_digest(ds), "code": code_hash()}
+
+
+def _table_about(ds: xr.Dataset, inputs: dict, title: str) -> dict:
+    """A table's provenance, in the Dublin Core and PROV terms that CSVW metadata takes."""
+    from .. import __version__
+    from ..provenance import git_commit, now_iso
+
+    sweep = ds.attrs.get("sweep_name", "?")
+    return {"dc:title": f"q-model sweep {sweep}: {title}",
+            "dc:source": f"{ds.attrs.get('source', '?')} at git {ds.attrs.get('git_commit', '?')}",
+            "dc:created": now_iso(),
+            "dc:creator": f"qmodel-pipeline {__version__} at git {git_commit()} (code {inputs['code']})",
+            "prov:wasDerivedFrom": f"the dataset of sweep {sweep} (sweep file hash {ds.attrs.get('sweep_hash', '?')}, "
+                                   f"content sha256 {inputs['dataset']})"}
+
+
+def _figure_metadata(ds: xr.Dataset, res) -> dict:
+    """What a scene's figure files record of their making: the scene, the sweep file's version and
+    the code that computed the data and drew them (the dataset's own checksum and full provenance
+    are in ``index.html`` and :data:`STATE` beside them).  The same for every dataset of one
+    sweep file and code, so that a figure whose data are unchanged need not be redrawn."""
+    from .. import __version__
+    from ..provenance import git_commit
+
+    sweep = ds.attrs.get("sweep_name", "?")
+    return {"Title": f"{res.name}: {res.title}",
+            "Description": (f"Scene {res.name} of q-model sweep {sweep} (sweep file hash "
+                            f"{ds.attrs.get('sweep_hash', '?')}); data computed by {ds.attrs.get('source', '?')} "
+                            f"at git {ds.attrs.get('git_commit', '?')}; drawn by qmodel-pipeline {__version__} at "
+                            f"git {git_commit()}; the dataset's checksum and full provenance: index.html and "
+                            f"{STATE} beside this file"),
+            "Source": f"{ds.attrs.get('source', 'qmodel-pipeline')}, sweep {sweep}"}
 
 
 def _stored_state(out: Path) -> dict:
@@ -117,8 +193,8 @@ def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
 
 
 def _draw_one(i: int) -> None:
-    panels, stem = _PENDING[i]
-    draw_panels(panels, stem)
+    panels, stem, metadata = _PENDING[i]
+    draw_panels(panels, stem, metadata=metadata)
 
 
 def _drawing_process() -> None:
@@ -134,14 +210,14 @@ _PENDING: list = []
 
 
 def _draw_all(pending: list, jobs: int) -> None:
-    """Draw ``(panels, stem)`` figures; with ``jobs > 1`` in forked processes (matplotlib is
-    single-threaded; the figures are independent files, each written atomically)."""
+    """Draw ``(panels, stem, metadata)`` figures; with ``jobs > 1`` in forked processes (matplotlib
+    is single-threaded; the figures are independent files, each written atomically)."""
     import multiprocessing as mp
 
     global _PENDING
     if jobs <= 1 or len(pending) < 2 or "fork" not in mp.get_all_start_methods():
-        for panels, stem in pending:
-            draw_panels(panels, stem)
+        for panels, stem, metadata in pending:
+            draw_panels(panels, stem, metadata=metadata)
         return
     _PENDING = pending
     try:
@@ -198,10 +274,11 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             parts.append(f"<p class=missing>No result: {html.escape(res.missing)}</p>")
             continue
         if res.panels:
-            figures[res.name] = panels_digest(res.panels)
+            meta = _figure_metadata(ds, res)
+            figures[res.name] = panels_digest(res.panels, meta)
             files = figure_paths(out / res.name)
             if drawn.get(res.name) != figures[res.name] or not all(f.is_file() for f in files):
-                pending.append((res.panels, out / res.name))
+                pending.append((res.panels, out / res.name, meta))
             written += [f.name for f in files]
             parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
                          f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
@@ -213,8 +290,8 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
         extra = res.per_L
         if extra:
             hdr = ["family", "L", "L_s", "R", "W_s", "W_s_err", "t_s", "t_s_err", "dW2", "dW2_err"]
-            _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra])
-            written.append(f"{res.name}_per_L.csv")
+            written += _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra],
+                                  PER_L_COLUMNS, _table_about(ds, inputs, f"{res.name}: {res.title}, per L"))
             parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
                          "<th>ΔW² [w0²]</th></tr>")
             for e in extra:
@@ -226,9 +303,9 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             all_rows.append([res.name, r.key, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
                              r.paper, r.systematic, r.deviation, r.flagged, r.note])
     _draw_all(pending, jobs)  # before index.html: the page never points at a figure not yet drawn
-    _write_csv(out / "tables.csv", ["scene", "key", "quantity", "value", "error", "prediction_exact",
-                                    "asymptotic", "paper", "systematic", "deviation_sigma", "flagged", "note"],
-               all_rows)
+    columns = _table_columns()
+    written += _write_csv(out / "tables.csv", list(columns), all_rows, columns,
+                          _table_about(ds, inputs, "every scene's rows"))[1:]
     prov = ["<h2 id=provenance>Provenance</h2><table>"]
     for k in ("source", "history", "git_commit", "seed", "precision", "library_versions", "host",
               "site_updates_total", "cpu_seconds_total", "method"):
@@ -237,7 +314,14 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             if k == "site_updates_total":
                 v = f"{float(v):.4g}"
             prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(str(v))}</td></tr>")
-    prov.append("</table><p>Tables: <a href='tables.csv'>tables.csv</a>. Sweep file:</p>")
+    from .. import __version__
+    from ..provenance import git_commit, now_iso
+
+    for k, v in (("dataset content sha256", inputs["dataset"]),
+                 ("report", f"qmodel-pipeline {__version__} at git {git_commit()} (code {inputs['code']}), {now_iso()}")):
+        prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(v)}</td></tr>")
+    prov.append("</table><p>Tables: <a href='tables.csv'>tables.csv</a> (its columns and provenance: "
+                "<a href='tables.csv-metadata.json'>tables.csv-metadata.json</a>, W3C CSV on the Web). Sweep file:</p>")
     prov.append(f"<pre>{html.escape(ds.attrs.get('sweep_yaml', '(not recorded)'))}</pre>")
     parts += prov
     parts.append("</body></html>")

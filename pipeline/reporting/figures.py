@@ -76,15 +76,17 @@ def figure_paths(stem: Path) -> list[Path]:
     return [stem.with_suffix(".png"), stem.with_suffix(".svg")]
 
 
-def panels_digest(panels: list[dict]) -> str:
+def panels_digest(panels: list[dict], metadata: dict | None = None) -> str:
     """SHA-256 of everything a figure is drawn from (titles, labels, scales, every curve's data
-    and style, and this module's drawing code): the same digest draws the same figure."""
+    and style, the ``metadata`` its files record, and this module's drawing code): the same
+    digest draws the same figure."""
     import hashlib
 
     import numpy as np
 
     h = hashlib.sha256(Path(__file__).read_bytes())
     h.update(repr(DPI).encode())
+    h.update(repr(sorted((metadata or {}).items())).encode())
     for panel in panels:
         h.update(repr(sorted((k, v) for k, v in panel.items() if k != "curves")).encode())
         for c in panel["curves"]:
@@ -94,8 +96,10 @@ def panels_digest(panels: list[dict]) -> str:
     return h.hexdigest()
 
 
-def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
-    """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg``; return the paths."""
+def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) -> list[Path]:
+    """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg``; return the paths.
+    ``metadata``: ``Title``, ``Description``, ``Source`` (strings), kept in both files (PNG text
+    chunks, SVG Dublin Core), so that a figure copied elsewhere still says where it came from."""
     # matplotlib's object API, not pyplot: no backend is switched (a notebook keeps its own) and
     # nothing is imported until a figure is drawn
     from matplotlib.figure import Figure
@@ -144,5 +148,6 @@ def draw_panels(panels: list[dict], stem: Path) -> list[Path]:
 
     for path in out:  # atomic: an interrupted report leaves no half-drawn figure
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=path.suffix[1:], **({"dpi": DPI} if path.suffix == ".png" else {}))
+            fig.savefig(tmp, format=path.suffix[1:], metadata=dict(metadata or {}),
+                        **({"dpi": DPI} if path.suffix == ".png" else {}))
     return out

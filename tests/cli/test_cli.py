@@ -383,3 +383,15 @@ def test_a_sweep_with_its_report_exits_cleanly_with_nothing_on_stderr(tmp_path):
     report = _without_numba("report", str(tmp_path / "o" / "tiny" / "dataset.nc"), "--out", str(tmp_path / "r2"))
     assert report.returncode == 0, report.stderr
     assert len(list((tmp_path / "r2").glob("*.png"))) == len(list((tmp_path / "r").glob("*.png")))
+
+
+def test_exact_json_records_its_provenance(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "x.json"
+    rc, _ = _run(["exact", "--L", "12", "--w0", "2", "--json", out], capsys)
+    assert rc == ExitStatus.OK
+    prov = json.loads(out.read_text())["provenance"]
+    assert prov["source"].startswith("qmodel-pipeline") and prov["git_commit"] and prov["library_versions"]
+    assert prov["history"].endswith("python -m pipeline exact --L 12 --boundary absorbing --q-dist uniform "
+                                    "--d 1 --w0 2.0 --stationary")

@@ -173,12 +173,13 @@ def test_an_unchanged_report_is_not_rebuilt_and_unchanged_figures_are_not_redraw
     assert not is_current(changed, out)
     drawn = []
     original = build.draw_panels
-    monkeypatch.setattr(build, "draw_panels", lambda panels, stem: drawn.append(stem.name) or original(panels, stem))
+    monkeypatch.setattr(build, "draw_panels", lambda panels, stem, metadata=None:
+                        drawn.append(stem.name) or original(panels, stem, metadata=metadata))
     make_report(changed, out)
     assert drawn == ["fig5_distribution"]
     assert (out / "index.html").stat().st_mtime_ns > stamps["index.html"] and is_current(changed, out)
     # an interrupted rebuild never passes for current, not even for the data it replaced
-    def broken(panels, stem):
+    def broken(panels, stem, metadata=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(build, "draw_panels", broken)
@@ -212,6 +213,60 @@ def test_figures_drawn_in_parallel_are_the_figures_drawn_in_turn(smoke_report, t
     make_report(ds, tmp_path / "two", jobs=2)
     one, two = (sorted(f.name for f in (tmp_path / d).iterdir()) for d in ("one", "two"))
     assert one == two and sum(n.endswith(".png") for n in one) >= 5
+    stamp = re.compile(rb"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00")  # when the page was made
     for name in one:
         if name.endswith((".png", ".html", ".csv")):
-            assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+            a, b = ((tmp_path / d / name).read_bytes() for d in ("one", "two"))
+            assert stamp.sub(b"", a) == stamp.sub(b"", b), name
+
+
+def test_every_report_file_says_where_it_came_from(smoke_report):
+    """Provenance in every output file: each figure (PNG text chunks, SVG Dublin Core) names its
+    scene, the sweep file's version and the code that computed and drew it; each CSV has a W3C
+    CSV-on-the-Web sidecar that describes every column and names the dataset it was made from."""
+    import json
+
+    import xarray as xr
+    from PIL import Image
+
+    rep = smoke_report / "report"
+    with xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc") as ds:
+        attrs = dict(ds.attrs)
+    state = json.loads((rep / "report_inputs.json").read_text())
+    for scene in SCENES[:5]:
+        info = Image.open(rep / f"{scene}.png").info
+        assert info["Title"].startswith(f"{scene}: ")
+        for part in (f"sweep smoke (sweep file hash {attrs['sweep_hash']})", f"at git {attrs['git_commit']}",
+                     "drawn by qmodel-pipeline"):
+            assert part in info["Description"]
+        svg = (rep / f"{scene}.svg").read_text()
+        assert f"<dc:title>{scene}: " in svg and attrs["sweep_hash"] in svg
+    for table in ("tables.csv", "table_scaling_per_L.csv"):
+        meta = json.loads((rep / f"{table}-metadata.json").read_text())
+        assert meta["@context"] == "http://www.w3.org/ns/csvw" and meta["url"] == table
+        header = (rep / table).read_text().splitlines()[0].split(",")
+        assert [c["name"] for c in meta["tableSchema"]["columns"]] == header
+        assert all(c["dc:description"] for c in meta["tableSchema"]["columns"])
+        assert state["inputs"]["dataset"] in meta["prov:wasDerivedFrom"]
+        assert f"{table}-metadata.json" in state["files"]
+    page = (rep / "index.html").read_text()
+    assert state["inputs"]["dataset"] in page and "tables.csv-metadata.json" in page
+
+
+def test_figures_of_another_sweep_version_are_redrawn_to_say_so(tmp_path, monkeypatch):
+    """A figure's files record the sweep file's version: the same curves from another version of
+    the sweep are redrawn, so that the file never names the version it was not made from."""
+    from pipeline.reporting import build
+    from pipeline.reporting.build import make_report
+
+    ds = pipeline.run_sweep(ROOT / "tests" / "data" / "tiny.yaml")
+    make_report(ds, tmp_path)
+    other = ds.copy()
+    other.attrs = {**ds.attrs, "sweep_hash": "0" * 32}
+    drawn = []
+    original = build.draw_panels
+    monkeypatch.setattr(build, "draw_panels", lambda panels, stem, metadata=None:
+                        drawn.append(stem.name) or original(panels, stem, metadata=metadata))
+    make_report(other, tmp_path)
+    assert drawn and all("0" * 32 in open(tmp_path / f"{n}.svg").read() for n in drawn)
+    assert sorted(drawn) == sorted(p.stem for p in tmp_path.glob("*.png"))
