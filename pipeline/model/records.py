@@ -43,9 +43,10 @@ FLOAT32_EXACT = 2.0**24
 
 
 def weight_scale(lattice, depth_max: float) -> float:
-    """The weights' scale to depth ``depth_max``, in units of ``w0``: ``t + 1`` (a bead carries at
-    most the mean's growth, eq. 1 summed over a periodic layer), with absorbing walls at most the
-    stationary mean's maximum ``L_w^2 / (8 Gamma)`` (eqs. b6, b7)."""
+    """The weights' scale to depth ``depth_max``, in units of ``w0``: the mean's, ``t + 1`` (eq. 1
+    summed over a periodic layer), with absorbing walls at most the stationary mean's maximum
+    ``L_w^2 / (8 Gamma)`` (eqs. b6, b7).  Single weights exceed it by factors of order one (the
+    exponential tail of P(v)), far inside the margins of :data:`WEIGHT_RANGE`."""
     layers = float(depth_max) + 1.0
     if lattice.absorbing:
         layers = min(layers, lattice.wall_span**2 / (8 * lattice.gamma))
