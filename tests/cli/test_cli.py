@@ -346,7 +346,7 @@ def test_the_processes_that_draw_a_report_do_not_inherit_the_commands_signal_han
     from pipeline.errors import install_terminate_handler
     from pipeline.reporting import build
 
-    def record(panels, stem):
+    def record(panels, stem, metadata=None):
         stem.with_suffix(".txt").write_text(f"{signal.getsignal(signal.SIGTERM) is signal.SIG_DFL} "
                                             f"{signal.getsignal(signal.SIGINT) is signal.SIG_IGN}")
 
@@ -354,7 +354,7 @@ def test_the_processes_that_draw_a_report_do_not_inherit_the_commands_signal_han
     before = signal.getsignal(signal.SIGTERM)
     try:
         install_terminate_handler()
-        build._draw_all([([{"curves": [1]}], tmp_path / "a"), ([{"curves": []}], tmp_path / "b")], jobs=2)
+        build._draw_all([([{"curves": [1]}], tmp_path / "a", None), ([{"curves": []}], tmp_path / "b", None)], jobs=2)
     finally:
         signal.signal(signal.SIGTERM, before)
     assert [(tmp_path / f"{x}.txt").read_text() for x in "ab"] == ["True True", "True True"]
