@@ -21,7 +21,10 @@ def accuracy(tmp_path_factory):
 
 def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
     assert bench_main("engine", True, str(tmp_path / "e.json"), str(tmp_path / "page")) == 0
-    rows = json.loads((tmp_path / "e.json").read_text())
+    result = json.loads((tmp_path / "e.json").read_text())
+    rows = result["engine"]
+    assert result["scaling"]["rows"] and result["q_dists"]  # the whole run, as on the page
+    assert result["provenance"]["git_commit"] and result["provenance"]["history"].endswith("bench engine --quick")
     assert {r["lattice"] for r in rows} == {"chain", "chain3", "box", "disk", "hcp"}
     assert {(r["dtype"], r["workers"]) for r in rows} == {(t, w) for t in ("float64", "float32") for w in (1, 2)}
     for r in rows:
@@ -35,6 +38,7 @@ def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
     for lattice in ("chain", "chain3", "box", "disk", "hcp"):
         assert lattice in page
     assert "q-distributions" in page and "two_valued(0.8)" in page and "dirichlet(0.01)" in page
+    assert "Provenance" in page and result["provenance"]["git_commit"] in page
 
 
 def test_accuracy_quick_writes_points_and_slopes_per_quantity(accuracy):

@@ -232,11 +232,17 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
     from ..reporting.bench_page import write_bench_page
     from ..store import atomic_path
 
+    import platform
+
+    from .. import provenance
+
+    result["provenance"] = {**provenance.attrs(f"q-model benchmark {argv_target}",
+                                               f"python -m pipeline bench {argv_target}" + (" --quick" if quick else "")),
+                            "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()}
     try:
         if json_path:
-            payload = result["engine"] if argv_target == "engine" else result
             with atomic_path(Path(json_path)) as tmp:
-                tmp.write_text(json.dumps(payload, indent=1))
+                tmp.write_text(json.dumps(result, indent=1))
         index = write_bench_page(result, Path(out_dir))
     except OSError as e:
         print(f"error: cannot write the benchmark's output: {e}", file=sys.stderr)

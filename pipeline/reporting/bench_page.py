@@ -155,6 +155,8 @@ def write_bench_page(result: dict, out: Path) -> Path:
             ["exact method at the same sizes (no statistical error; finite-size zeta "
              f"{pp['exact_method']['zeta_at_these_sizes']:.3f})", _g(pp["exact_method"]["cpu_seconds"]),
              _g(pp["exact_method"]["ratio_to_paper"])]]))
+    if result.get("provenance"):
+        parts.append("<h2>Provenance</h2>" + _table(["", ""], [[k, str(v)] for k, v in result["provenance"].items()]))
     parts.append(f"<h2>Raw results</h2><pre>{html.escape(json.dumps(result, indent=1)[:20000])}</pre></body></html>")
     index = out / "index.html"
     with atomic_path(index) as tmp:
