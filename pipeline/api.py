@@ -237,7 +237,9 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
         "nn_covariance": (dim, [m.nn_covariance for m in res], W2),
         "absorbed": (dim, [m.absorbed for m in res], {"long_name": "weight absorbed by the walls per layer", **W}),
         "profile": ((dim, "site"), prof, {"long_name": "mean weight of each bead", **W}),
-    }, coords=coords, attrs={"lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label,
+    }, coords=coords, attrs={**_provenance("exact moments", lattice=lattice, L=L, boundary=boundary,
+                                           q_dist=q.label, w0=w0, depths=depths),
+                             "lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label,
                              "w0": float(w0), "method": "exact"})
 
 
@@ -273,5 +275,18 @@ def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="
                             {"long_name": "Delta W^2(t) over realisations", **U2}),
         "absorbed": ("depth", st.absorbed.mean(0), U),
     }, coords={"depth": ("depth", list(depths), {"units": units.DEPTH}), "realisation": np.arange(R)},
-        attrs={"lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label, "w0": float(w0),
+        attrs={**_provenance("Monte Carlo", lattice=lattice, L=L, boundary=boundary, q_dist=q.label, w0=w0,
+                             realisations=realisations, depths=list(depths), seed=seed),
+               "lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label, "w0": float(w0),
                "seed": int(seed), "method": "monte_carlo"})
+
+
+def _provenance(what: str, **call) -> dict:
+    """The global attributes of every output (:func:`pipeline.provenance.attrs`) for a call of
+    this module: its arguments are its ``history``."""
+    from . import provenance
+
+    name = "exact" if what == "exact moments" else "simulate"
+    args = ", ".join(f"{k}={v!r}" for k, v in call.items())
+    return provenance.attrs(f"q-model {what}: {call['lattice']} L = {call['L']} {call['boundary']}",
+                            f"pipeline.{name}({args})")

@@ -100,6 +100,11 @@ def test_exact_and_simulate_of_one_point():
         pipeline.simulate("chain", L, q_dist="gaussian")
     with pytest.raises(InputError, match="periodic"):
         pipeline.exact("chain", L, boundary="periodic")
+    # provenance, as in every output: the call itself is the history
+    for ds, call in ((ex, "pipeline.exact(lattice='chain', L=12"), (a, "pipeline.simulate(lattice='chain', L=12")):
+        assert call in ds.attrs["history"] and ds.attrs["source"].startswith("qmodel-pipeline")
+        assert ds.attrs["git_commit"] and "numpy" in ds.attrs["library_versions"]
+    assert "seed=3" in a.attrs["history"] and "depths=[144]" in a.attrs["history"]
 
 
 def test_the_readme_python_example_runs_as_written(tmp_path, monkeypatch):
