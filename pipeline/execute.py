@@ -7,9 +7,9 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from .errors import TaskFileInvalid
 from .model.continuum import simulate_continuum
@@ -17,6 +17,9 @@ from .model.lattice import make_lattice
 from .model.records import Statistics, stream_key
 from .plan import Plan, Task
 from .store import read_task, write_netcdf, write_task
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def compute_task(task: Task) -> Statistics:
@@ -107,6 +110,8 @@ def compute_exact(task) -> "xr.Dataset":
         t = np.arange(task.window[0], task.window[1], task.stride)
         var = exact.periodic_local_variance(lat, q, w0, t) / (w0 * (t + 1.0)) ** 2
         data["exact_periodic_v_variance"] = ((), float(var.mean()))
+    import xarray as xr
+
     ds = xr.Dataset(data, coords={"depth": depths})
     ds.attrs.update(task_hash=task.hash, method="exact")
     return ds
@@ -135,6 +140,8 @@ def execute_exact(task, path: str) -> dict:
 def read_exact(path: Path, expected_hash: str) -> dict:
     """The arrays of an exact-moment file; :class:`TaskFileInvalid` if it is unreadable,
     corrupted or another point's."""
+    import xarray as xr
+
     try:
         with xr.open_dataset(path) as ds:
             if ds.attrs.get("task_hash") != expected_hash:

@@ -12,13 +12,16 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from .errors import OutputWriteError, TaskFileInvalid
 from .model.records import Statistics
 from .model.stats import DyadicSum
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)  # read once: the process's umask, applied to every file written here
@@ -121,6 +124,8 @@ def stats_to_dataset(stats: Statistics, attrs: dict, point_coords: dict | None =
         coords[node] = np.arange(levels.size)
         for k, dim in enumerate(dims):
             coords[dim] = np.arange(values.shape[k + 1])
+    import xarray as xr
+
     ds = xr.Dataset(data, coords=coords)
     for k, v in (point_coords or {}).items():
         ds.coords[k] = v
@@ -181,6 +186,8 @@ def write_task(path: Path, task_hash: str, identity: dict, stats: Statistics, ex
 
 def read_task(path: Path, expected_hash: str) -> Statistics:
     """Load a task file; :class:`TaskFileInvalid` if it is unreadable, corrupted or not this task's."""
+    import xarray as xr  # here: the report's and the rerun's checks that nothing changed need none
+
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             if ds.attrs.get("task_hash") != expected_hash:

@@ -7,12 +7,11 @@ import sys
 from pathlib import Path
 
 from ..errors import ExitStatus
-from ..reporting import make_report
+from ..reporting import is_current_file, make_report
 
 
 def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
     """``python -m pipeline report``; returns the exit status (:mod:`pipeline.errors`)."""
-    from ..dataset import load_dataset
     from ..inputs import InputError, writable_dir
 
     try:
@@ -28,14 +27,21 @@ def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
             expected_hash = sweep_hash(sweep)
         else:
             dataset = src
+        rdir = Path(out) if out else (Path("reports") / sweep.name if expected_hash else None)
+        if rdir is not None and is_current_file(dataset, rdir, expected_hash):
+            # these very bytes were checked and reported by this code: nothing to open or redo
+            print(f"report: {rdir / 'index.html'} (current: nothing redrawn)")
+            return ExitStatus.OK
+        from ..dataset import load_dataset  # here: a current report is told without xarray
+
         ds = load_dataset(dataset, expected_hash)
-        rdir = Path(out) if out else Path("reports") / ds.attrs["sweep_name"]
+        rdir = rdir or Path("reports") / ds.attrs["sweep_name"]
         writable_dir(rdir, "--out")
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return ExitStatus.INVALID
     try:
-        index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1))
+        index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=dataset)
     except OSError as e:
         print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
         return ExitStatus.IO

@@ -121,16 +121,20 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
                   f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
         status = EXIT_TASKS_FAILED
     if report:
-        import xarray as xr
-
-        from ..reporting import is_current, make_report
+        from ..reporting import is_current, is_current_file, make_report
 
         rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
-        with xr.open_dataset(res.dataset_path) as ds:
-            ds = ds.load()
-        current = is_current(ds, rdir)
+        current = is_current_file(res.dataset_path, rdir)  # the same bytes: nothing to open
         try:
-            index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1))
+            if current:
+                index = rdir / "index.html"
+            else:
+                import xarray as xr
+
+                with xr.open_dataset(res.dataset_path) as ds:
+                    ds = ds.load()
+                current = is_current(ds, rdir)
+                index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=res.dataset_path)
         except OSError as e:
             return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
         print(f"report: {index}" + (" (current: nothing redrawn)" if current else ""))

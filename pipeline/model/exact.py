@@ -41,15 +41,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import linalg as spla
 
 from . import symmetry
 from .lattice import Lattice
 from .qdist import QDist
 from .records import check_weights
+
+if TYPE_CHECKING:
+    from scipy import sparse
+
+# SciPy's sparse module is imported where a solve runs: planning a sweep asks this module about
+# reach and cost only, and loads neither it nor a compiler.
 
 MAX_EXACT_SITES = 5000
 MARCH_COST = {"shift": 2.8e-10, "general": 5e-9, "general_layer": 2e-5}
@@ -108,6 +113,7 @@ class Moments:
 def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
     """``A_p = E[Q]`` for each layer parity: ``(A_p)_ij = 1/N`` where bead ``j`` rests on ``i``
     (sparse, ``n_{p+1} x n_p``; the wall is dropped)."""
+    from scipy import sparse
     P, sink = lattice.n_parity, lattice.n_sites
     out = []
     for p in range(P):
@@ -268,6 +274,7 @@ class _Layers:
 
     def sparse_noise(self, p: int, v: np.ndarray) -> sparse.csr_matrix:
         """``S_p(v)`` as a sparse matrix (each bead's entries summed)."""
+        from scipy import sparse
         src, ta, tb, wt = self.pairs[p]
         n_dst = self.n[(p + 1) % len(self.n)]
         return sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
@@ -352,6 +359,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     absorbed per layer of that parity.  ``structure=False`` takes the general solve even where
     the box's product eigenbasis or the disk's symmetries apply (benchmarks compare with it).
     """
+    from scipy import sparse
     if not lattice.absorbing:
         raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
     check_weights(lattice, w0, math.inf)
@@ -475,6 +483,7 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
 
 def _solve_diagonals(cycle, n: int, rtol: float) -> np.ndarray:
     """The stationary diagonals ``v = diag(cycle(v))`` (``n`` unknowns), by GMRES."""
+    from scipy.sparse import linalg as spla
     _, rhs = cycle(np.zeros(n), True)
     op = spla.LinearOperator((n, n), matvec=lambda v: v - cycle(v, False)[1], dtype=float)
     v, info = spla.gmres(op, rhs, x0=rhs, rtol=rtol, atol=0.0, restart=200, maxiter=20)
@@ -554,6 +563,7 @@ def separable_factors(lattice: Lattice) -> list[tuple[np.ndarray, np.ndarray]] |
 
 @lru_cache(maxsize=16)  # the planner asks once per scene and point; the lattice is rebuilt from the same key
 def _box_factors(L: int, boundary: tuple[str, ...]):
+    from scipy import sparse
     from .lattice import make_lattice
 
     lattice = make_lattice("box", L, boundary)
@@ -668,6 +678,7 @@ def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -
     so a depth costs one product with ``V diag(lambda^k) V^T`` instead of ``t`` layers.  Periodic
     lattices and layers of more than ``max_dense`` beads go through the layer march instead.
     """
+    from scipy import sparse
     depths = sorted(set(int(t) for t in depths))
     n0 = int(lattice.n_active[0])
     if not lattice.absorbing or n0 > max_dense or not depths:
@@ -700,6 +711,8 @@ def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -
 def slowest_mode_depth(lattice: Lattice) -> float:
     """``tau_1``: layers per e-fold of the slowest mode of the mean with absorbing walls, exact
     for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``)."""
+    from scipy import sparse
+    from scipy.sparse import linalg as spla
     if not lattice.absorbing:
         return math.inf
     A = mean_maps(lattice)

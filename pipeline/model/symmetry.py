@@ -21,11 +21,14 @@ beads instead of one of ``n``.  ``U``'s columns come orbit by orbit from the pro
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
 
 from .lattice import Lattice
+
+if TYPE_CHECKING:
+    from scipy import sparse
 
 D4_MATRICES = np.array([
     [[1, 0], [0, 1]], [[0, -1], [1, 0]], [[-1, 0], [0, -1]], [[0, 1], [-1, 0]],  # rotations
@@ -94,6 +97,8 @@ def d4_permutations(lattice: Lattice) -> list[np.ndarray] | None:
 
 def adapted_basis(perm: np.ndarray) -> AdaptedBasis:
     """The symmetry-adapted basis of one parity from its permutations ``(8, n)``."""
+    from scipy import sparse
+
     n = perm.shape[1]
     orbit = np.full(n, -1, dtype=np.int64)
     reps = []

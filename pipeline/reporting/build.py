@@ -7,11 +7,13 @@ import html
 import json
 import math
 from pathlib import Path
-
-import xarray as xr
+from typing import TYPE_CHECKING
 
 from ..store import atomic_path
 from .figures import draw_panels, figure_paths, panels_digest
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -185,6 +187,34 @@ def _matches(state: dict, inputs: dict, out: Path) -> bool:
             and all((out / f).is_file() for f in files + ["index.html"]))
 
 
+def _file_digest(path: str | Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def is_current_file(path: str | Path, out_dir: str | Path, sweep_hash: str | None = None) -> bool:
+    """Whether ``out_dir`` holds the report made by this code from the very bytes of the dataset
+    file ``path`` (and, given ``sweep_hash``, of that version of the sweep file), with every file it
+    lists still there: decided without opening the dataset (no xarray), for no-op reruns."""
+    from ..provenance import code_hash
+
+    out = Path(out_dir)
+    state = _stored_state(out)
+    known = state.get("dataset_file") or {}
+    try:
+        same = known.get("sha256") == _file_digest(path)
+    except OSError:
+        return False
+    return (same and state.get("inputs", {}).get("code") == code_hash()
+            and (sweep_hash is None or known.get("sweep_hash") == sweep_hash)
+            and all((out / f).is_file() for f in state.get("files", []) + ["index.html"]))
+
+
 def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
     """Whether ``out_dir`` holds the report of exactly this dataset, made by this code, with
     every file it lists still there."""
@@ -232,23 +262,37 @@ def _draw_all(pending: list, jobs: int) -> None:
         _PENDING = []
 
 
-def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False, jobs: int = 1) -> Path:
+def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False, jobs: int = 1,
+                dataset_file: str | Path | None = None) -> Path:
     """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
     ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically.
     Nothing is rewritten when the report of this very dataset and code is already there
     (:func:`is_current`; ``force`` rebuilds it), and figures whose data did not change are
     not redrawn.  ``jobs``: processes that draw the figures (forked; the command line uses
-    one per core, the default 1 forks nothing, as suits a notebook or a threaded caller)."""
+    one per core, the default 1 forks nothing, as suits a notebook or a threaded caller).
+    ``dataset_file``: the file a loaded ``dataset`` was read from (a path ``dataset`` is its own),
+    recorded so that :func:`is_current_file` can tell a rerun that nothing changed."""
+    import xarray as xr
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if isinstance(dataset, xr.Dataset):
         ds = dataset
     else:
+        dataset_file = dataset
+        if not force and is_current_file(dataset, out):
+            return out / "index.html"
         with xr.open_dataset(dataset) as ds:
             ds = ds.load()
+    file_state = {}
+    if dataset_file is not None:
+        file_state = {"dataset_file": {"sha256": _file_digest(dataset_file), "sweep_hash": ds.attrs.get("sweep_hash")}}
     inputs = _inputs(ds)
     previous = _stored_state(out)
     if not force and _matches(previous, inputs, out):
+        if file_state and previous.get("dataset_file") != file_state["dataset_file"]:
+            with atomic_path(out / STATE) as tmp:  # the same content in another file: remember it
+                tmp.write_text(json.dumps({**previous, **file_state}, indent=1))
         return out / "index.html"
     # gone before anything is rewritten: an interrupted rebuild must not pass for current
     (out / STATE).unlink(missing_ok=True)
@@ -329,5 +373,5 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     with atomic_path(index) as tmp:
         tmp.write_text("\n".join(parts))
     with atomic_path(out / STATE) as tmp:
-        tmp.write_text(json.dumps({"inputs": inputs, "figures": figures, "files": written}, indent=1))
+        tmp.write_text(json.dumps({"inputs": inputs, "figures": figures, "files": written, **file_state}, indent=1))
     return index

@@ -262,6 +262,10 @@ def test_report_refuses_a_dataset_of_another_version_of_the_sweep(tmp_path, caps
     rc, err = _run(["report", TINY, "--data", data, "--out", tmp_path / "ok"], capsys)
     assert rc == ExitStatus.OK, err
     assert (tmp_path / "ok" / "index.html").exists()
+    # its report is current, but not for the other version of the sweep file: still refused
+    assert _run(["report", TINY, "--data", data, "--out", tmp_path / "ok"], capsys)[0] == ExitStatus.OK
+    _refused(*_run(["report", changed, "--data", data, "--out", tmp_path / "ok"], capsys),
+             "another version of sweep 'tiny'")
 
 
 def test_a_damaged_dataset_is_refused_or_read_unchanged(tmp_path, capsys, tiny_dataset):
@@ -360,9 +364,10 @@ def test_the_processes_that_draw_a_report_do_not_inherit_the_commands_signal_han
     assert [(tmp_path / f"{x}.txt").read_text() for x in "ab"] == ["True True", "True True"]
 
 
-def _without_numba(*argv: str) -> subprocess.CompletedProcess:
-    """``python -m pipeline ARGV`` with ``import numba`` failing (``sys.modules["numba"] = None``)."""
-    code = ("import runpy, sys; sys.modules['numba'] = None; sys.argv = ['pipeline', *sys.argv[1:]]; "
+def _without_numba(*argv: str, module: str = "numba") -> subprocess.CompletedProcess:
+    """``python -m pipeline ARGV`` with ``import numba`` (or ``module``) failing
+    (``sys.modules[module] = None``)."""
+    code = (f"import runpy, sys; sys.modules[{module!r}] = None; sys.argv = ['pipeline', *sys.argv[1:]]; "
             "runpy.run_module('pipeline', run_name='__main__')")
     return subprocess.run([sys.executable, "-c", code, *argv], env=ENV, capture_output=True, text=True,
                           timeout=300)
@@ -383,6 +388,20 @@ def test_a_sweep_with_its_report_exits_cleanly_with_nothing_on_stderr(tmp_path):
     report = _without_numba("report", str(tmp_path / "o" / "tiny" / "dataset.nc"), "--out", str(tmp_path / "r2"))
     assert report.returncode == 0, report.stderr
     assert len(list((tmp_path / "r2").glob("*.png"))) == len(list((tmp_path / "r").glob("*.png")))
+    # a report that is current is told from the dataset file's bytes: no xarray (~1 s of imports),
+    # no SciPy; the rerun of the sweep opens no dataset and loads no SciPy either
+    dataset = tmp_path / "o" / "tiny" / "dataset.nc"
+    for module in ("xarray", "scipy"):
+        current = _without_numba("report", str(dataset), "--out", str(tmp_path / "r2"), module=module)
+        assert current.returncode == 0 and "current: nothing redrawn" in current.stdout, current.stderr
+    again = _without_numba(*cmd, module="scipy")
+    assert again.returncode == 0 and "current: nothing redrawn" in again.stdout, again.stderr
+    # other bytes (the same sweep rerun with --replace rewrites the file): read and checked again
+    raw = bytearray(dataset.read_bytes())
+    raw[-1] ^= 1
+    dataset.write_bytes(bytes(raw))
+    changed = _without_numba("report", str(dataset), "--out", str(tmp_path / "r2"), module="xarray")
+    assert changed.returncode != 0 and "current" not in changed.stdout
 
 
 def test_exact_json_records_its_provenance(tmp_path, capsys):

@@ -13,7 +13,6 @@ import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import fit_tail, tail_with_bootstrap
-from scipy import special
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
 from .points import PointData, _fam_label, _families, _points_with
 
@@ -24,17 +23,23 @@ def _beta_law_pdf(edges: np.ndarray, n: int, var_v: float) -> np.ndarray:
     ``(n - 1) / (N alpha n + 1)`` this is the marginal of the finite layer's Dirichlet(N alpha, ...)
     law (``sum v = n`` is conserved); with the exact variance at the window's depths it carries
     the finite-depth correction to second order."""
+    from scipy import special  # here: registering the scene (a sweep file's validation) loads no SciPy
+
     s = (n - 1) / var_v - 1.0
     return np.diff(special.betainc(s / n, s - s / n, np.clip(edges / n, 0.0, 1.0)))
 
 
 def _gamma_cdf(k: float, v: np.ndarray) -> np.ndarray:
     """CDF of Gamma(k) with mean 1 (shape ``k``, scale ``1 / k``) at ``v``."""
+    from scipy import special
+
     return special.gammainc(k, k * np.maximum(v, 0.0))
 
 
 def _gamma_pdf(k: float, v: np.ndarray) -> np.ndarray:
     """Density of Gamma(k) with mean 1: ``k^k v^(k-1) e^(-k v) / (k-1)!`` (the mean-field law)."""
+    from scipy import special
+
     return k * np.exp(special.xlogy(k - 1.0, k * v) - k * v - special.gammaln(k))
 
 
