@@ -114,6 +114,7 @@ def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
     """``A_p = E[Q]`` for each layer parity: ``(A_p)_ij = 1/N`` where bead ``j`` rests on ``i``
     (sparse, ``n_{p+1} x n_p``; the wall is dropped)."""
     from scipy import sparse
+
     P, sink = lattice.n_parity, lattice.n_sites
     out = []
     for p in range(P):
@@ -275,6 +276,7 @@ class _Layers:
     def sparse_noise(self, p: int, v: np.ndarray) -> sparse.csr_matrix:
         """``S_p(v)`` as a sparse matrix (each bead's entries summed)."""
         from scipy import sparse
+
         src, ta, tb, wt = self.pairs[p]
         n_dst = self.n[(p + 1) % len(self.n)]
         return sparse.csr_matrix((wt * v[src], (ta, tb)), shape=(n_dst, n_dst))
@@ -360,6 +362,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     the box's product eigenbasis or the disk's symmetries apply (benchmarks compare with it).
     """
     from scipy import sparse
+
     if not lattice.absorbing:
         raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
     check_weights(lattice, w0, math.inf)
@@ -484,6 +487,7 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
 def _solve_diagonals(cycle, n: int, rtol: float) -> np.ndarray:
     """The stationary diagonals ``v = diag(cycle(v))`` (``n`` unknowns), by GMRES."""
     from scipy.sparse import linalg as spla
+
     _, rhs = cycle(np.zeros(n), True)
     op = spla.LinearOperator((n, n), matvec=lambda v: v - cycle(v, False)[1], dtype=float)
     v, info = spla.gmres(op, rhs, x0=rhs, rtol=rtol, atol=0.0, restart=200, maxiter=20)
@@ -679,6 +683,7 @@ def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -
     lattices and layers of more than ``max_dense`` beads go through the layer march instead.
     """
     from scipy import sparse
+
     depths = sorted(set(int(t) for t in depths))
     n0 = int(lattice.n_active[0])
     if not lattice.absorbing or n0 > max_dense or not depths:
@@ -713,6 +718,7 @@ def slowest_mode_depth(lattice: Lattice) -> float:
     for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``)."""
     from scipy import sparse
     from scipy.sparse import linalg as spla
+
     if not lattice.absorbing:
         return math.inf
     A = mean_maps(lattice)
