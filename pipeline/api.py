@@ -14,14 +14,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from . import units
 from .errors import InputError, SpecError
 from .plan import plan_sweep
 from .spec import Sweep, load_sweep, parse_sweep
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["run_sweep", "report", "exact", "simulate", "resolve_sweep"]
 
@@ -89,6 +92,8 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
         As the command line's exit statuses 5, 3 and 4.
     """
     from . import provenance
+    import xarray as xr
+
     from .cluster import connect
     from .run import accuracy_rounds, run_in_memory
 
@@ -175,6 +180,8 @@ def _check_scheduler(scheduler) -> None:
 def report(dataset, out: str | Path) -> Path:
     """Write the HTML/PNG/CSV report of ``dataset`` (a Dataset, or the path of a ``dataset.nc``,
     checked as the command line checks it) under ``out``; returns ``out/index.html``."""
+    import xarray as xr
+
     from .dataset import load_dataset
     from .reporting import make_report
 
@@ -209,6 +216,8 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
     else the transient at those depths (layers).  Variables (weights in the units of ``w0``):
     ``mean_weight`` (W, eq. c1), ``weight_variance`` (Delta W^2), ``mean_local_variance``,
     ``nn_covariance``, ``absorbed`` (per layer) and the mean ``profile`` over the beads."""
+    import xarray as xr
+
     from .inputs import positive_float
     from .model.exact import max_sites, stationary, transient
 
@@ -250,6 +259,8 @@ def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="
 
     Variables: ``realisation_weight`` (realisation, depth), ``mean_weight`` and its standard
     error (over realisations), ``weight_variance`` (Delta W^2, eq. c2), ``absorbed``."""
+    import xarray as xr
+
     from .inputs import positive_float, positive_int
     from .model import Observables, simulate as engine_simulate
 

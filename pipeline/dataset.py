@@ -20,10 +20,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-
 from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
-import xarray as xr
 
 from .model.records import Statistics
 from .inputs import InputError, readable_file
@@ -32,6 +32,9 @@ from .model.continuum import Noise
 from .spec import boundary_label, q_dist_label, q_dist_of, sweep_hash
 from . import units
 from .variables import POINT_DIMS, VARIABLES, attrs_for
+
+if TYPE_CHECKING:  # xarray is imported where a dataset is built or read: planning needs none of it
+    import xarray as xr
 
 
 def point_coords(plan: Plan) -> dict[str, list]:
@@ -122,6 +125,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
                   exact: dict[int, dict] | None = None) -> xr.Dataset:
     """One dataset for the sweep; ``merged[i]`` holds the Monte Carlo statistics of
     ``plan.points[i]`` and ``exact[i]`` its exact moments (variables ``exact_*``)."""
+    import xarray as xr
+
     exact = exact or {}
     coords = point_coords(plan)
     shape = tuple(len(coords[d]) for d in POINT_DIMS)
@@ -290,6 +295,8 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
     dataset, a schema other than this version's (``SCHEMA_VERSION``), another sweep's dataset
     (``expected_sweep_hash``), or a checksum failure while reading (corrupted data).
     """
+    import xarray as xr
+
     path = readable_file(path, "dataset")
     with open(path, "rb") as f:
         head = f.read(8)
@@ -383,6 +390,8 @@ def combine(datasets) -> xr.Dataset:
     parameter axes and on every index: points, depths and sizes a sweep lacks are NaN there).
     Each sweep's provenance is kept as variables over ``sweep`` (``sweep_yaml``, ``sweep_hash``,
     ``history``, ``git_commit``, ``seed``)."""
+    import xarray as xr
+
     datasets = list(datasets)
     if not datasets:
         raise InputError("combine: no dataset given")
@@ -459,6 +468,8 @@ def open_tasks(folder, spec=None) -> xr.Dataset:
         ``realisation_number`` (the stream of each slot, -1 where padded) and ``n_realisations``.
         :func:`point` gives one point's tidy view.  Every file's checksums are verified.
     """
+    import xarray as xr
+
     from .store import dataset_to_stats
 
     files = _task_files(folder)
@@ -497,6 +508,8 @@ def open_tasks(folder, spec=None) -> xr.Dataset:
 
 
 def _per_realisation_dataset(merged: dict, files: list, folder) -> xr.Dataset:
+    import xarray as xr
+
     from . import provenance
 
     values = {d: [] for d in POINT_DIMS}

@@ -389,13 +389,14 @@ def test_a_sweep_with_its_report_exits_cleanly_with_nothing_on_stderr(tmp_path):
     assert report.returncode == 0, report.stderr
     assert len(list((tmp_path / "r2").glob("*.png"))) == len(list((tmp_path / "r").glob("*.png")))
     # a report that is current is told from the dataset file's bytes: no xarray (~1 s of imports),
-    # no SciPy; the rerun of the sweep opens no dataset and loads no SciPy either
+    # no SciPy; the rerun of the sweep opens no dataset and loads neither either
     dataset = tmp_path / "o" / "tiny" / "dataset.nc"
     for module in ("xarray", "scipy"):
         current = _without_numba("report", str(dataset), "--out", str(tmp_path / "r2"), module=module)
         assert current.returncode == 0 and "current: nothing redrawn" in current.stdout, current.stderr
-    again = _without_numba(*cmd, module="scipy")
-    assert again.returncode == 0 and "current: nothing redrawn" in again.stdout, again.stderr
+    for module in ("scipy", "xarray"):
+        again = _without_numba(*cmd, module=module)
+        assert again.returncode == 0 and "current: nothing redrawn" in again.stdout, again.stderr
     # other bytes (the same sweep rerun with --replace rewrites the file): read and checked again
     raw = bytearray(dataset.read_bytes())
     raw[-1] ^= 1

@@ -17,12 +17,15 @@ from __future__ import annotations
 import importlib
 import math
 import pkgutil
+from typing import TYPE_CHECKING
 
-import xarray as xr
 
 from ...scene_registry import SCENES
 from .points import PointData, points, shared_points
 from .result import BOOTSTRAP, FLAG_SIGMAS, SEED, Curve, Row, SceneResult
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _SHARED = {"result", "points", "quantities"}
 for _module in pkgutil.iter_modules(__path__):

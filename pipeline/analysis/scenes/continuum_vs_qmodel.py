@@ -7,15 +7,18 @@ from __future__ import annotations
 
 import json
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import fit_power_law
 from .result import BOOTSTRAP, Curve, FLAG_SIGMAS, Row, SceneResult
 from .points import PointData, _fam_label, _families, _points_with
 from .quantities import _exact_power, stationary, width2
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def _window_growth(p: PointData) -> tuple[float, float] | None:

@@ -5,13 +5,16 @@ method gives it, its target quantities) and its analysis."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from .result import Curve, SceneResult
 from .quantities import _janssen, _mean_curve, _mean_curve_points, janssen_fit
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def scene_fig1(ds: xr.Dataset) -> SceneResult:

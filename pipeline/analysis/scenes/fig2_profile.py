@@ -6,15 +6,18 @@ method gives it, its target quantities) and its analysis."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import Fit, fit_profile, fit_profile_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SceneResult, _B
 from .points import PointData, _bootstrap_indices, _fam_label, _families, _points_with
 from .quantities import _profile_asymptote, _scale_words
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def _profile_fit(x, y, s, boot, yex) -> Fit:

@@ -6,9 +6,9 @@ method gives it, its target quantities) and its analysis."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...model.lattice import RHOMBUS_EIGENVALUE
 from ...scene_registry import Scene, register
@@ -16,6 +16,9 @@ from ..fits import Fit, fit_slowest_mode, slowest_mode_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, _B
 from .quantities import JANSSEN_WINDOWS, _janssen, _mean_curve, _mean_curve_points, _profile_asymptote, _scale_words, janssen_fit
 from .points import PointData, _fam_label, _families
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 SLOWEST_MODE_START = 0.3

@@ -6,15 +6,18 @@ method gives it, its target quantities) and its analysis."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import Fit, fit_collapse, variance_curves, zeta_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
 from .points import PointData, _fam_label, _families, _points_with
 from .quantities import _exact_power, _law, _scale_words, _width_rows, stationary
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def _items(fam: list[PointData]):

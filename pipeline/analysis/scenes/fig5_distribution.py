@@ -7,14 +7,17 @@ from __future__ import annotations
 
 import math
 import re
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import fit_tail, tail_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
 from .points import PointData, _fam_label, _families, _points_with
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def _beta_law_pdf(edges: np.ndarray, n: int, var_v: float) -> np.ndarray:

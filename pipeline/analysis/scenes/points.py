@@ -6,11 +6,14 @@ import math
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from .result import SEED, SceneResult, _B
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 @dataclass

@@ -5,14 +5,17 @@ method gives it, its target quantities) and its analysis."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from .result import Row, SceneResult
 from .quantities import _exact_power, _law, _width_rows, janssen_fit, stationary
 from .points import _fam_label, _families, _points_with
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 def scene_table(ds: xr.Dataset) -> SceneResult:

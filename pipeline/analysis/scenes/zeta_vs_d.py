@@ -15,15 +15,18 @@ The whole scene in one module: its declaration and its analysis."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from ...scene_registry import Scene, register
 from ..fits import extrapolate_in_inverse_size, local_exponents
 from .points import PointData, _fam_label, _families, points
 from .quantities import exact_width2, janssen_fit, stationary, width2
 from .result import Curve, Row, SceneResult
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 NAME = "zeta_vs_d"
 
