@@ -181,10 +181,13 @@ def _stored_state(out: Path) -> dict:
         return {}
 
 
-def _matches(state: dict, inputs: dict, out: Path) -> bool:
+def _files_present(state: dict, out: Path) -> bool:
     files = state.get("files", [])
-    return (bool(files) and state.get("inputs") == inputs
-            and all((out / f).is_file() for f in files + ["index.html"]))
+    return bool(files) and all((out / f).is_file() for f in files + ["index.html"])
+
+
+def _matches(state: dict, inputs: dict, out: Path) -> bool:
+    return state.get("inputs") == inputs and _files_present(state, out)
 
 
 def _file_digest(path: str | Path) -> str:
@@ -211,8 +214,7 @@ def is_current_file(path: str | Path, out_dir: str | Path, sweep_hash: str | Non
     except OSError:
         return False
     return (same and state.get("inputs", {}).get("code") == code_hash()
-            and (sweep_hash is None or known.get("sweep_hash") == sweep_hash)
-            and all((out / f).is_file() for f in state.get("files", []) + ["index.html"]))
+            and (sweep_hash is None or known.get("sweep_hash") == sweep_hash) and _files_present(state, out))
 
 
 def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
@@ -333,7 +335,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             parts.append(f"<p class=note>{html.escape(n)}</p>")
         extra = res.per_L
         if extra:
-            hdr = ["family", "L", "L_s", "R", "W_s", "W_s_err", "t_s", "t_s_err", "dW2", "dW2_err"]
+            hdr = list(PER_L_COLUMNS)
             written += _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra],
                                   PER_L_COLUMNS, _table_about(ds, inputs, f"{res.name}: {res.title}, per L"))
             parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
