@@ -246,7 +246,7 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
         "nn_covariance": (dim, [m.nn_covariance for m in res], W2),
         "absorbed": (dim, [m.absorbed for m in res], {"long_name": "weight absorbed by the walls per layer", **W}),
         "profile": ((dim, "site"), prof, {"long_name": "mean weight of each bead", **W}),
-    }, coords=coords, attrs={**_provenance("exact moments", lattice=lattice, L=L, boundary=boundary,
+    }, coords=coords, attrs={**_provenance("exact", "exact moments", lattice=lattice, L=L, boundary=boundary,
                                            q_dist=q.label, w0=w0, depths=depths),
                              "lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label,
                              "w0": float(w0), "method": "exact"})
@@ -286,18 +286,17 @@ def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="
                             {"long_name": "Delta W^2(t) over realisations", **U2}),
         "absorbed": ("depth", st.absorbed.mean(0), U),
     }, coords={"depth": ("depth", list(depths), {"units": units.DEPTH}), "realisation": np.arange(R)},
-        attrs={**_provenance("Monte Carlo", lattice=lattice, L=L, boundary=boundary, q_dist=q.label, w0=w0,
-                             realisations=realisations, depths=list(depths), seed=seed),
+        attrs={**_provenance("simulate", "Monte Carlo", lattice=lattice, L=L, boundary=boundary, q_dist=q.label,
+                             w0=w0, realisations=realisations, depths=list(depths), seed=seed),
                "lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label, "w0": float(w0),
                "seed": int(seed), "method": "monte_carlo"})
 
 
-def _provenance(what: str, **call) -> dict:
+def _provenance(function: str, what: str, **call) -> dict:
     """The global attributes of every output (:func:`pipeline.provenance.attrs`) for a call of
-    this module: its arguments are its ``history``."""
+    ``pipeline.<function>`` (``what`` it computes): its arguments are its ``history``."""
     from . import provenance
 
-    name = "exact" if what == "exact moments" else "simulate"
     args = ", ".join(f"{k}={v!r}" for k, v in call.items())
     return provenance.attrs(f"q-model {what}: {call['lattice']} L = {call['L']} {call['boundary']}",
-                            f"pipeline.{name}({args})")
+                            f"pipeline.{function}({args})")

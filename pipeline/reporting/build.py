@@ -142,16 +142,23 @@ def _inputs(ds: xr.Dataset) -> dict:
     return {"dataset": content_digest(ds), "code": code_hash()}
 
 
+def _this_code() -> str:
+    """The code that writes the report, as its files name it."""
+    from .. import __version__
+    from ..provenance import git_commit
+
+    return f"qmodel-pipeline {__version__} at git {git_commit()}"
+
+
 def _table_about(ds: xr.Dataset, inputs: dict, title: str) -> dict:
     """A table's provenance, in the Dublin Core and PROV terms that CSVW metadata takes."""
-    from .. import __version__
-    from ..provenance import git_commit, now_iso
+    from ..provenance import now_iso
 
     sweep = ds.attrs.get("sweep_name", "?")
     return {"dc:title": f"q-model sweep {sweep}: {title}",
             "dc:source": f"{ds.attrs.get('source', '?')} at git {ds.attrs.get('git_commit', '?')}",
             "dc:created": now_iso(),
-            "dc:creator": f"qmodel-pipeline {__version__} at git {git_commit()} (code {inputs['code']})",
+            "dc:creator": f"{_this_code()} (code {inputs['code']})",
             "prov:wasDerivedFrom": f"the dataset of sweep {sweep} (sweep file hash {ds.attrs.get('sweep_hash', '?')}, "
                                    f"content sha256 {inputs['dataset']})"}
 
@@ -161,16 +168,12 @@ def _figure_metadata(ds: xr.Dataset, res) -> dict:
     the code that computed the data and drew them (the dataset's own checksum and full provenance
     are in ``index.html`` and :data:`STATE` beside them).  The same for every dataset of one
     sweep file and code, so that a figure whose data are unchanged need not be redrawn."""
-    from .. import __version__
-    from ..provenance import git_commit
-
     sweep = ds.attrs.get("sweep_name", "?")
     return {"Title": f"{res.name}: {res.title}",
             "Description": (f"Scene {res.name} of q-model sweep {sweep} (sweep file hash "
                             f"{ds.attrs.get('sweep_hash', '?')}); data computed by {ds.attrs.get('source', '?')} "
-                            f"at git {ds.attrs.get('git_commit', '?')}; drawn by qmodel-pipeline {__version__} at "
-                            f"git {git_commit()}; the dataset's checksum and full provenance: index.html and "
-                            f"{STATE} beside this file"),
+                            f"at git {ds.attrs.get('git_commit', '?')}; drawn by {_this_code()}; the dataset's "
+                            f"checksum and full provenance: index.html and {STATE} beside this file"),
             "Source": f"{ds.attrs.get('source', 'qmodel-pipeline')}, sweep {sweep}"}
 
 
@@ -360,11 +363,10 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             if k == "site_updates_total":
                 v = f"{float(v):.4g}"
             prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(str(v))}</td></tr>")
-    from .. import __version__
-    from ..provenance import git_commit, now_iso
+    from ..provenance import now_iso
 
     for k, v in (("dataset content sha256", inputs["dataset"]),
-                 ("report", f"qmodel-pipeline {__version__} at git {git_commit()} (code {inputs['code']}), {now_iso()}")):
+                 ("report", f"{_this_code()} (code {inputs['code']}), {now_iso()}")):
         prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(v)}</td></tr>")
     prov.append("</table><p>Tables: <a href='tables.csv'>tables.csv</a> (its columns and provenance: "
                 "<a href='tables.csv-metadata.json'>tables.csv-metadata.json</a>, W3C CSV on the Web). Sweep file:</p>")
