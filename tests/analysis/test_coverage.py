@@ -2,9 +2,10 @@
 from their exact values at the same size and protocol must have unit variance.
 
 For every row with an exact prediction (W_s, Delta W^2, t_s, tau_1, b, c, a, zeta from the
-collapse and from the slope, the width and its exponent, the local exponents between successive sizes (zeta_vs_d), the periodic tail rate against the finite
-layer's Beta law), ``sum z^2`` over the seeds is a chi^2 with 30 degrees of freedom if the errors
-are honest.  The band [chi^2_30(0.0005), chi^2_30(0.9995)] = [11.6, 63.4] holds it with
+collapse and from the slope, the width and its exponent, the local exponents between successive sizes
+(zeta_vs_d)), ``sum z^2`` over the seeds is a chi^2 with 30 degrees of freedom if the errors
+are honest.  Rows with no exact value (the tail rate of P(v), with walls or periodic) are judged by
+their own spread: ``sum ((x - mean x) / error)^2`` over the seeds is a chi^2 with 29.  The band [chi^2_30(0.0005), chi^2_30(0.9995)] = [11.6, 63.4] holds it with
 probability 0.999 per quantity; errors 2x too small put the sum near 120, errors 2x too large near
 7.5, both outside (asserted below too, so the test keeps its power).  The sweep runs in memory
 (``run_in_memory``: same tasks and streams as the Dask runner) at small sizes.
@@ -35,11 +36,15 @@ SPEC = {
                 "zeta_vs_d")},
 }
 LO, HI = stats.chi2.ppf([0.0005, 0.9995], SEEDS)
+LO1, HI1 = stats.chi2.ppf([0.0005, 0.9995], SEEDS - 1)
 
 
 @pytest.fixture(scope="module")
-def deviations():
+def seeds():
+    """``(z, spread)``: per quantity with an exact value, the deviations over the seeds; per one
+    without (prediction ``None``), its ``(value, error)`` over the seeds."""
     z: dict[str, list[float]] = {}
+    spread: dict[str, list[tuple[float, float]]] = {}
     for seed in range(SEEDS):
         spec = copy.deepcopy(SPEC)
         spec["seed"] = 1000 + seed
@@ -49,12 +54,24 @@ def deviations():
             for row in res.rows:
                 if row.deviation is not None and row.flaggable:
                     z.setdefault(f"{res.name}: {row.quantity}", []).append(row.deviation)
-    return z
+                elif row.prediction is None and row.key == "tail_rate" and row.error > 0:
+                    spread.setdefault(f"{res.name}: {row.quantity}", []).append((row.value, row.error))
+    return z, spread
+
+
+@pytest.fixture(scope="module")
+def deviations(seeds):
+    return seeds[0]
+
+
+def _spread_sum(pairs, factor=1.0) -> float:
+    x, err = np.array(pairs).T
+    return float(np.sum(np.square((x - x.mean()) / (factor * err))))
 
 
 def test_every_exact_quantity_is_covered(deviations):
     kinds = {k.split(": ", 1)[1].split(" (")[0].split(" [")[0] for k in deviations}
-    for q in ("b", "c", "a", "W_s / L_s^2", "t_s / L_s^2", "tau_1 / L_s^2, slowest mode", "zeta", "tail rate lambda",
+    for q in ("b", "c", "a", "W_s / L_s^2", "t_s / L_s^2", "tau_1 / L_s^2, slowest mode", "zeta",
               "W_s", "Delta W^2", "width^2 / L_s^4", "zeta_width", "exponent of W_s ~ L_s^a",
               "exponent of t_s ~ L_s^b", "zeta from Delta W^2 ~ L_s^(2 zeta)", "local zeta", "local zeta_width",
               "local exponent of W_s ~ L_s^a", "local exponent of t_s ~ L_s^b"):
@@ -74,4 +91,18 @@ def test_errors_have_unit_variance_over_seeds(deviations):
 def test_the_band_rejects_errors_scaled_by_two_or_by_half(deviations):
     for factor in (2.0, 0.5):
         rejected = [not LO < float(np.sum(np.square(np.array(zs) / factor))) < HI for zs in deviations.values()]
+        assert np.mean(rejected) > 0.9, factor
+
+
+def test_tail_rates_scatter_over_seeds_as_their_errors_say(seeds):
+    """The tail rate of P(v) has no exact value at finite size (walls; periodic walls with grain
+    weight, whose finite layer's Beta law matches two moments only): its bootstrap errors are
+    judged by the rates' own scatter over the seeds, for both boundaries and every size."""
+    spread = seeds[1]
+    assert {k.split("(")[1].split(",")[0] for k in spread} == {"periodic", "absorbing"}, sorted(spread)
+    assert len(spread) == 6 and all(len(v) == SEEDS for v in spread.values()), sorted(spread)
+    bad = {k: round(_spread_sum(v), 1) for k, v in spread.items() if not LO1 < _spread_sum(v) < HI1}
+    assert not bad, f"scatter over {SEEDS} seeds outside [{LO1:.1f}, {HI1:.1f}] error units: {bad}"
+    for factor in (2.0, 0.5):
+        rejected = [not LO1 < _spread_sum(v, factor) < HI1 for v in spread.values()]
         assert np.mean(rejected) > 0.9, factor

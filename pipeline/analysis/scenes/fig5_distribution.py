@@ -125,11 +125,14 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                 var_v = p.scalar("exact_periodic_v_variance")
                 n = _beads(p)
                 if var_v is not None and k is not None:
+                    # not the row's prediction: the law of w/(t+1) at finite depth with grain weight is not
+                    # known exactly, and this two-moment match misses it by more than a large run's error
                     exp_counts = total * _beta_law_pdf(edges, n, var_v)
-                    pred = fit_tail(v, exp_counts, v_lo, v_hi, law)["lambda"]
+                    matched = fit_tail(v, exp_counts, v_lo, v_hi, law)["lambda"]
                     used_beta = True
-                    note += (f"; prediction: the finite layer's Beta law (n = {n}, exact Var v = {var_v:.5f} "
-                             f"at the window's depths) fitted the same way")
+                    note += (f"; the finite layer's Beta law (n = {n}) with the exact Var v = {var_v:.5f} at the "
+                             f"window's depths, fitted the same way, gives {matched:.4f}: an approximation, not an "
+                             f"exact value (not flagged)")
                 if k is not None:
                     gamma_counts = total * np.diff(_gamma_cdf(k, edges))
                     asym = fit_tail(v, gamma_counts, v_lo, v_hi, law)["lambda"]
@@ -158,12 +161,16 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
     if used_beta:
         r.notes.append("Periodic walls conserve sum_i v_i = n, so one bead's v is not Gamma-distributed at finite n: "
                        "the stationary law of the weightless layer is Dirichlet(N alpha, ...), whose marginal is "
-                       "v / n ~ Beta(N alpha, N alpha (n - 1)) (uniform q: alpha = 1). The prediction uses that Beta "
-                       "shape with the exact Var v at the window's depths (pipeline.model.exact."
-                       "periodic_local_variance); Gamma(N alpha) is the n -> infinity limit.")
+                       "v / n ~ Beta(N alpha, N alpha (n - 1)) (uniform q: alpha = 1); Gamma(N alpha) is the n -> "
+                       "infinity limit. With grain weight, v = w/(t+1) reaches that law only as t/L^2 grows (its "
+                       "variance as 1/t). The rows quote the Beta shape with the exact Var v at the window's depths "
+                       "(pipeline.model.exact.periodic_local_variance) for comparison, but it matches two moments "
+                       "only: at L = 4 and t ~ 7 L^2 the tail near v = 3 lies ~2 % below it, which 2^16 realisations "
+                       "resolve (3.3 standard errors in the tail rate). No exact finite-depth law is known, so these "
+                       "rows are not flagged.")
     r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v. With periodic "
-                 "walls P(v) of v = w/(t+1) follows the finite layer's Beta (Dirichlet-marginal) law, which tends "
-                 "to Gamma(N) = 4 v exp(-2v) (N = 2) as L grows."
+                 "walls P(v) of v = w/(t+1) approaches the finite layer's Beta (Dirichlet-marginal) law as t/L^2 "
+                 "grows, and that law tends to Gamma(N) = 4 v exp(-2v) (N = 2) as L grows."
                  + (" Singular fractions build a river network: P(v) is a power law, not an exponential."
                     if used_power else ""))
     return r
