@@ -197,9 +197,31 @@ class Plan:
 
     @property
     def exact_tasks(self) -> list[ExactTask]:
-        return [ExactTask(pp.point, pp.exact_needs | pp.reference_needs, pp.schedule, pp.window,
-                          pp.observables.window_stride, pp.covariance_depth)
-                for pp in self.points if pp.exact_needs or pp.reference_needs]
+        """Each point's exact moments: one task, or two where the covariance march is long enough
+        (:data:`SPLIT_MARCH_SECONDS`) that the rest (the stationary solve, the means) is worth
+        running beside it on another worker (fig.yaml's L = 400: the march is the sweep's longest
+        task).  :meth:`exact_tasks_of` gives a point's tasks; their arrays are merged."""
+        out = []
+        for pp in self.points:
+            needs = pp.exact_needs | pp.reference_needs
+            if not needs:
+                continue
+            task = ExactTask(pp.point, needs, pp.schedule, pp.window, pp.observables.window_stride,
+                             pp.covariance_depth)
+            rest = needs - {"covariance"}
+            if "covariance" in needs and rest - {"means"} and not pp.point.continuum:
+                lat = pp.point.build_lattice()
+                march = _exact_cost({"covariance"}, lat, float(pp.covariance_depth), pp.covariance_depth)
+                if march >= SPLIT_MARCH_SECONDS and _exact_cost(set(rest), lat, float(max(pp.schedule, default=0))) \
+                        >= SPLIT_REST_SECONDS:
+                    out += [replace(task, needs=frozenset({"covariance"})),
+                            replace(task, needs=frozenset(rest), covariance_depth=0)]
+                    continue
+            out.append(task)
+        return out
+
+    def exact_tasks_of(self, point: Point) -> list[ExactTask]:
+        return [t for t in self.exact_tasks if t.point == point]
 
     @property
     def site_updates(self) -> float:
@@ -351,6 +373,10 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
     return tuple(s for s in scenes if s in exact or s in chosen)
 
 
+SPLIT_MARCH_SECONDS = 4.0
+SPLIT_REST_SECONDS = 0.25
+"""A point's exact moments are two tasks when its covariance march costs at least
+``SPLIT_MARCH_SECONDS`` and the rest (stationary solve, means) at least ``SPLIT_REST_SECONDS``."""
 REFERENCE_SECONDS = 30.0
 """Most CPU-seconds one point's covariance march may cost as a reference for a Monte Carlo scene
 (beyond it the scene's collapse has no exact prediction and says so)."""

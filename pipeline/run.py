@@ -10,6 +10,7 @@ import json
 import math
 import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -67,8 +68,8 @@ def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
     from .dataset import build_dataset
 
     tasks = plan.tasks
-    exact_tasks = [next((e for e in plan.exact_tasks if e.point == pp.point), None) for pp in plan.points]
-    jobs = [(compute_task, t) for t in tasks] + [(compute_exact, e) for e in exact_tasks if e is not None]
+    exact_tasks = [plan.exact_tasks_of(pp.point) for pp in plan.points]
+    jobs = [(compute_task, t) for t in tasks] + [(compute_exact, e) for ets in exact_tasks for e in ets]
     if client is not None:
         done = client.gather(client.map(_timed, jobs, pure=False))
     else:
@@ -79,10 +80,11 @@ def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
         for t in (t for t in tasks if t.point == pp.point):
             merged[i] = results[t.hash] if i not in merged else merged[i].merge(results[t.hash])
     exact_results = {}
-    for i, et in enumerate(exact_tasks):
-        if et is not None:
+    for i, ets in enumerate(exact_tasks):
+        for et in ets:  # a point's tasks share their depths; their variables are merged
             ds = results[et.hash]
-            exact_results[i] = {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
+            exact_results[i] = exact_results.get(i, {}) | {k: ds[k].values for k in ds.data_vars} | {
+                "depth": ds["depth"].values}
     base = {"sweep_name": plan.sweep.name, "seed": int(plan.sweep.seed), "precision": plan.sweep.precision,
             "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true",
             "site_updates_total": float(sum(s.site_updates for s in merged.values())),
@@ -171,7 +173,8 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
                 exact_todo.append(et)
         if exact_tasks:
             served = sorted({s for pp in plan.points for s in pp.exact_scenes})
-            log(f"exact moments for {len(exact_tasks)} point(s) ({len(exact_todo)} to compute): "
+            log(f"exact moments for {len({t.point for t in exact_tasks})} point(s) ({len(exact_tasks)} task(s), "
+                f"{len(exact_todo)} to compute): "
                 + (f"scenes {', '.join(served)}; " if served else "")
                 + "references for the Monte Carlo scenes' predictions")
         log(f"sweep {sweep.name}: {len(plan.points)} points, {len(tasks)} tasks "
@@ -180,10 +183,10 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         for point, why in plan.skipped:
             log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
         if todo or exact_todo:
-            if todo:
-                warm_kernels(plan)
+            # the kernels load (or compile) here while the cluster starts; tasks go out once they have
+            warming = _KernelWarmer(plan) if todo else None
             _compute(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                     lost_timeout, progress, log, files)
+                     lost_timeout, progress, log, files, ready=warming.wait if warming else None)
         # merge, point by point, reading every task file of the plan
         merged: dict[int, Statistics] = {}
         failed_hashes = {f.task.hash for f in result.failures}
@@ -192,11 +195,13 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         exact_results: dict[int, dict] = {}
         for i, pp in enumerate(plan.points):
             if pp.exact_needs or pp.reference_needs:
-                et = next(e for e in exact_tasks if e.point == pp.point)
-                if et.hash in failed_hashes:
+                ets = [e for e in exact_tasks if e.point == pp.point]
+                if any(et.hash in failed_hashes for et in ets):
                     incomplete.append(f"exact moments of {pp.point.lattice} L={pp.point.L}")
                 else:
-                    exact_results[i] = read_exact(exact_dir / et.filename, et.hash)
+                    exact_results[i] = {}
+                    for et in ets:  # a point's tasks share their depths; their variables are merged
+                        exact_results[i] |= read_exact(exact_dir / et.filename, et.hash)
             if not pp.mc_scenes:
                 continue
             st = None
@@ -306,11 +311,38 @@ def _run_job(job) -> dict:
     return fn(task, path)
 
 
+class _KernelWarmer(threading.Thread):
+    """:func:`~pipeline.execute.warm_kernels` in a thread of its own, so that loading the compiled
+    kernels (a second or more; a first compile, minutes) overlaps the start of the Dask workers;
+    :meth:`wait` joins it and raises what it raised.  A daemon: an interrupted sweep exits without
+    waiting for a compile."""
+
+    def __init__(self, plan: Plan):
+        super().__init__(name="warm-kernels", daemon=True)
+        self.plan = plan
+        self.error: BaseException | None = None
+        self.start()
+
+    def run(self) -> None:
+        try:
+            warm_kernels(self.plan)
+        except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread by wait()
+            self.error = e
+
+    def wait(self) -> None:
+        self.join()
+        if self.error is not None:
+            raise self.error
+
+
 def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
+             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None) -> None:
     """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
-    outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps)."""
+    outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps).
+    ``ready``: called once the cluster is up, before any task is sent (the kernels' warming)."""
     if scheduler == "sync":
+        if ready is not None:
+            ready()
         return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
     import dask
     import distributed  # noqa: F401  (its defaults enter dask.config now: imported inside the
@@ -323,11 +355,11 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
     # (lost_timeout, cluster.WorkerWatch).
     with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(lost_timeout, 1.0) * 10:g}s"}):
         _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                         lost_timeout, progress, log, files)
+                         lost_timeout, progress, log, files, ready)
 
 
 def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path]) -> None:
+                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None) -> None:
     """:func:`_compute` on a Dask cluster."""
     import logging
 
@@ -348,6 +380,8 @@ def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: 
         # and hands them to free workers in this order.  Submitted one by one, the first of each
         # group were sent to workers at once, two or more to one worker, and a long task could
         # wait there while the other worker ran dry (fig.yaml: one worker idle ~6 s of ~37).
+        if ready is not None:
+            ready()
         jobs = submission_order(todo, exact_todo, task_dir, exact_dir)
         submitted = client.map(_run_job, [job for _, job in jobs], key=[key for key, _ in jobs],
                                pure=False, retries=2)

@@ -245,6 +245,34 @@ def test_in_memory_run_equals_the_dask_run(tmp_path):
         np.testing.assert_array_equal(mem[name].values, disk[name].values, err_msg=name)
 
 
+def test_a_point_whose_exact_moments_are_split_in_two_tasks_gives_the_same_dataset(tmp_path, monkeypatch):
+    """A long covariance march runs as a task of its own, beside the point's other exact moments
+    (plan.SPLIT_MARCH_SECONDS): thresholds at zero split every point with walls in tiny.yaml, and
+    the sweep's dataset, on files and in memory, equals the unsplit one bit for bit."""
+    from pipeline.plan import plan_sweep
+    from pipeline.run import run_in_memory
+    from pipeline.spec import load_sweep
+
+    sweep = load_sweep(TINY)[0]
+    whole = plan_sweep(sweep)
+    n_whole = len(whole.exact_tasks)  # (a property: read before the thresholds change)
+    ref = run_in_memory(whole)
+    monkeypatch.setattr(plan_module, "SPLIT_MARCH_SECONDS", 0.0)
+    monkeypatch.setattr(plan_module, "SPLIT_REST_SECONDS", 0.0)
+    split = plan_sweep(sweep)
+    walls = [pp.point for pp in split.points if pp.point.boundary == ("absorbing",)]
+    assert walls and all(sorted(sorted(t.needs) for t in split.exact_tasks_of(p)) ==
+                         [["covariance"], ["means", "stationary"]] for p in walls), split.exact_tasks
+    assert len(split.exact_tasks) == n_whole + len(walls)
+    for ds in (run_in_memory(split), None):
+        if ds is None:
+            assert sweep_command(str(TINY), out=str(tmp_path), workers=1, report=False, progress=False) == 0
+            ds = xr.open_dataset(tmp_path / "tiny" / "dataset.nc").load()
+            assert len(list((tmp_path / "tiny" / "exact").glob("exact-*.nc"))) == len(split.exact_tasks)
+        for name in ref.data_vars:
+            np.testing.assert_array_equal(ds[name].values, ref[name].values, err_msg=name)
+
+
 def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
     """Exact-moment files get the task files' misplaced-file check: another point's file under
     this point's name is refused on read, and the sweep recomputes it (same dataset)."""
@@ -291,7 +319,7 @@ def test_a_stored_sweep_text_that_no_longer_parses_is_another_version(tmp_path):
 
 
 def test_tasks_are_submitted_together_longest_first(tmp_path):
-    """fig.yaml: the exact L = 400 task (the longest) first, then the Monte Carlo L = 400 ones,
+    """fig.yaml: the exact L = 400 task (the longest) first, then the Monte Carlo L = 400 one,
     Monte Carlo and exact interleaved by the planner's estimate, every task once."""
     from pipeline.plan import plan_sweep
     from pipeline.run import submission_order
@@ -305,7 +333,8 @@ def test_tasks_are_submitted_together_longest_first(tmp_path):
     seconds = [t.seconds for t in tasks]
     assert seconds == sorted(seconds, reverse=True)
     assert order[0][0].startswith("exact-") and tasks[0].point.L == 400
-    assert [t.point.L for t in tasks[1:3]] == [400, 400] and order[1][0].startswith("qmodel-")
+    assert tasks[1].point.L == 400 and order[1][0].startswith("qmodel-")
+    assert {t.point.boundary_label for t in tasks if t.point.L == 400} == {"absorbing"}
     assert all(path == str((tmp_path / ("exact" if key.startswith("exact") else "tasks")) / t.filename)
                for key, (_, t, path) in order)
 

@@ -24,6 +24,9 @@ def _quick_file(name: str, folder: Path) -> Path:
 
     spec = yaml.safe_load(sweep_path(name).read_text())
     spec["axes"]["L"] = [12, 16]
+    if spec.pop("zip", None):  # sizes paired with boundaries: at the quick sizes, every boundary at each
+        spec["axes"]["boundary"] = [b for i, b in enumerate(spec["axes"]["boundary"])
+                                    if b not in spec["axes"]["boundary"][:i]]
     R = spec["realisations"]
     spec["realisations"] = max(32, min(R.values() if isinstance(R, dict) else [R]) // 10 * 4)
     path = folder / f"{name}.yaml"

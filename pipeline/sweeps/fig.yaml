@@ -1,5 +1,7 @@
 # The paper's figures 1-5 and the scaling table (Vazquez, Marin-Antuna and Sotolongo-Costa) by the
-# fastest route: d = 1, N = 2, uniform q, w0 = 1, L = 50, 100, 200, 400, as in the paper.
+# fastest route: d = 1, N = 2, uniform q, w0 = 1, absorbing walls at L = 50, 100, 200, 400, as in the
+# paper; periodic walls (fig. 1's linear growth is exact, w0 (t + 1); their P(v), not in the paper's
+# fig. 5, set against its L -> infinity law) at L = 50, 100 only, which saves a fifth of the run.
 # Every figure but P(v) is served by the exact-moment method (no statistical error at all: the
 # profile's b, c, zeta, W_s, t_s, Delta W^2 and the width are exact at each size and protocol;
 # fig4's exact Delta W^2(t) runs to t = 2 L_s^2, the collapse's range). Monte Carlo runs for
@@ -12,10 +14,13 @@ seed: 1999
 precision: float64
 axes:
   lattice: [chain]
-  L: [50, 100, 200, 400]
-  boundary: [periodic, absorbing]
+  # walls at the paper's four sizes; periodic walls (P(v) only: the finite layer's law against its
+  # L -> infinity limit, beyond the paper's fig. 5) at the two smallest, where the two differ most
+  L: [50, 100, 200, 400, 50, 100]
+  boundary: [absorbing, absorbing, absorbing, absorbing, periodic, periodic]
   q_dist: [uniform]
   w0: [1.0]
+zip: [[L, boundary]]
 realisations: {50: 1024, 100: 256, 200: 64, 400: 32}  # multiples of 32: the kernel advances 32 at once
 depths: {max: 7.6, unit: L2, spacing: log, points: 60}
 # auto start: tau ln(1/tol) with tau = 8 (L + 1/2)^2 / pi^2 (slowest mode) -> ~5.6 L^2
