@@ -200,7 +200,7 @@ class Plan:
         """Each point's exact moments: one task, or two where the covariance march is long enough
         (:data:`SPLIT_MARCH_SECONDS`) that the rest (the stationary solve, the means) is worth
         running beside it on another worker (fig.yaml's L = 400: the march is the sweep's longest
-        task).  :meth:`exact_tasks_of` gives a point's tasks; their arrays are merged."""
+        task).  A point's tasks share their depths; the runner merges their arrays."""
         out = []
         for pp in self.points:
             needs = pp.exact_needs | pp.reference_needs
@@ -219,9 +219,6 @@ class Plan:
                     continue
             out.append(task)
         return out
-
-    def exact_tasks_of(self, point: Point) -> list[ExactTask]:
-        return [t for t in self.exact_tasks if t.point == point]
 
     @property
     def site_updates(self) -> float:

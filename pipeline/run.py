@@ -68,7 +68,8 @@ def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
     from .dataset import build_dataset
 
     tasks = plan.tasks
-    exact_tasks = [plan.exact_tasks_of(pp.point) for pp in plan.points]
+    every_exact = plan.exact_tasks
+    exact_tasks = [[e for e in every_exact if e.point == pp.point] for pp in plan.points]
     jobs = [(compute_task, t) for t in tasks] + [(compute_exact, e) for ets in exact_tasks for e in ets]
     if client is not None:
         done = client.gather(client.map(_timed, jobs, pure=False))

@@ -261,7 +261,7 @@ def test_a_point_whose_exact_moments_are_split_in_two_tasks_gives_the_same_datas
     monkeypatch.setattr(plan_module, "SPLIT_REST_SECONDS", 0.0)
     split = plan_sweep(sweep)
     walls = [pp.point for pp in split.points if pp.point.boundary == ("absorbing",)]
-    assert walls and all(sorted(sorted(t.needs) for t in split.exact_tasks_of(p)) ==
+    assert walls and all(sorted(sorted(t.needs) for t in split.exact_tasks if t.point == p) ==
                          [["covariance"], ["means", "stationary"]] for p in walls), split.exact_tasks
     assert len(split.exact_tasks) == n_whole + len(walls)
     for ds in (run_in_memory(split), None):
