@@ -95,6 +95,7 @@ class PointPlan:
     schedule: tuple[int, ...] = ()  # depths of depth-resolved scenes, whatever the method
     reference_needs: frozenset = frozenset()  # exact values the Monte Carlo scenes are compared with
     covariance_depth: int = 0  # the covariance march stops at this depth (cost)
+    method_costs: tuple = ()  # (scene, exact CPU-s, Monte Carlo CPU-s) of each method: auto decision
 
     @property
     def site_updates(self) -> float:
@@ -323,12 +324,15 @@ def _exact_cost(needs: set, lat: Lattice, layers: float, march_depth: int | None
     return cost
 
 
-def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, ...]) -> tuple[str, ...]:
-    """The scenes of ``point`` done by the exact method.  ``auto``: where the exact parts it needs
-    beyond those other exact scenes of the point already compute (its marginal cost: e.g. fig4's
-    means come with fig1's) cost less than Monte Carlo of the scene at the sweep's realisations
-    together with the exact references that Monte Carlo would be compared with
-    (:func:`reference_needs`; e.g. a march affordable as fig4's reference makes fig4 exact)."""
+def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, ...]
+                   ) -> tuple[tuple[str, ...], tuple[tuple[str, float, float], ...]]:
+    """The scenes of ``point`` done by the exact method, and for each ``auto`` scene that could be
+    ``(scene, exact CPU-s, Monte Carlo CPU-s)``: the two marginal costs it was decided by.
+    ``auto``: exact where the exact parts it needs beyond those the point's other exact scenes
+    already compute (e.g. fig4's means come with fig1's) cost less than Monte Carlo of the scene
+    at the sweep's realisations together with the exact references that Monte Carlo would be
+    compared with (:func:`reference_needs`; e.g. a march affordable as fig4's reference makes
+    fig4 exact)."""
     from .model.exact import max_sites
 
     R = sweep.realisations_for(point.L)
@@ -367,7 +371,12 @@ def _scene_methods(sweep: Sweep, point: Point, lat: Lattice, scenes: tuple[str, 
         if not more:
             break
         chosen |= more
-    return tuple(s for s in scenes if s in exact or s in chosen)
+    costs = []
+    for s, (needs, layers, mc, refs, march) in auto.items():
+        others = set().union(*(SCENES[o].exact for o in exact + sorted(chosen) if o != s))
+        costs.append((s, _exact_cost(set(needs) - others, lat, layers),
+                      mc + _exact_cost(set(refs) - others, lat, layers, march)))
+    return tuple(s for s in scenes if s in exact or s in chosen), tuple(costs)
 
 
 SPLIT_MARCH_SECONDS = 4.0
@@ -422,7 +431,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
         if not scenes:
             skipped.append((point, "no scene needs it (periodic W(t) = w0 (t+1) is exact)"))
             continue
-        exact_scenes = _scene_methods(sweep, point, lat, scenes)
+        exact_scenes, method_costs = _scene_methods(sweep, point, lat, scenes)
         mc_scenes = [s for s in scenes if s not in exact_scenes]
         exact_needs = frozenset().union(*(SCENES[s].exact for s in exact_scenes))
         needs = set().union(*(SCENES[s].observables for s in mc_scenes))
@@ -456,7 +465,8 @@ def plan_sweep(sweep: Sweep) -> Plan:
         _check_weight_range(sweep, point, lat, obs.depth_max if mc_scenes else None,
                             max(full_schedule + ((window[1] - 1,) if window else ()), default=0))
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
-                               exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth))
+                               exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth,
+                               method_costs))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     _check_dataset_fits(plan)
     _check_exact_fits(plan)

@@ -331,3 +331,26 @@ def test_weights_outside_the_arithmetic_s_range_are_refused_at_planning():
         plan_sweep(parse_sweep(deep))
     plan_sweep(parse_sweep({**deep, "precision": "float64"}))
     plan_sweep(parse_sweep({**deep, "axes": {**deep["axes"], "boundary": ["absorbing"]}}))  # saturates
+
+
+def test_auto_scenes_carry_the_marginal_costs_they_were_decided_by_and_the_dry_run_shows_them():
+    """``method: auto``: each scene exact moments could serve carries (exact, Monte Carlo) CPU-s.
+    At L = 600 with 32 realisations fig4's march (~90 s) is beyond a reference's budget, so Monte
+    Carlo (~9 s) is cheaper and chosen; at L = 200 the march (~1.2 s) is cheaper and the scene is exact.
+    A scene left to Monte Carlo is one whose exact marginal cost is not the lower."""
+    from pipeline.cli.sweep import describe_plan
+
+    plan = plan_sweep(parse_sweep(with_(axes__L=[200, 600], axes__boundary=["absorbing"], realisations=32,
+                                        scenes={"fig4_fluctuations": {}, "fig1_mean_weight": {"method": "exact"}})))
+    chosen = {}
+    for pp in plan.points:
+        (scene, exact, mc), = pp.method_costs  # fig1 was asked for exact: no decision, no costs
+        assert scene == "fig4_fluctuations" and exact > 0 and mc > 0
+        chosen[pp.point.L] = scene in pp.exact_scenes
+        if not chosen[pp.point.L]:
+            assert exact >= mc
+    assert chosen == {200: True, 600: False}
+    text = describe_plan(plan)
+    assert "method: auto, decided by marginal CPU-seconds" in text
+    assert "L=600 absorbing uniform: fig4_fluctuations Monte Carlo (exact " in text
+    assert "L=200 absorbing uniform: fig4_fluctuations exact (exact " in text

@@ -46,6 +46,16 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
                      + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
+    decided = [pp for pp in plan.points if pp.method_costs]
+    if decided:
+        lines.append("method: auto, decided by marginal CPU-seconds (exact: beyond what the point's other exact "
+                     "scenes compute; Monte Carlo: the scene's run at the sweep's realisations, with the exact "
+                     "references it is compared with):")
+        for pp in decided:
+            p = pp.point
+            lines.append(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: " + "; ".join(
+                f"{s} {'exact' if s in pp.exact_scenes else 'Monte Carlo'} (exact {ex:.3g} s, Monte Carlo {mc:.3g} s)"
+                for s, ex, mc in pp.method_costs))
     q_seconds = sum(t.seconds for t in tasks if not t.point.continuum)
     c_seconds = sum(t.seconds for t in tasks if t.point.continuum)
     e_seconds = sum(exact_seconds.values())
