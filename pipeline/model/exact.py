@@ -57,7 +57,7 @@ if TYPE_CHECKING:
 # reach and cost only, and loads neither it nor a compiler.
 
 MAX_EXACT_SITES = 5000
-MARCH_COST = {"shift": 2.8e-10, "general": 5e-9, "general_layer": 2e-5}
+MARCH_COST = {"shift": 2.5e-10, "general": 5e-9, "general_layer": 2e-5}
 """CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
 MAX_SEPARABLE_SITES = 16384
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
@@ -155,7 +155,7 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
 
 def covariance_layer_seconds(lattice: Lattice) -> float:
     """Estimated CPU-seconds of one layer of the covariance march, means included (measured on
-    this machine by ``python -m pipeline bench exact``: 2.6-5.2e-10 s per bead^2 at L = 400-100 with
+    this machine by ``python -m pipeline bench exact``: 2.3-4.4e-10 s per bead^2 at L = 400-100 with
     :func:`shift_offsets`, all layers in one compiled loop; ~5e-9 s per bead^2 and 2e-5 s of
     Python per layer otherwise)."""
     n = float(lattice.n_sites)

@@ -116,18 +116,20 @@ def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pa
     memory traffic (L = 400 then fits a core's L2 cache).  ``diag``, ``row``: scratch of ``n``.
     Same sums in the same order as :func:`_shift_march`: bit-identical results."""
     inv_n2 = inv_n * inv_n
+    width = n + 2 * pad
+    Kf = K.reshape(-1)
+    U = np.uint64
     for t in range(layers):
         p = (p0 + t) % offsets.shape[0]
-        lo0, lo1 = pad + offsets[p, 0], pad + offsets[p, 1]
-        down = offsets[p, 1] <= 0
+        o0, o1 = offsets[p, 0], offsets[p, 1]
+        lo0, lo1 = pad + o0, pad + o1
+        down = o1 <= 0
         for j in range(n):
             diag[j] = K[pad + j, pad + j]
         for r in range(n):
             i = n - 1 - r if down else r
-            r0, r1 = K[pad + i + offsets[p, 0]], K[pad + i + offsets[p, 1]]
-            t00, t01 = r0[lo0:lo0 + n], r0[lo1:lo1 + n]
-            t10, t11 = r1[lo0:lo0 + n], r1[lo1:lo1 + n]
-            _combine(row, t00, t01, t10, t11, inv_n2)
+            s0, s1 = (pad + i + o0) * width + pad, (pad + i + o1) * width + pad
+            _combine(row, U(0), Kf, U(s0 + o0), U(s0 + o1), U(s1 + o0), U(s1 + o1), U(0), U(n), inv_n2)
             o = K[pad + i, pad:pad + n]
             for k in range(n):
                 o[k] = row[k]
@@ -141,11 +143,13 @@ def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pa
 
 
 @njit(cache=True, inline="always")
-def _combine(out, t00, t01, t10, t11, scale):
-    """``out = ((t00 + (t01 + t10)) + t11) * scale``, one row of ``A K A^T`` (a loop from 0: no
-    negative index to wrap, so it vectorises)."""
-    for k in range(out.shape[0]):
-        out[k] = ((t00[k] + (t01[k] + t10[k])) + t11[k]) * scale
+def _combine(dst, at, src, b00, b01, b10, b11, lo, hi, scale):
+    """``dst[at + k] = ((src[b00 + k] + (src[b01 + k] + src[b10 + k])) + src[b11 + k]) * scale`` for
+    ``k`` in ``[lo, hi)``: one row of ``A K A^T`` on flat arrays.  Every index is unsigned (no
+    negative index to wrap: the loop vectorises) and no view is made per row (a view per operand
+    and row cost ~50 ns a row: 12 % of the march at L = 400, 30 % at L = 50)."""
+    for k in range(lo, hi):
+        dst[at + k] = ((src[b00 + k] + (src[b01 + k] + src[b10 + k])) + src[b11 + k]) * scale
 
 
 @njit(cache=True)
@@ -162,9 +166,13 @@ def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj,
     result (:func:`_mirror` completes it).  Noise entries by row, of that triangle only: those of
     row ``r`` at parity ``p`` are ``row_start[p, r] .. row_start[p, r + 1]`` of ``pj[p], pb[p],
     pw[p]`` (sorted stably by row).  The same sums in the same order as two single layers:
-    bit-identical results."""
+    bit-identical results.  ``K`` and ``ring`` are read through flat views, row ``x``'s column
+    ``y`` (padded indices) at ``x * width + y``."""
     inv_n2 = inv_n * inv_n
     P = offsets.shape[0]
+    width = n + 2 * pad
+    Kf, Rf = K.reshape(-1), ring.reshape(-1)
+    U = np.uint64
     for t in range(pairs):
         p1, p2 = (p0 + 2 * t) % P, (p0 + 2 * t + 1) % P
         a0, a1 = offsets[p1, 0], offsets[p1, 1]
@@ -178,42 +186,38 @@ def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj,
         for idx in range(-1, n):
             i = idx if d == 1 else n - 1 - idx
             r = i + d  # the first layer's row made now
-            slot = ring[(idx + 1) % 2]
-            o = slot[pad:pad + n]
+            slot = ((idx + 1) % 2) * width + pad  # its ring slot (column 0)
             if 0 <= r < n:
-                r0, r1 = K[pad + r + a0], K[pad + r + a1]
-                t00, t01 = r0[pad + a0:pad + a0 + n], r0[pad + a1:pad + a1 + n]
-                t10, t11 = r1[pad + a0:pad + a0 + n], r1[pad + a1:pad + a1 + n]
+                s0 = (pad + r + a0) * width + pad  # rows r + a0, r + a1 of K (column 0)
+                s1 = (pad + r + a1) * width + pad
                 lo, hi = (r + 1, n) if d == 1 else (0, r)
-                _combine(o[lo:hi], t00[lo:hi], t01[lo:hi], t10[lo:hi], t11[lo:hi], inv_n2)
+                _combine(Rf, U(slot), Kf, U(s0 + a0), U(s0 + a1), U(s1 + a0), U(s1 + a1), U(lo), U(hi), inv_n2)
                 # (r + a0, r + a1) and its twin: one of them in the triangle kept
                 x, y = (min(r + a0, r + a1), max(r + a0, r + a1)) if d == 1 else \
                     (max(r + a0, r + a1), min(r + a0, r + a1))
                 v = K[pad + x, pad + y]
-                o[r] = ((t00[r] + (v + v)) + t11[r]) * inv_n2
+                Rf[slot + r] = ((Kf[s0 + a0 + r] + (v + v)) + Kf[s1 + a1 + r]) * inv_n2
                 for e in range(row_start[p1, r], row_start[p1, r + 1]):
                     j = pj[p1, e]
-                    slot[pad + pb[p1, e]] += pw[p1, e] * (diag0[j] + m[pad + j] * m[pad + j])
-                diag1[r] = slot[pad + r]
+                    Rf[slot + pb[p1, e]] += pw[p1, e] * (diag0[j] + m[pad + j] * m[pad + j])
+                diag1[r] = Rf[slot + r]
             else:
-                for k in range(n):
-                    o[k] = 0.0
+                for k in range(slot - pad, slot - pad + width):
+                    Rf[k] = 0.0
             if idx < 0:
                 continue
             # rows i + b0, i + b1 of the first layer are rows i and i + d: the two ring slots
-            here = ring[idx % 2]
+            here = (idx % 2) * width + pad
             q0 = here if b0 == 0 else slot
             q1 = here if b1 == 0 else slot
-            s00, s01 = q0[pad + b0:pad + b0 + n], q0[pad + b1:pad + b1 + n]
-            s10, s11 = q1[pad + b0:pad + b0 + n], q1[pad + b1:pad + b1 + n]
-            out = K[pad + i, pad:pad + n]
+            at = (pad + i) * width + pad
             lo, hi = (i + 1, n) if d == 1 else (0, i)
-            _combine(out[lo:hi], s00[lo:hi], s01[lo:hi], s10[lo:hi], s11[lo:hi], inv_n2)
-            v = here[pad + i + d]  # (i, i + d) of the first layer, the twin of (i + d, i)
-            out[i] = ((s00[i] + (v + v)) + s11[i]) * inv_n2
+            _combine(Kf, U(at), Rf, U(q0 + b0), U(q0 + b1), U(q1 + b0), U(q1 + b1), U(lo), U(hi), inv_n2)
+            v = Rf[here + i + d]  # (i, i + d) of the first layer, the twin of (i + d, i)
+            Kf[at + i] = ((Rf[q0 + b0 + i] + (v + v)) + Rf[q1 + b1 + i]) * inv_n2
             for e in range(row_start[p2, i], row_start[p2, i + 1]):
                 j = pj[p2, e]
-                K[pad + i, pad + pb[p2, e]] += pw[p2, e] * (diag1[j] + m1[pad + j] * m1[pad + j])
+                Kf[at + pb[p2, e]] += pw[p2, e] * (diag1[j] + m1[pad + j] * m1[pad + j])
         m, m2 = m2, m
     return m
 
