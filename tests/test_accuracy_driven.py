@@ -76,3 +76,55 @@ def test_targets_are_validated():
             assert frag in str(e), str(e)
         else:
             raise AssertionError(f"accepted {scenes} {budget}")
+
+
+def test_each_size_grows_by_its_own_rows():
+    from pipeline.run import growth_factor, size_factors
+
+    targets = {"fig5_distribution": {"tail_rate": 0.01}}
+    by_size = {"fig5_distribution": {"tail_rate": {8: 0.005, 16: 0.02}}}
+    assert size_factors(by_size, targets, [8, 16]) == {8: 1.0, 16: 4.0}  # 1.2 x 2^2 = 4.8, capped at 4
+    by_size["fig5_distribution"]["tail_rate"][None] = 0.0125  # a fit over both sizes misses too
+    f = size_factors(by_size, targets, [8, 16])
+    assert f[16] == 4.0 and abs(f[8] - 1.2 * 1.25**2) < 1e-12
+    assert growth_factor(1.0) == 1.0 and growth_factor(1.01) == 1.25 and growth_factor(float("inf")) == 2.0
+
+
+def test_the_budget_cuts_every_size_by_one_power():
+    from pipeline.run import _grown_realisations, within_budget
+
+    R, cost = {8: 128, 16: 128}, {8: 1.0, 16: 8.0}
+    # both sizes at 4x would cost 4x what was spent (900); the limit allows 2x: f^(1/2)
+    f, cut = within_budget({8: 4.0, 16: 4.0}, R, cost, spent=900.0, limit=1800.0)
+    assert cut and abs(f[8] - 2.0) < 1e-9 and abs(f[16] - 2.0) < 1e-9
+    # only the cheap size grows: within the limit, uncut
+    f, cut = within_budget({8: 4.0, 16: 1.0}, R, cost, spent=900.0, limit=1800.0)
+    assert not cut and f == {8: 4.0, 16: 1.0}
+    assert _grown_realisations(128, {8: 4.0, 16: 1.0}, False) == {8: 512, 16: 128}
+    assert _grown_realisations(128, {8: 1.5, 16: 1.5}, False) == 192  # alike: stays an int
+    assert _grown_realisations({8: 128, 16: 64}, {8: 1.1, 16: 1.0}, True) == {8: 128, 16: 64}  # no block fits
+
+
+def test_a_size_that_meets_its_target_keeps_its_realisations(tmp_path):
+    """P(v)'s tail rate pools sites and layers: at 32 realisations each, L = 16 reaches an error
+    that L = 8 needs more realisations for; from then on only L = 8 grows."""
+    d = yaml.safe_load(TINY.read_text())
+    d.update(name="sizes", axes={"lattice": ["chain"], "L": [8, 16], "boundary": ["absorbing"]},
+             realisations=32, task_seconds=1e-6,
+             window={"start": "auto", "length": 2, "unit": "L2", "points": 12},
+             scenes={"fig5_distribution": {"method": "monte_carlo", "targets": {"tail_rate": 0.02}}})
+    f = tmp_path / "sizes.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=False,
+                         progress=False) == EXIT_OK
+    acc = _accuracy(tmp_path, "sizes")
+    assert acc["status"] == "targets met"
+    rounds = acc["rounds"]
+    counts = [{L: (r["realisations"][str(L)] if isinstance(r["realisations"], dict) else r["realisations"])
+               for L in (8, 16)} for r in rounds]
+    for a, b, r in zip(counts, counts[1:], rounds):
+        errs = r["achieved_by_size"]["fig5_distribution"]["tail_rate"]
+        for L in (8, 16):  # a size grew exactly where its own rows missed the target
+            assert (b[L] > a[L]) == (errs[str(L)] > 0.02), (L, a, b, errs)
+    assert counts[-1][8] > counts[-1][16]  # the sizes ended apart
+    assert all(e <= 0.02 for e in rounds[-1]["achieved_by_size"]["fig5_distribution"]["tail_rate"].values())

@@ -37,14 +37,25 @@ def _fmt(x: float, err: float | None = None) -> str:
     return f"{x:.5g}"
 
 
+def _by_size_html(errs: dict) -> str:
+    """The errors of one quantity by size (``"fit"``: rows over several sizes), where there are several."""
+    if len(errs) < 2:
+        return ""
+    return " <small>(" + ", ".join(("fit" if L == "fit" else f"L = {L}") + f": {e:.3g}" for L, e in errs.items()) + ")</small>"
+
+
 def _accuracy_html(acc: dict) -> str:
     """The rounds of an accuracy-driven sweep: realisations, spending, achieved errors."""
     keys = [(s, q) for s, tq in acc["targets"].items() for q in tq]
     head = "".join(f"<th>{html.escape(s)}.{html.escape(q)} (target {acc['targets'][s][q]:g})</th>" for s, q in keys)
     rows = []
     for r in acc["rounds"]:
-        cells = "".join(f"<td>{r['achieved'][s][q]:.3g}</td>" for s, q in keys)
-        rows.append(f"<tr><td>{r['round']}</td><td>{html.escape(str(r['realisations']))}</td>"
+        by_size = r.get("achieved_by_size", {})
+        cells = "".join(f"<td>{r['achieved'][s][q]:.3g}{_by_size_html(by_size.get(s, {}).get(q, {}))}</td>"
+                        for s, q in keys)
+        R = r["realisations"]
+        counts = ", ".join(f"L = {L}: {n}" for L, n in R.items()) if isinstance(R, dict) else str(R)
+        rows.append(f"<tr><td>{r['round']}</td><td>{html.escape(counts)}</td>"
                     f"<td>{r['cpu_seconds']:.1f}</td><td>{r['site_updates']:.3g}</td>{cells}</tr>")
     budget = acc.get("budget") or {}
     limit = ", ".join(f"{k} {v:g}" for k, v in budget.items() if v is not None and k != "max_rounds")
@@ -101,6 +112,7 @@ def _table_columns() -> dict[str, str]:
     return {
         "scene": "the scene (figure or table of the report) the row belongs to",
         "key": "the quantity's short name (what accuracy targets name: b, zeta, tail_rate, ...)",
+        "L": "the one size L the row is measured at (empty: a fit or collapse over several sizes)",
         "quantity": "what is measured, and at which point (L, boundary, q-distribution)",
         "value": "the measured (Monte Carlo) or exact value; weights in units of w0, depths in layers",
         "error": "one standard error of value, from resampling whole realisations (0: an exact value)",
@@ -349,7 +361,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
                              f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
             parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
         for r in res.rows:
-            all_rows.append([res.name, r.key, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
+            all_rows.append([res.name, r.key, r.L, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
                              r.paper, r.systematic, r.deviation, r.flagged, r.note])
     _draw_all(pending, jobs)  # before index.html: the page never points at a figure not yet drawn
     columns = _table_columns()

@@ -33,20 +33,38 @@ for _module in pkgutil.iter_modules(__path__):
         importlib.import_module(f"{__name__}.{_module.name}")
 
 __all__ = ["BOOTSTRAP", "FLAG_SIGMAS", "SEED", "Curve", "PointData", "Row", "SceneResult",
-           "achieved_errors", "analyse", "points"]
+           "achieved_errors", "achieved_errors_by_size", "analyse", "largest_errors", "points"]
 
 
 def achieved_errors(ds: xr.Dataset, targets: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
     """The standard error each target quantity has reached in ``ds``: the largest over the rows
     of the scene that carry that quantity's key (families and sizes); inf where not measurable."""
-    out: dict[str, dict[str, float]] = {}
+    return largest_errors(achieved_errors_by_size(ds, targets))
+
+
+def achieved_errors_by_size(ds: xr.Dataset, targets: dict[str, dict[str, float]]
+                            ) -> dict[str, dict[str, dict[int | None, float]]]:
+    """``{scene: {key: {L: error}}}``: the largest standard error of the rows that carry each
+    target quantity's key, by the one size ``L`` a row is measured at (``Row.L``; ``None``: rows
+    that fit or collapse several sizes, and a quantity with no row at all); inf where not
+    measurable."""
+    out: dict[str, dict[str, dict[int | None, float]]] = {}
     for res in analyse(ds, list(targets)):
-        errs = {}
+        by_key = {}
         for key in targets[res.name]:
-            e = [row.error for row in res.rows if row.key == key]
-            errs[key] = max(e) if e and all(math.isfinite(x) for x in e) else math.inf
-        out[res.name] = errs
+            errs: dict[int | None, float] = {}
+            for row in res.rows:
+                if row.key == key:
+                    e = row.error if math.isfinite(row.error) else math.inf
+                    errs[row.L] = max(errs.get(row.L, 0.0), e)
+            by_key[key] = errs or {None: math.inf}
+        out[res.name] = by_key
     return out
+
+
+def largest_errors(by_size: dict[str, dict[str, dict[int | None, float]]]) -> dict[str, dict[str, float]]:
+    """:func:`achieved_errors_by_size` reduced to the largest error of each quantity."""
+    return {s: {k: max(v.values()) for k, v in keys.items()} for s, keys in by_size.items()}
 
 
 def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult]:

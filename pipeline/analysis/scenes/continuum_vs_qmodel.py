@@ -78,9 +78,9 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             pv.append(ms["dW2"] if ms else math.nan), pw.append(ms["width2"] if ms else math.nan)
             if ms:
                 r.rows.append(Row(f"Delta W^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
-                                  st["dW2"], st["dW2_err"], ms["dW2"]))
+                                  st["dW2"], st["dW2_err"], ms["dW2"], L=p.L))
                 r.rows.append(Row(f"width^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
-                                  wd["width2"], wd["width2_err"], ms["width2"]))
+                                  wd["width2"], wd["width2_err"], ms["width2"], L=p.L))
         if len(Ls) < 2:
             continue
         Ls_a = np.array(Ls, dtype=float)
@@ -141,7 +141,7 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             # a test of the hypothesis, not of the measurement: no exact value to flag against
             z = (ratio - 1.0) / err if err > 0 else math.nan
             r.rows.append(Row(f"{name} ratio to the q-model at L = {L} [{s['label']}]", ratio, err,
-                              note=f"1 if the hypothesis holds; {z:+.1f} sigma from it", flaggable=False))
+                              note=f"1 if the hypothesis holds; {z:+.1f} sigma from it", flaggable=False, L=L))
             amp_ok &= math.isfinite(z) and abs(z) <= FLAG_SIGMAS
             precise &= err <= 0.25 * abs(ratio)
             ratios.append(f"{name} x{ratio:.3g}")

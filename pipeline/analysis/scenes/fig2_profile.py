@@ -33,7 +33,7 @@ def _profile_fit(x, y, s, boot, yex) -> Fit:
     return f
 
 
-def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper) -> None:
+def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper, L: int | None = None) -> None:
     lower_bound = f.extra.get("error_method") == "independent sites"
     for q in ("b", "c", "a"):
         if exact is True:
@@ -45,7 +45,7 @@ def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper) -> Non
             pred = f.extra["exact"][q] if "exact" in f.extra else None
         note = "" if pred is not None or exact else "no exact profile at this size (not flagged)"
         r.rows.append(Row(f"{q} ({where})", value, err, pred, paper.get(q, ""), note,
-                          asymptotic=None if asym is None else asym[q], flaggable=not lower_bound, key=q))
+                          asymptotic=None if asym is None else asym[q], flaggable=not lower_bound, key=q, L=L))
 
 
 def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
@@ -109,7 +109,7 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
             curves.append(Curve(f"L = {p.L}" + (" (exact)" if exact else ""), x, y, None if exact else s, L=p.L))
             parts.append((x, y, s, boot, yex, exact))
             f = _profile_fit(x, y, s, boot, None if exact else yex)
-            _profile_rows(r, f, exact, f"L = {p.L}", asym, paper)
+            _profile_rows(r, f, exact, f"L = {p.L}", asym, paper, L=p.L)
         X, Y, S = (np.concatenate([q[i] for q in parts]) for i in range(3))
         all_exact = all(q[5] for q in parts)
         boots = [q[3] for q in parts]

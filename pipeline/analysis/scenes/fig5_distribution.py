@@ -141,7 +141,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                 note += "; absorbing walls: no known law for P(v) (not flagged)"
             r.rows.append(Row(f"tail {'exponent tau' if singular else 'rate lambda'} ({b}, L = {p.L})",
                               f[name], f.err(name), pred, note=note, asymptotic=asym, flaggable=flaggable,
-                              key="tail_rate"))
+                              key="tail_rate", L=p.L))
             vv = np.linspace(f.extra["v_min"], f.extra["v_max"], 50)
             yy = np.exp(f["c"] - f[name] * (np.log(vv) if singular else vv)) / (total * (edges[1] - edges[0]))
             curves.append(Curve(f"{law} fit, L = {p.L}: {name} = {f[name]:.2f}", vv, yy, L=p.L, style="fit"))

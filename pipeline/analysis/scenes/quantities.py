@@ -214,7 +214,7 @@ def _width_rows(r: SceneResult, fam: list[PointData], Ls: np.ndarray) -> None:
             r.rows.append(Row(f"width^2 / L_s^4 (L = {p.L})", w["width2"] / p.scale_length**4,
                               w["width2_err"] / p.scale_length**4,
                               None if w.get("width2_exact") is None else w["width2_exact"] / p.scale_length**4,
-                              key="width2"))
+                              key="width2", L=p.L))
     zw, wgt = _law(Ls, [w["width2"] for w in ws], [w["width2_err"] for w in ws])
     pex = None if zw.err("p") == 0 else _exact_power(Ls, [w.get("width2_exact") for w in ws], wgt)
     r.rows.append(Row("zeta_width (slope of the width^2 vs L_s, / 2)", zw["p"] / 2, zw.err("p") / 2,

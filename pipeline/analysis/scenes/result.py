@@ -47,7 +47,9 @@ class Row:
     (Delta W^2, width^2): positive, its estimate skewed and its error proportional to it, so the
     deviation takes the error the estimate would have if the prediction held, ``error *
     prediction / value`` (a score test): a low estimate, whose error is low with it, is then not
-    over-flagged (at R = 128 the plain ratio put 2.5 % of exact values beyond 3 sigma).
+    over-flagged (at R = 128 the plain ratio put 2.5 % of exact values beyond 3 sigma).  ``L``: the
+    one system size the row is measured at (None: a fit or collapse over several sizes), by which an
+    accuracy-driven sweep adds realisations only where a target is missed.
     """
 
     quantity: str
@@ -61,6 +63,7 @@ class Row:
     flaggable: bool = True
     key: str = ""
     variance: bool = False
+    L: int | None = None
 
     @property
     def deviation(self) -> float | None:

@@ -37,9 +37,9 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
                             "dW2_err": s["dW2_err"], "R": int(p.ds.n_realisations)})
             if not s.get("exact"):
                 r.rows.append(Row(f"W_s (L = {p.L}) [{fam_lab}]", s["W_s"], s["W_s_err"], s.get("W_s_exact"),
-                                  note="window average", key="W_s_L"))
+                                  note="window average", key="W_s_L", L=p.L))
                 r.rows.append(Row(f"Delta W^2 (L = {p.L}) [{fam_lab}]", s["dW2"], s["dW2_err"], s.get("dW2_exact"),
-                                  note="window average; exact: the stationary value", key="dW2_L",
+                                  note="window average; exact: the stationary value", key="dW2_L", L=p.L,
                                   variance=True))
         if len(rows) < 2:
             continue
