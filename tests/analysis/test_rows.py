@@ -35,3 +35,25 @@ def test_the_score_form_cuts_the_false_flags_of_small_sample_variances():
         assert np.mean(np.abs(plain) > FLAG_SIGMAS) > plain_min
         assert np.mean(np.abs(score) > FLAG_SIGMAS) < score_max
         assert np.mean(np.abs(score) > FLAG_SIGMAS) < ratio * np.mean(np.abs(plain) > FLAG_SIGMAS)
+
+
+def test_every_target_a_scene_declares_is_a_key_of_its_rows():
+    """An accuracy target names a row key (``Row.key``); one a scene declares (and the sweep file
+    accepts) but no row carries would read as an infinite error, and the rounds would run to
+    their limit.  Monte Carlo at three sizes, both boundaries: every declared target is there."""
+    import pipeline
+    from pipeline.analysis.scenes import analyse
+    from pipeline.scene_registry import SCENES
+
+    names = ["fig2_profile", "fig3_transient", "fig4_fluctuations", "fig5_distribution", "table_scaling",
+             "zeta_vs_d"]
+    ds = pipeline.run_sweep({
+        "name": "keys", "seed": 5, "axes": {"lattice": ["chain"], "L": [8, 12, 16], "boundary": ["periodic", "absorbing"]},
+        "realisations": 64, "depths": {"max": 4, "unit": "L2", "points": 16},
+        "window": {"start": "auto", "length": 1, "unit": "L2", "points": 8}, "histogram": {"bins": 24, "v_max": 3},
+        "scenes": {n: {"method": "monte_carlo"} for n in names}})
+    for res in analyse(ds, names):
+        assert res.missing is None, (res.name, res.missing)
+        keys = {r.key for r in res.rows}
+        missing = set(SCENES[res.name].targets) - keys
+        assert not missing, (res.name, missing, sorted(keys))

@@ -6,6 +6,8 @@ import numpy as np
 import pipeline
 from pipeline.analysis.scenes import analyse
 
+EXTRAPOLATED = {"zeta", "width_zeta", "W_s", "t_s"}  # the extrapolations' keys, what accuracy targets name
+
 
 def _sweep(method, sizes, realisations=64, name="zvd"):
     return {"name": name, "seed": 3, "axes": {"lattice": ["chain"], "L": sizes, "boundary": ["absorbing"]},
@@ -26,10 +28,10 @@ def test_exact_chain_extrapolates_to_the_papers_exponents():
     and within twice its systematic plus 0.0005, where the largest local exponents are still
     0.006-0.05 off (W_s = (2 L_w^2 + L_w) / 3 exactly)."""
     res = _rows(pipeline.run_sweep(_sweep("exact", [8, 12, 16, 24, 32, 48, 64])))
-    ext = {r.key: r for r in res.rows if r.key.endswith("_extrapolated")}
-    assert set(ext) == {"dW2_extrapolated", "width2_extrapolated", "W_s_extrapolated", "t_s_extrapolated"}
-    for key, law in (("dW2", 1.5), ("width2", 2.0), ("W_s", 2.0), ("t_s", 2.0)):
-        r = ext[f"{key}_extrapolated"]
+    ext = {r.key: r for r in res.rows if r.key in EXTRAPOLATED}
+    assert set(ext) == EXTRAPOLATED
+    for key, law in (("zeta", 1.5), ("width_zeta", 2.0), ("W_s", 2.0), ("t_s", 2.0)):
+        r = ext[key]
         assert r.error == 0 and r.asymptotic == law and r.prediction is None and not r.flagged
         assert abs(r.value - law) < min(0.002, 2 * r.systematic + 5e-4), (key, r.value, r.systematic)
     assert not [r for r in res.rows if r.key.endswith("_local")]  # exact: no Monte Carlo rows to judge
@@ -45,7 +47,7 @@ def test_monte_carlo_local_exponents_agree_with_the_exact_ones_within_4_se():
     for r in local:
         assert r.prediction is not None and r.error > 0, r.quantity
         assert abs(r.deviation) < 4, (r.quantity, r.value, r.prediction, r.error)
-    ext = [r for r in res.rows if r.key.endswith("_extrapolated")]
+    ext = [r for r in res.rows if r.key in EXTRAPOLATED]
     assert len(ext) == 4 and all(r.error > 0 and np.isfinite(r.value) for r in ext)
 
 
@@ -55,7 +57,7 @@ def test_a_channel_is_a_family_of_its_own_beside_the_box():
     spec = _sweep("exact", [6, 8, 10, 12])
     spec["axes"] = {"lattice": ["box"], "L": [6, 8, 10, 12], "boundary": ["absorbing", ["periodic", "absorbing"]]}
     res = _rows(pipeline.run_sweep(spec))
-    ext = [r.quantity for r in res.rows if r.key == "dW2_extrapolated"]
+    ext = [r.quantity for r in res.rows if r.key == "zeta"]
     assert len(ext) == 2 and any("periodic+absorbing" in q for q in ext), ext
 
 
@@ -68,10 +70,10 @@ def test_a_size_without_a_quantity_leaves_only_that_size_out_of_its_exponents():
     lv = ds["exact_local_variance"].copy()
     lv.loc[{"L": 32}] = np.nan
     ds["exact_local_variance"] = lv
-    ext = {r.key: r for r in _rows(ds).rows if r.key.endswith("_extrapolated")}
-    assert set(ext) == {"dW2_extrapolated", "width2_extrapolated", "W_s_extrapolated", "t_s_extrapolated"}
-    assert "L = 32 left out" in ext["width2_extrapolated"].note
-    assert "(L 16 -> 24)" in ext["width2_extrapolated"].note
-    assert "left out" not in ext["dW2_extrapolated"].note
-    assert ext["dW2_extrapolated"].value == full["dW2_extrapolated"].value
-    assert abs(ext["width2_extrapolated"].value - 2.0) < 0.02
+    ext = {r.key: r for r in _rows(ds).rows if r.key in EXTRAPOLATED}
+    assert set(ext) == EXTRAPOLATED
+    assert "L = 32 left out" in ext["width_zeta"].note
+    assert "(L 16 -> 24)" in ext["width_zeta"].note
+    assert "left out" not in ext["zeta"].note
+    assert ext["zeta"].value == full["zeta"].value
+    assert abs(ext["width_zeta"].value - 2.0) < 0.02

@@ -66,6 +66,9 @@ QUANTITIES = {
     "W_s": ("exponent of W_s ~ L_s^a", 1.0, lambda d: 2.0),
     "t_s": ("exponent of t_s ~ L_s^b", 1.0, lambda d: 2.0),
 }
+KEYS = {"dW2": "zeta", "width2": "width_zeta", "W_s": "W_s", "t_s": "t_s"}
+"""Each quantity's row key: the extrapolation's (what accuracy targets name, as table_scaling's and
+continuum_vs_qmodel's exponents), and ``<key>_local`` for the local exponents."""
 
 
 def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
@@ -109,12 +112,12 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
                 if not exact_only:
                     r.rows.append(Row(f"local {qlab} (L {fam_q[i].L} -> {fam_q[i + 1].L}) [{lab}]", float(a[i]),
                                       float(err[i]), None if a_ex is None else float(a_ex[i]),
-                                      asymptotic=asym(d), key=f"{q}_local", variance=False))
+                                      asymptotic=asym(d), key=f"{KEYS[q]}_local", variance=False))
             fit = extrapolate_in_inverse_size(Lbar, a, cov)
             largest = (f"{a[-1]:.4f}" + ("" if exact_only else f" ± {err[-1]:.4f}")
                        + f" (L {fam_q[-2].L} -> {fam_q[-1].L})")
             r.rows.append(Row(f"{qlab}, L -> infinity [{lab}]", fit["a_inf"], fit.err("a_inf"),
-                              asymptotic=asym(d), systematic=fit.extra.get("systematic"), key=f"{q}_extrapolated",
+                              asymptotic=asym(d), systematic=fit.extra.get("systematic"), key=KEYS[q],
                               note=(f"{'a + c/Lbar + e/Lbar^2' if fit.extra['degree'] == 2 else 'a + c/Lbar'} "
                                     f"over the {fit.extra['n']} largest local exponents (from Lbar = "
                                     f"{fit.extra.get('L_min', math.nan):.3g}); largest sizes: {largest}"
@@ -156,6 +159,6 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
 SCENE = register(Scene(
     NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2",
     frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
-    targets=("zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
+    targets=tuple(KEYS.values()), references=frozenset({"means", "stationary"}),
     window_in_schedule=True, exact_cost_to_window=True,
     analyse=scene_zeta_vs_d))
