@@ -318,7 +318,7 @@ def _exact_cost(needs: set, lat: Lattice, layers: float, march_depth: int | None
     if "covariance" in needs:
         if march_depth is None:
             march_depth = min(layers, 1.25 * COLLAPSE_DEPTH * lat.scale_length**2)
-        cost += march_depth * covariance_layer_seconds(lat)
+        cost += march_depth * covariance_layer_seconds(lat, rates.march_cost())
     if "stationary" in needs:
         cost += stationary_estimate(lat)[0]  # the box's separable solve: O(n^2.5)
     return cost

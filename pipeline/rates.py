@@ -34,6 +34,9 @@ RATES_FILE = Path(__file__).with_name("rates.json")
 CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")
 CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 24}
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
+MARCH_SIZES = {"pairs": ("chain", (100, 300)), "shift": ("chain3", (60, 180))}
+"""The lattice and two sizes at which ``bench rates`` times each compiled path of the exact
+method's covariance march (:func:`calibrate_march`); the general path keeps its coded cost."""
 
 
 def origin(path: Path | None = None) -> str:
@@ -78,6 +81,15 @@ def _checked(cal, path: str) -> dict:
         v = constants.get(k) if isinstance(constants, dict) else None
         if not (_number(v) and v >= 0):
             raise ValueError(f"constants.{k} = {v!r} is not a non-negative number")
+    march = cal.get("march", {})  # optional: calibrations before it keep the coded march costs
+    if not isinstance(march, dict):
+        raise ValueError(f"march = {march!r} is not an object")
+    for path, c in march.items():
+        if not isinstance(c, dict) or not positive(c.get("bead2")):
+            raise ValueError(f"march.{path}.bead2 = {c.get('bead2') if isinstance(c, dict) else c!r} is not a positive number")
+        for k in ("bead", "layer"):
+            if k in c and not (_number(c[k]) and c[k] >= 0):
+                raise ValueError(f"march.{path}.{k} = {c[k]!r} is not a non-negative number")
     return cal
 
 
@@ -123,6 +135,16 @@ def _resolved(named, cache, xdg) -> Path:
 def rates() -> dict:
     """The calibration in use (:func:`rates_file`)."""
     return _load(str(rates_file()))
+
+
+def march_cost() -> dict:
+    """The exact method's covariance march cost per path (``bead2``, ``bead``, ``layer``:
+    :func:`pipeline.model.exact.covariance_layer_seconds`): the calibration's ``march`` section
+    where it has one, the coded :data:`pipeline.model.exact.MARCH_COST` for the rest."""
+    from .model.exact import MARCH_COST
+
+    measured = rates().get("march", {})
+    return {path: {**c, **measured.get(path, {})} for path, c in MARCH_COST.items()}
 
 
 def kernel_rate(lattice: str, q_name: str, precision: str = "float64") -> float:
@@ -190,7 +212,34 @@ def calibrate(quick: bool = False, log=print) -> dict:
     return {"machine": {"cpu": _cpu_model(), "processor": platform.processor() or platform.machine(),
                         "node": platform.node(), "cpu_count": os.cpu_count()},
             "measured": time.strftime("%Y-%m-%d"), "quick": quick, "kernel": kernel,
-            "constants": constants, "fit_residual_max": resid}
+            "constants": constants, "fit_residual_max": resid, "march": calibrate_march(quick, log)}
+
+
+def calibrate_march(quick: bool = False, log=print) -> dict:
+    """The covariance march's ``bead2`` and ``bead`` coefficients per compiled path
+    (:data:`MARCH_SIZES`): the least CPU time per layer at two sizes, ``t(n) = bead2 n^2 + bead n``
+    solved through both (``bead`` kept >= 0)."""
+    from .model import QDist, make_lattice
+    from .model import exact
+
+    repeats = 1 if quick else 3
+    out = {}
+    for path, (name, sizes) in MARCH_SIZES.items():
+        per_layer = []
+        for L in ((s // 4 for s in sizes) if quick else sizes):
+            lat = make_lattice(name, L, "absorbing")
+            q = QDist("uniform")
+            layers = exact._Layers(lat, q)
+            (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
+            n_layers = 2 * max(50, int((2e6 if quick else 5e7) / lat.n_sites**2 / 2))
+            dt = fastest_cpu_seconds(lambda: layers.march(0, n_layers, start.mean, start.cov, 1.0), repeats)
+            per_layer.append((float(lat.n_sites), dt / n_layers))
+        (n1, t1), (n2, t2) = per_layer
+        bead = max(0.0, (t1 * n2**2 - t2 * n1**2) / (n1 * n2**2 - n2 * n1**2))
+        bead2 = (t2 - bead * n2) / n2**2
+        out[path] = {"bead2": bead2, "bead": bead, "layer": 0.0}
+        log(f"  march {path} ({name}): {bead2:.3g} s per bead^2 + {bead:.3g} s per bead, per layer")
+    return out
 
 
 def calibrate_kernel(quick: bool = False, log=print) -> dict:

@@ -141,7 +141,8 @@ def test_the_constants_calibrate_on_this_machine():
     (None, "FileNotFoundError"), ("{bad", "JSONDecodeError"), ("[1, 2]", "not a JSON object"),
     ('{"kernel": {}, "constants": {}, "machine": {}}', "no 'measured'"),
     ("NEGATIVE", "no positive kernel rate for chain, uniform, float64"),
-    ("NO_CONSTANT", "constants.c_window = None"), ("BOOL_RATE", "kernel.box.uniform.float64 = True")])
+    ("NO_CONSTANT", "constants.c_window = None"), ("BOOL_RATE", "kernel.box.uniform.float64 = True"),
+    ("BAD_MARCH", "march.pairs.bead2 = -1.0")])
 def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tmp_path, monkeypatch, capsys,
                                                                              content, reason):
     from pipeline.cli.sweep import EXIT_INVALID, sweep_command
@@ -155,6 +156,8 @@ def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tm
             del cal["constants"]["c_window"]
         elif content == "BOOL_RATE":
             cal["kernel"]["box"]["uniform"]["float64"] = True
+        elif content == "BAD_MARCH":
+            cal["march"] = {"pairs": {"bead2": -1.0, "bead": 0.0}}
         path.write_text(json.dumps(cal) if content.isupper() else content)
     monkeypatch.setenv("QMODEL_RATES", str(path))
     rates._load.cache_clear()
@@ -174,3 +177,31 @@ def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tm
     assert "this machine's calibration" in capsys.readouterr().err
     rates._load.cache_clear()
     rates._resolved.cache_clear()
+
+
+def test_the_exact_march_is_priced_by_its_path_with_the_calibrations_coefficients(tmp_path, monkeypatch):
+    """Each compiled path of the covariance march has its own cost (chain3's full-matrix march was
+    priced as the chain's triangle one, ~10x too cheap, and small sizes without the per-row term,
+    ~4x too cheap at L = 50); a calibration's ``march`` section replaces the coded coefficients,
+    and ``bench rates`` measures them (quick here: positive, per path)."""
+    from pipeline.model import make_lattice
+    from pipeline.model.exact import MARCH_COST, covariance_layer_seconds, march_path
+    from pipeline.plan import _exact_cost
+
+    chain, chain3, box = (make_lattice(n, L, "absorbing") for n, L in (("chain", 100), ("chain3", 100), ("box", 8)))
+    assert [march_path(x) for x in (chain, chain3, box)] == ["pairs", "shift", "general"]
+    assert march_path(make_lattice("chain", 100, "periodic")) == "general"
+    n = chain.n_sites
+    c = MARCH_COST["pairs"]
+    assert covariance_layer_seconds(chain) == pytest.approx(c["bead2"] * n * n + c["bead"] * n)
+    before = _exact_cost({"covariance"}, chain, 1e4, 10_000)
+    cal = json.loads(rates.RATES_FILE.read_text())
+    cal["march"] = {"pairs": {"bead2": 2 * c["bead2"], "bead": 2 * c["bead"]}}
+    monkeypatch.setenv("QMODEL_RATES", str(rates.write(cal, tmp_path / "march.json")))
+    assert rates.march_cost()["pairs"]["bead2"] == 2 * c["bead2"]
+    assert rates.march_cost()["shift"] == MARCH_COST["shift"]  # not calibrated: the coded one
+    march = 10_000 * covariance_layer_seconds(chain)
+    assert _exact_cost({"covariance"}, chain, 1e4, 10_000) - before == pytest.approx(march, rel=1e-9)
+    measured = rates.calibrate_march(quick=True, log=lambda *a: None)
+    assert set(measured) == set(rates.MARCH_SIZES)
+    assert all(m["bead2"] > 0 and m["bead"] >= 0 for m in measured.values())

@@ -1,8 +1,10 @@
 """``python -m pipeline bench exact``: the exact method's speed and reach.
 
-- The covariance march of the chain with walls by contiguous shifts (``exact._Layers.march``)
-  against the general sparse layer step it replaced for them (``exact._Layers.step``), per layer,
-  the least CPU time of three alternating repeats, and the largest difference of their covariances.
+- The covariance march of the chain and chain3 with walls by contiguous shifts
+  (``exact._Layers.march``: the chain two layers per pass, chain3 one) against the general sparse
+  layer step it replaced for them (``exact._Layers.step``), per layer, the least CPU time of three
+  alternating repeats, the largest difference of their covariances, and the planner's estimate
+  (:func:`pipeline.rates.march_cost`, calibrated by ``bench rates``) beside them.
 - The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and
   the disk (D4-adapted basis), wall seconds beside the estimate the planner and ``exact
   --stationary`` use, and, up to the general solve's reach at moderate cost, the general solve of
@@ -24,11 +26,11 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
 
     from ..model import QDist, make_lattice
     from ..model import exact
-    from ..rates import fastest_cpu_seconds
+    from ..rates import fastest_cpu_seconds, march_cost
 
     rows = []
-    for L in ((50, 100) if quick else MARCH_SIZES):
-        lat = make_lattice("chain", L, "absorbing")
+    for name, L in [(name, L) for name in ("chain", "chain3") for L in ((50, 100) if quick else MARCH_SIZES)]:
+        lat = make_lattice(name, L, "absorbing")
         q = QDist("uniform")
         layers = exact._Layers(lat, q)
         (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
@@ -49,12 +51,12 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
             t_shift = min(t_shift, fastest_cpu_seconds(shift, 1))
         K1, K2 = general(), shift()
         diff = float(np.abs(K1 - K2).max() / np.abs(K1).max())
-        row = {"lattice": "chain", "L": L, "layers": n_layers,
+        row = {"lattice": name, "L": L, "layers": n_layers,
                "general_ms_per_layer": 1e3 * t_general / n_layers, "shift_ms_per_layer": 1e3 * t_shift / n_layers,
                "speedup": t_general / t_shift, "max_relative_difference": diff,
-               "planner_ms_per_layer": 1e3 * exact.covariance_layer_seconds(lat)}
+               "planner_ms_per_layer": 1e3 * exact.covariance_layer_seconds(lat, march_cost())}
         rows.append(row)
-        log(f"march chain L={L}: general {row['general_ms_per_layer']:.4f} ms/layer, shifts "
+        log(f"march {name} L={L}: general {row['general_ms_per_layer']:.4f} ms/layer, shifts "
             f"{row['shift_ms_per_layer']:.4f} ms/layer: {row['speedup']:.2f}x; difference {diff:.1e}; "
             f"planner {row['planner_ms_per_layer']:.4f}")
     return rows

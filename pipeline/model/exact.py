@@ -57,8 +57,15 @@ if TYPE_CHECKING:
 # reach and cost only, and loads neither it nor a compiler.
 
 MAX_EXACT_SITES = 5000
-MARCH_COST = {"shift": 2.5e-10, "general": 5e-9, "general_layer": 2e-5}
-"""CPU-seconds of the covariance march per layer and bead^2, and per layer (:func:`covariance_layer_seconds`)."""
+MARCH_COST = {"pairs": {"bead2": 1.75e-10, "bead": 3.1e-8, "layer": 0.0},
+              "shift": {"bead2": 1.63e-9, "bead": 8.7e-8, "layer": 0.0},
+              "general": {"bead2": 5e-9, "bead": 0.0, "layer": 2e-5}}
+"""CPU-seconds of one layer of the covariance march per bead^2, per bead and per layer, by the
+march's path (:func:`march_path`), at the speed of the shipped calibration (``pipeline/rates.json``);
+``python -m pipeline bench rates`` measures them on the machine at hand (its ``march`` section).
+Measured here (the chain and chain3 with walls alternating, L = 50-400): the pairs' per-bead term
+(a row's set-up) is 27 % of a layer at L = 400 and 70 % at L = 50; chain3's march is 7.5x the
+chain's per layer at L = 400 (a full matrix with two buffers, three sources per bead)."""
 MAX_SEPARABLE_SITES = 16384
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
 maps are Kronecker products of two chain maps) is solved in its product eigenbasis
@@ -153,15 +160,25 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
     return np.array(out, dtype=np.int64)
 
 
-def covariance_layer_seconds(lattice: Lattice) -> float:
-    """Estimated CPU-seconds of one layer of the covariance march, means included (measured on
-    this machine by ``python -m pipeline bench exact``: 2.3-4.4e-10 s per bead^2 at L = 400-100 with
-    :func:`shift_offsets`, all layers in one compiled loop; ~5e-9 s per bead^2 and 2e-5 s of
-    Python per layer otherwise)."""
+def march_path(lattice: Lattice) -> str:
+    """Which loop marches ``lattice``'s covariance (:meth:`_Layers.march`): ``pairs`` (two sources
+    on one side, the parities on opposite sides: the chain with walls, two layers per pass, one
+    triangle), ``shift`` (other :func:`shift_offsets` lattices: chain3 with walls, a full matrix
+    and a second buffer) or ``general`` (a sparse layer step from Python)."""
+    shifts = shift_offsets(lattice)
+    if shifts is None:
+        return "general"
+    one_sided = shifts.shape[1] == 2 and all(o.max() <= 0 or o.min() >= 0 for o in shifts)
+    return "pairs" if one_sided else "shift"
+
+
+def covariance_layer_seconds(lattice: Lattice, cost: dict | None = None) -> float:
+    """Estimated CPU-seconds of one layer of the covariance march, means included:
+    ``bead2 n^2 + bead n + layer`` with the coefficients of its :func:`march_path` in ``cost``
+    (default :data:`MARCH_COST`; the planner passes the calibration's, :func:`pipeline.rates.march_cost`)."""
     n = float(lattice.n_sites)
-    if shift_offsets(lattice) is not None:
-        return n * n * MARCH_COST["shift"]
-    return n * n * MARCH_COST["general"] + MARCH_COST["general_layer"]
+    c = (cost or MARCH_COST)[march_path(lattice)]
+    return n * n * c["bead2"] + n * c["bead"] + c["layer"]
 
 
 class _Layers:
