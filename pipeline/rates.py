@@ -218,7 +218,7 @@ def calibrate(quick: bool = False, log=print) -> dict:
 def calibrate_march(quick: bool = False, log=print) -> dict:
     """The covariance march's ``bead2`` and ``bead`` coefficients per compiled path
     (:data:`MARCH_SIZES`): the least CPU time per layer at two sizes, ``t(n) = bead2 n^2 + bead n``
-    solved through both (``bead`` kept >= 0)."""
+    solved through both (``bead`` kept >= 0, ``bead2`` > 0)."""
     from .model import QDist, make_lattice
     from .model import exact
 
@@ -237,6 +237,8 @@ def calibrate_march(quick: bool = False, log=print) -> dict:
         (n1, t1), (n2, t2) = per_layer
         bead = max(0.0, (t1 * n2**2 - t2 * n1**2) / (n1 * n2**2 - n2 * n1**2))
         bead2 = (t2 - bead * n2) / n2**2
+        if not bead2 > 0:  # a noisy pair of timings: the larger size alone, all of it per bead^2
+            bead, bead2 = 0.0, t2 / n2**2
         out[path] = {"bead2": bead2, "bead": bead, "layer": 0.0}
         log(f"  march {path} ({name}): {bead2:.3g} s per bead^2 + {bead:.3g} s per bead, per layer")
     return out
