@@ -205,3 +205,19 @@ def test_the_exact_march_is_priced_by_its_path_with_the_calibrations_coefficient
     measured = rates.calibrate_march(quick=True, log=lambda *a: None)
     assert set(measured) == set(rates.MARCH_SIZES)
     assert all(m["bead2"] > 0 and m["bead"] >= 0 for m in measured.values())
+
+
+def test_the_general_march_and_small_stationary_solves_are_priced_by_what_they_do():
+    """The general layer step gathers N rows per bead: at the same beads per layer the box (N = 4)
+    costs twice the periodic chain (N = 2) per bead^2 (measured 8.9-9.9 against 5.0 ns); a small
+    stationary solve costs its set-up (box L = 16: 0.12-0.14 s measured where the large-size law
+    alone gave 0.02 s)."""
+    from pipeline.model import make_lattice
+    from pipeline.model.exact import MARCH_COST, STATIONARY_COST, covariance_layer_seconds, stationary_estimate
+
+    box, chain = make_lattice("box", 16, "absorbing"), make_lattice("chain", 256, "periodic")
+    assert box.n_sites == chain.n_sites == 256
+    layer = MARCH_COST["general"]["layer"]
+    assert covariance_layer_seconds(box) - layer == pytest.approx(2 * (covariance_layer_seconds(chain) - layer))
+    a, k, _ = STATIONARY_COST["separable"]
+    assert stationary_estimate(box)[0] > 4 * a * box.n_sites**k

@@ -59,13 +59,15 @@ if TYPE_CHECKING:
 MAX_EXACT_SITES = 5000
 MARCH_COST = {"pairs": {"bead2": 1.75e-10, "bead": 3.1e-8, "layer": 0.0},
               "shift": {"bead2": 1.63e-9, "bead": 8.7e-8, "layer": 0.0},
-              "general": {"bead2": 5e-9, "bead": 0.0, "layer": 2e-5}}
+              "general": {"bead2": 2.5e-9, "bead": 0.0, "layer": 2e-5}}
 """CPU-seconds of one layer of the covariance march per bead^2, per bead and per layer, by the
 march's path (:func:`march_path`), at the speed of the shipped calibration (``pipeline/rates.json``);
 ``python -m pipeline bench rates`` measures them on the machine at hand (its ``march`` section).
 Measured here (the chain and chain3 with walls alternating, L = 50-400): the pairs' per-bead term
 (a row's set-up) is 27 % of a layer at L = 400 and 70 % at L = 50; chain3's march is 7.5x the
-chain's per layer at L = 400 (a full matrix with two buffers, three sources per bead)."""
+chain's per layer at L = 400 (a full matrix with two buffers, three sources per bead).  The general
+path's ``bead2`` is per source of a bead (times N): 2.4-2.5e-9 measured for the periodic chain
+(N = 2) and the box and disk (N = 4), 3.1e-9 for hcp (N = 3), at L = 8-400."""
 MAX_SEPARABLE_SITES = 16384
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
 maps are Kronecker products of two chain maps) is solved in its product eigenbasis
@@ -175,10 +177,13 @@ def march_path(lattice: Lattice) -> str:
 def covariance_layer_seconds(lattice: Lattice, cost: dict | None = None) -> float:
     """Estimated CPU-seconds of one layer of the covariance march, means included:
     ``bead2 n^2 + bead n + layer`` with the coefficients of its :func:`march_path` in ``cost``
-    (default :data:`MARCH_COST`; the planner passes the calibration's, :func:`pipeline.rates.march_cost`)."""
+    (default :data:`MARCH_COST`; the planner passes the calibration's, :func:`pipeline.rates.march_cost`);
+    on the general path ``bead2`` is per source, times the lattice's N (its gathers sum N rows)."""
     n = float(lattice.n_sites)
-    c = (cost or MARCH_COST)[march_path(lattice)]
-    return n * n * c["bead2"] + n * c["bead"] + c["layer"]
+    path = march_path(lattice)
+    c = (cost or MARCH_COST)[path]
+    per_bead2 = c["bead2"] * (lattice.N if path == "general" else 1)
+    return n * n * per_bead2 + n * c["bead"] + c["layer"]
 
 
 class _Layers:
@@ -530,6 +535,11 @@ STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5
 2 cores).  Separable (the box), measured at L = 48, 64, 96, 128: 3.1, 12.0 (17.3 in a slower hour),
 66.6, 276 s, and 0.71 GB at L = 64, 8.6 GB at L = 128; symmetric (the disk), at R = 32, 48, 64: 6.2,
 40, 185 s and 0.69, 1.9, 5.2 GB."""
+STATIONARY_SMALL = {"general": (0.008, 0.0), "separable": (0.01, 3.5e-4), "symmetric": (0.04, 2.5e-4)}
+"""Seconds ``fixed + per_bead n`` a stationary solve adds to ``a n^k`` (the set-up: the maps, the
+symmetry basis), which dominate small sizes: measured (warm, wall, two runs) box L = 16, 24, 32:
+0.12-0.14, 0.47-0.54, 0.68-0.98 s where ``a n^k`` gives 0.02, 0.13, 0.48; disk R = 8, 16, 24:
+0.07-0.11, 0.34-0.48, 1.4-1.7 s against 0.002, 0.08, 0.76."""
 
 
 def stationary_fits(lattice: Lattice) -> bool:
@@ -546,8 +556,9 @@ def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
     kind = ("separable" if separable_factors(lattice) is not None else
             "symmetric" if d4_symmetric(lattice) else "general")
     a, k, b = STATIONARY_COST[kind]
+    fixed, per_bead = STATIONARY_SMALL[kind]
     n = float(lattice.n_sites)
-    return a * n**k, b * n * n * 8.0
+    return fixed + per_bead * n + a * n**k, b * n * n * 8.0
 
 
 def max_sites(lattice: Lattice, no_march: bool) -> int:
