@@ -76,7 +76,9 @@ def test_estimate_quick_compares_the_planners_seconds_with_the_measured_ones(tmp
     issue's 30 % is for the full benchmark, whose figures are in the issue's note."""
     assert bench_main("estimate", True, str(tmp_path / "e.json"), str(tmp_path / "page")) == 0
     rows = json.loads((tmp_path / "e.json").read_text())["estimate"]
-    assert rows and {"lattice", "q_dist", "estimated_cpu_seconds", "measured_cpu_seconds"} <= set(rows[0])
+    assert rows and {"method", "lattice", "q_dist", "estimated_cpu_seconds", "measured_cpu_seconds"} <= set(rows[0])
+    # smoke's Monte Carlo tasks, and its exact ones (the references its rows are judged against)
+    assert {r["method"] for r in rows} == {"monte_carlo", "exact"}
     for r in rows:
         assert r["ratio"] == pytest.approx(r["estimated_cpu_seconds"] / r["measured_cpu_seconds"], rel=1e-6)
         assert r["estimated_cpu_seconds"] > 0 and r["measured_cpu_seconds"] > 0

@@ -1,5 +1,5 @@
 """``python -m pipeline bench estimate``: the planner's CPU-second estimates against what the tasks
-measured, per lattice x q-distribution x precision, on sweeps that run in a minute
+measured, per method (Monte Carlo, exact) x lattice x q-distribution x precision, on sweeps that run in a minute
 (``q_distributions``, ``d2_disk``; ``--quick``: ``smoke``).  Each sweep runs in this process
 (``scheduler="sync"``) into a temporary folder; the sweep compiles its kernels before its first task
 (``execute.warm_kernels``), so the measured seconds are what a worker spends with a warm Numba cache,
@@ -28,18 +28,21 @@ def bench_estimate(quick: bool = False, log=print) -> list[dict]:
         with tempfile.TemporaryDirectory() as tmp:
             run_sweep(name, out=tmp, scheduler="sync")
             est, meas = collections.defaultdict(float), collections.defaultdict(float)
-            for t in plan.tasks:
-                key = (t.point.lattice, t.point.q_dist.label, t.precision)
-                est[key] += t.seconds
-                (path,) = Path(tmp).rglob(t.filename)
-                with xr.open_dataset(path) as ds:
-                    meas[key] += float(ds.attrs["cpu_seconds"])
-        for (lattice, q, precision), e in sorted(est.items()):
-            m = meas[(lattice, q, precision)]
-            rows.append({"sweep": name, "lattice": lattice, "q_dist": q, "precision": precision,
+            # Monte Carlo tasks, and the exact method's (its march, means, stationary solves)
+            for method, tasks in (("monte_carlo", plan.tasks), ("exact", plan.exact_tasks)):
+                for t in tasks:
+                    key = (method, t.point.lattice, t.point.q_dist.label,
+                           t.precision if method == "monte_carlo" else "float64")
+                    est[key] += t.seconds
+                    (path,) = Path(tmp).rglob(t.filename)
+                    with xr.open_dataset(path) as ds:
+                        meas[key] += float(ds.attrs["cpu_seconds"])
+        for (method, lattice, q, precision), e in sorted(est.items()):
+            m = meas[(method, lattice, q, precision)]
+            rows.append({"sweep": name, "method": method, "lattice": lattice, "q_dist": q, "precision": precision,
                          "estimated_cpu_seconds": e, "measured_cpu_seconds": m, "ratio": e / m})
-            log(f"{name:16s} {lattice:6s} {q:16s} {precision}: estimated {e:7.2f} s, measured {m:7.2f} s, "
-                f"ratio {e / m:5.2f}")
+            log(f"{name:16s} {method:11s} {lattice:6s} {q:16s} {precision}: estimated {e:7.2f} s, "
+                f"measured {m:7.2f} s, ratio {e / m:5.2f}")
     worst = max(abs(r["ratio"] - 1) for r in rows)
     log(f"largest deviation of an estimate: {worst:.0%}")
     return rows

@@ -77,18 +77,18 @@ def write_bench_page(result: dict, out: Path) -> Path:
         parts.append("<h2>Cost estimates</h2><p class='note'>the planner's CPU-seconds (pipeline.rates, "
                      "calibrated by <code>bench rates</code>) against the tasks' measured CPU-seconds, warm "
                      "Numba cache, one process.</p>")
-        parts.append(_table(["sweep", "lattice", "q_dist", "precision", "estimated s", "measured s", "ratio"],
-                            [[r["sweep"], r["lattice"], r["q_dist"], r["precision"],
+        parts.append(_table(["sweep", "method", "lattice", "q_dist", "precision", "estimated s", "measured s", "ratio"],
+                            [[r["sweep"], r.get("method", "monte_carlo"), r["lattice"], r["q_dist"], r["precision"],
                               f"{r['estimated_cpu_seconds']:.2f}", f"{r['measured_cpu_seconds']:.2f}",
                               f"{r['ratio']:.2f}"] for r in result["estimate"]]))
     if result.get("exact"):
         ex = result["exact"]
         parts.append("<h2>Exact method</h2><p class='note'>covariance march of the chain with walls, ms per "
-                     "layer: the contiguous-shift march against the general sparse step (least CPU time of three "
+                     "layer (the chain and chain3 with walls): the contiguous-shift march against the general sparse step (least CPU time of three "
                      "alternating repeats, one process); the planner's estimate beside.</p>")
-        parts.append(_table(["L", "layers", "general ms/layer", "shifts ms/layer", "speed-up", "max rel. diff.",
-                             "planner ms/layer"],
-                            [[r["L"], r["layers"], f"{r['general_ms_per_layer']:.4f}", f"{r['shift_ms_per_layer']:.4f}",
+        parts.append(_table(["lattice", "L", "layers", "general ms/layer", "shifts ms/layer", "speed-up",
+                             "max rel. diff.", "planner ms/layer"],
+                            [[r.get("lattice", "chain"), r["L"], r["layers"], f"{r['general_ms_per_layer']:.4f}", f"{r['shift_ms_per_layer']:.4f}",
                               f"{r['speedup']:.2f}", _g(r["max_relative_difference"]),
                               f"{r['planner_ms_per_layer']:.4f}"] for r in ex["march"]]))
         parts.append("<p class='note'>stationary solves (uniform q), wall seconds beside the estimate used to "
