@@ -170,8 +170,12 @@ def march_path(lattice: Lattice) -> str:
     shifts = shift_offsets(lattice)
     if shifts is None:
         return "general"
-    one_sided = shifts.shape[1] == 2 and all(o.max() <= 0 or o.min() >= 0 for o in shifts)
-    return "pairs" if one_sided else "shift"
+    return "pairs" if _one_sided(shifts) else "shift"
+
+
+def _one_sided(shifts: np.ndarray) -> bool:
+    """Two sources per bead, both on one side at every parity: the march runs in place."""
+    return shifts.shape[1] == 2 and all(o.max() <= 0 or o.min() >= 0 for o in shifts)
 
 
 def covariance_layer_seconds(lattice: Lattice, cost: dict | None = None) -> float:
@@ -242,7 +246,7 @@ class _Layers:
                 m, K = self.step((p0 + t) % len(self.n), m, K, w0)
             return m, K
         n, pad = self.n[0], int(np.abs(self.shifts).max())
-        one_sided = self.shifts.shape[1] == 2 and all(o.max() <= 0 or o.min() >= 0 for o in self.shifts)
+        one_sided = _one_sided(self.shifts)
         if "shift" not in self._buffers:  # reused by every later call: no allocation per segment
             size = max(len(x[0]) for x in self.pairs)
             noise = [np.zeros((len(self.n), size), dtype=d) for d in (np.int64, np.int64, np.int64, float)]
