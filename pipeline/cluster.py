@@ -43,7 +43,11 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
     from .inputs import InputError
 
     try:
-        return Client(address, timeout=f"{timeout}s")
+        # reached first by a client that is not the process's default: a default client sets
+        # dask's scheduler, and one that failed to connect kept it set until it was collected (a
+        # later dask computation in the process found "no Client active")
+        Client(address, timeout=f"{timeout}s", set_as_default=False).close()
+        return Client(address, timeout=f"{timeout}s")  # the default: distributed.wait needs one
     except (ValueError, TypeError) as e:
         raise InputError(f"--scheduler {address!r}: not a scheduler address ({e}); "
                          f"e.g. tcp://127.0.0.1:8786") from None

@@ -30,3 +30,29 @@ def test_workers_that_joined_and_died_between_polls_are_not_a_lost_cluster():
 def test_without_the_event_log_the_count_alone_decides():
     w = WorkerWatch(4.0)
     assert not w.lost(0, None, 0.0) and not w.lost(0, None, 2.0) and w.lost(0, None, 4.1)
+
+
+def test_the_sweeps_dask_clients_leave_dasks_configuration_alone():
+    """Neither a client that could not connect (an address that is none, or no scheduler there)
+    nor a private LocalCluster's, once closed, leaves dask's ``scheduler`` set.  One that failed
+    used to keep it set until collected, and a later dask computation in the same process
+    (``xr.open_mfdataset(...).compute()``) failed with "no Client active"."""
+    import dask
+    import pytest
+
+    from pipeline.cluster import _client, _shutdown, connect
+    from pipeline.errors import SchedulerLost
+    from pipeline.inputs import InputError
+
+    before = dask.config.get("scheduler", None)
+    with pytest.raises(InputError):
+        connect("garbage")
+    with pytest.raises(SchedulerLost):
+        connect("tcp://127.0.0.1:9", timeout=0.5)
+    assert dask.config.get("scheduler", None) == before
+    client, cluster, owned = _client(1, "local", log=lambda *_: None)
+    try:
+        assert client.submit(sum, [1, 2]).result() == 3
+    finally:
+        _shutdown(client, cluster, {}, owned)
+    assert dask.config.get("scheduler", None) == before
