@@ -143,13 +143,15 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
 
 def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool = False,
                         workers: int | None = None, memory_limit: str | None = None, replace: bool = False,
-                        lost_timeout: float | None = None, log=None, command: str | None = None):
+                        lost_timeout: float | None = None, log=None, command: str | None = None,
+                        on_submitted=None):
     """Run a sweep into ``out`` (resumable task files and ``<out>/<name>/dataset.nc``) and say
     what happened: the :class:`~pipeline.run.SweepResult` (tasks run and reused, failures, CPU
     and wall time, the dataset's path).  :func:`run_sweep` with ``out`` and the command line's
     ``sweep`` both come here.  Parameters as :func:`run_sweep`; ``lost_timeout``: seconds
     without a scheduler or workers before :class:`~pipeline.errors.SchedulerLost`; ``command``:
-    what the dataset's ``history`` records."""
+    what the dataset's ``history`` records; ``on_submitted``: called once a round's tasks are out
+    on a Dask cluster (this process then only waits for them)."""
     from .run import LOST_TIMEOUT, run_plan, run_to_targets
 
     sweep, text = resolve_sweep(spec)
@@ -159,7 +161,7 @@ def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool
                                else type(spec).__name__, out=str(out), scheduler=_scheduler_label(scheduler))
     kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
               lost_timeout=LOST_TIMEOUT if lost_timeout is None else lost_timeout, replace=replace,
-              command=command, log=log or (lambda *_: None))
+              command=command, log=log or (lambda *_: None), on_submitted=on_submitted)
     return (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
 
 

@@ -6,6 +6,7 @@ missing; a file that fails to read is reported and recomputed, never merged.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import signal
@@ -110,7 +111,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
              scheduler: str | None = None, progress: bool = True, log=print,
              command: str = "python -m pipeline sweep", locked: bool = False,
              memory_limit: str | None = None, lost_timeout: float = LOST_TIMEOUT,
-             replace: bool = False) -> SweepResult:
+             replace: bool = False, on_submitted=None) -> SweepResult:
     """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc`` (``locked``:
     the caller holds the folder's lock; ``memory_limit``: per local worker, in Dask's syntax).
 
@@ -118,7 +119,8 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     scheduler cannot be reached or goes away; in both cases the workers are stopped first and
     every finished task file stays (a rerun resumes from them).  An existing ``dataset.nc`` of
     another version of the sweep (another sweep hash) is :class:`~pipeline.errors.InputError`
-    unless ``replace``; of the same version, its ``history`` is continued."""
+    unless ``replace``; of the same version, its ``history`` is continued.  ``on_submitted``:
+    called once the tasks are out on a Dask cluster (this process then only waits for them)."""
     from . import provenance
     from .dataset import build_dataset
 
@@ -187,7 +189,8 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             # the kernels load (or compile) here while the cluster starts; tasks go out once they have
             warming = _KernelWarmer(plan) if todo else None
             _compute(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                     lost_timeout, progress, log, files, ready=warming.wait if warming else None)
+                     lost_timeout, progress, log, files, ready=warming.wait if warming else None,
+                     on_submitted=on_submitted)
         # merge, point by point, reading every task file of the plan
         merged: dict[int, Statistics] = {}
         failed_hashes = {f.task.hash for f in result.failures}
@@ -337,7 +340,8 @@ class _KernelWarmer(threading.Thread):
 
 
 def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None) -> None:
+             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None,
+             on_submitted=None) -> None:
     """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
     outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps).
     ``ready``: called once the cluster is up, before any task is sent (the kernels' warming)."""
@@ -356,11 +360,27 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
     # (lost_timeout, cluster.WorkerWatch).
     with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(lost_timeout, 1.0) * 10:g}s"}):
         _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                         lost_timeout, progress, log, files, ready)
+                         lost_timeout, progress, log, files, ready, on_submitted)
+
+
+def _freeze_objects() -> None:
+    import gc
+
+    gc.freeze()
+
+
+def _quiet_exit(client) -> None:
+    """Leave the objects of this sweep's own workers out of their last garbage collection, which
+    is most of a worker's exit with numba, xarray and distributed loaded: closing a 2-worker
+    cluster then takes ~0.05 s instead of ~0.4 (measured).  Only on the normal way out, with
+    every task done."""
+    with contextlib.suppress(Exception):
+        client.run(_freeze_objects)
 
 
 def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None) -> None:
+                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None,
+                     on_submitted=None) -> None:
     """:func:`_compute` on a Dask cluster."""
     import logging
 
@@ -387,6 +407,8 @@ def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: 
         submitted = client.map(_run_job, [job for _, job in jobs], key=[key for key, _ in jobs],
                                pure=False, retries=2)
         futures = {fut: job[1] for fut, (_, job) in zip(submitted, jobs)}
+        if on_submitted is not None:
+            on_submitted()
         with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
                   dynamic_ncols=True, mininterval=0.5) as bar:
             t0 = time.perf_counter()
@@ -408,6 +430,8 @@ def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: 
                 rate = result.site_updates / max(time.perf_counter() - t0, 1e-9)
                 bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
                 bar.update(1)
+        if cluster is not None:
+            _quiet_exit(client)
     except KeyboardInterrupt:
         stopped_by = signal.SIGINT
     except Terminated as e:

@@ -100,11 +100,13 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
     if dry_run:
         print(describe_plan(plan, calibrate(plan, modelled=True)))
         return EXIT_OK
+    warming = _ReportPreload() if report else None
     try:
         res = run_sweep_to_folder(path, out, scheduler=scheduler or "local", progress=progress,
                                   workers=workers, memory_limit=memory_limit, replace=replace,
                                   lost_timeout=lost_timeout, log=print,
-                                  command=f"python -m pipeline sweep {path}")
+                                  command=f"python -m pipeline sweep {path}",
+                                  on_submitted=warming.start if warming else None)
     except (InputError, SweepBusy, SchedulerLost, OSError) as e:
         # InputError: e.g. the folder holds another version's dataset
         if isinstance(e, SchedulerLost):
@@ -135,6 +137,8 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
 
         rdir = Path(report_dir) if report_dir else Path("reports") / sweep.name
         current = is_current_file(res.dataset_path, rdir)  # the same bytes: nothing to open
+        if warming is not None:
+            warming.wait()  # done long ago, where it started
         try:
             if current:
                 index = rdir / "index.html"
@@ -149,6 +153,34 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
             return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
         print(f"report: {index}" + (" (current: nothing redrawn)" if current else ""))
     return status
+
+
+class _ReportPreload:
+    """:func:`~pipeline.reporting.preload` in a daemon thread, started (once) when the sweep's tasks
+    are out: this process then only waits for them, so the report's imports and matplotlib's start
+    cost nothing and the report starts warm.  A failure there is left to the report to raise."""
+
+    def __init__(self):
+        import threading
+
+        self.thread = threading.Thread(target=self._preload, name="preload-report", daemon=True)
+
+    @staticmethod
+    def _preload() -> None:
+        from ..reporting import preload
+
+        try:
+            preload()
+        except Exception:  # noqa: BLE001 - the report imports the same and says what failed
+            pass
+
+    def start(self) -> None:
+        if self.thread.ident is None:
+            self.thread.start()
+
+    def wait(self) -> None:
+        if self.thread.ident is not None:
+            self.thread.join()
 
 
 def _refused(e: Exception, hint: str = "") -> int:

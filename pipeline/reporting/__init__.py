@@ -2,6 +2,6 @@
 
 Reads the dataset and its attributes only (:mod:`pipeline.analysis.scenes`)."""
 
-from .build import is_current, is_current_file, make_report
+from .build import is_current, is_current_file, make_report, preload
 
-__all__ = ["is_current", "is_current_file", "make_report"]
+__all__ = ["is_current", "is_current_file", "make_report", "preload"]

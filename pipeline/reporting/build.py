@@ -239,44 +239,72 @@ def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
     return _matches(_stored_state(out), _inputs(dataset), out)
 
 
-def _draw_one(i: int) -> None:
-    panels, stem, metadata = _PENDING[i]
+def _draw_one(figure: tuple) -> None:
+    panels, stem, metadata = figure
     draw_panels(panels, stem, metadata=metadata)
 
 
 def _drawing_process() -> None:
     """A forked drawing process leaves interrupts to its parent and ends quietly when stopped (it
-    would otherwise inherit the sweep's handlers, which turn SIGTERM into an exception)."""
+    would otherwise inherit the sweep's handlers, which turn SIGTERM into an exception); then it
+    loads matplotlib and its fonts (:func:`~.figures.warm_up`), while its parent analyses."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    from .figures import warm_up
+
+    warm_up()
 
 
-_PENDING: list = []
+class _Drawers:
+    """Where the figures are drawn: with ``jobs > 1``, forked processes started at once (before the
+    analysis), so that they load matplotlib while the scenes are analysed (matplotlib is
+    single-threaded; the figures are independent files, each written atomically); else here.  A
+    context: leaving it by an exception stops the processes."""
 
+    def __init__(self, jobs: int):
+        import multiprocessing as mp
 
-def _draw_all(pending: list, jobs: int) -> None:
-    """Draw ``(panels, stem, metadata)`` figures; with ``jobs > 1`` in forked processes (matplotlib
-    is single-threaded; the figures are independent files, each written atomically)."""
-    import multiprocessing as mp
+        self.pool = None
+        if jobs > 1 and "fork" in mp.get_all_start_methods():
+            self.pool = mp.get_context("fork").Pool(jobs, initializer=_drawing_process)
 
-    global _PENDING
-    if jobs <= 1 or len(pending) < 2 or "fork" not in mp.get_all_start_methods():
-        for panels, stem, metadata in pending:
-            draw_panels(panels, stem, metadata=metadata)
-        return
-    _PENDING = pending
-    try:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+
+    def draw(self, pending: list) -> None:
+        """Draw ``(panels, stem, metadata)`` figures, and return once every file is written."""
+        if self.pool is None:
+            for figure in pending:
+                _draw_one(figure)
+            return
         # the figures with the most curves first, so that the last to finish are small
-        order = sorted(range(len(pending)), key=lambda i: -sum(len(p["curves"]) for p in pending[i][0]))
-        with mp.get_context("fork").Pool(min(jobs, len(pending)), initializer=_drawing_process) as pool:
-            for _ in pool.imap_unordered(_draw_one, order):
-                pass
-            pool.close()  # the processes end by themselves: nothing to terminate on the way out
-            pool.join()
-    finally:
-        _PENDING = []
+        order = sorted(pending, key=lambda f: -sum(len(p["curves"]) for p in f[0]))
+        for _ in self.pool.imap_unordered(_draw_one, order):
+            pass
+        self.pool.close()  # the processes end by themselves: nothing to terminate on the way out
+        self.pool.join()
+        self.pool = None
+
+
+def preload() -> None:
+    """Import what a report needs and draw a tiny figure (:func:`~.figures.warm_up`): the
+    scenes' analysis, xarray's first indexing (which imports ``dask.array`` to check array types,
+    ~0.3 s) and matplotlib with its fonts (~0.3 s).  A sweep runs this in a thread while its tasks
+    run, so that its report starts warm, and its drawing processes, forked from it, too."""
+    import dask.array  # noqa: F401
+    import xarray  # noqa: F401
+
+    from ..analysis import scenes  # noqa: F401
+    from .figures import warm_up
+
+    warm_up()
 
 
 def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False, jobs: int = 1,
@@ -318,52 +346,53 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     written: list[str] = ["tables.csv"]
     from ..analysis.scenes import analyse  # here: checking that a report is current needs none of it
 
-    results = analyse(ds)
-    pending: list = []  # figures to draw, after the loop (in parallel where jobs > 1)
-    parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
-             f"<style>{_CSS}</style></head><body>",
-             f"<h1>{html.escape(ds.attrs.get('title', 'q-model sweep'))}</h1>"]
-    if ds.attrs.get("complete") == "false":
-        parts.append(f"<p class=missing>This dataset is incomplete: {html.escape(ds.attrs.get('incomplete_points', ''))}</p>")
-    parts.append("<p>Contents: " + ", ".join(f"<a href='#{r.name}'>{r.name}</a>" for r in results) + ", <a href='#provenance'>provenance</a></p>")
-    if ds.attrs.get("accuracy"):
-        parts.append(_accuracy_html(json.loads(ds.attrs["accuracy"])))
-    all_rows = []
-    for res in results:
-        parts.append(f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>")
-        if res.missing:
-            parts.append(f"<p class=missing>No result: {html.escape(res.missing)}</p>")
-            continue
-        if res.panels:
-            meta = _figure_metadata(ds, res)
-            figures[res.name] = panels_digest(res.panels, meta)
-            files = figure_paths(out / res.name)
-            if drawn.get(res.name) != figures[res.name] or not all(f.is_file() for f in files):
-                pending.append((res.panels, out / res.name, meta))
-            written += [f.name for f in files]
-            parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
-                         f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
-        if res.reading:
-            parts.append(f"<p class=reading>{html.escape(res.reading)}</p>")
-        parts.append(_rows_html(res))
-        for n in res.notes:
-            parts.append(f"<p class=note>{html.escape(n)}</p>")
-        extra = res.per_L
-        if extra:
-            hdr = list(PER_L_COLUMNS)
-            written += _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra],
-                                  PER_L_COLUMNS, _table_about(ds, inputs, f"{res.name}: {res.title}, per L"))
-            parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
-                         "<th>ΔW² [w0²]</th></tr>")
-            for e in extra:
-                parts.append(f"<tr><td class=q>{html.escape(e['family'])}</td><td>{e['L']}</td><td>{e['R']}</td>"
-                             f"<td>{_fmt(e['W_s'], e['W_s_err'])}</td><td>{_fmt(e['t_s'], e['t_s_err'])}</td>"
-                             f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
-            parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
-        for r in res.rows:
-            all_rows.append([res.name, r.key, r.L, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
-                             r.paper, r.systematic, r.deviation, r.flagged, r.note])
-    _draw_all(pending, jobs)  # before index.html: the page never points at a figure not yet drawn
+    with _Drawers(jobs) as drawers:  # started first: they load matplotlib during the analysis
+        results = analyse(ds)
+        pending: list = []  # figures to draw, after the loop (in parallel where jobs > 1)
+        parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
+                 f"<style>{_CSS}</style></head><body>",
+                 f"<h1>{html.escape(ds.attrs.get('title', 'q-model sweep'))}</h1>"]
+        if ds.attrs.get("complete") == "false":
+            parts.append(f"<p class=missing>This dataset is incomplete: {html.escape(ds.attrs.get('incomplete_points', ''))}</p>")
+        parts.append("<p>Contents: " + ", ".join(f"<a href='#{r.name}'>{r.name}</a>" for r in results) + ", <a href='#provenance'>provenance</a></p>")
+        if ds.attrs.get("accuracy"):
+            parts.append(_accuracy_html(json.loads(ds.attrs["accuracy"])))
+        all_rows = []
+        for res in results:
+            parts.append(f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>")
+            if res.missing:
+                parts.append(f"<p class=missing>No result: {html.escape(res.missing)}</p>")
+                continue
+            if res.panels:
+                meta = _figure_metadata(ds, res)
+                figures[res.name] = panels_digest(res.panels, meta)
+                files = figure_paths(out / res.name)
+                if drawn.get(res.name) != figures[res.name] or not all(f.is_file() for f in files):
+                    pending.append((res.panels, out / res.name, meta))
+                written += [f.name for f in files]
+                parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
+                             f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
+            if res.reading:
+                parts.append(f"<p class=reading>{html.escape(res.reading)}</p>")
+            parts.append(_rows_html(res))
+            for n in res.notes:
+                parts.append(f"<p class=note>{html.escape(n)}</p>")
+            extra = res.per_L
+            if extra:
+                hdr = list(PER_L_COLUMNS)
+                written += _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra],
+                                      PER_L_COLUMNS, _table_about(ds, inputs, f"{res.name}: {res.title}, per L"))
+                parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
+                             "<th>ΔW² [w0²]</th></tr>")
+                for e in extra:
+                    parts.append(f"<tr><td class=q>{html.escape(e['family'])}</td><td>{e['L']}</td><td>{e['R']}</td>"
+                                 f"<td>{_fmt(e['W_s'], e['W_s_err'])}</td><td>{_fmt(e['t_s'], e['t_s_err'])}</td>"
+                                 f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
+                parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
+            for r in res.rows:
+                all_rows.append([res.name, r.key, r.L, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
+                                 r.paper, r.systematic, r.deviation, r.flagged, r.note])
+        drawers.draw(pending)  # before index.html: the page never points at a figure not yet drawn
     columns = _table_columns()
     written += _write_csv(out / "tables.csv", list(columns), all_rows, columns,
                           _table_about(ds, inputs, "every scene's rows"))[1:]

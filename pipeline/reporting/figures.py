@@ -97,7 +97,8 @@ def panels_digest(panels: list[dict], metadata: dict | None = None) -> str:
 
 
 def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) -> list[Path]:
-    """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg``; return the paths.
+    """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg`` (text as text,
+    :data:`SVG_RC`); return the paths.
     ``metadata``: ``Title``, ``Description``, ``Source`` (strings), kept in both files (PNG text
     chunks, SVG Dublin Core), so that a figure copied elsewhere still says where it came from."""
     # matplotlib's object API, not pyplot: no backend is switched (a notebook keeps its own) and
@@ -144,10 +145,34 @@ def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) ->
         ax.set_visible(False)
     fig.tight_layout()
     out = figure_paths(stem)
+    from matplotlib import rc_context
+
     from ..store import atomic_path
 
     for path in out:  # atomic: an interrupted report leaves no half-drawn figure
-        with atomic_path(path) as tmp:
+        with atomic_path(path) as tmp, rc_context(SVG_RC):
             fig.savefig(tmp, format=path.suffix[1:], metadata=dict(metadata or {}),
                         **({"dpi": DPI} if path.suffix == ".png" else {}))
     return out
+
+
+SVG_RC = {"svg.fonttype": "none"}
+"""The SVG keeps its text as text (searchable, editable, a sixth smaller), not one path per glyph
+(matplotlib's default; 15 % of the drawing).  Every label is plain Unicode (no mathtext), which any
+sans-serif font shows."""
+
+
+def warm_up() -> None:
+    """Load matplotlib, its Agg and SVG backends and the font, by drawing a tiny figure in
+    memory: what a process pays before its first figure (~0.3 s), paid ahead of time."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1, 1))
+    ax = fig.subplots()
+    ax.plot([1, 2], [1, 2], label="x")
+    ax.set_title("x")
+    ax.legend()
+    for fmt in ("png", "svg"):
+        fig.savefig(io.BytesIO(), format=fmt)

@@ -358,7 +358,8 @@ def test_the_processes_that_draw_a_report_do_not_inherit_the_commands_signal_han
     before = signal.getsignal(signal.SIGTERM)
     try:
         install_terminate_handler()
-        build._draw_all([([{"curves": [1]}], tmp_path / "a", None), ([{"curves": []}], tmp_path / "b", None)], jobs=2)
+        with build._Drawers(2) as drawers:
+            drawers.draw([([{"curves": [1]}], tmp_path / "a", None), ([{"curves": []}], tmp_path / "b", None)])
     finally:
         signal.signal(signal.SIGTERM, before)
     assert [(tmp_path / f"{x}.txt").read_text() for x in "ab"] == ["True True", "True True"]
