@@ -298,11 +298,12 @@ def preload() -> None:
     scenes' analysis, xarray's first indexing (which imports ``dask.array`` to check array types,
     ~0.3 s) and matplotlib with its fonts (~0.3 s).  A sweep runs this in a thread while its tasks
     run, so that its report starts warm, and its drawing processes, forked from it, too."""
-    import dask.array  # noqa: F401
-    import xarray  # noqa: F401
+    import importlib
 
-    from ..analysis import scenes  # noqa: F401
     from .figures import warm_up
+
+    for module in ("dask.array", "xarray", "..analysis.scenes"):
+        importlib.import_module(module, __package__)
 
     warm_up()
 
