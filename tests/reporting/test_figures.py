@@ -34,3 +34,24 @@ def test_a_wide_log_axis_has_no_minor_ticks_and_a_narrow_one_keeps_its_minor_gri
     assert minor and all(t.gridline.get_visible() for t in minor)
     labels = [t.get_text() for t in narrow.yaxis.get_majorticklabels() if t.get_text()]
     assert labels and not any("$" in s for s in labels), labels  # no mathtext
+
+
+def test_a_figures_svg_keeps_its_text_as_text_and_its_png_is_unchanged_by_that(tmp_path):
+    """The SVG's labels are ``<text>`` (searchable, editable), not one path per glyph; matplotlib's
+    global settings are left as they were (a notebook drawing its own figures keeps its own)."""
+    import re
+
+    import matplotlib
+
+    from pipeline.analysis.scenes import Curve
+    from pipeline.reporting.figures import draw_panels
+
+    before = matplotlib.rcParams["svg.fonttype"]
+    panel = {"title": "ΔW² against depth", "xlabel": "t / L²", "ylabel": "ΔW² / L³",
+             "curves": [Curve("L = 8", np.arange(1.0, 9.0), np.arange(1.0, 9.0) ** 2, L=8)]}
+    png, svg = draw_panels([panel], tmp_path / "f")
+    text = svg.read_text()
+    assert re.search(r"<text[^>]*>[^<]*ΔW² against depth", text), "the title is not SVG text"
+    assert "L = 8" in text  # the legend too
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert matplotlib.rcParams["svg.fonttype"] == before
