@@ -188,6 +188,25 @@ def test_an_unchanged_report_is_not_rebuilt_and_unchanged_figures_are_not_redraw
     assert not is_current(changed, out) and not is_current(ds, out)
 
 
+def test_a_rebuilt_report_with_every_figure_current_redraws_none_in_drawing_processes(tmp_path):
+    """With drawing processes (``jobs=2``, started before the analysis), a report rebuilt for a
+    change that no figure shows (a line of the dataset's history) stops them unused and redraws
+    nothing; the page is current for the changed dataset."""
+    from pipeline.reporting import is_current, make_report
+
+    ds = pipeline.run_sweep(ROOT / "tests" / "data" / "tiny.yaml")
+    out = tmp_path / "rep"
+    make_report(ds, out, jobs=2)
+    figures = {f.name: f.stat().st_mtime_ns for f in out.iterdir() if f.suffix in (".png", ".svg")}
+    assert figures
+    changed = ds.copy()
+    changed.attrs["history"] = ds.attrs["history"] + "\n2026-12-24T00:00:00+00:00: a later command"
+    assert not is_current(changed, out)
+    make_report(changed, out, jobs=2)
+    assert {f.name: f.stat().st_mtime_ns for f in out.iterdir() if f.suffix in (".png", ".svg")} == figures
+    assert is_current(changed, out)
+
+
 def test_a_figure_digest_changes_with_its_data_only():
     from pipeline.analysis.scenes import Curve
     from pipeline.reporting.figures import panels_digest
