@@ -157,8 +157,8 @@ def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) ->
 
 
 SVG_RC = {"svg.fonttype": "none"}
-"""The SVG keeps its text as text (searchable, editable, a sixth smaller), not one path per glyph
-(matplotlib's default; 15 % of the drawing).  Every label is plain Unicode (no mathtext), which any
+"""The SVG keeps its text as text (searchable, editable, ~15 % smaller), not one path per glyph
+(matplotlib's default, ~15 % of the drawing time).  Every label is plain Unicode (no mathtext), which any
 sans-serif font shows."""
 
 
