@@ -363,19 +363,15 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
                          lost_timeout, progress, log, files, ready, on_submitted)
 
 
-def _freeze_objects() -> None:
-    import gc
-
-    gc.freeze()
-
-
 def _quiet_exit(client) -> None:
     """Leave the objects of this sweep's own workers out of their last garbage collection, which
     is most of a worker's exit with numba, xarray and distributed loaded: closing a 2-worker
     cluster then takes ~0.05 s instead of ~0.4 (measured).  Only on the normal way out, with
     every task done."""
+    import gc
+
     with contextlib.suppress(Exception):
-        client.run(_freeze_objects)
+        client.run(gc.freeze)
 
 
 def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,

@@ -284,11 +284,8 @@ class _Drawers:
             for figure in pending:
                 _draw_one(figure)
             return
-        if not pending:  # every figure current: the processes, still loading matplotlib, are not waited for
-            self.pool.terminate()
-            self.pool.join()
-            self.pool = None
-            return
+        if not pending:  # every figure current: the processes, still loading matplotlib, are stopped
+            return  # on the way out (__exit__), not waited for
         # the figures with the most curves first, so that the last to finish are small
         order = sorted(pending, key=lambda f: -sum(len(p["curves"]) for p in f[0]))
         for _ in self.pool.imap_unordered(_draw_one, order):

@@ -36,7 +36,7 @@ def test_a_wide_log_axis_has_no_minor_ticks_and_a_narrow_one_keeps_its_minor_gri
     assert labels and not any("$" in s for s in labels), labels  # no mathtext
 
 
-def test_a_figures_svg_keeps_its_text_as_text_and_its_png_is_unchanged_by_that(tmp_path):
+def test_a_figures_svg_keeps_its_text_as_text_and_matplotlibs_settings_are_left_alone(tmp_path):
     """The SVG's labels are ``<text>`` (searchable, editable), not one path per glyph; matplotlib's
     global settings are left as they were (a notebook drawing its own figures keeps its own)."""
     import re
