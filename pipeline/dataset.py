@@ -197,11 +197,14 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
 
     scene_names = list(plan.sweep.scenes)
     methods = np.full(shape + (len(scene_names),), "", dtype=object)  # "" where the scene does not run
+    initial = np.full(shape, "", dtype=object)
     arr("n_realisations", dtype=np.int64, fill=0)  # 0 where nothing was simulated
     for i, pp in enumerate(plan.points):
         ix = _index(coords, pp)
         for s in pp.scenes:
             methods[ix + (scene_names.index(s),)] = "exact" if s in pp.exact_scenes else "monte_carlo"
+        if pp.mc_scenes:
+            initial[ix] = pp.initial
         if i not in exact:
             continue
         ex = exact[i]
@@ -247,6 +250,10 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     ds["scene_method"] = xr.Variable(POINT_DIMS + ("scene",), methods.astype(str), attrs={
         "long_name": "method that served each scene at this point: exact or monte_carlo ('' where "
                      "the scene does not run at this point)"})
+    ds["initial_layer"] = xr.Variable(POINT_DIMS, initial.astype(str), attrs={
+        "long_name": "top layer of the Monte Carlo runs: empty (w0 on every bead, the paper) or "
+                     "stationary_mean (the exact stationary mean profile, parity 0: the mean is "
+                     "stationary at every depth, W(t) shows no transient); '' where nothing was simulated"})
     ds.coords["scene"] = ("scene", scene_names, {"long_name": "scene of the sweep (pipeline.scene_registry)"})
     _label_axes(ds)
     ds.attrs.update(attrs)

@@ -31,9 +31,27 @@ def compute_task(task: Task) -> Statistics:
     if pt.continuum:  # eq. 7 on the lattice's geometry, float64 always
         return simulate_continuum(make_lattice(pt.lattice, pt.L, pt.boundary), pt.q_dist, pt.w0,
                                   task.observables, range(task.start, task.stop), seed=task.seed, key=key)
-    return simulate(pt.build_lattice(), pt.q_dist, pt.w0, task.observables,
+    lat = pt.build_lattice()
+    return simulate(lat, pt.q_dist, pt.w0, task.observables,
                     range(task.start, task.stop), seed=task.seed, key=key,
-                    dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles)
+                    dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles,
+                    initial_weights=initial_layer(lat, pt.w0, task.initial))
+
+
+def initial_layer(lattice, w0: float, initial: str):
+    """The top layer of every realisation for the task's ``initial`` (``plan.INITIAL_LAYERS``):
+    ``None`` for ``empty`` (the kernel's ``w0`` on every bead), else ``f(realisations)`` giving
+    the exact stationary mean profile (parity 0) on every realisation."""
+    if initial == "empty":
+        return None
+    if initial != "stationary_mean":
+        raise ValueError(f"unknown initial layer {initial!r}")
+    from .model.exact import stationary_mean
+
+    top = np.zeros(lattice.n_sites)
+    m0 = stationary_mean(lattice, w0)[0]
+    top[: m0.size] = m0
+    return lambda realisations: np.broadcast_to(top, (len(realisations), top.size))
 
 
 def execute_task(task: Task, path: str) -> dict:

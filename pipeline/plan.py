@@ -96,6 +96,7 @@ class PointPlan:
     reference_needs: frozenset = frozenset()  # exact values the Monte Carlo scenes are compared with
     covariance_depth: int = 0  # the covariance march stops at this depth (cost)
     method_costs: tuple = ()  # (scene, exact CPU-s, Monte Carlo CPU-s) of each method: auto decision
+    initial: str = "empty"  # the Monte Carlo top layer: see :data:`INITIAL_LAYERS`
 
     @property
     def site_updates(self) -> float:
@@ -157,6 +158,7 @@ class Task:
     precision: str
     keep_realisation_profiles: bool = False
     seconds: float = field(default=0.0, compare=False)  # estimated CPU-seconds (scheduling only)
+    initial: str = "empty"  # the top layer: w0 everywhere, or the exact stationary mean profile
 
     def identity(self) -> dict:
         o = self.observables
@@ -171,6 +173,7 @@ class Task:
             "realisation_profiles": self.keep_realisation_profiles,
             **({"dirichlet_sampler": DIRICHLET_SAMPLER} if getattr(self.point.q_dist, "name", None) == "dirichlet"
                else {}),
+            **({"initial": self.initial} if self.initial != "empty" else {}),  # the paper's start: hashes as before
         }
 
     @property
@@ -257,15 +260,25 @@ def _layers(value: float, unit: str, L: int) -> float:
     return value * L * L if unit == "L2" else value
 
 
-def window_for(sweep: Sweep, point: Point) -> tuple[int, int]:
+def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int, int]:
     """The stationary window ``[start, stop)`` in layers.
 
     ``start: auto`` puts it where the slowest mode of the mean (relaxation depth ``tau`` of the
     absorbing lattice of the same size) has decayed below ``transient_tolerance``:
     ``start = tau ln(1 / tolerance)`` (the slowest mode carries at most all of the deficit).
+    A run started at the stationary mean (``initial``, :func:`stationary_start`) has no transient
+    of the mean; its window starts where its second moments are within the tolerance.
     """
     w = sweep.window
-    if w.start == "auto":
+    if w.start == "auto" and initial == "stationary_mean":
+        lat = make_lattice(point.lattice, point.L, point.boundary)
+        x = stationary_start(point.lattice, point.boundary, point.q_dist, w.transient_tolerance)
+        if x is None:
+            raise PlanError(f"initial: stationary_mean: for {point.lattice} q_dist {point.q_dist.label} the "
+                            f"second moments relax no faster from the stationary mean than from an empty top "
+                            f"layer; use initial: empty (or auto), or give window.start")
+        start = x * lat.relaxation_depth
+    elif w.start == "auto":
         lat = make_lattice(point.lattice, point.L, "absorbing")
         tau = lat.relaxation_depth
         if point.continuum and point.q_dist.gamma is not None:  # rates scale with Gamma/lambda
@@ -278,6 +291,59 @@ def window_for(sweep: Sweep, point: Point) -> tuple[int, int]:
     length = _layers(w.length, w.unit, point.L)
     a = int(math.ceil(start))
     return a, a + max(1, int(round(length)))
+
+
+INITIAL_LAYERS = ("auto", "empty", "stationary_mean")
+"""The Monte Carlo top layer (the sweep's ``initial``): ``empty``, ``w0`` on every bead (the
+paper); ``stationary_mean``, the exact stationary mean profile of the walls' problem
+(:func:`pipeline.model.exact.stationary_mean`), so that the window is reached in about half the
+depth (:func:`stationary_start`); ``auto``, the latter at every absorbing point whose Monte Carlo
+scenes read the window only (no W(t) transient) where it is the shorter way."""
+START_PROBE_SIZE = {"chain": 16, "chain3": 16, "box": 8, "hcp": 8, "disk": 6}
+START_MARGIN = 1.05
+"""The relaxation from the stationary mean is measured exactly on the same lattice, boundary and
+q at a small size (:data:`START_PROBE_SIZE`, ~0.01-0.05 s), in units of the slowest mode's depth
+``tau``, and carried to the point's size with ``START_MARGIN``: measured for uniform q, the
+depth / tau varies by < 1 % with size (chain 3.63, 3.62, 3.59 tau at L = 16, 24, 80; box 3.65,
+3.68, 3.67, 3.68 at L = 8, 12, 16, 20; hcp 3.65, 3.67 at 8, 12; disk 3.90, 3.89, 3.76 at R = 6,
+8, 12; against 6.91 tau from an empty top layer at tolerance 1e-3)."""
+
+
+@lru_cache(maxsize=128)
+def stationary_start(lattice: str, boundary: tuple[str, ...], q_dist: QDist, tolerance: float) -> float | None:
+    """Window start, in units of the relaxation depth ``tau`` of the point's lattice, of a run
+    whose top layer is the stationary mean: where every second moment of the probe lattice
+    (:data:`START_PROBE_SIZE`) is within ``tolerance`` for good (:func:`~pipeline.model.exact.
+    stationary_start_depth`), times :data:`START_MARGIN`; ``None`` if that is no earlier than
+    the empty start's ``tau ln(1 / tolerance)`` (strong noise, e.g. ``singular`` q)."""
+    from .model import exact
+
+    probe = make_lattice(lattice, START_PROBE_SIZE[lattice], boundary)
+    tau = probe.relaxation_depth
+    empty = math.log(1.0 / tolerance)
+    depth = exact.stationary_start_depth(probe, q_dist, tolerance, tau * empty)
+    if depth is None or START_MARGIN * depth / tau >= empty:
+        return None
+    return START_MARGIN * depth / tau
+
+
+def initial_layer(sweep: Sweep, point: Point, mc_scenes, needs: set) -> str:
+    """The point's Monte Carlo top layer (:data:`INITIAL_LAYERS`) for the sweep's ``initial``."""
+    if sweep.initial == "empty" or not mc_scenes or not point.is_absorbing or point.continuum:
+        return "empty"  # periodic walls: no stationary mean (W = w0 (t + 1))
+    if "depths" in needs:
+        if sweep.initial == "stationary_mean":
+            shows = sorted(s for s in mc_scenes if SCENES[s].depth_resolved)
+            raise PlanError(f"initial: stationary_mean: the Monte Carlo scenes {shows} of {point.lattice} "
+                            f"L = {point.L} show W(t) from the paper's empty top layer; serve them exactly "
+                            f"or use initial: empty (or auto)")
+        return "empty"
+    if sweep.initial == "stationary_mean":
+        return "stationary_mean"
+    if sweep.window.start != "auto" or stationary_start(point.lattice, point.boundary, point.q_dist,
+                                                        sweep.window.transient_tolerance) is None:
+        return "empty"
+    return "stationary_mean"
 
 
 def window_stride(sweep: Sweep, point: Point) -> int:
@@ -297,12 +363,17 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     return np.unique(np.concatenate([[0], np.round(t)]).astype(np.int64))
 
 
-def covariance_depth(lat: Lattice, schedule) -> int:
+def covariance_depth(lat: Lattice, schedule, at_collapse_end: bool = False) -> int:
     """The depth the covariance march stops at: the first recorded depth at or beyond the deepest
     ``t / L_s^2`` a scene reads from the exact ``Delta W^2(t)`` (:data:`COLLAPSE_DEPTH`, the
-    collapse's range, which must be covered to its end), within the schedule.  Deeper,
-    ``Delta W^2`` is stationary to the window's tolerance and read from the stationary state."""
+    collapse's range, which must be covered to its end), or the schedule's end if that is sooner.
+    ``at_collapse_end``: that deepest depth itself, ``ceil(2 L_s^2)``, which the planner then
+    records, where no Monte Carlo W(t) shares the point's depths (the next depth of a log schedule
+    lies up to ~25 % deeper: fig.yaml's L = 400 marched 16 % more).  Deeper, ``Delta W^2`` is
+    stationary to the window's tolerance and read from the stationary state."""
     need = int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2))
+    if at_collapse_end:
+        return min(need, int(max(schedule, default=0)))
     beyond = [t for t in schedule if t >= need]
     return int(min(beyond)) if beyond else int(max(schedule, default=0))
 
@@ -436,7 +507,8 @@ def plan_sweep(sweep: Sweep) -> Plan:
         exact_needs = frozenset().union(*(SCENES[s].exact for s in exact_scenes))
         needs = set().union(*(SCENES[s].observables for s in mc_scenes))
         any_depths = any(SCENES[s].depth_resolved for s in scenes)
-        window = window_for(sweep, point) if (needs | set().union(*(SCENES[s].observables for s in scenes))) \
+        initial = initial_layer(sweep, point, mc_scenes, needs)
+        window = window_for(sweep, point, initial) if (needs | set().union(*(SCENES[s].observables for s in scenes))) \
             & {"stationary", "profile", "histogram"} else None
         schedule = set(depth_schedule(sweep, point).tolist()) if any_depths else set()
         if any_depths and window is not None and any(SCENES[s].window_in_schedule for s in scenes):
@@ -461,12 +533,15 @@ def plan_sweep(sweep: Sweep) -> Plan:
         full_schedule = tuple(sorted(schedule | depths))
         ref, cov_depth = reference_needs(point, lat, mc_scenes, full_schedule)
         if "covariance" in exact_needs:
-            cov_depth = covariance_depth(lat, full_schedule)
+            # with no Monte Carlo W(t) on the point's depths, the march stops at the collapse's end,
+            # a depth recorded for it (a Monte Carlo W(t) would have no value there)
+            cov_depth = covariance_depth(lat, full_schedule, at_collapse_end="depths" not in needs)
+            full_schedule = tuple(sorted(set(full_schedule) | {cov_depth}))
         _check_weight_range(sweep, point, lat, obs.depth_max if mc_scenes else None,
                             max(full_schedule + ((window[1] - 1,) if window else ()), default=0))
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth,
-                               method_costs))
+                               method_costs, initial))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     _check_dataset_fits(plan)
     _check_exact_fits(plan)
@@ -577,5 +652,5 @@ def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
     for a in range(0, pp.realisations, size):
         b = min(a + size, pp.realisations)
         out.append(Task(pp.point, pp.observables, a, b, sweep.seed, sweep.precision,
-                        pp.keep_realisation_profiles, task_seconds(pp, b - a, sweep.precision)))
+                        pp.keep_realisation_profiles, task_seconds(pp, b - a, sweep.precision), pp.initial))
     return out

@@ -266,6 +266,11 @@ class Sweep(_Model):
         description="per point, or a mapping L -> realisations covering every L")
     depths: DepthSchedule
     window: Window = Field(default_factory=Window)
+    initial: Literal["auto", "empty", "stationary_mean"] = Field(
+        "auto", description="Monte Carlo top layer: empty (w0 on every bead, the paper), "
+                            "stationary_mean (the exact stationary mean profile: the window is reached "
+                            "in about half the depth; absorbing points whose Monte Carlo scenes read the "
+                            "window only), or auto (stationary_mean where it applies and is shorter)")
     histogram: HistogramSpec = Field(default_factory=HistogramSpec)
     scenes: dict[str, SceneOptions | None] = Field(min_length=1, description="scene name -> options "
                                                    "(pipeline.scene_registry.scenes())")

@@ -241,3 +241,24 @@ def test_open_tasks_of_an_unfinished_sweep_packs_what_is_there(on_disk, tmp_path
     p = point(pipeline.open_tasks(part), L=8, boundary="absorbing")
     np.testing.assert_array_equal(p.realisation_number, np.arange(32, 70))
     assert p.sizes["realisation"] == 38 and np.isfinite(p.realisation_weight).all()
+
+
+def test_the_dataset_says_which_top_layer_each_point_s_monte_carlo_started_from():
+    """``initial_layer``: ``stationary_mean`` where the planner started the window-only Monte
+    Carlo at the exact stationary mean (absorbing walls), ``empty`` (the paper) elsewhere; the
+    window profile from that start equals the exact stationary profile (z < 4.5, max over sites)."""
+    from pipeline.analysis.scenes.points import PointData
+
+    d = yaml.safe_load(TINY.read_text())
+    d.update(realisations=256, window={"start": "auto", "length": 1, "unit": "L2", "points": 6},
+             scenes={"fig2_profile": {"method": "monte_carlo"}, "fig5_distribution": {"method": "monte_carlo"}})
+    ds = run_in_memory(plan_sweep(parse_sweep(d)))
+    for L in (8, 12):
+        for b, want in (("absorbing", "stationary_mean"), ("periodic", "empty")):
+            p = ds.sel(lattice="chain", L=L, boundary=b, q_dist="uniform", w0=1.0)
+            assert str(p.initial_layer.values) == want
+            assert PointData("chain", L, b, "uniform", 1.0, p).initial == want
+        p = ds.sel(lattice="chain", L=L, boundary="absorbing", q_dist="uniform", w0=1.0)
+        z = (p.profile.values - p.exact_profile.values) / p.profile_se.values
+        assert np.nanmax(np.abs(z)) < 4.5 and np.isfinite(z).sum() == 2 * L
+    assert "initial_layer" in ds and ds.initial_layer.attrs["long_name"].startswith("top layer")

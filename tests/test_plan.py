@@ -1,6 +1,7 @@
 """The planner derives the work from the scenes and skips what no scene needs."""
 
 import numpy as np
+import pytest
 
 from pipeline.plan import depth_schedule, expand_points, plan_sweep, tasks_for
 from pipeline.spec import parse_sweep
@@ -239,7 +240,9 @@ def test_the_box_beyond_the_dense_limit_is_exact_where_no_covariance_march_is_ne
 
 def test_the_covariance_march_covers_the_collapse_range_and_stops_soon_after():
     """fig4's exact Delta W^2(t) must reach t = 2 L_s^2 (the collapse reads [0.05, 2]): the march
-    stops at the first recorded depth at or beyond it, or at the schedule's end if that is sooner."""
+    stops at the first recorded depth at or beyond it, or at the schedule's end if that is sooner;
+    where no Monte Carlo W(t) shares the depths, at that depth itself, which the plan records (not
+    at the next depth of the log schedule, up to 25 % deeper)."""
     from pipeline.model import make_lattice
     from pipeline.plan import COLLAPSE_DEPTH, covariance_depth
 
@@ -248,6 +251,20 @@ def test_the_covariance_march_covers_the_collapse_range_and_stops_soon_after():
     schedule = [0, 10, 1000, 4000, 5200, 6000, 19000]
     assert covariance_depth(lat, schedule) == 5200 and 5200 >= need > 4000
     assert covariance_depth(lat, [0, 10, 1000]) == 1000
+    assert covariance_depth(lat, schedule, at_collapse_end=True) == 5101 and 5101 - 1 < need <= 5101
+    assert covariance_depth(lat, [0, 10, 1000], at_collapse_end=True) == 1000
+    plan = plan_sweep(parse_sweep(with_(axes__L=[50], axes__boundary=["absorbing"],
+                                        scenes={"fig4_fluctuations": {"method": "exact"}})))
+    (pp,) = plan.points
+    assert pp.covariance_depth == 5101 and 5101 in pp.schedule
+    assert 5101 in plan.exact_tasks[0].depths and plan.exact_tasks[0].covariance_depth == 5101
+    # a Monte Carlo W(t) on the same depths (fig1 by Monte Carlo): the next recorded depth
+    mixed = plan_sweep(parse_sweep(with_(axes__L=[50], axes__boundary=["absorbing"],
+                                         scenes={"fig4_fluctuations": {"method": "exact"},
+                                                 "fig1_mean_weight": {"method": "monte_carlo"}})))
+    (pp,) = mixed.points
+    assert pp.covariance_depth > 5101 and pp.covariance_depth in pp.observables.depths
+    assert set(pp.schedule) == set(pp.observables.depths)
 
 
 def test_a_dataset_too_large_for_the_machine_is_refused_before_any_work(monkeypatch):
@@ -354,3 +371,112 @@ def test_auto_scenes_carry_the_marginal_costs_they_were_decided_by_and_the_dry_r
     assert "method: auto, decided by marginal CPU-seconds" in text
     assert "L=600 absorbing uniform: fig4_fluctuations Monte Carlo (exact " in text
     assert "L=200 absorbing uniform: fig4_fluctuations exact (exact " in text
+
+
+def _window_only(**more):
+    """tiny.yaml with P(v) alone by Monte Carlo and the window's start left to the planner."""
+    more = {"window": {"start": "auto", "length": 1, "unit": "L2", "points": 6}} | more
+    return parse_sweep(with_(scenes={"fig5_distribution": {"method": "monte_carlo"}}, **more))
+
+
+def test_a_window_only_monte_carlo_starts_at_the_stationary_mean_where_walls_give_one():
+    """``initial: auto``: absorbing points whose Monte Carlo reads the window only start at the
+    stationary mean, with a window about half as deep; periodic points and points with a W(t)
+    scene by Monte Carlo keep the paper's empty top layer, and so do their tasks' hashes."""
+    from pipeline.plan import window_for
+
+    plan = plan_sweep(_window_only())
+    for pp in plan.points:
+        if pp.point.is_absorbing:
+            assert pp.initial == "stationary_mean"
+            empty = window_for(plan.sweep, pp.point)
+            assert 0.45 * empty[0] < pp.window[0] < 0.6 * empty[0], (pp.window, empty)
+            assert all(t.initial == "stationary_mean" and t.identity()["initial"] == "stationary_mean"
+                       for t in tasks_for(pp, plan.sweep))
+        else:
+            assert pp.initial == "empty"
+    paper = plan_sweep(_window_only(initial="empty"))
+    assert all(pp.initial == "empty" and "initial" not in t.identity()
+               for pp in paper.points for t in tasks_for(pp, paper.sweep))
+    assert {t.hash for t in paper.tasks}.isdisjoint(t.hash for t in plan.tasks if t.point.is_absorbing)
+    transient = plan_sweep(parse_sweep(with_(scenes={"fig5_distribution": {"method": "monte_carlo"},
+                                                     "fig1_mean_weight": {"method": "monte_carlo"}},
+                                             window={"start": "auto", "length": 1, "unit": "L2"})))
+    assert all(pp.initial == "empty" for pp in transient.points)
+
+
+def test_the_stationary_start_is_refused_where_it_would_misstate_a_transient_or_buys_nothing():
+    from pipeline.errors import PlanError
+
+    with pytest.raises(PlanError, match=r"initial: stationary_mean: the Monte Carlo scenes \['fig1_mean_weight'\]"):
+        plan_sweep(parse_sweep(with_(initial="stationary_mean", scenes={
+            "fig1_mean_weight": {"method": "monte_carlo"}, "fig5_distribution": {"method": "monte_carlo"}})))
+    # all of a bead's load to one neighbour: the variance relaxes as slowly as the mean
+    singular = {"axes__q_dist": [{"name": "singular"}]}
+    assert all(pp.initial == "empty" for pp in plan_sweep(_window_only(**singular)).points)
+    with pytest.raises(PlanError, match="initial: stationary_mean: for chain q_dist singular"):
+        plan_sweep(_window_only(initial="stationary_mean", **singular))
+    # an explicit window start is honoured as given, from the paper's top layer unless asked
+    fixed = _window_only(window={"start": 1.5, "length": 1, "unit": "L2"})
+    assert all(pp.initial == "empty" and pp.window[0] == int(np.ceil(1.5 * pp.point.L**2))
+               for pp in plan_sweep(fixed).points)
+
+
+@pytest.mark.parametrize("lattice,L,boundary,q", [
+    ("chain", 40, "absorbing", "uniform"), ("chain", 30, "absorbing", {"name": "dirichlet", "alpha": 0.3}),
+    ("chain", 30, "absorbing", {"name": "two_valued", "p": 0.8}), ("chain3", 30, "absorbing", "uniform"),
+    ("box", 14, "absorbing", "uniform"), ("box", 12, ["absorbing", "periodic"], "uniform"),
+    ("disk", 9, "absorbing", "uniform"), ("hcp", 12, "absorbing", "uniform")])
+def test_the_stationary_start_window_is_stationary_by_the_exact_moments(lattice, L, boundary, q):
+    """Checked against the exact march at the point's own size (beyond the planner's small probe):
+    from the stationary mean, at the window's start Delta W^2 and the mean local variance are
+    within the tolerance of the stationary state, and were not at 0.85 of that depth; the mean
+    never moves."""
+    from pipeline.model.exact import stationary, stationary_mean, transient
+
+    tol = 1e-3
+    s = parse_sweep(with_(axes={"lattice": [lattice], "L": [L], "boundary": [boundary], "q_dist": [q]},
+                          scenes={"fig5_distribution": {"method": "monte_carlo"}},
+                          window={"start": "auto", "length": 1, "unit": "L2", "transient_tolerance": tol}))
+    (pp,) = plan_sweep(s).points
+    assert pp.initial == "stationary_mean"
+    lat = pp.point.build_lattice()
+    st = stationary(lat, pp.point.q_dist, 1.0)
+    m0 = stationary_mean(lat, 1.0)[0]
+    t0 = pp.window[0]
+    early, start = transient(lat, pp.point.q_dist, 1.0, [int(0.85 * t0), t0], initial_mean=m0)
+
+    def deviation(m):
+        ref = st[m.depth % lat.n_parity]
+        return max(abs(m.weight_variance / ref.weight_variance - 1),
+                   abs(m.mean_local_variance / ref.mean_local_variance - 1))
+
+    assert deviation(start) <= tol, (t0, deviation(start))
+    assert deviation(early) > tol, (t0, deviation(early))
+    np.testing.assert_allclose(start.mean, st[t0 % lat.n_parity].mean, rtol=1e-10)
+
+
+def test_p_of_v_in_the_window_is_the_same_law_from_either_top_layer():
+    """The tasks the sweep runs for P(v) alone, from the empty top layer (window at ~5.6 L^2) and
+    from the stationary mean (~3.1 L^2), give the same P(v) over the window: every bin's mean count
+    per realisation agrees within 4 standard errors (over realisations, 8192 of each; chain L = 12,
+    walls), the tail included."""
+    from pipeline.execute import compute_task
+
+    def counts(initial):
+        s = parse_sweep(with_(axes={"lattice": ["chain"], "L": [12], "boundary": ["absorbing"]},
+                              realisations=8192, initial=initial, histogram={"bins": 16, "v_max": 2.4},
+                              scenes={"fig5_distribution": {"method": "monte_carlo"}},
+                              window={"start": "auto", "length": 2, "unit": "L2"}, task_seconds=100.0))
+        (pp,) = plan_sweep(s).points
+        assert pp.initial == initial
+        rows = [compute_task(t).realisation_histogram[:, 1:-1] for t in tasks_for(pp, s)]
+        return pp.window, np.concatenate(rows).astype(float)
+
+    (w_empty, a), (w_mean, b) = counts("empty"), counts("stationary_mean")
+    assert w_mean[0] < 0.6 * w_empty[0]
+    se = np.sqrt(a.var(axis=0, ddof=1) / len(a) + b.var(axis=0, ddof=1) / len(b))
+    z = (a.mean(axis=0) - b.mean(axis=0)) / se
+    assert np.all(np.isfinite(z)) and np.max(np.abs(z)) < 4, z
+    # power: the tail's bins are in the test (v up to 2.4, ~4x the mean of v), with counts to compare
+    assert b[:, -1].mean() > 0.01 * b[:, 0].mean()

@@ -38,12 +38,17 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
     for pp in plan.points:
         p = pp.point
         w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
+        if pp.mc_scenes and pp.initial == "stationary_mean":
+            w = "*" + w
         mine = [t for t in tasks if t.point == p]
         lines.append(f"  {p.lattice:7s} {p.L:5d} {p.boundary_label:9s} {p.q_dist.label:14s} "
                      f"{p.w0:5g} {pp.realisations:5d} {pp.observables.depth_max:9d} {w:>19s} "
                      f"{len(mine):5d} {pp.site_updates:12.3g} {sum(t.seconds for t in mine):7.2f} "
                      f"{exact_seconds.get(p, 0.0):7.2f}  "
                      + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
+    if any(pp.mc_scenes and pp.initial == "stationary_mean" for pp in plan.points):
+        lines.append("  * Monte Carlo from the exact stationary mean profile (initial: stationary_mean): no transient "
+                     "of the mean; the window starts where the second moments are stationary")
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
     decided = [pp for pp in plan.points if pp.method_costs]

@@ -745,6 +745,71 @@ def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -
     return out
 
 
+def stationary_mean(lattice: Lattice, w0: float) -> list[np.ndarray]:
+    """The stationary mean profile ``m_p`` of each layer parity with absorbing walls (weights in
+    the unit of ``w0``): the fixed point of the period map ``(I - B) m_0 = c`` (module doc), one
+    sparse solve; ``m_{p+1} = w0 + A_p m_p``.  The starting layer of a Monte Carlo run that starts
+    stationary in the mean (:func:`stationary_start_depth`)."""
+    from scipy import sparse
+    from scipy.sparse import linalg as spla
+
+    if not lattice.absorbing:
+        raise ValueError("no stationary mean with periodic boundaries (W grows as w0 (t + 1))")
+    A = mean_maps(lattice)
+    n0 = int(lattice.n_active[0])
+    B = sparse.identity(n0, format="csr")
+    c = np.zeros(n0)
+    for p in range(lattice.n_parity):
+        B = A[p] @ B
+        c = w0 + A[p] @ c
+    m = [np.asarray(spla.spsolve((sparse.identity(n0, format="csc") - B).tocsc(), c), dtype=float)]
+    for p in range(lattice.n_parity - 1):
+        m.append(w0 + A[p] @ m[-1])
+    return m
+
+
+def stationary_start_depth(lattice: Lattice, q_dist: QDist, tolerance: float, horizon: float) -> float | None:
+    """Depth (layers) from which a run whose top layer is the stationary mean (:func:`stationary_mean`,
+    no variance) has every tracked second moment within ``tolerance`` (relative) of the stationary
+    state: ``Delta W^2`` and the mean local variance, at every later depth up to ``horizon``;
+    ``None`` if not within ``horizon``.
+
+    The mean is then stationary at every depth (the first moments are linear), so only the
+    covariance relaxes, ``E' = A E A^T + S(diag E)`` for its deficit ``E``: about twice as fast
+    as the mean from an empty top layer (``tau / 2`` per e-fold, ``tau`` the slowest mode's depth)
+    for weak noise, as slowly as the mean where ``S`` feeds the diagonal back at full strength
+    (``singular`` q: ``E[q^2] = E[q]``).  Dense ``O(n^2)`` numpy per layer: for the small
+    lattices the planner probes (:data:`pipeline.plan.START_PROBE_SIZE`)."""
+    from scipy import sparse
+
+    P = lattice.n_parity
+    st = stationary(lattice, q_dist, 1.0, structure=False)
+    layers = _Layers(lattice, q_dist)
+    A = [a.toarray() for a in layers.A]
+    noise = []  # S_p as a sparse (n'^2 x n) matrix acting on the source diagonal
+    for p in range(P):
+        src, ta, tb, wt = layers.pairs[p]
+        n_dst = layers.n[(p + 1) % P]
+        noise.append(sparse.csr_matrix((wt, (ta * n_dst + tb, src)), shape=(n_dst * n_dst, layers.n[p])))
+    target_dw2 = [float(x.cov.sum()) for x in st]
+    target_loc = [float(np.trace(x.cov)) for x in st]
+    m = [x.mean for x in st]
+    K = np.zeros((layers.n[0], layers.n[0]))
+    last_out, t = 0, 0
+    while t < horizon:
+        p = t % P
+        if target_dw2[p] > 0 and target_loc[p] > 0:
+            dev = max(abs(K.sum() / target_dw2[p] - 1.0), abs(np.trace(K) / target_loc[p] - 1.0))
+            if dev > tolerance:
+                last_out = t + 1
+        elif np.any(K):
+            last_out = t + 1
+        n_dst = layers.n[(p + 1) % P]
+        K = A[p] @ K @ A[p].T + (noise[p] @ (np.diag(K) + m[p] ** 2)).reshape(n_dst, n_dst)
+        t += 1
+    return float(last_out) if last_out < horizon - P else None
+
+
 def slowest_mode_depth(lattice: Lattice) -> float:
     """``tau_1``: layers per e-fold of the slowest mode of the mean with absorbing walls, exact
     for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``)."""

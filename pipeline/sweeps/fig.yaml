@@ -6,7 +6,8 @@
 # profile's b, c, zeta, W_s, t_s, Delta W^2 and the width are exact at each size and protocol;
 # fig4's exact Delta W^2(t) runs to t = 2 L_s^2, the collapse's range). Monte Carlo runs for
 # fig5 only, with realisations sized for the tail rate of P(v) (~1 % relative error at L = 400;
-# the paper's protocol, sweeps/fig_paper.yaml, has ~0.3 %).  Compare both:
+# the paper's protocol, sweeps/fig_paper.yaml, has ~0.3 %); with walls it starts at the exact stationary
+# mean profile (initial: auto), which puts the window at ~3.1 L^2 instead of 5.6 L^2.  Compare both:
 # python -m pipeline bench paper.
 name: fig
 description: The paper's figures 1-5 and the scaling table; exact moments wherever they apply, Monte Carlo for P(v).
@@ -23,7 +24,8 @@ axes:
 zip: [[L, boundary]]
 realisations: {50: 1024, 100: 256, 200: 64, 400: 32}  # multiples of 32: the kernel advances 32 at once
 depths: {max: 7.6, unit: L2, spacing: log, points: 60}
-# auto start: tau ln(1/tol) with tau = 8 (L + 1/2)^2 / pi^2 (slowest mode) -> ~5.6 L^2
+# auto start: tau ln(1/tol) with tau = 8 (L + 1/2)^2 / pi^2 (slowest mode) -> ~5.6 L^2 from an empty top
+# layer (periodic walls here); from the stationary mean (walls), where the second moments are within tol: ~3.1 L^2
 window: {start: auto, length: 2, unit: L2, transient_tolerance: 1.0e-3, points: 20}
 histogram: {bins: 80, v_max: 4.0}
 scenes:

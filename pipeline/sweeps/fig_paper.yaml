@@ -16,6 +16,7 @@ realisations: {50: 1000, 100: 1000, 200: 1000, 400: 100}
 depths: {max: 7.6, unit: L2, spacing: log, points: 60}
 # auto start: tau ln(1/tol) with tau = 8 (L + 1/2)^2 / pi^2 (slowest mode) -> ~5.6 L^2
 window: {start: auto, length: 2, unit: L2, transient_tolerance: 1.0e-3, points: 20}
+initial: empty  # the paper's top layer, w0 on every bead (fig.yaml's P(v) starts at the stationary mean)
 histogram: {bins: 80, v_max: 4.0}
 # method: monte_carlo -- the paper's protocol; sweeps/fig_auto.yaml leaves it out (auto: the
 # exact-moment method takes every scene it can do more cheaply at these realisations).

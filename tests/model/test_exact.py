@@ -336,3 +336,49 @@ def test_periodic_v_variance_tends_to_the_weightless_dirichlet_law(name, L):
     rel = var_v / ((n - 1) / (N * n + 1)) - 1
     assert np.all(rel < 0) and rel[0] / rel[1] == pytest.approx(10.0, rel=1e-3)
     assert abs((t[1] * rel[1] - t[0] * rel[0]) / (t[1] - t[0])) < 1e-8
+
+
+@pytest.mark.parametrize("name,L,boundary", [("chain", 20, "absorbing"), ("chain3", 15, "absorbing"),
+                                             ("box", 9, "absorbing"), ("box", 8, ("absorbing", "periodic")),
+                                             ("disk", 7, "absorbing"), ("hcp", 7, "absorbing")])
+def test_the_stationary_mean_alone_equals_the_stationary_solve(name, L, boundary):
+    from pipeline.model.exact import stationary_mean
+
+    lat = make_lattice(name, L, boundary)
+    full = stationary(lat, QDist("uniform"), 2.5)
+    alone = stationary_mean(lat, 2.5)
+    assert len(alone) == len(full) == lat.n_parity
+    for m, f in zip(alone, full):
+        np.testing.assert_allclose(m, f.mean, rtol=1e-11)
+    with pytest.raises(ValueError, match="periodic"):
+        stationary_mean(make_lattice(name if name != "disk" else "chain", L, "periodic"), 1.0)
+
+
+@pytest.mark.parametrize("name,L,q", [("chain", 16, QDist("uniform")), ("box", 6, QDist("dirichlet", 0.5))])
+def test_monte_carlo_from_the_stationary_mean_agrees_with_the_exact_moments_of_that_start(name, L, q):
+    """The Monte Carlo top layer set to the exact stationary mean (what ``initial:
+    stationary_mean`` runs): its mean profile stays the stationary one at every depth and its
+    Delta W^2 follows the exact march from that start, z-scores below 4.5 (max over n sites) and 4."""
+    from pipeline.execute import initial_layer
+
+    lat = make_lattice(name, L, "absorbing")
+    m0 = initial_layer(lat, 1.0, "stationary_mean")(range(1))[0, : int(lat.n_active[0])]
+    depths = [2, L * L // 4, L * L]
+    ex = transient(lat, q, 1.0, depths, initial_mean=m0)
+    st_ = stationary(lat, q, 1.0)
+    R = 4096
+    st = simulate(lat, q, 1.0, Observables(depths=depths, profile_depths=depths), range(R), seed=5,
+                  initial_weights=initial_layer(lat, 1.0, "stationary_mean"))
+    for k, e in enumerate(ex):
+        n = e.mean.size
+        np.testing.assert_allclose(e.mean, st_[depths[k] % lat.n_parity].mean, rtol=1e-10)
+        mean = st.profile_w.total()[k, :n] / R
+        var = (st.profile_w2.total()[k, :n] / R - mean**2) * R / (R - 1)
+        z = (mean - e.mean) / np.sqrt(var / R)
+        assert np.max(np.abs(z)) < 4.5, np.max(np.abs(z))
+        W = st.mean_weight[:, k]
+        v = W.var(ddof=1)
+        se = np.sqrt(np.mean((W - W.mean()) ** 4) - v**2) / np.sqrt(R)
+        assert abs(v - e.weight_variance) < 4 * se, (depths[k], v, e.weight_variance, se)
+    # the variance started at zero: at the first depth it is far below the stationary value
+    assert ex[0].weight_variance < 0.2 * st_[0].weight_variance

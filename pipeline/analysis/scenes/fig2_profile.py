@@ -135,7 +135,11 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
         r.notes.append(f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
                        f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
                        f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
-                       f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}.")
+                       f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}."
+                       + (" Monte Carlo from the exact stationary mean profile at L = "
+                          + ", ".join(str(p.L) for p in started) + " (the window reached in about half the depth)."
+                          if (started := [p for p in fam if p.initial == "stationary_mean" and p.has("profile")
+                                          and p.method("fig2_profile") != "exact"]) else ""))
         xl = "r / R_eff" if lat == "disk" else "x / L_w  (L_w = wall separation)"
         r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})

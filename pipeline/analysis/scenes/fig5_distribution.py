@@ -139,6 +139,8 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                     note += f"; L -> infinity: Gamma({k:g}) fitted the same way"
             else:
                 note += "; absorbing walls: no known law for P(v) (not flagged)"
+            if p.initial == "stationary_mean":
+                note += "; Monte Carlo from the exact stationary mean profile (window from its second moments' relaxation)"
             r.rows.append(Row(f"tail {'exponent tau' if singular else 'rate lambda'} ({b}, L = {p.L})",
                               f[name], f.err(name), pred, note=note, asymptotic=asym, flaggable=flaggable,
                               key="tail_rate", L=p.L))

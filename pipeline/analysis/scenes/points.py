@@ -93,6 +93,16 @@ class PointData:
                 return m
         return "monte_carlo"
 
+    @property
+    def initial(self) -> str:
+        """The Monte Carlo runs' top layer (``initial_layer``): ``empty`` (the paper, and datasets
+        from before the variable) or ``stationary_mean``."""
+        if "initial_layer" in self.ds:
+            v = str(self.ds.initial_layer.values)
+            if v:
+                return v
+        return "empty"
+
     def window_mask(self, t: np.ndarray) -> np.ndarray:
         if "window_start" not in self.ds:
             return np.zeros(t.shape, bool)

@@ -37,7 +37,8 @@ def stationary(p: PointData, B: int | None = None) -> dict[str, float]:
     bs_W = means.mean(axis=1)
     bs_v = variances.mean(axis=1)
     out = {"W_s": W_s, "W_s_err": float(bs_W.std(ddof=1)), "dW2": dW2, "dW2_err": float(bs_v.std(ddof=1))}
-    ew = p.exact_at("exact_mean_weight", t[m])
+    # started at the stationary mean, the mean is stationary at every depth: its exact value is W_s
+    ew = p.exact_at("exact_mean_weight", t[m]) if p.initial == "empty" else None
     out["W_s_exact"] = float(ew.mean()) if ew is not None else ex_W
     out["dW2_exact"] = ex_v
     return out
