@@ -329,8 +329,16 @@ def stationary_start(lattice: str, boundary: tuple[str, ...], q_dist: QDist, tol
 
 def initial_layer(sweep: Sweep, point: Point, mc_scenes, needs: set) -> str:
     """The point's Monte Carlo top layer (:data:`INITIAL_LAYERS`) for the sweep's ``initial``."""
-    if sweep.initial == "empty" or not mc_scenes or not point.is_absorbing or point.continuum:
-        return "empty"  # periodic walls: no stationary mean (W = w0 (t + 1))
+    if sweep.initial == "empty" or not mc_scenes:
+        return "empty"
+    if not point.is_absorbing or point.continuum:
+        if sweep.initial == "stationary_mean":
+            why = ("the continuum model is simulated from its own empty start" if point.continuum else
+                   "periodic walls have no stationary mean (W = w0 (t + 1))")
+            raise PlanError(f"initial: stationary_mean: {point.lattice} L = {point.L} {point.boundary_label} "
+                            f"{point.q_dist.label} runs Monte Carlo, and {why}; use initial: auto, which takes "
+                            f"it wherever it applies")
+        return "empty"
     if "depths" in needs:
         if sweep.initial == "stationary_mean":
             shows = sorted(s for s in mc_scenes if SCENES[s].depth_resolved)

@@ -409,13 +409,16 @@ def test_the_stationary_start_is_refused_where_it_would_misstate_a_transient_or_
     from pipeline.errors import PlanError
 
     with pytest.raises(PlanError, match=r"initial: stationary_mean: the Monte Carlo scenes \['fig1_mean_weight'\]"):
-        plan_sweep(parse_sweep(with_(initial="stationary_mean", scenes={
+        plan_sweep(parse_sweep(with_(initial="stationary_mean", axes__boundary=["absorbing"], scenes={
             "fig1_mean_weight": {"method": "monte_carlo"}, "fig5_distribution": {"method": "monte_carlo"}})))
+    with pytest.raises(PlanError, match="initial: stationary_mean: chain L = 8 periodic uniform runs Monte Carlo, "
+                                        r"and periodic walls have no stationary mean"):
+        plan_sweep(_window_only(initial="stationary_mean"))
     # all of a bead's load to one neighbour: the variance relaxes as slowly as the mean
     singular = {"axes__q_dist": [{"name": "singular"}]}
     assert all(pp.initial == "empty" for pp in plan_sweep(_window_only(**singular)).points)
     with pytest.raises(PlanError, match="initial: stationary_mean: for chain q_dist singular"):
-        plan_sweep(_window_only(initial="stationary_mean", **singular))
+        plan_sweep(_window_only(initial="stationary_mean", axes__boundary=["absorbing"], **singular))
     # an explicit window start is honoured as given, from the paper's top layer unless asked
     fixed = _window_only(window={"start": 1.5, "length": 1, "unit": "L2"})
     assert all(pp.initial == "empty" and pp.window[0] == int(np.ceil(1.5 * pp.point.L**2))

@@ -38,6 +38,7 @@ def test_the_shipped_sweeps_are_valid():
     ({"axes__boundary": ["reflecting"]}, "axes.boundary.0"),
     ({"scenes": {"fig9_unknown": {}}}, "scenes.fig9_unknown"),
     ({"colour": "blue"}, "colour: Extra inputs are not permitted"),
+    ({"initial": "warm"}, "initial: Input should be 'auto', 'empty' or 'stationary_mean'"),
     ({"axes__w0": ["nan"]}, "axes.w0.0"),
     ({"axes__w0": [0.0]}, "w0 must be > 0"),
     ({"depths__max": "inf"}, "depths.max"),
