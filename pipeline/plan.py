@@ -4,6 +4,9 @@ The scenes decide the work.  Each scene declares what it reads (:func:`pipeline.
 simulated only if some scene needs it, and only the observables and depths some scene reads are
 accumulated.  In particular the periodic mean weight, exactly ``w0 (t + 1)`` by conservation, is
 never simulated for its own sake, and no histogram is made unless a distribution scene asks.
+Monte Carlo that only a stationary window reads (P(v), the profile) starts, with walls, at the
+exact stationary mean instead of the paper's empty top layer (:func:`initial_layer`): no transient
+of the mean to wait out, the window about half as deep.
 """
 
 from __future__ import annotations
