@@ -275,7 +275,7 @@ def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int,
     w = sweep.window
     if w.start == "auto" and initial == "stationary_mean":
         lat = make_lattice(point.lattice, point.L, point.boundary)
-        x = stationary_start(point.lattice, point.boundary, point.q_dist, w.transient_tolerance)
+        x = stationary_start(point.lattice, point.L, point.boundary, point.q_dist, w.transient_tolerance)
         if x is None:
             raise PlanError(f"initial: stationary_mean: for {point.lattice} q_dist {point.q_dist.label} the "
                             f"second moments relax no faster from the stationary mean than from an empty top "
@@ -312,16 +312,22 @@ depth / tau varies by < 1 % with size (chain 3.63, 3.62, 3.59 tau at L = 16, 24,
 8, 12; against 6.91 tau from an empty top layer at tolerance 1e-3)."""
 
 
-@lru_cache(maxsize=128)
-def stationary_start(lattice: str, boundary: tuple[str, ...], q_dist: QDist, tolerance: float) -> float | None:
+def stationary_start(lattice: str, L: int, boundary: tuple[str, ...], q_dist: QDist,
+                     tolerance: float) -> float | None:
     """Window start, in units of the relaxation depth ``tau`` of the point's lattice, of a run
-    whose top layer is the stationary mean: where every second moment of the probe lattice
-    (:data:`START_PROBE_SIZE`) is within ``tolerance`` for good (:func:`~pipeline.model.exact.
-    stationary_start_depth`), times :data:`START_MARGIN`; ``None`` if that is no earlier than
-    the empty start's ``tau ln(1 / tolerance)`` (strong noise, e.g. ``singular`` q)."""
+    whose top layer is the stationary mean: where every second moment of the probe lattice (the
+    point's own up to :data:`START_PROBE_SIZE`, else that size) is within ``tolerance`` for good
+    (:func:`~pipeline.model.exact.stationary_start_depth`), times :data:`START_MARGIN`; ``None``
+    if that is no earlier than the empty start's ``tau ln(1 / tolerance)`` (strong noise, e.g.
+    ``singular`` q)."""
+    return _probed_start(lattice, min(L, START_PROBE_SIZE[lattice]), boundary, q_dist, tolerance)
+
+
+@lru_cache(maxsize=128)
+def _probed_start(lattice: str, size: int, boundary: tuple[str, ...], q_dist: QDist, tolerance: float) -> float | None:
     from .model import exact
 
-    probe = make_lattice(lattice, START_PROBE_SIZE[lattice], boundary)
+    probe = make_lattice(lattice, size, boundary)
     tau = probe.relaxation_depth
     empty = math.log(1.0 / tolerance)
     depth = exact.stationary_start_depth(probe, q_dist, tolerance, tau * empty)
@@ -351,8 +357,8 @@ def initial_layer(sweep: Sweep, point: Point, mc_scenes, needs: set) -> str:
         return "empty"
     if sweep.initial == "stationary_mean":
         return "stationary_mean"
-    if sweep.window.start != "auto" or stationary_start(point.lattice, point.boundary, point.q_dist,
-                                                        sweep.window.transient_tolerance) is None:
+    if sweep.window.start != "auto" or stationary_start(point.lattice, point.L, point.boundary,
+                                                        point.q_dist, sweep.window.transient_tolerance) is None:
         return "empty"
     return "stationary_mean"
 

@@ -429,7 +429,9 @@ def test_the_stationary_start_is_refused_where_it_would_misstate_a_transient_or_
     ("chain", 40, "absorbing", "uniform"), ("chain", 30, "absorbing", {"name": "dirichlet", "alpha": 0.3}),
     ("chain", 30, "absorbing", {"name": "two_valued", "p": 0.8}), ("chain3", 30, "absorbing", "uniform"),
     ("box", 14, "absorbing", "uniform"), ("box", 12, ["absorbing", "periodic"], "uniform"),
-    ("disk", 9, "absorbing", "uniform"), ("hcp", 12, "absorbing", "uniform")])
+    ("disk", 9, "absorbing", "uniform"), ("hcp", 12, "absorbing", "uniform"),
+    # below the probe's size the probe is the point itself
+    ("chain", 5, "absorbing", "uniform"), ("disk", 4, "absorbing", {"name": "weak", "epsilon": 0.5})])
 def test_the_stationary_start_window_is_stationary_by_the_exact_moments(lattice, L, boundary, q):
     """Checked against the exact march at the point's own size (beyond the planner's small probe):
     from the stationary mean, at the window's start Delta W^2 and the mean local variance are
