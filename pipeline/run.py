@@ -170,8 +170,11 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         exact_tasks = plan.exact_tasks
         exact_todo = []
         for et in exact_tasks:
+            path = exact_dir / et.filename
             try:
-                read_exact(exact_dir / et.filename, et.hash)
+                if not path.is_file():  # not there: to compute (reading would import xarray, ~0.2 s, for nothing)
+                    raise FileNotFoundError(path)
+                read_exact(path, et.hash)
             except (TaskFileInvalid, FileNotFoundError, OSError):
                 exact_todo.append(et)
         if exact_tasks:
@@ -187,9 +190,8 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
         if todo or exact_todo:
             # the kernels load (or compile) here while the cluster starts; tasks go out once they have
-            warming = _KernelWarmer(plan) if todo else None
             _compute(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                     lost_timeout, progress, log, files, ready=warming.wait if warming else None,
+                     lost_timeout, progress, log, files, warm=(lambda: _KernelWarmer(plan).wait) if todo else None,
                      on_submitted=on_submitted)
         # merge, point by point, reading every task file of the plan
         merged: dict[int, Statistics] = {}
@@ -340,14 +342,15 @@ class _KernelWarmer(threading.Thread):
 
 
 def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None,
+             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], warm=None,
              on_submitted=None) -> None:
     """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
     outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps).
-    ``ready``: called once the cluster is up, before any task is sent (the kernels' warming)."""
+    ``warm``: starts the kernels' warming and returns what waits for it, which is called once the
+    cluster is up, before any task is sent."""
     if scheduler == "sync":
-        if ready is not None:
-            ready()
+        if warm is not None:
+            warm()()
         return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
     import dask
     import distributed  # noqa: F401  (its defaults enter dask.config now: imported inside the
@@ -360,7 +363,7 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
     # (lost_timeout, cluster.WorkerWatch).
     with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(lost_timeout, 1.0) * 10:g}s"}):
         _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                         lost_timeout, progress, log, files, ready, on_submitted)
+                         lost_timeout, progress, log, files, warm, on_submitted)
 
 
 def _quiet_exit(client) -> None:
@@ -375,13 +378,17 @@ def _quiet_exit(client) -> None:
 
 
 def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], ready=None,
+                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], warm=None,
                      on_submitted=None) -> None:
     """:func:`_compute` on a Dask cluster."""
     import logging
 
     from tqdm.auto import tqdm
 
+    # the warming starts now, with distributed imported: it then shares the interpreter with the
+    # cluster's start, which mostly waits for its worker processes (~0.2 s earlier tasks than
+    # when it competed with those imports)
+    ready = warm() if warm is not None else None
     client, cluster, owned = _client(workers, scheduler, log, memory_limit)
     limits = _memory_limits(client)  # now, while every worker is up
     futures: dict = {}
