@@ -106,3 +106,42 @@ def test_tail_rates_scatter_over_seeds_as_their_errors_say(seeds):
     for factor in (2.0, 0.5):
         rejected = [not LO1 < _spread_sum(v, factor) < HI1 for v in spread.values()]
         assert np.mean(rejected) > 0.9, factor
+
+
+STATIONARY_SPEC = {**copy.deepcopy(SPEC), "name": "coverage_stationary",
+                   "axes": {**SPEC["axes"], "boundary": ["absorbing"]},
+                   "scenes": {"fig2_profile": {"method": "monte_carlo"}, "fig5_distribution": {"method": "monte_carlo"}}}
+
+
+@pytest.fixture(scope="module")
+def stationary_seeds():
+    """As :func:`seeds` for a sweep whose Monte Carlo reads the window only, so that it starts at
+    the exact stationary mean (``initial: auto``): profile rows against the exact profile, and tail
+    rates, over the seeds."""
+    z: dict[str, list[float]] = {}
+    spread: dict[str, list[tuple[float, float]]] = {}
+    for seed in range(SEEDS):
+        spec = copy.deepcopy(STATIONARY_SPEC)
+        spec["seed"] = 2000 + seed
+        plan = plan_sweep(parse_sweep(spec, "coverage.yaml"))
+        assert all(pp.initial == "stationary_mean" for pp in plan.points)
+        for res in analyse(run_in_memory(plan)):
+            assert res.missing is None, (res.name, res.missing)
+            for row in res.rows:
+                if row.deviation is not None and row.flaggable:
+                    z.setdefault(f"{res.name}: {row.quantity}", []).append(row.deviation)
+                elif row.prediction is None and row.key == "tail_rate" and row.error > 0:
+                    spread.setdefault(f"{res.name}: {row.quantity}", []).append((row.value, row.error))
+    return z, spread
+
+
+def test_errors_from_the_stationary_start_have_unit_variance_over_seeds(stationary_seeds):
+    """From the stationary mean the window is reached sooner; its errors stay honest: the profile's
+    b, c, a against the exact profile (chi^2_30 band) and the tail rates by their scatter (chi^2_29)."""
+    z, spread = stationary_seeds
+    kinds = {k.split(": ", 1)[1].split(" (")[0] for k in z}
+    assert {"b", "c", "a"} <= kinds and len(spread) == 3, (sorted(kinds), sorted(spread))
+    bad = {k: round(float(np.sum(np.square(v))), 1) for k, v in z.items()
+           if not LO < float(np.sum(np.square(v))) < HI}
+    bad |= {k: round(_spread_sum(v), 1) for k, v in spread.items() if not LO1 < _spread_sum(v) < HI1}
+    assert not bad, f"outside the chi^2 bands over {SEEDS} seeds: {bad}"
