@@ -99,6 +99,9 @@ def _geometry(arr, ix, lat, pp: PointPlan) -> None:
         arr("window_stride")[ix] = pp.observables.window_stride
         arr("window_start")[ix] = pp.window[0]
         arr("window_stop")[ix] = pp.window[1]
+    if pp.mc_scenes and pp.sampled_window is not None:
+        arr("mc_window_start")[ix] = pp.sampled_window[0]
+        arr("mc_window_stop")[ix] = pp.sampled_window[1]
 
 
 def slots(plan: Plan) -> int:

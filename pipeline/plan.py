@@ -100,6 +100,14 @@ class PointPlan:
     covariance_depth: int = 0  # the covariance march stops at this depth (cost)
     method_costs: tuple = ()  # (scene, exact CPU-s, Monte Carlo CPU-s) of each method: auto decision
     initial: str = "empty"  # the Monte Carlo top layer: see :data:`INITIAL_LAYERS`
+    mc_window: tuple[int, int] | None = None  # the window Monte Carlo samples, if not ``window``
+
+    @property
+    def sampled_window(self) -> tuple[int, int] | None:
+        """The window the Monte Carlo samples (histogram, profile, W in the window): ``window``, the
+        stationary window of the protocol (which fixes the fit ranges and the exact scenes'
+        depths), or with ``initial`` ``stationary_mean`` an earlier one (:func:`window_for`)."""
+        return self.mc_window if self.mc_window is not None else self.window
 
     @property
     def site_updates(self) -> float:
@@ -525,8 +533,12 @@ def plan_sweep(sweep: Sweep) -> Plan:
         needs = set().union(*(SCENES[s].observables for s in mc_scenes))
         any_depths = any(SCENES[s].depth_resolved for s in scenes)
         initial = initial_layer(sweep, point, mc_scenes, needs)
-        window = window_for(sweep, point, initial) if (needs | set().union(*(SCENES[s].observables for s in scenes))) \
+        # the protocol's stationary window (fit ranges, the exact scenes' depths), whatever the
+        # Monte Carlo start; the Monte Carlo samples its own where it starts at the stationary mean
+        window = window_for(sweep, point) if (needs | set().union(*(SCENES[s].observables for s in scenes))) \
             & {"stationary", "profile", "histogram"} else None
+        mc_window = window_for(sweep, point, initial) if window is not None and initial != "empty" else None
+        sampled = mc_window or window
         schedule = set(depth_schedule(sweep, point).tolist()) if any_depths else set()
         if any_depths and window is not None and any(SCENES[s].window_in_schedule for s in scenes):
             a, b = window
@@ -535,7 +547,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
         if "depths" in needs:
             depths |= schedule
         if "stationary" in needs:
-            a, b = window
+            a, b = sampled
             depths |= set(np.unique(np.linspace(a, b - 1, sweep.window.points).round().astype(int)).tolist())
         hist = None
         if "histogram" in needs:
@@ -543,7 +555,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
             scale = 1.0 / point.w0 if per_depth else 1.0 / (point.w0 * point.L**2)
             hist = Histogram(0.0, sweep.histogram.v_max, sweep.histogram.bins, scale, per_depth)
         obs = Observables(depths=tuple(sorted(depths)),
-                          window=window if needs & {"profile", "histogram"} else None,
+                          window=sampled if needs & {"profile", "histogram"} else None,
                           histogram=hist, window_stride=window_stride(sweep, point))
         R = sweep.realisations_for(point.L)
         keep = "profile" in needs and lat.n_sites * lat.n_parity * R <= REALISATION_PROFILE_LIMIT
@@ -558,7 +570,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
                             max(full_schedule + ((window[1] - 1,) if window else ()), default=0))
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth,
-                               method_costs, initial))
+                               method_costs, initial, mc_window))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     _check_dataset_fits(plan)
     _check_exact_fits(plan)

@@ -53,6 +53,8 @@ VARIABLES: dict[str, Var] = {
     "site_updates": Var((), "bead updates spent (L^d x layers x realisations)", ONE),
     "window_start": Var((), "first layer of the stationary window", DEPTH, "t_0"),
     "window_stop": Var((), "layer after the last of the stationary window", DEPTH, "t_1"),
+    "mc_window_start": Var((), "first layer of the window the Monte Carlo sampled: window_start, or earlier where initial_layer is stationary_mean", DEPTH),
+    "mc_window_stop": Var((), "layer after the last of the window the Monte Carlo sampled", DEPTH),
     "window_layers": Var(("parity",), "sampled layers of each parity in the window", ONE),
     "window_stride": Var((), "the window's profile and histogram sample every window_stride-th layer", DEPTH),
     # window profile (sufficient statistics and derived)

@@ -23,14 +23,14 @@ def test_distribution_scene_runs_periodic_points_with_a_histogram_and_no_depths(
     assert {pp.point.boundary for pp in plan.points} == {("periodic",), ("absorbing",)}
     for pp in plan.points:
         assert pp.observables.histogram is not None and pp.observables.depths == ()
-        assert pp.observables.depth_max == pp.window[1] - 1
+        assert pp.observables.depth_max == pp.sampled_window[1] - 1
 
 
 def test_profile_scene_needs_only_the_window():
     plan = plan_sweep(parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}})))
     for pp in plan.points:
         assert pp.observables.depths == () and pp.observables.histogram is None
-        assert pp.observables.window == pp.window
+        assert pp.observables.window == pp.sampled_window
 
 
 def test_zip_varies_axes_together():
@@ -390,7 +390,9 @@ def test_a_window_only_monte_carlo_starts_at_the_stationary_mean_where_walls_giv
         if pp.point.is_absorbing:
             assert pp.initial == "stationary_mean"
             empty = window_for(plan.sweep, pp.point)
-            assert 0.45 * empty[0] < pp.window[0] < 0.6 * empty[0], (pp.window, empty)
+            # the protocol's window (fit ranges, exact depths) stays; the Monte Carlo samples an earlier one
+            assert pp.window == empty and pp.observables.window == pp.sampled_window == pp.mc_window
+            assert 0.45 * empty[0] < pp.mc_window[0] < 0.6 * empty[0], (pp.mc_window, empty)
             assert all(t.initial == "stationary_mean" and t.identity()["initial"] == "stationary_mean"
                        for t in tasks_for(pp, plan.sweep))
         else:
@@ -448,7 +450,7 @@ def test_the_stationary_start_window_is_stationary_by_the_exact_moments(lattice,
     lat = pp.point.build_lattice()
     st = stationary(lat, pp.point.q_dist, 1.0)
     m0 = stationary_mean(lat, 1.0)[0]
-    t0 = pp.window[0]
+    t0 = pp.sampled_window[0]
     early, start = transient(lat, pp.point.q_dist, 1.0, [int(0.85 * t0), t0], initial_mean=m0)
 
     def deviation(m):
@@ -476,7 +478,7 @@ def test_p_of_v_in_the_window_is_the_same_law_from_either_top_layer():
         (pp,) = plan_sweep(s).points
         assert pp.initial == initial
         rows = [compute_task(t).realisation_histogram[:, 1:-1] for t in tasks_for(pp, s)]
-        return pp.window, np.concatenate(rows).astype(float)
+        return pp.sampled_window, np.concatenate(rows).astype(float)
 
     (w_empty, a), (w_mean, b) = counts("empty"), counts("stationary_mean")
     assert w_mean[0] < 0.6 * w_empty[0]

@@ -37,7 +37,7 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
         exact_seconds[t.point] = exact_seconds.get(t.point, 0.0) + t.seconds
     for pp in plan.points:
         p = pp.point
-        w = f"[{pp.window[0]}, {pp.window[1]})" if pp.window else "-"
+        w = f"[{pp.sampled_window[0]}, {pp.sampled_window[1]})" if pp.sampled_window else "-"
         if pp.mc_scenes and pp.initial == "stationary_mean":
             w = "*" + w
         mine = [t for t in tasks if t.point == p]
@@ -48,7 +48,8 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
                      + ",".join(f"{s}{'(exact)' if s in pp.exact_scenes else ''}" for s in pp.scenes))
     if any(pp.mc_scenes and pp.initial == "stationary_mean" for pp in plan.points):
         lines.append("  * Monte Carlo from the exact stationary mean profile (initial: stationary_mean): no transient "
-                     "of the mean; the window starts where the second moments are stationary")
+                     "of the mean; its window starts where the second moments are stationary (the protocol's "
+                     "window, which the fits read, is unchanged)")
     for p, why in plan.skipped:
         lines.append(f"  skip {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label}: {why}")
     decided = [pp for pp in plan.points if pp.method_costs]

@@ -104,10 +104,13 @@ class PointData:
         return "empty"
 
     def window_mask(self, t: np.ndarray) -> np.ndarray:
-        if "window_start" not in self.ds:
-            return np.zeros(t.shape, bool)
-        a, b = float(self.ds.window_start), float(self.ds.window_stop)
-        return (t >= a) & (t < b)
+        """Which Monte Carlo depths ``t`` lie in the window the Monte Carlo sampled
+        (``mc_window_*``; datasets from before it: ``window_*``)."""
+        for a_name, b_name in (("mc_window_start", "mc_window_stop"), ("window_start", "window_stop")):
+            if a_name in self.ds and np.isfinite(self.ds[a_name]):
+                a, b = float(self.ds[a_name]), float(self.ds[b_name])
+                return (t >= a) & (t < b)
+        return np.zeros(t.shape, bool)
 
 
 _SHARED_POINTS: ContextVar[dict | None] = ContextVar("shared_points", default=None)
