@@ -388,17 +388,20 @@ def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     return np.unique(np.concatenate([[0], np.round(t)]).astype(np.int64))
 
 
-def covariance_depth(lat: Lattice, schedule, at_collapse_end: bool = False) -> int:
+def collapse_end(lat: Lattice) -> int:
+    """``ceil(2 L_s^2)``: the deepest layer the collapse of ``Delta W^2(t)`` reads
+    (:data:`COLLAPSE_DEPTH`).  A point whose scenes read ``Delta W^2(t)`` records it (plan_sweep),
+    so that the covariance march stops there, not at the next depth of a log schedule, up to ~25 %
+    deeper (fig.yaml's L = 400 marched 16 % more)."""
+    return int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2))
+
+
+def covariance_depth(lat: Lattice, schedule) -> int:
     """The depth the covariance march stops at: the first recorded depth at or beyond the deepest
-    ``t / L_s^2`` a scene reads from the exact ``Delta W^2(t)`` (:data:`COLLAPSE_DEPTH`, the
+    ``t / L_s^2`` a scene reads from the exact ``Delta W^2(t)`` (:func:`collapse_end`, the
     collapse's range, which must be covered to its end), or the schedule's end if that is sooner.
-    ``at_collapse_end``: that deepest depth itself, ``ceil(2 L_s^2)``, which the planner then
-    records, where no Monte Carlo W(t) shares the point's depths (the next depth of a log schedule
-    lies up to ~25 % deeper: fig.yaml's L = 400 marched 16 % more).  Deeper, ``Delta W^2`` is
-    stationary to the window's tolerance and read from the stationary state."""
-    need = int(math.ceil(COLLAPSE_DEPTH * lat.scale_length**2))
-    if at_collapse_end:
-        return min(need, int(max(schedule, default=0)))
+    Deeper, ``Delta W^2`` is stationary to the window's tolerance and read from the stationary state."""
+    need = collapse_end(lat)
     beyond = [t for t in schedule if t >= need]
     return int(min(beyond)) if beyond else int(max(schedule, default=0))
 
@@ -540,6 +543,12 @@ def plan_sweep(sweep: Sweep) -> Plan:
         mc_window = window_for(sweep, point, initial) if window is not None and initial != "empty" else None
         sampled = mc_window or window
         schedule = set(depth_schedule(sweep, point).tolist()) if any_depths else set()
+        if schedule and point.is_absorbing and any(
+                "covariance" in (SCENES[s].exact or frozenset()) | SCENES[s].references for s in scenes):
+            # Delta W^2(t) is read to the collapse's end: a depth of every method's record
+            end = collapse_end(lat)
+            if end <= max(schedule):
+                schedule.add(end)
         if any_depths and window is not None and any(SCENES[s].window_in_schedule for s in scenes):
             a, b = window
             schedule |= set(np.unique(np.linspace(a, b - 1, sweep.window.points).round().astype(int)).tolist())
@@ -564,8 +573,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
         if "covariance" in exact_needs:
             # with no Monte Carlo W(t) on the point's depths, the march stops at the collapse's end,
             # a depth recorded for it (a Monte Carlo W(t) would have no value there)
-            cov_depth = covariance_depth(lat, full_schedule, at_collapse_end="depths" not in needs)
-            full_schedule = tuple(sorted(set(full_schedule) | {cov_depth}))
+            cov_depth = covariance_depth(lat, full_schedule)
         _check_weight_range(sweep, point, lat, obs.depth_max if mc_scenes else None,
                             max(full_schedule + ((window[1] - 1,) if window else ()), default=0))
         plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,

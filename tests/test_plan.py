@@ -241,8 +241,8 @@ def test_the_box_beyond_the_dense_limit_is_exact_where_no_covariance_march_is_ne
 def test_the_covariance_march_covers_the_collapse_range_and_stops_soon_after():
     """fig4's exact Delta W^2(t) must reach t = 2 L_s^2 (the collapse reads [0.05, 2]): the march
     stops at the first recorded depth at or beyond it, or at the schedule's end if that is sooner;
-    where no Monte Carlo W(t) shares the depths, at that depth itself, which the plan records (not
-    at the next depth of the log schedule, up to 25 % deeper)."""
+    the plan records that depth itself wherever a scene reads Delta W^2(t) (not the next depth of
+    the log schedule, up to 25 % deeper), for every method, so that every fit sees the same depths."""
     from pipeline.model import make_lattice
     from pipeline.plan import COLLAPSE_DEPTH, covariance_depth
 
@@ -251,20 +251,20 @@ def test_the_covariance_march_covers_the_collapse_range_and_stops_soon_after():
     schedule = [0, 10, 1000, 4000, 5200, 6000, 19000]
     assert covariance_depth(lat, schedule) == 5200 and 5200 >= need > 4000
     assert covariance_depth(lat, [0, 10, 1000]) == 1000
-    assert covariance_depth(lat, schedule, at_collapse_end=True) == 5101 and 5101 - 1 < need <= 5101
-    assert covariance_depth(lat, [0, 10, 1000], at_collapse_end=True) == 1000
+    # the plan records the collapse's end itself, for the exact march and the Monte Carlo alike
+    for scenes in ({"fig4_fluctuations": {"method": "exact"}},
+                   {"fig4_fluctuations": {"method": "exact"}, "fig1_mean_weight": {"method": "monte_carlo"}},
+                   {"fig4_fluctuations": {"method": "monte_carlo"}}):
+        plan = plan_sweep(parse_sweep(with_(axes__L=[50], axes__boundary=["absorbing"], scenes=scenes)))
+        (pp,) = plan.points
+        assert 5101 - 1 < need <= 5101 and pp.covariance_depth == 5101 and 5101 in pp.schedule, scenes
+        assert all(5101 in t.depths and t.covariance_depth == 5101 for t in plan.exact_tasks)
+        if pp.observables.depths:
+            assert set(pp.schedule) == set(pp.observables.depths)
+    # no scene reads Delta W^2(t): no such depth
     plan = plan_sweep(parse_sweep(with_(axes__L=[50], axes__boundary=["absorbing"],
-                                        scenes={"fig4_fluctuations": {"method": "exact"}})))
-    (pp,) = plan.points
-    assert pp.covariance_depth == 5101 and 5101 in pp.schedule
-    assert 5101 in plan.exact_tasks[0].depths and plan.exact_tasks[0].covariance_depth == 5101
-    # a Monte Carlo W(t) on the same depths (fig1 by Monte Carlo): the next recorded depth
-    mixed = plan_sweep(parse_sweep(with_(axes__L=[50], axes__boundary=["absorbing"],
-                                         scenes={"fig4_fluctuations": {"method": "exact"},
-                                                 "fig1_mean_weight": {"method": "monte_carlo"}})))
-    (pp,) = mixed.points
-    assert pp.covariance_depth > 5101 and pp.covariance_depth in pp.observables.depths
-    assert set(pp.schedule) == set(pp.observables.depths)
+                                        scenes={"fig1_mean_weight": {"method": "exact"}})))
+    assert 5101 not in plan.points[0].schedule
 
 
 def test_a_dataset_too_large_for_the_machine_is_refused_before_any_work(monkeypatch):
