@@ -39,17 +39,19 @@ LO, HI = stats.chi2.ppf([0.0005, 0.9995], SEEDS)
 LO1, HI1 = stats.chi2.ppf([0.0005, 0.9995], SEEDS - 1)
 
 
-@pytest.fixture(scope="module")
-def seeds():
-    """``(z, spread)``: per quantity with an exact value, the deviations over the seeds; per one
-    without (prediction ``None``), its ``(value, error)`` over the seeds."""
+def _over_seeds(base: dict, first_seed: int, check_plan=None):
+    """``(z, spread)`` over :data:`SEEDS` runs of ``base``: per quantity with an exact value, the
+    deviations; per one without (prediction ``None``), its ``(value, error)``.  ``check_plan(plan)``
+    is asserted for each run's plan."""
     z: dict[str, list[float]] = {}
     spread: dict[str, list[tuple[float, float]]] = {}
     for seed in range(SEEDS):
-        spec = copy.deepcopy(SPEC)
-        spec["seed"] = 1000 + seed
-        ds = run_in_memory(plan_sweep(parse_sweep(spec, "coverage.yaml")))
-        for res in analyse(ds):
+        spec = copy.deepcopy(base)
+        spec["seed"] = first_seed + seed
+        plan = plan_sweep(parse_sweep(spec, "coverage.yaml"))
+        if check_plan is not None:
+            assert check_plan(plan)
+        for res in analyse(run_in_memory(plan)):
             assert res.missing is None, (res.name, res.missing)
             for row in res.rows:
                 if row.deviation is not None and row.flaggable:
@@ -57,6 +59,12 @@ def seeds():
                 elif row.prediction is None and row.key == "tail_rate" and row.error > 0:
                     spread.setdefault(f"{res.name}: {row.quantity}", []).append((row.value, row.error))
     return z, spread
+
+
+@pytest.fixture(scope="module")
+def seeds():
+    """:data:`SPEC` over the seeds (:func:`_over_seeds`)."""
+    return _over_seeds(SPEC, 1000)
 
 
 @pytest.fixture(scope="module")
@@ -118,21 +126,8 @@ def stationary_seeds():
     """As :func:`seeds` for a sweep whose Monte Carlo reads the window only, so that it starts at
     the exact stationary mean (``initial: auto``): profile rows against the exact profile, and tail
     rates, over the seeds."""
-    z: dict[str, list[float]] = {}
-    spread: dict[str, list[tuple[float, float]]] = {}
-    for seed in range(SEEDS):
-        spec = copy.deepcopy(STATIONARY_SPEC)
-        spec["seed"] = 2000 + seed
-        plan = plan_sweep(parse_sweep(spec, "coverage.yaml"))
-        assert all(pp.initial == "stationary_mean" for pp in plan.points)
-        for res in analyse(run_in_memory(plan)):
-            assert res.missing is None, (res.name, res.missing)
-            for row in res.rows:
-                if row.deviation is not None and row.flaggable:
-                    z.setdefault(f"{res.name}: {row.quantity}", []).append(row.deviation)
-                elif row.prediction is None and row.key == "tail_rate" and row.error > 0:
-                    spread.setdefault(f"{res.name}: {row.quantity}", []).append((row.value, row.error))
-    return z, spread
+    return _over_seeds(STATIONARY_SPEC, 2000,
+                       lambda plan: all(pp.initial == "stationary_mean" for pp in plan.points))
 
 
 def test_errors_from_the_stationary_start_have_unit_variance_over_seeds(stationary_seeds):
