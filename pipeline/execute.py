@@ -35,10 +35,10 @@ def compute_task(task: Task) -> Statistics:
     return simulate(lat, pt.q_dist, pt.w0, task.observables,
                     range(task.start, task.stop), seed=task.seed, key=key,
                     dtype=np.dtype(task.precision), keep_realisation_profiles=task.keep_realisation_profiles,
-                    initial_weights=initial_layer(lat, pt.w0, task.initial))
+                    initial_weights=top_layer(lat, pt.w0, task.initial))
 
 
-def initial_layer(lattice, w0: float, initial: str):
+def top_layer(lattice, w0: float, initial: str):
     """The top layer of every realisation for the task's ``initial`` (``plan.INITIAL_LAYERS``):
     ``None`` for ``empty`` (the kernel's ``w0`` on every bead), else ``f(realisations)`` giving
     the exact stationary mean profile (parity 0) on every realisation."""

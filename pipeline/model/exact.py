@@ -135,6 +135,19 @@ def mean_maps(lattice: Lattice) -> list[sparse.csr_matrix]:
     return out
 
 
+def period_map(A: list, n0: int, w0: float):
+    """``(B, c)``: the means over one period of the layer parities, ``m(t + P) = c + B m(t)``
+    (``B = A_{P-1} .. A_0`` sparse, ``c`` the grain weight carried down the period)."""
+    from scipy import sparse
+
+    B = sparse.identity(n0, format="csr")
+    c = np.zeros(n0)
+    for a in A:
+        B = a @ B
+        c = w0 + a @ c
+    return B, c
+
+
 def shift_offsets(lattice: Lattice) -> np.ndarray | None:
     """``offsets[p, s]`` (``P x N``) if, at every parity ``p``, bead ``k`` of the layer below rests
     on exactly the beads ``k + offsets[p, s]`` that lie in the layer, all layers having one width
@@ -387,7 +400,6 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     absorbed per layer of that parity.  ``structure=False`` takes the general solve even where
     the box's product eigenbasis or the disk's symmetries apply (benchmarks compare with it).
     """
-    from scipy import sparse
 
     if not lattice.absorbing:
         raise ValueError("no stationary state with periodic boundaries (W grows as w0 (t + 1))")
@@ -403,11 +415,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     A = layers.A
     n0 = layers.n[0]
     # period map of the means: m -> w0 (1 + A_{P-1} 1 ...) + B m
-    B = sparse.identity(n0, format="csr")
-    c = np.zeros(n0)
-    for p in range(P):
-        B = A[p] @ B
-        c = w0 + A[p] @ c
+    B, c = period_map(A, n0, w0)
     m0 = np.linalg.solve(np.eye(n0) - B.toarray(), c)
     means = [m0]
     for p in range(P - 1):
@@ -714,7 +722,6 @@ def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -
     so a depth costs one product with ``V diag(lambda^k) V^T`` instead of ``t`` layers.  Periodic
     lattices and layers of more than ``max_dense`` beads go through the layer march instead.
     """
-    from scipy import sparse
 
     depths = sorted(set(int(t) for t in depths))
     n0 = int(lattice.n_active[0])
@@ -722,11 +729,7 @@ def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -
         return mean_transient(lattice, w0, depths)
     A = mean_maps(lattice)
     P = lattice.n_parity
-    B = sparse.identity(n0, format="csr")
-    c = np.zeros(n0)
-    for p in range(P):
-        B = A[p] @ B
-        c = w0 + A[p] @ c
+    B, c = period_map(A, n0, w0)
     Bd = B.toarray()
     lam, V = np.linalg.eigh(0.5 * (Bd + Bd.T))
     m_s = V @ ((V.T @ c) / (1.0 - lam))
@@ -757,11 +760,7 @@ def stationary_mean(lattice: Lattice, w0: float) -> list[np.ndarray]:
         raise ValueError("no stationary mean with periodic boundaries (W grows as w0 (t + 1))")
     A = mean_maps(lattice)
     n0 = int(lattice.n_active[0])
-    B = sparse.identity(n0, format="csr")
-    c = np.zeros(n0)
-    for p in range(lattice.n_parity):
-        B = A[p] @ B
-        c = w0 + A[p] @ c
+    B, c = period_map(A, n0, w0)
     m = [np.asarray(spla.spsolve((sparse.identity(n0, format="csc") - B).tocsc(), c), dtype=float)]
     for p in range(lattice.n_parity - 1):
         m.append(w0 + A[p] @ m[-1])
@@ -813,16 +812,13 @@ def stationary_start_depth(lattice: Lattice, q_dist: QDist, tolerance: float, ho
 def slowest_mode_depth(lattice: Lattice) -> float:
     """``tau_1``: layers per e-fold of the slowest mode of the mean with absorbing walls, exact
     for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``)."""
-    from scipy import sparse
     from scipy.sparse import linalg as spla
 
     if not lattice.absorbing:
         return math.inf
     A = mean_maps(lattice)
     n0 = int(lattice.n_active[0])
-    B = sparse.identity(n0, format="csr")
-    for p in range(lattice.n_parity):
-        B = A[p] @ B
+    B, _ = period_map(A, n0, 0.0)
     if n0 <= 2500:
         lam = float(np.max(np.linalg.eigvalsh(B.toarray())))
     else:

@@ -359,16 +359,16 @@ def test_monte_carlo_from_the_stationary_mean_agrees_with_the_exact_moments_of_t
     """The Monte Carlo top layer set to the exact stationary mean (what ``initial:
     stationary_mean`` runs): its mean profile stays the stationary one at every depth and its
     Delta W^2 follows the exact march from that start, z-scores below 4.5 (max over n sites) and 4."""
-    from pipeline.execute import initial_layer
+    from pipeline.execute import top_layer
 
     lat = make_lattice(name, L, "absorbing")
-    m0 = initial_layer(lat, 1.0, "stationary_mean")(range(1))[0, : int(lat.n_active[0])]
+    m0 = top_layer(lat, 1.0, "stationary_mean")(range(1))[0, : int(lat.n_active[0])]
     depths = [2, L * L // 4, L * L]
     ex = transient(lat, q, 1.0, depths, initial_mean=m0)
     st_ = stationary(lat, q, 1.0)
     R = 4096
     st = simulate(lat, q, 1.0, Observables(depths=depths, profile_depths=depths), range(R), seed=5,
-                  initial_weights=initial_layer(lat, 1.0, "stationary_mean"))
+                  initial_weights=top_layer(lat, 1.0, "stationary_mean"))
     for k, e in enumerate(ex):
         n = e.mean.size
         np.testing.assert_allclose(e.mean, st_[depths[k] % lat.n_parity].mean, rtol=1e-10)
