@@ -171,11 +171,12 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         exact_todo = []
         for et in exact_tasks:
             path = exact_dir / et.filename
+            if not path.is_file():  # to compute (reading would import xarray, ~0.2 s, for nothing)
+                exact_todo.append(et)
+                continue
             try:
-                if not path.is_file():  # not there: to compute (reading would import xarray, ~0.2 s, for nothing)
-                    raise FileNotFoundError(path)
                 read_exact(path, et.hash)
-            except (TaskFileInvalid, FileNotFoundError, OSError):
+            except (TaskFileInvalid, OSError):
                 exact_todo.append(et)
         if exact_tasks:
             served = sorted({s for pp in plan.points for s in pp.exact_scenes})

@@ -132,14 +132,15 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
                if f.extra["error_method"] == "bootstrap" else
                "per-site errors treated as independent: a lower bound (neighbouring sites are correlated), "
                "so these rows are not flagged")
-        r.notes.append(f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
-                       f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
-                       f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
-                       f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}."
-                       + (" Monte Carlo from the exact stationary mean profile at L = "
-                          + ", ".join(str(p.L) for p in started) + " (the window reached in about half the depth)."
-                          if (started := [p for p in fam if p.initial == "stationary_mean" and p.has("profile")
-                                          and p.method("fig2_profile") != "exact"]) else ""))
+        note = (f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
+                f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
+                f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
+                f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}.")
+        started = [str(p.L) for p, part in zip(fam, parts) if not part[5] and p.initial == "stationary_mean"]
+        if started:
+            note += (f" Monte Carlo from the exact stationary mean profile at L = {', '.join(started)} "
+                     f"(the window reached in about half the depth).")
+        r.notes.append(note)
         xl = "r / R_eff" if lat == "disk" else "x / L_w  (L_w = wall separation)"
         r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
