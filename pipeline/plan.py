@@ -282,7 +282,7 @@ def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int,
     """
     w = sweep.window
     if w.start == "auto" and initial == "stationary_mean":
-        lat = make_lattice(point.lattice, point.L, point.boundary)
+        lat = point.build_lattice()  # q-model only: initial_layer gives continuum points the empty start
         x = stationary_start(point.lattice, point.L, point.boundary, point.q_dist, w.transient_tolerance)
         if x is None:
             raise PlanError(f"initial: stationary_mean: for {point.lattice} q_dist {point.q_dist.label} the "
