@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -297,6 +298,67 @@ char arrays, ``seed`` an integer); the task files have their own (``plan.SCHEMA_
 REQUIRED = ("n_realisations", "scene_method")  # what every sweep dataset has, whatever its scenes
 
 
+_SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+"""A sweep name as the spec accepts it: it names folders (``data/<name>``, ``reports/<name>``)."""
+
+
+def check_sweep_dataset(ds, what: str, *, whole: bool = True) -> None:
+    """Refuse (:class:`~pipeline.inputs.InputError`, one line naming ``what``) anything that is
+    not a dataset of this pipeline's schema: not an :class:`xarray.Dataset`, missing the point
+    dimensions or the variables every sweep has, another schema version (or none that reads as
+    one), a sweep name that is not a plain name (it names the report's folder), or an
+    ``accuracy`` record that is not the JSON a sweep writes.  A :func:`combine`d dataset (a
+    ``sweep`` dimension) carries no single name.  ``whole=False``: any dataset of this
+    pipeline's layout, :func:`open_tasks`' per-realisation data too (the point dimensions and
+    ``n_realisations``; a schema version, where it has one, this one's)."""
+    import xarray as xr
+
+    if not isinstance(ds, xr.Dataset):
+        raise InputError(f"{what}: an xarray.Dataset of a sweep, got {type(ds).__name__}")
+    if not whole:
+        missing = [d for d in POINT_DIMS if d not in ds.dims] + [v for v in ("n_realisations",) if v not in ds]
+        if missing:
+            raise InputError(f"{what}: not a q-model sweep dataset (missing {', '.join(missing)})")
+        if "schema_version" not in ds.attrs:
+            return
+    combined = "sweep" in ds.dims
+    missing = [a for a in (("schema_version",) if combined or not whole else ("sweep_name", "schema_version"))
+               if a not in ds.attrs]
+    missing += [v for v in REQUIRED if v not in ds.variables and whole]
+    missing += [d for d in POINT_DIMS if d not in ds.dims]
+    if missing:
+        raise InputError(f"{what}: not a q-model sweep dataset (missing {', '.join(missing)})")
+    version = ds.attrs["schema_version"]
+    try:
+        number = int(np.asarray(version).ravel()[0])
+    except (TypeError, ValueError, IndexError, OverflowError):
+        number = None
+    if number != DATASET_SCHEMA:
+        raise InputError(f"{what}: written with dataset schema {_shown(version)}, this version reads schema "
+                         f"{DATASET_SCHEMA}; rerun the sweep to rebuild it (its task files are reused)")
+    if not combined and "sweep_name" in ds.attrs and not _SAFE_NAME.fullmatch(str(ds.attrs["sweep_name"])):
+        raise InputError(f"{what}: sweep_name {_shown(ds.attrs['sweep_name'])} is not a plain name (letters, "
+                         f"digits, '_', '.', '-', as a sweep file's name): it would name the report's folder")
+    if "accuracy" in ds.attrs:
+        try:
+            acc = json.loads(str(ds.attrs["accuracy"]))
+            ok = isinstance(acc, dict) and {"status", "targets", "rounds"} <= set(acc)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise InputError(f"{what}: its accuracy attribute {_shown(ds.attrs['accuracy'])} is not the record an "
+                             f"accuracy-driven sweep writes (JSON with status, targets, rounds)")
+
+
+def _shown(value, limit: int = 60) -> str:
+    """``repr`` of a value read from a file, shortened, with control characters escaped (a
+    crafted attribute must not drive the terminal)."""
+    from .errors import printable
+
+    text = printable(repr(value if not isinstance(value, np.ndarray) else value.tolist()))
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
     """Open, check and load a sweep's ``dataset.nc``.
 
@@ -317,15 +379,7 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
     except Exception as e:  # noqa: BLE001 - any failure to open is the same answer to the user
         raise InputError(f"{path}: not a readable netCDF dataset ({type(e).__name__}: {e})") from None
     with ds:
-        missing = [a for a in ("sweep_name", "schema_version") if a not in ds.attrs]
-        missing += [v for v in REQUIRED if v not in ds.variables]
-        missing += [d for d in POINT_DIMS if d not in ds.dims]
-        if missing:
-            raise InputError(f"{path}: not a q-model sweep dataset (missing {', '.join(missing)})")
-        version = ds.attrs["schema_version"]
-        if int(np.asarray(version).ravel()[0]) != DATASET_SCHEMA:
-            raise InputError(f"{path}: written with dataset schema {version}, this version reads schema "
-                             f"{DATASET_SCHEMA}; rerun the sweep to rebuild it (its task files are reused)")
+        check_sweep_dataset(ds, str(path))
         if expected_sweep_hash is not None and ds.attrs.get("sweep_hash") != expected_sweep_hash:
             raise InputError(f"{path}: made from another version of sweep {ds.attrs['sweep_name']!r} "
                              f"(sweep hash {ds.attrs.get('sweep_hash')!r}, the sweep file's is "
@@ -338,7 +392,7 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
 
 
 def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boundary: str | None = None,
-          q_dist: str | None = None, w0: float | None = None) -> xr.Dataset:
+          q_dist: str | None = None, w0: float | None = None, sweep: str | None = None) -> xr.Dataset:
     """A tidy view of one parameter point of a sweep dataset.
 
     Parameters left out may be omitted where the sweep has a single value.  The view has ``depth``
@@ -347,8 +401,14 @@ def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boun
     spread of real runs), and for d = 1 the two parities' beads as one profile along ``bead``,
     sorted by ``position`` (``p.profile.plot(x="scaled_position")``).  Depth-resolved variables
     that were not computed at this point (periodic walls: W(t) = w0 (t + 1) exactly, so nothing
-    is simulated there but P(v)) are left out, and ``attrs["not_computed"]`` says why.
+    is simulated there but P(v)) are left out, and ``attrs["not_computed"]`` says why.  Of a
+    :func:`combine`d dataset, ``sweep`` names the sweep (needed where it combines several).
     """
+    check_sweep_dataset(ds, "point", whole=False)
+    if "sweep" in ds.dims:
+        ds = _one_sweep(ds, sweep)
+    elif sweep is not None and str(sweep) != str(ds.attrs.get("sweep_name")):
+        raise InputError(f"sweep = {sweep!r}: this is the dataset of sweep {ds.attrs.get('sweep_name')!r}")
     given = {"lattice": lattice, "L": L, "boundary": boundary, "q_dist": q_dist, "w0": w0}
     sel = {}
     for dim in POINT_DIMS:
@@ -381,6 +441,12 @@ def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boun
     R = int(p["n_realisations"].values)
     if "realisation" in p.dims:
         p = p.isel(realisation=slice(0, R))
+    if "position" in p.coords and {"site", "axis"} <= set(p["position"].dims):
+        # the bead slots and axes this point has (the sweep's, or a combination's, are padded to the largest)
+        known = np.isfinite(p["position"].values)
+        p = p.isel(axis=np.flatnonzero(known.any(axis=(0, 1))))
+        sites = np.flatnonzero(known.any(axis=(0, 2)))
+        p = p.isel(site=np.arange(sites.max() + 1) if sites.size else sites)
     if p.sizes.get("axis", 0) == 1:
         p = p.isel(axis=0, drop=True)
     if "position" in p.coords and p["position"].ndim == 2:  # d = 1: both parities, one profile
@@ -397,25 +463,116 @@ def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boun
 
 def combine(datasets) -> xr.Dataset:
     """Several sweeps' datasets as one, along a new ``sweep`` dimension (an outer join on the
-    parameter axes and on every index: points, depths and sizes a sweep lacks are NaN there).
-    Each sweep's provenance is kept as variables over ``sweep`` (``sweep_yaml``, ``sweep_hash``,
-    ``history``, ``git_commit``, ``seed``)."""
+    parameter axes and on every index: points, depths and sizes a sweep lacks are NaN there, 0
+    for counts, ``""`` for text).  Every coordinate that is not an index (a point's ``depth``,
+    bead ``position``, ...) gains the ``sweep`` dimension, and so do the histogram's bin edges
+    (``v_edge`` becomes a slot index, the edges ``v_edge_value``), since two sweeps may bin v
+    differently.  Each sweep's provenance is kept as variables over ``sweep`` (``sweep_yaml``,
+    ``sweep_hash``, ``sweep_history``, ``sweep_git_commit``, ``sweep_code_hash``, ``sweep_seed``,
+    ``sweep_precision``).  ``point(combined, sweep=NAME, ...)`` gives one sweep's point back."""
     import xarray as xr
 
     datasets = list(datasets)
     if not datasets:
         raise InputError("combine: no dataset given")
+    for i, d in enumerate(datasets):
+        check_sweep_dataset(d, f"combine: dataset {i}", whole=False)
+        if "sweep" in d.dims:
+            raise InputError(f"combine: dataset {i} is already a combination (dimension sweep); "
+                             f"combine the sweeps' own datasets")
     names = [str(d.attrs.get("sweep_name", f"sweep{i}")) for i, d in enumerate(datasets)]
     if len(set(names)) != len(names):
         names = [f"{n}#{i}" for i, n in enumerate(names)]
-    keys = ("sweep_yaml", "sweep_hash", "history", "git_commit", "seed", "precision")
-    prov = {f"sweep_{k}" if not k.startswith("sweep_") else k:
-            ("sweep", [str(d.attrs.get(k, "")) for d in datasets]) for k in keys}
-    out = xr.concat([d.drop_attrs() for d in datasets], dim="sweep", join="outer", combine_attrs="drop",
-                    data_vars="all", coords="different", compat="equals", fill_value=np.nan)
-    out = out.assign_coords(sweep=names).assign(prov)
-    out.attrs = {"title": "combined q-model sweeps: " + ", ".join(names), "schema_version": DATASET_SCHEMA}
+    prov = {_PROVENANCE[k]: ("sweep", [str(d.attrs.get(k, "")) for d in datasets]) for k in _PROVENANCE}
+    prepared = [_slotted_edges(d.drop_attrs()) for d in datasets]
+    fill: dict = {}
+    for d in prepared:
+        for name, v in d.variables.items():
+            if name not in d.indexes:
+                fill.setdefault(name, 0 if v.dtype.kind in "iub" else "" if v.dtype.kind in "OUS" else np.nan)
+    aligned = _with_every_variable(xr.align(*prepared, join="outer", fill_value=fill), fill)
+    out = xr.concat(aligned, dim="sweep", data_vars="all", coords="all", compat="equals", join="outer",
+                    combine_attrs="drop", fill_value=fill)
+    out = out.assign_coords(sweep=("sweep", names, {"long_name": "the sweep each slice comes from"})).assign(prov)
+    out.attrs = {"title": "combined q-model sweeps: " + ", ".join(names), "schema_version": DATASET_SCHEMA,
+                 "combined_sweeps": ",".join(names)}
     return out
+
+
+def _with_every_variable(datasets, fill: dict) -> list:
+    """Each dataset with every variable any of them has (a sweep without a histogram gains
+    ``v``, ``pdf``, ... as fill values, and the index of a dimension it lacks), so that they
+    concatenate whatever scenes each sweep ran."""
+    import xarray as xr
+
+    index: dict = {}
+    template: dict = {}
+    for d in datasets:
+        for name in d.indexes:
+            index.setdefault(name, d[name].variable)
+        for name, v in d.variables.items():
+            if name not in d.indexes:
+                template.setdefault(name, (v, name in d.coords))
+    out = []
+    for d in datasets:
+        extra_coords, extra_vars = {}, {}
+        for name, (v, is_coord) in template.items():
+            if name in d.variables:
+                continue
+            for dim in v.dims:
+                if dim not in d.dims and dim not in extra_coords and dim in index:
+                    extra_coords[dim] = index[dim]
+            shape = tuple(d.sizes[dim] if dim in d.dims else index[dim].size if dim in index else v.sizes[dim]
+                          for dim in v.dims)
+            value = fill[name]
+            dtype = v.dtype if v.dtype.kind not in "OUS" else object
+            var = xr.Variable(v.dims, np.full(shape, value, dtype=dtype), attrs=v.attrs)
+            (extra_coords if is_coord else extra_vars)[name] = var
+        if extra_coords or extra_vars:
+            d = d.assign_coords(extra_coords).assign(extra_vars)
+        out.append(d)
+    return out
+
+
+_PROVENANCE = {k: k if k.startswith("sweep_") else f"sweep_{k}" for k in (
+    "sweep_name", "sweep_yaml", "sweep_hash", "sweep_scenes", "history", "git_commit", "code_hash", "seed",
+    "precision", "schema_version")}
+"""A sweep's global attributes that :func:`combine` keeps as variables over ``sweep``."""
+
+
+def _slotted_edges(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with the histogram's edges moved off the ``v_edge`` index (to ``v_edge_value``)
+    onto integer slots, so that sweeps binned differently line up slot by slot."""
+    if "v_edge" not in ds.indexes:
+        return ds
+    edges = ds["v_edge"]
+    return ds.drop_vars("v_edge").assign_coords(
+        v_edge=("v_edge", np.arange(edges.size), {"long_name": "slot of a bin edge (the edge: v_edge_value)"}),
+        v_edge_value=("v_edge", edges.values, edges.attrs))
+
+
+def _one_sweep(ds: xr.Dataset, sweep: str | None) -> xr.Dataset:
+    """One sweep's slice of a :func:`combine`d dataset, with its own bins and edges."""
+    names = [str(x) for x in ds["sweep"].values]
+    if sweep is None:
+        if len(names) > 1:
+            raise InputError(f"sweep: this dataset combines {len(names)} sweeps; give one of {names}")
+        sweep = names[0]
+    if sweep not in names:
+        raise InputError(f"sweep = {sweep!r} is not in this dataset (it has {names})")
+    p = ds.sel(sweep=sweep)
+    p.attrs = {k: str(p[v].values) for k, v in _PROVENANCE.items() if v in p and str(p[v].values)}
+    if p.attrs.get("schema_version", "").isdigit():
+        p.attrs["schema_version"] = int(p.attrs["schema_version"])
+    p = p.drop_vars([v for v in _PROVENANCE.values() if v in p])
+    if "scene" in p.dims and "sweep_scenes" in p.attrs:  # the scenes of this sweep, in its order
+        p = p.sel(scene=[x for x in p.attrs["sweep_scenes"].split(",") if x in p.scene.values])
+    if "v_edge_value" in p.coords:
+        edges = p["v_edge_value"]
+        ok = np.flatnonzero(np.isfinite(edges.values))
+        p = p.isel(v_edge=ok, v_bin=ok[:-1] if ok.size else ok) if "v_bin" in p.dims else p.isel(v_edge=ok)
+        p = p.drop_vars(["v_edge", "v_edge_value"]).assign_coords(v_edge=("v_edge", edges.values[ok], edges.attrs))
+    return p
 
 
 def content_digest(ds: xr.Dataset) -> str:
@@ -454,7 +611,7 @@ def _task_files(folder: Path) -> list[Path]:
     return sorted(tasks.glob("task-*.nc"))
 
 
-def open_tasks(folder, spec=None) -> xr.Dataset:
+def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
     """Every realisation stored in a sweep's task files, as one dataset (works on an unfinished
     sweep too: whatever blocks are on disk).
 
@@ -464,8 +621,13 @@ def open_tasks(folder, spec=None) -> xr.Dataset:
         ``data/<sweep>`` or its ``tasks/`` folder.
     spec : path, mapping or :class:`~pipeline.spec.Sweep`, optional
         Read only this sweep's task files (others in the folder, from earlier versions of the
-        sweep, are ignored).  Without it every task file is read, and a point whose files come
-        from more than one version (other depths, seed, window...) is refused, naming it.
+        sweep, are ignored).  Without it, the files of the version last run in the folder
+        (its ``tasks/current.json``, written by every sweep), or where there is none every
+        task file, a point whose files come from more than one version (other depths, seed,
+        window...) being refused, naming it.
+    every_version : bool
+        Read every task file in the folder, whatever version of the sweep wrote it (as above:
+        a point with files of several versions is refused).
 
     Returns
     -------
@@ -489,6 +651,12 @@ def open_tasks(folder, spec=None) -> xr.Dataset:
 
         wanted = {t.filename for t in plan_sweep(resolve_sweep(spec)[0]).tasks}
         files = [f for f in files if f.name in wanted]
+    elif not every_version and files:
+        from .store import read_manifest
+
+        current = read_manifest(files[0].parent)
+        if current is not None:
+            files = [f for f in files if f.name in current]
     if not files:
         raise InputError(f"open_tasks: no task files of {'that sweep ' if spec is not None else ''}in {folder}")
     series: dict[tuple, list] = {}  # point labels -> [(identity without realisations, stats)]

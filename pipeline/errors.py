@@ -109,3 +109,11 @@ def install_terminate_handler() -> None:
     """Turn SIGTERM into :class:`Terminated` in the main thread, so that a terminated command
     unwinds (closing its workers, removing temporary files) instead of dying mid-write."""
     signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+def printable(text: str) -> str:
+    """``text`` with every control character (ANSI escape sequences among them) but newline
+    and tab written as a ``\\xNN`` escape: text read from a file (a dataset's history, an
+    attribute) is shown on a terminal, never obeyed by it."""
+    return "".join(c if c in "\n\t" or (c.isprintable() or c == " ") else c.encode("unicode_escape").decode("ascii")
+                   for c in str(text))

@@ -72,6 +72,9 @@ def writable_file(path: str | Path, option: str) -> Path:
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{option} {path}: is a directory; give a file name")
+    if path.exists() and not path.is_file():
+        # a FIFO, socket or device would be replaced by a regular file (as root even /dev/null)
+        raise InputError(f"{option} {path}: not a regular file (a FIFO, socket or device); give a file name")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"{option} {path}: folder {parent} does not exist")

@@ -275,7 +275,8 @@ def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int,
     """The stationary window ``[start, stop)`` in layers.
 
     ``start: auto`` puts it where the slowest mode of the mean (relaxation depth ``tau`` of the
-    absorbing lattice of the same size) has decayed below ``transient_tolerance``:
+    point's own lattice and walls; periodic points: of the same lattice walled on every axis) has
+    decayed below ``transient_tolerance``:
     ``start = tau ln(1 / tolerance)`` (the slowest mode carries at most all of the deficit).
     A run started at the stationary mean (``initial``, :func:`stationary_start`) has no transient
     of the mean; its window starts where its second moments are within the tolerance.
@@ -290,8 +291,11 @@ def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int,
                             f"layer; use initial: empty (or auto), or give window.start")
         start = x * lat.relaxation_depth
     elif w.start == "auto":
-        lat = make_lattice(point.lattice, point.L, "absorbing")
-        tau = lat.relaxation_depth
+        # the point's own walls: a channel (walls on one axis) relaxes half as fast as the silo
+        # walled on every axis.  Periodic points, which never become stationary, keep the silo's
+        # depth as their convention for where P(v) is sampled.
+        lat = point.build_lattice() if point.is_absorbing else make_lattice(point.lattice, point.L, "absorbing")
+        tau = _relaxation_depth(lat)
         if point.continuum and point.q_dist.gamma is not None:  # rates scale with Gamma/lambda
             tau *= lat.gamma * point.q_dist.lam / point.q_dist.gamma
         elif point.continuum:
@@ -302,6 +306,24 @@ def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int,
     length = _layers(w.length, w.unit, point.L)
     a = int(math.ceil(start))
     return a, a + max(1, int(round(length)))
+
+
+@lru_cache(maxsize=256)
+def _exact_relaxation_depth(lattice: str, L: int, boundary: tuple[str, ...]) -> float:
+    from .model.exact import slowest_mode_depth
+
+    return slowest_mode_depth(make_lattice(lattice, L, boundary))
+
+
+def _relaxation_depth(lat) -> float:
+    """Layers per e-fold of the slowest mode of the mean, as the auto window reads it: the
+    continuum's ``1 / (Gamma k_1^2)`` (within 1.5 % of the exact rate, or longer, for chain,
+    chain3, box and hcp), but exact for the disk, whose stair-step wall the continuum radius
+    misses by 1-9 % (R = 64 ... 4): at R = 5 the window started with 1.2e-3 of the transient
+    left against the tolerance 1e-3 (``slowest_mode_depth``: 0.01-1 s to R = 64, cached)."""
+    if lat.name == "disk":
+        return _exact_relaxation_depth(lat.name, lat.L, tuple(lat.boundary))
+    return lat.relaxation_depth
 
 
 INITIAL_LAYERS = ("auto", "empty", "stationary_mean")

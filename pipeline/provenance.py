@@ -72,6 +72,8 @@ def attrs(title: str, command: str) -> dict[str, str]:
         "source": f"qmodel-pipeline {__version__}",
         "history": f"{now_iso()}: {command}",
         "git_commit": git_commit(),
+        # identifies the code where git cannot (a non-editable install: git_commit "unknown")
+        "code_hash": code_hash(),
         "library_versions": ", ".join(f"{k} {v}" for k, v in versions.items()),
         "host": platform.node(),
     }

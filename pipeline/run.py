@@ -23,7 +23,7 @@ from .errors import InputError, SweepBusy, SweepInterrupted, TaskFileInvalid, Te
 from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
 from .model.records import BLOCK, Statistics
 from .plan import Plan, Task, plan_sweep
-from .store import read_task, write_netcdf
+from .store import MANIFEST, read_task, write_manifest, write_netcdf
 
 __all__ = ["CONNECT_TIMEOUT", "LOST_TIMEOUT", "connect", "run_in_memory", "run_plan", "run_to_targets",
            "SweepResult", "Failure"]
@@ -148,6 +148,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             return SweepResult(out / "dataset.nc", reused=len(plan.tasks), up_to_date=True,
                                wall_seconds=time.perf_counter() - t_start)
         task_dir.mkdir(parents=True, exist_ok=True)
+        write_manifest(task_dir, this_hash, [t.filename for t in plan.tasks])
         # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
         exact_dir.mkdir(parents=True, exist_ok=True)
         for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")) + list(out.glob(".*.tmp")):
@@ -239,6 +240,11 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         })
         if previous is not None and previous["sweep_hash"] == this_hash and previous["history"]:
             attrs["history"] = previous["history"] + "\n" + attrs["history"]  # CF: appended
+        elif previous is not None:  # --replace: the record says what was replaced
+            attrs["history"] = (previous["history"] + "\n" if previous["history"] else "") + (
+                f"{provenance.now_iso()}: replaced: the dataset of sweep hash {previous['sweep_hash']} (another "
+                f"version of the sweep file; its task files stay in tasks/, outside this version's "
+                f"{MANIFEST})\n" + attrs["history"])
         ds = build_dataset(plan, merged, attrs, exact_results)
         path = out / "dataset.nc"
         write_netcdf(ds, path)

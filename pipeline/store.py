@@ -60,6 +60,27 @@ def _encoding(ds: xr.Dataset) -> dict:
     return enc
 
 
+MANIFEST = "current.json"
+"""In a sweep's ``tasks/`` folder: the sweep hash and the task files of the version last run
+there (written before its tasks run), so that the files another version left behind (after
+``--replace``) are never read as this one's."""
+
+
+def write_manifest(task_dir: Path, sweep_hash: str, filenames: list[str]) -> None:
+    with atomic_path(Path(task_dir) / MANIFEST) as tmp:
+        tmp.write_text(json.dumps({"sweep_hash": sweep_hash, "tasks": sorted(filenames)}))
+
+
+def read_manifest(task_dir: Path) -> set[str] | None:
+    """The task files of the folder's current version (:data:`MANIFEST`); ``None`` where there
+    is no readable manifest (folders of earlier versions of this code)."""
+    try:
+        data = json.loads((Path(task_dir) / MANIFEST).read_text())
+        return {str(f) for f in data["tasks"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def write_netcdf(ds: xr.Dataset, path: Path) -> None:
     """Write ``ds`` atomically with checksums; :class:`OutputWriteError` if the write fails
     (HDF5 reports a full disk only as "HDF error", so the free space is added to the message)."""

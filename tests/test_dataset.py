@@ -219,14 +219,18 @@ def test_open_tasks_of_two_sweeps_combine_and_versions_are_not_mixed(on_disk, tm
     for f in (out / "other" / "tasks").glob("*.nc"):
         shutil.copy(f, mixed)
     with pytest.raises(InputError, match="chain/12/absorbing.*versions"):
-        pipeline.open_tasks(mixed)
+        pipeline.open_tasks(mixed, every_version=True)
+    assert pipeline.open_tasks(mixed).attrs["task_files"] == 12  # the folder's current version (its manifest)
     picked = pipeline.open_tasks(mixed, spec=TINY_BLOCKS)
     assert picked.attrs["task_files"] == 12
+    (mixed / "current.json").unlink()  # a folder without a manifest (older code): every file
+    with pytest.raises(InputError, match="chain/12/absorbing.*versions"):
+        pipeline.open_tasks(mixed)
     # a file renamed to another task's name is refused
     f = sorted(mixed.glob("task-*.nc"))
     f[0].replace(mixed / ("task-" + "0" * 32 + ".nc"))
     with pytest.raises(InputError, match="does not match its name"):
-        pipeline.open_tasks(mixed)
+        pipeline.open_tasks(mixed, every_version=True)
 
 
 def test_open_tasks_of_an_unfinished_sweep_packs_what_is_there(on_disk, tmp_path):

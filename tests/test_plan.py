@@ -39,22 +39,35 @@ def test_zip_varies_axes_together():
     assert sorted({(p.L, p.w0) for p in pts}) == [(8, 1.0), (12, 2.0)]
 
 
-def test_auto_window_starts_after_the_transient():
-    """Checked against the exact transient, not the planner's formula: at the window's start the
-    exact mean W(t) is within the tolerance of its stationary value (and was not, 20 % earlier)."""
+WALLED = [("chain", 12, "absorbing"), ("chain", 8, "absorbing"), ("chain3", 10, "absorbing"),
+          ("box", 6, "absorbing"), ("box", 7, ["absorbing", "periodic"]), ("box", 7, ["periodic", "absorbing"]),
+          ("disk", 5, "absorbing"), ("hcp", 6, "absorbing"), ("hcp", 7, ["absorbing", "periodic"])]
+
+
+@pytest.mark.parametrize("lattice,L,boundary", WALLED, ids=[f"{a}-{b}-{c}" for a, b, c in WALLED])
+def test_auto_window_starts_after_the_transient(lattice, L, boundary):
+    """Checked against the exact transient, not the planner's formula, for every lattice and
+    boundary (channels included: walls on one axis relax half as fast as on both, and a window
+    timed by the silo's walls started at ~3.5 tau of the channel, 3 % of the slowest mode left):
+    at the window's start the exact mean W(t) is within the tolerance of its stationary value
+    (and was not, 20 % earlier)."""
     from pipeline.model.exact import mean_at_depths, stationary
 
-    s = parse_sweep(with_(window={"start": "auto", "transient_tolerance": 1e-3}))
+    s = parse_sweep(with_(window={"start": "auto", "transient_tolerance": 1e-3},
+                          axes={"lattice": [lattice], "L": [L], "boundary": [boundary]}))
     plan = plan_sweep(s)
     for pp in plan.points:
         if not pp.point.is_absorbing:
             continue
         lat = pp.point.build_lattice()
-        w_s = np.mean([m.mean_weight for m in stationary(lat, pp.point.q_dist, pp.point.w0)])
+        w_s = [m.mean_weight for m in stationary(lat, pp.point.q_dist, pp.point.w0)]  # per layer parity
+
+        def deficit(t):
+            return abs(mean_at_depths(lat, pp.point.w0, [t])[0][1].mean() / w_s[t % lat.n_parity] - 1)
+
         t0 = pp.window[0]
-        w_start, w_early = (mean_at_depths(lat, pp.point.w0, [t])[0][1].mean() for t in (t0, int(0.8 * t0)))
-        assert abs(w_start / w_s - 1) <= 1e-3, (pp.point.L, w_start, w_s)
-        assert abs(w_early / w_s - 1) > 1e-3 * 1.05, (pp.point.L, w_early, w_s)
+        assert deficit(t0) <= 1e-3, (pp.point.L, t0, deficit(t0))
+        assert deficit(int(0.8 * t0)) > 1e-3 * 1.05, (pp.point.L, t0, deficit(int(0.8 * t0)))
 
 
 def test_the_task_identity_covers_every_field_that_changes_the_numbers():

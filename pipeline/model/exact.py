@@ -811,15 +811,22 @@ def stationary_start_depth(lattice: Lattice, q_dist: QDist, tolerance: float, ho
 
 def slowest_mode_depth(lattice: Lattice) -> float:
     """``tau_1``: layers per e-fold of the slowest mode of the mean with absorbing walls, exact
-    for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``)."""
+    for the lattice (``-P / ln lambda_1`` of the period map; chain: ``-1 / ln cos(pi / (2L + 1))``,
+    the box that divided by its number of walled axes, both in closed form)."""
     from scipy.sparse import linalg as spla
 
     if not lattice.absorbing:
         return math.inf
+    walls = sum(b == "absorbing" for b in lattice.boundary)
+    if lattice.name in ("chain", "box"):
+        # the box's period map is the Kronecker product of its axes' chain maps (periodic axes
+        # have eigenvalue 1), so its rate is the chain's times the walled axes: no eigensolve,
+        # whatever the size (an eigsh at L = 10^5 ran for minutes)
+        return -1.0 / (walls * math.log(math.cos(math.pi / (2 * lattice.L + 1))))
     A = mean_maps(lattice)
     n0 = int(lattice.n_active[0])
     B, _ = period_map(A, n0, 0.0)
-    if n0 <= 2500:
+    if n0 <= 400:  # dense is faster only for small maps (n = 2472: 16 s dense, eigsh 0.1 s at 3228)
         lam = float(np.max(np.linalg.eigvalsh(B.toarray())))
     else:
         lam = float(spla.eigsh(B, k=1, which="LA", return_eigenvectors=False)[0])

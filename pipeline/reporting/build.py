@@ -157,9 +157,9 @@ def _inputs(ds: xr.Dataset) -> dict:
 def _this_code() -> str:
     """The code that writes the report, as its files name it."""
     from .. import __version__
-    from ..provenance import git_commit
+    from ..provenance import code_hash, git_commit
 
-    return f"qmodel-pipeline {__version__} at git {git_commit()}"
+    return f"qmodel-pipeline {__version__} at git {git_commit()} (code {code_hash()})"
 
 
 def _table_about(ds: xr.Dataset, inputs: dict, title: str) -> dict:
@@ -168,7 +168,8 @@ def _table_about(ds: xr.Dataset, inputs: dict, title: str) -> dict:
 
     sweep = ds.attrs.get("sweep_name", "?")
     return {"dc:title": f"q-model sweep {sweep}: {title}",
-            "dc:source": f"{ds.attrs.get('source', '?')} at git {ds.attrs.get('git_commit', '?')}",
+            "dc:source": f"{ds.attrs.get('source', '?')} at git {ds.attrs.get('git_commit', '?')} "
+                         f"(code {ds.attrs.get('code_hash', '?')})",
             "dc:created": now_iso(),
             "dc:creator": f"{_this_code()} (code {inputs['code']})",
             "prov:wasDerivedFrom": f"the dataset of sweep {sweep} (sweep file hash {ds.attrs.get('sweep_hash', '?')}, "
@@ -184,7 +185,8 @@ def _figure_metadata(ds: xr.Dataset, res) -> dict:
     return {"Title": f"{res.name}: {res.title}",
             "Description": (f"Scene {res.name} of q-model sweep {sweep} (sweep file hash "
                             f"{ds.attrs.get('sweep_hash', '?')}); data computed by {ds.attrs.get('source', '?')} "
-                            f"at git {ds.attrs.get('git_commit', '?')}; drawn by {_this_code()}; the dataset's "
+                            f"at git {ds.attrs.get('git_commit', '?')} (code {ds.attrs.get('code_hash', '?')}); "
+                            f"drawn by {_this_code()}; the dataset's "
                             f"checksum and full provenance: index.html and {STATE} beside this file"),
             "Source": f"{ds.attrs.get('source', 'qmodel-pipeline')}, sweep {sweep}"}
 
@@ -400,7 +402,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     written += _write_csv(out / "tables.csv", list(columns), all_rows, columns,
                           _table_about(ds, inputs, "every scene's rows"))[1:]
     prov = ["<h2 id=provenance>Provenance</h2><table>"]
-    for k in ("source", "history", "git_commit", "seed", "precision", "library_versions", "host",
+    for k in ("source", "history", "git_commit", "code_hash", "seed", "precision", "library_versions", "host",
               "site_updates_total", "cpu_seconds_total", "method"):
         if k in ds.attrs:
             v = ds.attrs[k]
