@@ -179,17 +179,20 @@ def _check_scheduler(scheduler) -> None:
                          f"got {type(scheduler).__name__}")
 
 
-def report(dataset, out: str | Path) -> Path:
+def report(dataset, out: str | Path, replace: bool = False) -> Path:
     """Write the HTML/PNG/CSV report of ``dataset`` (a Dataset, or the path of a ``dataset.nc``,
-    checked as the command line checks it) under ``out``; returns ``out/index.html``."""
+    checked as the command line checks it) under ``out``; returns ``out/index.html``.  A folder
+    holding the report of another dataset is :class:`~pipeline.errors.InputError` unless
+    ``replace``; anything but a sweep's dataset is refused, naming what it lacks."""
     import xarray as xr
 
-    from .dataset import load_dataset
+    from .dataset import check_sweep_dataset, load_dataset
     from .reporting import make_report
 
     if not isinstance(dataset, xr.Dataset):
-        dataset = load_dataset(dataset)
-    return make_report(dataset, Path(out))
+        return make_report(load_dataset(dataset), Path(out), dataset_file=dataset, replace=replace)
+    check_sweep_dataset(dataset, "report")
+    return make_report(dataset, Path(out), replace=replace)
 
 
 def _lattice(lattice: str, L: int, boundary):

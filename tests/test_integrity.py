@@ -115,3 +115,163 @@ def test_open_tasks_reads_the_current_version_after_replace(tmp_path):
     assert sorted(pipeline.open_tasks(tmp_path / "resume", every_version=True).L.values) == [16, 40, 48]
     history = ds.attrs["history"].splitlines()
     assert len(history) == 3 and "replaced: the dataset of sweep hash" in history[1], history
+
+
+def _write_tiny(tmp_path, name="my", **changes) -> Path:
+    spec = _tiny(name=name, axes={"lattice": ["chain"], "L": [6, 8], "boundary": ["absorbing"]}, realisations=32,
+                 scenes={"fig3_transient": {"method": "monte_carlo"}}, **changes)
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(yaml.safe_dump(spec))
+    return f
+
+
+def test_a_report_of_another_dataset_is_never_replaced_without_replace(tmp_path, monkeypatch, capsys):
+    """``sweep my.yaml --out data`` then ``--out data_ext``: the second would write the same
+    default report folder, which holds the first dataset's report: refused before anything runs
+    (exit 2, nothing written), unless ``--replace``; likewise ``report`` and ``pipeline.report``."""
+    from pipeline.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = _write_tiny(tmp_path)
+    assert main(["sweep", str(f), "--out", "data", "--scheduler", "sync", "--no-progress"]) == 0
+    index = tmp_path / "reports" / "my" / "index.html"
+    before = index.read_bytes()
+    capsys.readouterr()
+    assert main(["sweep", str(f), "--out", "data_ext", "--scheduler", "sync", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "reports/my holds the report of another dataset" in err and "data/my/dataset.nc" in err, err
+    assert not (tmp_path / "data_ext").exists() and index.read_bytes() == before
+    # the same dataset again: its own report, rebuilt or current
+    assert main(["sweep", str(f), "--out", "data", "--scheduler", "sync", "--no-progress"]) == 0
+    assert main(["sweep", str(f), "--out", "data_ext", "--scheduler", "sync", "--no-progress", "--no-report"]) == 0
+    assert main(["report", "data_ext/my/dataset.nc"]) == 2
+    assert main(["report", "data_ext/my/dataset.nc", "--out", "reports/ext"]) == 0
+    ds = pipeline.load_dataset("data_ext/my/dataset.nc")
+    with pytest.raises(InputError, match="holds the report of another dataset"):
+        pipeline.report(ds, "reports/my")
+    assert main(["report", "data_ext/my/dataset.nc", "--replace"]) == 0
+    assert index.read_bytes() != before
+
+
+@pytest.mark.parametrize("name", ["/srv/elsewhere", "../../x", "a/b", ".hidden"])
+def test_a_dataset_names_no_folder_outside_reports(tmp_path, monkeypatch, capsys, name):
+    """A dataset whose ``sweep_name`` attribute is a path: ``report e.nc`` refuses it (exit 2,
+    naming the attribute), and writes nothing anywhere."""
+    from pipeline.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = _write_tiny(tmp_path)
+    assert main(["sweep", str(f), "--out", "data", "--scheduler", "sync", "--no-progress", "--no-report"]) == 0
+    ds = xr.load_dataset("data/my/dataset.nc")
+    ds.attrs["sweep_name"] = name
+    ds.to_netcdf(tmp_path / "e.nc")
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "e.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "sweep_name" in err and "not a plain name" in err, err
+    assert not (tmp_path / "reports").exists() and not Path("/srv/elsewhere/index.html").exists()
+    assert not (tmp_path.parent / "x").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "chardev"])
+def test_exact_json_never_replaces_a_fifo_or_device(tmp_path, capsys, kind):
+    from pipeline.cli import main
+
+    if kind == "fifo":
+        target = tmp_path / "pipe"
+        os.mkfifo(target)
+    else:
+        target = Path("/dev/null")
+    assert main(["exact", "--L", "8", "--json", str(target)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    mode = os.stat(target).st_mode
+    assert stat.S_ISFIFO(mode) if kind == "fifo" else stat.S_ISCHR(mode)
+
+
+_TERMINATED_WHILE_DRAWING = r"""
+import os, signal, sys, threading, time
+from pathlib import Path
+from pipeline.errors import Terminated, install_terminate_handler
+from pipeline.reporting import build
+
+build._draw_one = lambda figure: time.sleep(60)  # a figure that is still being drawn when the signal comes
+install_terminate_handler()
+drawers = build._Drawers(2)
+procs = list(drawers.procs)
+
+def group_terminated():  # SIGTERM to the process group: the drawing processes and the command
+    time.sleep(1.0)
+    for p in procs:
+        os.kill(p.pid, signal.SIGTERM)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+threading.Thread(target=group_terminated, daemon=True).start()
+try:
+    with drawers:
+        drawers.draw([([{"curves": []}], Path("unused"), {})] * 4)
+except Terminated:
+    print("terminated", all(not p.is_alive() for p in procs))
+"""
+
+
+def test_sigterm_while_the_report_draws_ends_the_command_at_once(tmp_path):
+    """SIGTERM to the process group while figures are drawn (``timeout``, ``kill -- -PGID``,
+    Slurm, systemd): the command stops within seconds and leaves no drawing process (a
+    ``multiprocessing.Pool`` waited for ever on the lock of its task queue, held by a killed worker)."""
+    out = subprocess.run([sys.executable, "-c", _TERMINATED_WHILE_DRAWING], capture_output=True, text=True,
+                         timeout=60, cwd=ROOT)
+    assert out.stdout.strip() == "terminated True", out.stdout + out.stderr
+
+
+def _in_unit(ds: xr.Dataset, c: float) -> xr.Dataset:
+    """``ds`` as it reads in a unit of weight ``c`` times smaller: every variable scaled by ``c``
+    to the power of its weight dimension (its ``units``), the grain weight ``w0`` too."""
+    from pipeline.units import registry
+
+    ureg = registry()
+    out = ds.copy(deep=True)
+    for name in list(out.variables):
+        unit = out[name].attrs.get("units")
+        if not unit or out[name].dtype.kind != "f":
+            continue
+        k = ureg(unit).dimensionality.get("[qmodel_weight]", 0)
+        if k:
+            out[name] = out[name] * c**k if name not in out.indexes else out[name]
+            out[name].attrs["units"] = unit
+    return out.assign_coords(w0=out.w0 * c)
+
+
+@pytest.fixture(scope="module")
+def unit_weight_dataset():
+    return pipeline.run_sweep(_tiny(realisations=64, axes={"lattice": ["chain"], "L": [8, 12],
+                                                           "boundary": ["periodic", "absorbing"]}))
+
+
+@pytest.mark.parametrize("c", [1e-60, 1e50])
+def test_the_statistics_scale_exactly_with_w0_over_the_accepted_range(unit_weight_dataset, c):
+    """The q-model is linear in w0, so every row of every scene is w0^k times its value at w0 = 1
+    (k = 0, 1, 2), and so is its error (to the fits' tolerance), at both ends of the accepted range (at w0 = 1e-90, then
+    accepted, the variances' errors underflowed to 0 and the rows read "exact"; at 1e90 they
+    overflowed to inf).  ``w0`` beyond the range is refused, naming it."""
+    from pipeline.analysis.scenes import analyse
+    from pipeline.model import make_lattice
+    from pipeline.model.records import check_weights
+
+    check_weights(make_lattice("chain", 12, "absorbing"), c, 3 * 12**2)  # inside the accepted range
+    base = {(r.name, row.quantity): row for r in analyse(unit_weight_dataset) for row in r.rows}
+    scaled = {(r.name, row.quantity.replace(f"w0 = {c:g}", "w0 = 1")): row
+              for r in analyse(_in_unit(unit_weight_dataset, c)) for row in r.rows}
+    assert base.keys() == scaled.keys() and len(base) > 20
+    for key, a in base.items():
+        b = scaled[key]
+        k = 0 if a.value == 0 else round(np.log(abs(b.value / a.value)) / np.log(c))
+        # to the fits' tolerance: a ten-millionth of the value or a millionth of its standard error
+        tol = max(1e-7 * abs(a.value), 1e-6 * a.error if np.isfinite(a.error) else 0.0) * c**k
+        assert k in (0, 1, 2) and abs(b.value - a.value * c**k) <= tol, (key, a.value, b.value)
+        if np.isfinite(a.error):
+            assert b.error == pytest.approx(a.error * c**k, rel=1e-5, abs=0), (key, a.error, b.error)
+            assert (b.error == 0) == (a.error == 0), key
+        assert b.flagged == a.flagged, key
+    for bad in (1e-61, 1e61):
+        with pytest.raises(ValueError, match=r"w0: .* outside"):
+            check_weights(make_lattice("chain", 12, "absorbing"), bad, 3 * 12**2)

@@ -27,7 +27,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--report-dir", default=None, help="report folder (default: reports/<name>/)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--replace", action="store_true",
-                   help="overwrite a dataset of the same name made from another version of the sweep file")
+                   help="overwrite a dataset of the same name made from another version of the sweep file, "
+                        "and a report folder that holds the report of another dataset")
     s.add_argument("--worker-memory", default=None, metavar="SIZE",
                    help="memory limit of each local worker, e.g. 4GiB (default: the machine's memory / workers)")
     s.add_argument("--lost-timeout", type=float, default=60.0, metavar="SECONDS",
@@ -37,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("source", help="dataset.nc, or the sweep YAML whose dataset is under --data")
     r.add_argument("--out", default=None, help="report folder (default: reports/<sweep name>/)")
     r.add_argument("--data", default="data", help="where sweep datasets live (with a YAML source)")
+    r.add_argument("--replace", action="store_true",
+                   help="overwrite a report folder that holds the report of another dataset")
 
     e = sub.add_parser("exact", help="exact first and second moments of one point (no Monte Carlo)")
     e.add_argument("--L", type=int, required=True)
@@ -98,7 +101,7 @@ def _dispatch(args) -> int:
     if args.command == "report":
         from .report import report_command
 
-        return report_command(args.source, args.out, args.data)
+        return report_command(args.source, args.out, args.data, replace=args.replace)
     if args.command == "exact":
         from .exact import exact_command
 

@@ -10,9 +10,12 @@ from ..errors import ExitStatus
 from ..reporting import is_current_file, make_report
 
 
-def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
-    """``python -m pipeline report``; returns the exit status (:mod:`pipeline.errors`)."""
+def report_command(source: str, out: str | None, data_dir: str = "data", replace: bool = False) -> int:
+    """``python -m pipeline report``; returns the exit status (:mod:`pipeline.errors`).  The
+    default folder is ``reports/<sweep name>``; one that holds another dataset's report is
+    refused unless ``replace``."""
     from ..inputs import InputError, writable_dir
+    from ..reporting import check_report_dir, report_source
 
     try:
         src = Path(source)
@@ -28,20 +31,24 @@ def report_command(source: str, out: str | None, data_dir: str = "data") -> int:
         else:
             dataset = src
         rdir = Path(out) if out else (Path("reports") / sweep.name if expected_hash else None)
+        if rdir is not None:
+            check_report_dir(rdir, report_source(None, dataset), replace)
         if rdir is not None and is_current_file(dataset, rdir, expected_hash):
             # these very bytes were checked and reported by this code: nothing to open or redo
             print(f"report: {rdir / 'index.html'} (current: nothing redrawn)")
             return ExitStatus.OK
         from ..dataset import load_dataset  # here: a current report is told without xarray
 
-        ds = load_dataset(dataset, expected_hash)
-        rdir = rdir or Path("reports") / ds.attrs["sweep_name"]
+        ds = load_dataset(dataset, expected_hash)  # its sweep_name is a plain name: a folder under reports/
+        if rdir is None:
+            rdir = Path("reports") / ds.attrs["sweep_name"]
+            check_report_dir(rdir, report_source(None, dataset), replace)
         writable_dir(rdir, "--out")
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return ExitStatus.INVALID
     try:
-        index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=dataset)
+        index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=dataset, replace=replace)
     except OSError as e:
         print(f"error: cannot write the report under {rdir}: {e}", file=sys.stderr)
         return ExitStatus.IO

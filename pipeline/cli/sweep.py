@@ -98,7 +98,13 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         positive_float(lost_timeout, "--lost-timeout")
         writable_dir(out, "--out")
         if report and not dry_run:
+            from ..reporting import check_report_dir, report_source
+
             writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
+            # before anything runs: the report folder may hold the report of another dataset
+            # (this sweep's, run with another --out) that this run must not overwrite
+            check_report_dir(report_dir or Path("reports") / sweep.name,
+                             report_source(None, Path(out) / sweep.name / "dataset.nc"), replace)
         if scheduler not in (None, "sync", "local") and not dry_run:  # before anything is written
             connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
     except (InputError, SchedulerLost) as e:
@@ -154,7 +160,8 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
                 with xr.open_dataset(res.dataset_path) as ds:
                     ds = ds.load()
                 current = is_current(ds, rdir)
-                index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=res.dataset_path)
+                index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=res.dataset_path,
+                                    replace=replace)
         except OSError as e:
             return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
         print(f"report: {index}" + (" (current: nothing redrawn)" if current else ""))

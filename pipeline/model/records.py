@@ -32,11 +32,14 @@ class NonFiniteWeight(FloatingPointError):
     """A weight stopped being finite; names the realisation and the depth."""
 
 
-WEIGHT_RANGE = {"float64": (1e-100, 1e100), "float32": (1e-30, 1e30)}
+WEIGHT_RANGE = {"float64": (1e-60, 1e60), "float32": (1e-30, 1e30)}
 """Where the weights of a run may lie, per precision: far inside the normal floating-point range,
-so that their squares, their sums over beads, layers and realisations, and the exact method's
-covariances (``~ w0^2``) neither overflow nor lose precision as subnormals (float64's normal range
-is ``2.2e-308 .. 1.8e308``, float32's ``1.2e-38 .. 3.4e38``; float32 runs keep float64 sums)."""
+so that their squares, their sums over beads, layers and realisations, the exact method's
+covariances (``~ w0^2``) and the analysis's fourth moments (the errors of variances and their
+bootstrap, ``~ w0^4``: ``1e-240 .. 1e240`` here) neither overflow nor lose precision as subnormals
+(float64's normal range is ``2.2e-308 .. 1.8e308``, float32's ``1.2e-38 .. 3.4e38``; float32 runs
+keep float64 sums).  At ``w0 = 1e-90`` (inside an earlier range of 1e-100 .. 1e100) the errors of
+every variance underflowed to 0 and were shown as exact; at ``1e90`` they overflowed."""
 
 FLOAT32_EXACT = 2.0**24
 """Beyond this magnitude float32 weights lose the grain weight ``w0 = 1`` to rounding."""

@@ -2,6 +2,6 @@
 
 Reads the dataset and its attributes only (:mod:`pipeline.analysis.scenes`)."""
 
-from .build import is_current, is_current_file, make_report, preload
+from .build import check_report_dir, is_current, is_current_file, make_report, preload, report_source
 
-__all__ = ["is_current", "is_current_file", "make_report", "preload"]
+__all__ = ["check_report_dir", "is_current", "is_current_file", "make_report", "preload", "report_source"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import html
 import json
@@ -241,6 +242,34 @@ def is_current(dataset: xr.Dataset, out_dir: str | Path) -> bool:
     return _matches(_stored_state(out), _inputs(dataset), out)
 
 
+OWNER = "report_source.json"
+"""Which dataset a report folder belongs to (its file's resolved path, or for a dataset built in
+memory its sweep's name and hash); kept through rebuilds, so that a report of another dataset is
+never written over it without ``replace``."""
+
+
+def report_source(ds=None, dataset_file: str | Path | None = None) -> str:
+    """The owner of a report made from ``dataset_file`` (or the in-memory ``ds``)."""
+    if dataset_file is not None:
+        return f"file {Path(dataset_file).resolve()}"
+    attrs = getattr(ds, "attrs", {})
+    return f"in memory: sweep {attrs.get('sweep_name', '?')} (sweep hash {attrs.get('sweep_hash', '?')})"
+
+
+def check_report_dir(out_dir: str | Path, source: str, replace: bool = False) -> None:
+    """Refuse (:class:`~pipeline.errors.InputError`) to write the report of ``source`` into a
+    folder that holds another dataset's report, unless ``replace``."""
+    from ..errors import InputError, printable
+
+    try:
+        owner = json.loads((Path(out_dir) / OWNER).read_text()).get("source")
+    except (OSError, ValueError, AttributeError):
+        return
+    if owner and owner != source and not replace:
+        raise InputError(f"{out_dir} holds the report of another dataset ({printable(owner)}); give another "
+                         f"report folder (--report-dir / --out) or --replace (replace=True) to overwrite it")
+
+
 def _draw_one(figure: tuple) -> None:
     panels, stem, metadata = figure
     draw_panels(panels, stem, metadata=metadata)
@@ -259,42 +288,100 @@ def _drawing_process() -> None:
     warm_up()
 
 
+def _drawing_loop(conn) -> None:
+    """A drawing process: draws each figure it is sent, answering ``None`` or the exception;
+    ``None`` sent to it (or its parent gone) ends it."""
+    _drawing_process()
+    while True:
+        try:
+            figure = conn.recv()
+        except (EOFError, OSError):
+            return
+        if figure is None:
+            return
+        try:
+            _draw_one(figure)
+            conn.send(None)
+        except Exception as e:  # noqa: BLE001 - raised again in the parent
+            conn.send(e)
+
+
 class _Drawers:
     """Where the figures are drawn: with ``jobs > 1``, forked processes started at once (before the
     analysis), so that they load matplotlib while the scenes are analysed (matplotlib is
     single-threaded; the figures are independent files, each written atomically); else here.  A
-    context: leaving it by an exception stops the processes."""
+    context: leaving it by an exception kills the processes.
+
+    Each process has a pipe of its own and no lock is shared: a process killed mid-figure (SIGTERM
+    to the process group, as ``timeout``, Slurm and systemd send) leaves nothing locked, whereas
+    ``multiprocessing.Pool.terminate`` then waited for ever on its task queue's lock."""
 
     def __init__(self, jobs: int):
         import multiprocessing as mp
 
-        self.pool = None
+        self.procs: list = []
+        self.conns: list = []
         if jobs > 1 and "fork" in mp.get_all_start_methods():
-            self.pool = mp.get_context("fork").Pool(jobs, initializer=_drawing_process)
+            ctx = mp.get_context("fork")
+            for _ in range(jobs):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_drawing_loop, args=(child,), daemon=True, name="draw-figures")
+                proc.start()
+                child.close()
+                self.procs.append(proc)
+                self.conns.append(parent)
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.pool is not None:
-            self.pool.terminate()
-            self.pool.join()
+        self._stop(kill=True)
+
+    def _stop(self, kill: bool) -> None:
+        for conn in self.conns:
+            with contextlib.suppress(OSError):
+                if not kill:
+                    conn.send(None)
+                conn.close()
+        for proc in self.procs:
+            if kill and proc.is_alive():
+                proc.kill()
+            proc.join(timeout=None if not kill else 10)
+        self.procs, self.conns = [], []
 
     def draw(self, pending: list) -> None:
         """Draw ``(panels, stem, metadata)`` figures, and return once every file is written."""
-        if self.pool is None:
+        from multiprocessing.connection import wait
+
+        if not self.procs:
             for figure in pending:
                 _draw_one(figure)
             return
         if not pending:  # every figure current: the processes, still loading matplotlib, are stopped
             return  # on the way out (__exit__), not waited for
         # the figures with the most curves first, so that the last to finish are small
-        order = sorted(pending, key=lambda f: -sum(len(p["curves"]) for p in f[0]))
-        for _ in self.pool.imap_unordered(_draw_one, order):
-            pass
-        self.pool.close()  # the processes end by themselves: nothing to terminate on the way out
-        self.pool.join()
-        self.pool = None
+        todo = iter(sorted(pending, key=lambda f: -sum(len(p["curves"]) for p in f[0])))
+        free, busy = list(self.conns), set()
+        while True:
+            while free:
+                figure = next(todo, None)
+                if figure is None:
+                    break
+                conn = free.pop()
+                conn.send(figure)
+                busy.add(conn)
+            if not busy:
+                break
+            for conn in wait(list(busy)):
+                try:
+                    answer = conn.recv()
+                except EOFError:
+                    raise RuntimeError("a drawing process of the report died") from None
+                busy.discard(conn)
+                free.append(conn)
+                if answer is not None:
+                    raise answer
+        self._stop(kill=False)  # the processes end by themselves: nothing to kill on the way out
 
 
 def preload() -> None:
@@ -313,7 +400,7 @@ def preload() -> None:
 
 
 def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False, jobs: int = 1,
-                dataset_file: str | Path | None = None) -> Path:
+                dataset_file: str | Path | None = None, replace: bool = False) -> Path:
     """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
     ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically.
     Nothing is rewritten when the report of this very dataset and code is already there
@@ -321,19 +408,28 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     not redrawn.  ``jobs``: processes that draw the figures (forked; the command line uses
     one per core, the default 1 forks nothing, as suits a notebook or a threaded caller).
     ``dataset_file``: the file a loaded ``dataset`` was read from (a path ``dataset`` is its own),
-    recorded so that :func:`is_current_file` can tell a rerun that nothing changed."""
+    recorded so that :func:`is_current_file` can tell a rerun that nothing changed.  A folder
+    holding another dataset's report (:data:`OWNER`) is refused unless ``replace``."""
     import xarray as xr
 
+    from ..dataset import check_sweep_dataset, load_dataset
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     if isinstance(dataset, xr.Dataset):
         ds = dataset
+        check_sweep_dataset(ds, "report")
+        source = report_source(ds, dataset_file)
+        check_report_dir(out, source, replace)
     else:
         dataset_file = dataset
+        source = report_source(None, dataset_file)
+        check_report_dir(out, source, replace)
         if not force and is_current_file(dataset, out):
             return out / "index.html"
-        with xr.open_dataset(dataset) as ds:
-            ds = ds.load()
+        ds = load_dataset(dataset)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / OWNER) as tmp:
+        tmp.write_text(json.dumps({"source": source, "sweep_name": str(ds.attrs.get("sweep_name", ""))}))
     file_state = {}
     if dataset_file is not None:
         file_state = {"dataset_file": {"sha256": _file_digest(dataset_file), "sweep_hash": ds.attrs.get("sweep_hash")}}

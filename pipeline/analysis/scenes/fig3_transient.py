@@ -34,6 +34,7 @@ def slowest_mode(p: PointData, B: int | None = None) -> Fit | None:
     Ls2 = p.scale_length**2
     tau0 = p.scalar("exact_slowest_mode_depth") or 8 * Ls2 / math.pi**2
     t, Wr = p.mc()
+    Wr = Wr / p.w0  # fitted in units of w0 (the least squares' tolerances are those of numbers ~ L^2)
     if t.size:
         sel = (t >= SLOWEST_MODE_START * Ls2) & (t < stop)
         if sel.sum() < 5 or Wr.shape[0] < 2:
@@ -41,9 +42,10 @@ def slowest_mode(p: PointData, B: int | None = None) -> Fit | None:
         f = slowest_mode_with_bootstrap(t[sel], Wr[:, sel], tau0, _B(B), SEED)
         ref = p.exact_at("exact_mean_weight", t[sel])
         if ref is not None:
-            f.extra["exact"] = fit_slowest_mode(t[sel], ref, tau0)["tau_1"]
+            f.extra["exact"] = fit_slowest_mode(t[sel], ref / p.w0, tau0)["tau_1"]
     else:
         t, W = p.exact("exact_mean_weight")
+        W = W / p.w0
         sel = (t >= SLOWEST_MODE_START * Ls2) & (t < stop)
         if sel.sum() < 5:
             return None

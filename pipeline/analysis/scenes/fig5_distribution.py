@@ -67,9 +67,9 @@ def _gamma_shape_of(p: PointData) -> float | None:
 
 def _mean_field_words(k: float) -> str:
     """The Gamma(k) law written out for integer shapes: the mean-field law of Coppersmith et al.,
-    ``N^N v^(N-1) e^(-N v) / (N-1)!`` (uniform q: k = N)."""
-    if k != int(k) or k < 1:
-        return ""
+    ``N^N v^(N-1) e^(-N v) / (N-1)!`` (uniform q: k = N), for integer shapes up to 20."""
+    if not (1 <= k <= 20) or k != int(k):  # written out for the small shapes only: Dirichlet(alpha) may
+        return ""                          # give k = N alpha = 1e3 or 1e300, where k^k/(k-1)! overflows
     k = int(k)
     if k == 1:
         return " = exp(-v)"

@@ -116,8 +116,23 @@ def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int | None = Non
     if len(_JANSSEN_CACHE) > 256:
         _JANSSEN_CACHE.clear()
     stop = float(p.ds.window_stop) if "window_stop" in p.ds and np.isfinite(p.ds.window_stop) else math.inf
+    f = _janssen_in_units_of_w0(p, use_exact, stop, B)
+    # W_s back in the stored unit: the least squares ran on W / w0, whose tolerances are those of
+    # numbers of order L^2 (on W ~ 1e-58, at w0 = 1e-60, they stopped at the start)
+    w0 = p.w0
+    f.params["W_s"] *= w0
+    f.errors["W_s"] = f.errors.get("W_s", math.nan) * w0
+    if "exact" in f.extra:
+        f.extra["exact"].params["W_s"] *= w0
+    f.extra["systematic"]["W_s"] *= w0
+    _JANSSEN_CACHE[key] = f
+    return f
+
+
+def _janssen_in_units_of_w0(p: PointData, use_exact: bool, stop: float, B: int) -> Fit:
     if use_exact:
         t, W = p.exact("exact_mean_weight")
+        W = W / p.w0
         keep = t < stop
         f = _janssen_fit_exact(t[keep], W[keep])
         f.extra["exact_served"] = True
@@ -125,10 +140,12 @@ def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int | None = Non
         Wr = None
     else:
         t, Wr = p.mc()
+        Wr = Wr / p.w0
         keep = t < stop
         f = janssen_with_bootstrap(t[keep], Wr[:, keep], B, SEED)
         ref = p.exact_at("exact_mean_weight", t)
         if ref is not None:
+            ref = ref / p.w0
             f.extra["exact"] = _janssen_fit_exact(t[keep], ref[keep])
     f.extra["fit_window"] = (float(t[keep].min()), float(t[keep].max()))
     curve = ref if ref is not None else Wr.mean(axis=0)
@@ -140,7 +157,6 @@ def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int | None = Non
             alt.append(_janssen_fit_exact(t[sel], curve[sel]))
     f.extra["systematic"] = {q: 0.5 * (max(a[q] for a in alt) - min(a[q] for a in alt)) for q in ("W_s", "t_s")}
     f.extra["systematic_source"] = "exact W(t)" if ref is not None else "the data's mean W(t)"
-    _JANSSEN_CACHE[key] = f
     return f
 
 
