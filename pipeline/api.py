@@ -97,6 +97,7 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     from .cluster import connect
     from .run import accuracy_rounds, run_in_memory
 
+    _check_options(workers, memory_limit)
     log = log or (lambda *_: None)
     call = _call("run_sweep", spec=str(spec) if isinstance(spec, (str, Path)) else type(spec).__name__,
                  out=None if out is None else str(out), scheduler=_scheduler_label(scheduler))
@@ -154,6 +155,7 @@ def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool
     on a Dask cluster (this process then only waits for them)."""
     from .run import LOST_TIMEOUT, run_plan, run_to_targets
 
+    _check_options(workers, memory_limit)
     sweep, text = resolve_sweep(spec)
     plan = plan_sweep(sweep)
     _check_scheduler(scheduler)
@@ -163,6 +165,24 @@ def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool
               lost_timeout=LOST_TIMEOUT if lost_timeout is None else lost_timeout, replace=replace,
               command=command, log=log or (lambda *_: None), on_submitted=on_submitted)
     return (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
+
+
+def _check_options(workers, memory_limit) -> None:
+    """The local cluster's size and memory, checked before anything starts (``workers=-1`` used
+    to start no worker and wait ``lost_timeout`` for one)."""
+    from .inputs import positive_int
+
+    if workers is not None:
+        positive_int(workers, "workers", maximum=1024)
+    if memory_limit is not None:
+        from dask.utils import parse_bytes
+
+        try:
+            n = parse_bytes(memory_limit)
+        except (ValueError, TypeError):
+            raise InputError(f"memory_limit {memory_limit!r}: not a size (e.g. 4GiB, 500MB)") from None
+        if n < 2**27:
+            raise InputError(f"memory_limit {memory_limit!r}: below 128 MiB, too small for a worker process")
 
 
 def _scheduler_label(scheduler) -> str | None:
@@ -226,6 +246,16 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
     from .inputs import positive_float
     from .model.exact import max_sites, stationary, transient
 
+    from .model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES
+    from .model.lattice import approx_sites
+
+    widest = max(MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES)
+    try:
+        too_many = approx_sites(lattice, L) > widest
+    except (ValueError, TypeError) as e:
+        raise InputError(f"lattice {lattice!r}, L {L!r}: {e}") from None
+    if too_many:  # before any array is allocated
+        raise InputError(f"L {L}: ~{approx_sites(lattice, L):.3g} beads per layer; the exact method stops at {widest}")
     lat = _lattice(lattice, L, boundary)
     q = _qdist(q_dist)
     positive_float(w0, "w0")
@@ -237,7 +267,7 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
             raise InputError("depths: no stationary state with periodic boundaries; give depths")
         res, dim = stationary(lat, q, w0), "parity"
     else:
-        res, dim = transient(lat, q, w0, [int(t) for t in depths]), "depth"
+        res, dim = transient(lat, q, w0, list(_depths(depths))), "depth"
     n = max(m.mean.size for m in res)
     prof = np.full((len(res), n), np.nan)
     for k, m in enumerate(res):
@@ -275,9 +305,7 @@ def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="
     positive_int(realisations, "realisations")
     if depths is None:
         depths = np.unique(np.geomspace(1, 3 * L * L, 24).astype(int))
-    depths = tuple(sorted({int(t) for t in depths}))
-    if not depths or depths[0] < 0:
-        raise InputError(f"depths: non-negative layers, got {depths!r}")
+    depths = _depths(depths)
     st = engine_simulate(lat, q, float(w0), Observables(depths=depths), range(realisations), seed=int(seed))
     W = st.mean_weight
     R = W.shape[0]
@@ -295,6 +323,24 @@ def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="
                              w0=w0, realisations=realisations, depths=list(depths), seed=seed),
                "lattice": lattice, "L": int(L), "boundary": str(boundary), "q_dist": q.label, "w0": float(w0),
                "seed": int(seed), "method": "monte_carlo"})
+
+
+def _depths(depths) -> tuple[int, ...]:
+    """Sorted distinct depths (layers), each a whole number in ``[0, plan.MAX_DEPTH]``."""
+    from .plan import MAX_DEPTH
+
+    out = set()
+    for t in np.atleast_1d(np.asarray(depths, dtype=object)).ravel():
+        try:
+            ok = float(t) == int(t) and 0 <= int(t) <= MAX_DEPTH
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if not ok:
+            raise InputError(f"depths: whole layers in [0, {MAX_DEPTH:.0e}], got {t!r}")
+        out.add(int(t))
+    if not out:
+        raise InputError("depths: give at least one depth (layers)")
+    return tuple(sorted(out))
 
 
 def _provenance(function: str, what: str, **call) -> dict:

@@ -65,7 +65,13 @@ def _client(workers: int | None, scheduler, log, memory_limit: str | None = None
         return scheduler, None, False
     if scheduler and scheduler != "local":
         client = connect(scheduler)
-        log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)")
+        services = client.scheduler_info().get("services", {})
+        try:
+            served = "dashboard" in services and client.run_on_scheduler(_has_bokeh)
+        except Exception:  # noqa: BLE001 - only for a message
+            served = False
+        board = f"; dashboard {client.dashboard_link}" if served else "; it serves no dashboard (none, or without bokeh)"
+        log(f"connected to Dask scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers){board}")
         return client, None, True
     n = workers or os.cpu_count() or 1
     import dask
@@ -78,11 +84,23 @@ def _client(workers: int | None, scheduler, log, memory_limit: str | None = None
         # silence_logs=CRITICAL: a worker whose heartbeat races the shutdown logs a traceback;
         # what matters (a failed task, a worker killed over its memory) the sweep reports itself
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
+                               dashboard_address="127.0.0.1:0" if _has_bokeh() else None,
+                               silence_logs=logging.CRITICAL,
                                memory_limit=memory_limit if memory_limit is not None else "auto")
     client = Client(cluster)
-    log(f"Dask LocalCluster: {n} single-threaded worker process(es); dashboard {client.dashboard_link}")
+    board = (f"dashboard {client.dashboard_link}" if _has_bokeh() else
+             "no dashboard (it needs bokeh: pip install 'qmodel-pipeline[dashboard]')")
+    log(f"Dask LocalCluster: {n} single-threaded worker process(es); {board}")
     return client, cluster, True
+
+
+def _has_bokeh() -> bool:
+    """Whether Dask's dashboard can be served: it needs bokeh, an optional extra (``[dashboard]``)
+    since loading it adds ~1 s to every cluster's start (1.8-2.2 s -> 2.9-3.9 s measured); without
+    it Dask serves a page that only says so, and no such link is printed."""
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
 
 
 def _memory_limits(client) -> str:

@@ -304,6 +304,7 @@ def window_for(sweep: Sweep, point: Point, initial: str = "empty") -> tuple[int,
     else:
         start = _layers(w.start, w.unit, point.L)
     length = _layers(w.length, w.unit, point.L)
+    _checked_depth(start + length, "window", {"start": w.start, "length": w.length}, w.unit, point)
     a = int(math.ceil(start))
     return a, a + max(1, int(round(length)))
 
@@ -400,9 +401,25 @@ def window_stride(sweep: Sweep, point: Point) -> int:
     return s if s % 2 == 1 else s + 1
 
 
+MAX_DEPTH = 10**13
+"""The deepest layer a sweep may ask for (far below int64's 9.2e18 and float64's exact integers,
+2^53 = 9.0e15; a chain of L = 3 takes ~4 CPU-days per block of realisations to get there)."""
+MAX_TASK_SECONDS = 1e6
+"""Most estimated CPU-seconds (11.6 days) of one task, a block of 32 realisations that cannot be
+split further: beyond it a task is refused at planning, saying why, instead of starting a run of
+years (``depths.max: 1e15`` in units of L^2 planned one of 2.9e10 CPU-s)."""
+
+
+def _checked_depth(layers: float, field: str, value, unit: str, point: Point) -> float:
+    if not layers <= MAX_DEPTH:
+        raise PlanError(f"{field}: {value!r} {unit} is {layers:.3g} layers at L = {point.L}; the deepest "
+                        f"layer a sweep may ask for is {MAX_DEPTH:.0e}")
+    return layers
+
+
 def depth_schedule(sweep: Sweep, point: Point) -> np.ndarray:
     s = sweep.depths
-    t_max = _layers(s.max, s.unit, point.L)
+    t_max = _checked_depth(_layers(s.max, s.unit, point.L), "depths.max", s.max, s.unit, point)
     if s.spacing == "log":
         t = np.geomspace(1.0, max(t_max, 1.0), s.points)
     else:
@@ -604,7 +621,20 @@ def plan_sweep(sweep: Sweep) -> Plan:
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     _check_dataset_fits(plan)
     _check_exact_fits(plan)
+    _check_task_seconds(plan)
     return plan
+
+
+def _check_task_seconds(plan: Plan) -> None:
+    """Refuse a task estimated beyond :data:`MAX_TASK_SECONDS` (one block of realisations, run to
+    the point's deepest layer, is the smallest piece of work there is)."""
+    for t in plan.tasks:
+        if t.seconds > MAX_TASK_SECONDS:
+            p = t.point
+            raise PlanError(f"depths: one task of {p.lattice} L = {p.L} {p.boundary_label} {p.q_dist.label} "
+                            f"(a block of realisations to depth {t.observables.depth_max}) is estimated at "
+                            f"{t.seconds:.3g} CPU-s, beyond the {MAX_TASK_SECONDS:.0e} a task may take; "
+                            f"ask for fewer layers (depths.max, window) or a smaller L")
 
 
 def _check_weight_range(sweep: Sweep, point: Point, lat: Lattice, mc_depth: int | None, depth: int) -> None:

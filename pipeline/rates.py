@@ -68,36 +68,56 @@ def _checked(cal, path: str) -> dict:
     for key in ("kernel", "constants", "machine", "measured"):
         if key not in cal:
             raise ValueError(f"no {key!r}")
+    def rate(x) -> bool:  # site-updates per second: a machine that does 5e-324 or 1e300 is no machine
+        return _number(x) and RATE_RANGE[0] <= x <= RATE_RANGE[1]
+
     kernel = cal["kernel"]
-    if not isinstance(kernel, dict) or not positive(kernel.get("chain", {}).get("uniform", {}).get("float64")):
-        raise ValueError("no positive kernel rate for chain, uniform, float64 (the fallback of every other)")
+    if not isinstance(kernel, dict):
+        raise ValueError(f"kernel = {kernel!r} is not an object of lattices")
     for lattice, by_q in kernel.items():
-        for q, by_p in (by_q.items() if isinstance(by_q, dict) else [(None, None)]):
-            for precision, rate in (by_p.items() if isinstance(by_p, dict) else [(None, None)]):
-                if not positive(rate):
-                    raise ValueError(f"kernel.{lattice}.{q}.{precision} = {rate!r} is not a positive rate")
+        if not isinstance(by_q, dict):
+            raise ValueError(f"kernel.{lattice} = {by_q!r} is not an object of q-distributions")
+        for q, by_p in by_q.items():
+            if not isinstance(by_p, dict):
+                raise ValueError(f"kernel.{lattice}.{q} = {by_p!r} is not an object of precisions")
+            for precision, r in by_p.items():
+                if not rate(r):
+                    raise ValueError(f"kernel.{lattice}.{q}.{precision} = {r!r} is not a rate in "
+                                     f"[{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}] site-updates/s")
+    if not rate(kernel.get("chain", {}).get("uniform", {}).get("float64")):
+        raise ValueError("no kernel rate for chain, uniform, float64 (the fallback of every other)")
     constants = cal["constants"]
     for k in CONSTANTS:
         v = constants.get(k) if isinstance(constants, dict) else None
-        if not (_number(v) and v >= 0):
-            raise ValueError(f"constants.{k} = {v!r} is not a non-negative number")
+        if not (_number(v) and 0 <= v <= MAX_CONSTANT):
+            raise ValueError(f"constants.{k} = {v!r} is not a number in [0, {MAX_CONSTANT:g}]")
     march = cal.get("march", {})  # optional: calibrations before it keep the coded march costs
     if not isinstance(march, dict):
         raise ValueError(f"march = {march!r} is not an object")
     for path, c in march.items():
-        if not isinstance(c, dict) or not positive(c.get("bead2")):
-            raise ValueError(f"march.{path}.bead2 = {c.get('bead2') if isinstance(c, dict) else c!r} is not a positive number")
+        if not isinstance(c, dict) or not (positive(c.get("bead2")) and c["bead2"] <= MAX_CONSTANT):
+            raise ValueError(f"march.{path}.bead2 = {c.get('bead2') if isinstance(c, dict) else c!r} is not a "
+                             f"positive number of seconds (at most {MAX_CONSTANT:g})")
         for k in ("bead", "layer"):
-            if k in c and not (_number(c[k]) and c[k] >= 0):
-                raise ValueError(f"march.{path}.{k} = {c[k]!r} is not a non-negative number")
+            if k in c and not (_number(c[k]) and 0 <= c[k] <= MAX_CONSTANT):
+                raise ValueError(f"march.{path}.{k} = {c[k]!r} is not a number in [0, {MAX_CONSTANT:g}]")
     return cal
+
+
+RATE_RANGE = (1e3, 1e13)
+"""Kernel rates a calibration may state, in site-updates per second (measured: 1e8 .. 4e9)."""
+MAX_CONSTANT = 1e4
+"""Largest per-task or per-bead cost, in seconds, a calibration may state."""
 
 
 @lru_cache(maxsize=4)
 def _load(path: str) -> dict:
+    from .inputs import read_text_file
+
     try:
-        return _checked(json.loads(Path(path).read_text()), path)
-    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        # a regular file of at most 1 MiB: /dev/zero read without bound, a FIFO blocked for ever
+        return _checked(json.loads(read_text_file(path, "calibration file")), path)
+    except (OSError, ValueError) as e:  # JSONDecodeError, UnicodeDecodeError and InputError are ValueErrors
         where, fix = _origin_and_fix(Path(path))
         raise InputError(f"{where}: not a usable calibration of the cost model ({type(e).__name__}: {e}); "
                          f"{fix}") from None

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .cluster import (CONNECT_TIMEOUT, LOST_TIMEOUT, _client, _completed, _memory_limits, _shutdown,
                       _signals_ignored, connect)
-from .errors import InputError, SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
+from .errors import InputError, OutputWriteError, SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
 from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
 from .model.records import BLOCK, Statistics
 from .plan import Plan, Task, plan_sweep
@@ -148,9 +148,11 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             return SweepResult(out / "dataset.nc", reused=len(plan.tasks), up_to_date=True,
                                wall_seconds=time.perf_counter() - t_start)
         task_dir.mkdir(parents=True, exist_ok=True)
+        exact_dir.mkdir(parents=True, exist_ok=True)
+        for folder in (task_dir, exact_dir):  # before any task runs: a read-only folder wastes none
+            _check_writable(folder)
         write_manifest(task_dir, this_hash, [t.filename for t in plan.tasks])
         # temporary files of a sweep that was killed mid-write: we hold the lock, nobody owns them
-        exact_dir.mkdir(parents=True, exist_ok=True)
         for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")) + list(out.glob(".*.tmp")):
             stale.unlink(missing_ok=True)
         tasks = plan.tasks
@@ -254,6 +256,22 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
     finally:
         if lock is not None:
             lock.release()
+
+
+def _check_writable(folder: Path) -> None:
+    """:class:`~pipeline.errors.OutputWriteError` (exit status 4) unless a file can be created in
+    ``folder`` (a read-only folder or file system, a full disk): tried, not guessed from the mode
+    bits, which root ignores."""
+    import os
+    import tempfile
+
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".probe.", suffix=".tmp", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputWriteError(f"cannot write task files in {folder}: {e.strerror or e}; nothing was run "
+                               f"(finished task files there stay, and a rerun resumes from them)") from None
 
 
 def _previous_attrs(path: Path) -> dict | None:
@@ -486,7 +504,7 @@ def growth_factor(ratio: float) -> float:
         return 1.0
     if not math.isfinite(ratio):
         return 2.0
-    return min(4.0, max(1.25, 1.2 * ratio**2))
+    return min(4.0, max(1.25, 1.2 * min(ratio, 2.0) ** 2))  # capped before squaring: a target of 1e-300 overflowed
 
 
 def size_factors(by_size: dict, targets: dict[str, dict[str, float]], sizes) -> dict[int, float]:

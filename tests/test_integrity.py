@@ -4,6 +4,7 @@ input that neither hangs nor gives wrong numbers.  Each case names the behaviour
 
 import json
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -118,8 +119,8 @@ def test_open_tasks_reads_the_current_version_after_replace(tmp_path):
 
 
 def _write_tiny(tmp_path, name="my", **changes) -> Path:
-    spec = _tiny(name=name, axes={"lattice": ["chain"], "L": [6, 8], "boundary": ["absorbing"]}, realisations=32,
-                 scenes={"fig3_transient": {"method": "monte_carlo"}}, **changes)
+    spec = _tiny(**{"name": name, "axes": {"lattice": ["chain"], "L": [6, 8], "boundary": ["absorbing"]},
+                    "realisations": 32, "scenes": {"fig3_transient": {"method": "monte_carlo"}}, **changes})
     f = tmp_path / f"{name}.yaml"
     f.write_text(yaml.safe_dump(spec))
     return f
@@ -275,3 +276,327 @@ def test_the_statistics_scale_exactly_with_w0_over_the_accepted_range(unit_weigh
     for bad in (1e-61, 1e61):
         with pytest.raises(ValueError, match=r"w0: .* outside"):
             check_weights(make_lattice("chain", 12, "absorbing"), bad, 3 * 12**2)
+
+
+_CACHED_KERNEL = '''
+import sys
+import pipeline.model.kernel  # hardens Numba's cache loading, as every module with kernels does
+from numba import njit
+from numba.core.caching import IndexDataCacheFile
+assert IndexDataCacheFile._qmodel_hardened
+
+@njit(cache=True)
+def twice(x):
+    return 2 * x
+
+print(twice(21))
+'''
+
+
+def test_a_corrupt_numba_cache_recompiles(tmp_path):
+    """Garbage or empty ``.nbi``/``.nbc`` files under ``NUMBA_CACHE_DIR`` (a full disk, a killed
+    writer): the kernels recompile instead of failing with ``UnpicklingError``/``EOFError``."""
+    script = tmp_path / "cached.py"
+    script.write_text(_CACHED_KERNEL)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
+
+    def run():
+        return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
+
+    assert run().stdout.strip() == "42"
+    index = list((tmp_path / "cache").rglob("*.nbi"))
+    data = list((tmp_path / "cache").rglob("*.nbc"))
+    assert index and data
+    for corrupt in ((b"garbage\n", b""), (b"", b"\x80\x04garbage"), (b"\x80\x04K\x00.", b"")):
+        for f in index:
+            f.write_bytes(corrupt[0])
+        for f in data:
+            f.write_bytes(corrupt[1])
+        out = run()
+        assert out.returncode == 0 and out.stdout.strip() == "42", out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["--L", "1000000000"], "the exact method stops at"),
+    (["--L", "10000000", "--depths", "10"], "the exact method stops at"),
+])
+def test_exact_refuses_a_size_before_allocating_it(capsys, argv, fragment):
+    """``exact --L 1e9`` allocated 7.45 GiB and died with MemoryError; ``--L 1e7`` reached 2.1 GB
+    before refusing.  Refused from the size alone, at once (exit 2, one line)."""
+    import resource
+
+    from pipeline.cli import main
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert main(["exact", *argv]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1, err
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000  # kB: nothing allocated
+
+
+@pytest.mark.parametrize("depths,fragment", [
+    ({"max": 1.0e17, "unit": "L2"}, "depths.max: 1e+17 L2 is 6.4e+18 layers at L = 8"),
+    ({"max": 1.0e15, "unit": "L2"}, "depths.max"),
+    ({"max": 2.0e13, "unit": "layers"}, "deepest layer a sweep may ask for"),
+])
+def test_absurd_depths_are_refused_at_planning(tmp_path, capsys, depths, fragment):
+    """``depths.max: 1e17`` (units of L^2) overflowed int64 into a traceback; ``1e15`` planned a task
+    of 2.9e10 CPU-s without a word.  Both exit 2 naming the field, nothing written."""
+    from pipeline.cli import main
+
+    f = tmp_path / "deep.yaml"
+    f.write_text(yaml.safe_dump(_tiny(depths={**depths, "points": 12})))
+    assert main(["sweep", str(f), "--out", str(tmp_path / "out"), "--dry-run"]) == 2
+    assert fragment in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_task_beyond_the_planners_limit_is_refused_naming_it():
+    from pipeline.errors import PlanError
+    from pipeline.plan import MAX_TASK_SECONDS, plan_sweep
+    from pipeline.spec import parse_sweep
+
+    # one block of a chain of L = 2000 to 1e5 L^2 layers: ~4e7 CPU-s, that no splitting shortens
+    spec = _tiny(axes={"lattice": ["chain"], "L": [2000], "boundary": ["absorbing"]}, realisations=32,
+                 depths={"max": 1e5, "unit": "L2", "points": 12}, scenes={"fig1_mean_weight": {"method": "monte_carlo"}})
+    with pytest.raises(PlanError, match=re.escape(f"beyond the {MAX_TASK_SECONDS:.0e} a task may take")):
+        plan_sweep(parse_sweep(spec))
+
+
+@pytest.mark.parametrize("call,fragment", [
+    (lambda: pipeline.report(xr.Dataset(), "x"), "not a q-model sweep dataset"),
+    (lambda: pipeline.run_sweep("smoke", out="o", workers=-1), "workers must be an integer >= 1, got -1"),
+    (lambda: pipeline.run_sweep("smoke", workers=0, scheduler="local"), "workers must be"),
+    (lambda: pipeline.run_sweep("smoke", memory_limit="lots"), "memory_limit 'lots': not a size"),
+    (lambda: pipeline.point(xr.Dataset()), "not a q-model sweep dataset"),
+    (lambda: pipeline.simulate(depths=[1e30]), "depths: whole layers"),
+    (lambda: pipeline.simulate(depths=[2.5]), "depths: whole layers"),
+    (lambda: pipeline.exact(depths=[1e30]), "depths: whole layers"),
+    (lambda: pipeline.exact("chain", 10**9), "the exact method stops at"),
+])
+def test_the_api_checks_what_the_command_line_checks(tmp_path, monkeypatch, call, fragment):
+    """Typed errors naming the argument, at once, and nothing written (``workers=-1`` used to wait
+    60 s for a worker and raise SchedulerLost; ``report(xr.Dataset())`` wrote a report of "analysis
+    failed" pages)."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(InputError, match=fragment):
+        call()
+    assert not any(tmp_path.iterdir())
+
+
+def _tiny_calibration(**kernel):
+    c = json.loads((ROOT / "pipeline" / "rates.json").read_text())
+    c["kernel"].update(kernel)
+    return json.dumps(c)
+
+
+@pytest.mark.parametrize("content,fragment", [
+    (_tiny_calibration(chain=[1]), "kernel.chain = [1] is not an object"),
+    (_tiny_calibration(chain={"uniform": {"float64": 5e-324}}), "kernel.chain.uniform.float64 = 5e-324 is not a rate"),
+    (_tiny_calibration(chain={"uniform": {"float64": 1e300}}), "is not a rate"),
+    ("/dev/zero", "not a regular file"),
+    ("fifo", "not a regular file"),
+])
+def test_an_unusable_calibration_is_refused_in_one_line(tmp_path, content, fragment):
+    """``QMODEL_RATES`` naming a calibration with a list for a lattice, a rate of 5e-324, /dev/zero
+    (read without bound) or a FIFO (blocked for ever): exit 2, one line, at once."""
+    if content == "/dev/zero":
+        path = "/dev/zero"
+    elif content == "fifo":
+        path = str(tmp_path / "fifo")
+        os.mkfifo(path)
+    else:
+        path = str(tmp_path / "rates.json")
+        Path(path).write_text(content)
+    env = dict(os.environ, QMODEL_RATES=path)
+    out = subprocess.run([sys.executable, "-m", "pipeline", "sweep", "smoke", "--dry-run"], capture_output=True,
+                         text=True, env=env, timeout=60, cwd=tmp_path)
+    assert out.returncode == 2 and fragment in out.stderr and out.stderr.count("\n") == 1, out.stderr
+    assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("attr,value,fragment", [
+    ("schema_version", "abc", "written with dataset schema 'abc'"),
+    ("accuracy", "{x", "accuracy attribute '{x' is not the record"),
+    ("accuracy", "[1, 2]", "is not the record"),
+    ("sweep_name", "\x1b[31mred", "sweep_name '\\x1b[31mred' is not a plain name"),
+])
+def test_a_crafted_dataset_attribute_is_refused_by_report(tmp_path, monkeypatch, capsys, attr, value, fragment):
+    """``schema_version: "abc"`` or ``accuracy: "{x"`` gave a traceback in ``report``; a name with an
+    escape sequence reached the terminal.  Exit 2, one line, the value escaped."""
+    from pipeline.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = _write_tiny(tmp_path)
+    assert main(["sweep", str(f), "--out", "data", "--scheduler", "sync", "--no-progress", "--no-report"]) == 0
+    ds = xr.load_dataset("data/my/dataset.nc")
+    ds.attrs[attr] = value
+    ds.to_netcdf("e.nc")
+    capsys.readouterr()
+    assert main(["report", "e.nc", "--out", "rep"]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and "\x1b" not in err and err.count("\n") == 1, err
+    assert not Path("rep").exists()
+
+
+@pytest.mark.parametrize("q,fragment", [
+    ({"model": "continuum", "noise": "white", "sigma": 1.0e300}, "continuum sigma must lie in"),
+    ({"model": "continuum", "noise": "multiplicative", "sigma": 0.4, "step": 1.0e-300}, "step must be finite and >= "),
+    ({"model": "continuum", "noise": "ou", "sigma": 1.0, "t_c": 1.0e300}, "t_c must be"),
+])
+def test_continuum_extremes_are_refused_naming_the_field(q, fragment):
+    from pipeline.spec import SpecError, parse_sweep
+
+    with pytest.raises(SpecError, match=fragment):
+        parse_sweep(_tiny(axes={"lattice": ["chain"], "L": [8], "boundary": ["absorbing"], "q_dist": [q]}))
+
+
+def test_an_unreachable_target_with_a_budget_ends_by_the_budget():
+    """``targets: {zeta: 1e-300}`` with a budget: the growth factor of an error 1e299 times its
+    target overflowed; now the rounds grow by at most 4x and stop at the budget, saying so."""
+    from pipeline.run import growth_factor
+
+    assert growth_factor(1e299) == 4.0 and growth_factor(1.5) == pytest.approx(2.7)
+    spec = _tiny(axes={"lattice": ["chain"], "L": [6, 8], "boundary": ["absorbing"]}, realisations=32,
+                 scenes={"fig4_fluctuations": {"method": "monte_carlo", "targets": {"zeta": 1.0e-300}}},
+                 budget={"cpu_seconds": 1.0, "max_rounds": 3})
+    acc = json.loads(pipeline.run_sweep(spec).attrs["accuracy"])
+    assert acc["status"] in ("budget exhausted", "round limit reached") and len(acc["rounds"]) <= 3
+
+
+@pytest.mark.parametrize("alpha", [500.0, 1.0e300])
+def test_a_huge_dirichlet_alpha_is_reported_promptly(alpha):
+    """``alpha: 1e300`` (the fractions are then 1/N: fixed q) left the report computing k^k/(k-1)!
+    for ever; ``alpha: 500`` gave fig5 "analysis failed: OverflowError".  P(v) is analysed and its
+    Gamma(N alpha) law is drawn without the written-out form."""
+    from pipeline.analysis.scenes import analyse
+
+    spec = _tiny(axes={"lattice": ["chain"], "L": [6, 8], "boundary": ["periodic", "absorbing"],
+                       "q_dist": [{"name": "dirichlet", "alpha": alpha}]}, realisations=32,
+                 scenes={"fig5_distribution": {"method": "monte_carlo"}})
+    (fig5,) = analyse(pipeline.run_sweep(spec), ["fig5_distribution"])
+    assert fig5.missing is None and fig5.panels
+    assert any("Gamma" in c.label for panel in fig5.panels for c in panel["curves"])
+
+
+def test_a_read_only_tasks_folder_exits_4_before_anything_runs(tmp_path, monkeypatch, capsys):
+    """A ``tasks/`` folder that refuses writes (read-only: a bind mount, since root ignores mode
+    bits; as another user, its mode): exit 4 with one line naming the folder, no traceback, and
+    no task run (it gave exit 1 with a traceback per task, after computing them)."""
+    from pipeline.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = _write_tiny(tmp_path)
+    tasks = tmp_path / "data" / "my" / "tasks"
+    tasks.mkdir(parents=True)
+    if os.geteuid() == 0:
+        if subprocess.run(["mount", "--bind", str(tasks), str(tasks)], capture_output=True).returncode != 0:
+            pytest.skip("cannot bind-mount a read-only folder here")
+        undo = ["umount", str(tasks)]
+        subprocess.run(["mount", "-o", "remount,bind,ro", str(tasks)], check=True)
+    else:
+        tasks.chmod(0o555)
+        undo = ["chmod", "755", str(tasks)]
+    try:
+        capsys.readouterr()
+        assert main(["sweep", str(f), "--out", "data", "--scheduler", "sync", "--no-progress"]) == 4
+        err = capsys.readouterr().err
+        assert "cannot write task files in data/my/tasks: Read-only" in err or "Permission denied" in err, err
+        assert "Traceback" not in err
+        assert err.count("\n") == 1 and not list(tasks.iterdir())
+    finally:
+        subprocess.run(undo, check=True)
+
+
+def test_the_dashboard_link_is_printed_only_where_it_opens(tmp_path):
+    """Without bokeh (an optional extra) Dask's dashboard is a page saying it needs bokeh: no link
+    is printed then, and the sweep says how to get one; with a scheduler address the link of that
+    scheduler is printed where it serves one."""
+    import urllib.request
+
+    from pipeline.cluster import _client, _has_bokeh
+    from tests.conftest import dask_processes
+
+    lines = []
+    client, cluster, _ = _client(1, None, lines.append)
+    try:
+        if _has_bokeh():
+            assert "dashboard http" in lines[0]
+            link = lines[0].rsplit(" ", 1)[1]
+            with urllib.request.urlopen(link, timeout=20) as page:
+                assert page.status == 200 and b"needs bokeh" not in page.read()
+        else:
+            assert "no dashboard (it needs bokeh: pip install 'qmodel-pipeline[dashboard]')" in lines[0]
+    finally:
+        client.close()
+        cluster.close()
+    with dask_processes(tmp_path, dict(os.environ)) as (address, _):
+        lines.clear()
+        client, _, _ = _client(None, address, lines.append)
+        client.close()
+    assert lines[0].startswith(f"connected to Dask scheduler {address}")
+    assert ("dashboard http" in lines[0]) == _has_bokeh(), lines
+
+
+def test_crafted_labels_reach_no_csv_cell_as_a_formula_and_no_escape_reaches_the_terminal(tmp_path, monkeypatch,
+                                                                                          capsys):
+    """A dataset's lattice coordinate ``=cmd|' /C calc'!A0``: no cell of the report's CSV files
+    starts with ``=`` (or ``+ - @``); a dataset history holding an escape sequence, quoted in the
+    error for another version of the sweep, reaches the terminal escaped."""
+    import csv
+
+    from pipeline.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = _write_tiny(tmp_path, scenes={"fig3_transient": {"method": "monte_carlo"},
+                                      "table_scaling": {"method": "monte_carlo"}})
+    assert main(["sweep", str(f), "--out", "data", "--scheduler", "sync", "--no-progress", "--no-report"]) == 0
+    ds = xr.load_dataset("data/my/dataset.nc")
+    evil = "=cmd|' /C calc'!A0"
+    ds.assign_coords(lattice=[evil]).to_netcdf("evil.nc")
+    assert main(["report", "evil.nc", "--out", "rep"]) == 0
+    cells = [c for name in ("tables.csv", "table_scaling_per_L.csv") if (Path("rep") / name).exists()
+             for row in csv.reader(open(Path("rep") / name)) for c in row]
+    assert any(evil in c for c in cells)
+    assert not any(c[:1] in "=+@" and c for c in cells)
+    assert not any(c.startswith("-") and not _is_number(c) for c in cells)
+    # the history of the folder's dataset, quoted in a refusal
+    path = Path("data/my/dataset.nc")
+    ds = xr.load_dataset(path)
+    ds.attrs["history"] += "\n\x1b]0;pwned\x07\x1b[2J"
+    ds.to_netcdf(path)
+    g = _write_tiny(tmp_path, realisations=64)
+    capsys.readouterr()
+    assert main(["sweep", str(g), "--out", "data", "--scheduler", "sync", "--no-progress", "--no-report"]) == 2
+    err = capsys.readouterr().err
+    assert "another version" in err and "\x1b" not in err and "\x07" not in err and "\\x1b" in err, err
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+_HUGE_CHAIN = '''
+import pipeline
+spec = {"name": "wide", "seed": 1, "axes": {"lattice": ["chain"], "L": [100000], "boundary": ["absorbing"]},
+        "realisations": 1, "depths": {"max": 64, "unit": "layers", "points": 3},
+        "scenes": {"fig1_mean_weight": {"method": "monte_carlo"}, "fig3_transient": {"method": "monte_carlo"}}}
+ds = pipeline.run_sweep(spec)
+print(int(ds.n_realisations.sum()), float(ds.exact_slowest_mode_depth.max()))
+'''
+
+
+def test_a_wide_absorbing_chain_runs_in_bounded_time():
+    """An absorbing chain of L = 10^5 with one realisation: planned in a fraction of a second and
+    then stuck for minutes in an eigensolve of the slowest mode, whose closed form is now used;
+    the sweep ends well within the bound (seconds)."""
+    import math
+
+    out = subprocess.run([sys.executable, "-c", _HUGE_CHAIN], capture_output=True, text=True, timeout=180, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    n, tau = out.stdout.split()
+    assert int(n) == 1 and float(tau) == pytest.approx(-1 / math.log(math.cos(math.pi / 200001)), rel=1e-12)

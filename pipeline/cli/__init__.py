@@ -74,14 +74,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..errors import InputError, SweepInterrupted, Terminated, exit_status, install_terminate_handler
+    from ..errors import InputError, SweepInterrupted, Terminated, exit_status, install_terminate_handler, printable
 
     args = _parser().parse_args(argv)
     install_terminate_handler()
     try:
         return int(_dispatch(args))
     except InputError as e:  # what a command did not refuse itself (e.g. an unusable QMODEL_RATES)
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return int(exit_status(e))
     except (KeyboardInterrupt, Terminated, SweepInterrupted) as e:
         print(f"interrupted: {e.kept} of {e.total} tasks kept; rerun to resume" if isinstance(e, SweepInterrupted)

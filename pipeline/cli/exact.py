@@ -10,9 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ExitStatus
+from ..errors import ExitStatus, printable
 from ..inputs import InputError, positive_float, positive_int, writable_file
 from ..model import make_lattice, parse_q_dist
+from ..model.lattice import approx_sites
 from ..model.records import check_weights
 from ..model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES, max_sites, stationary, transient
 from ..spec import LatticeSpec
@@ -54,6 +55,10 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
         name = _lattice_name(d, N, geometry)
     except ValueError as e:
         raise InputError(f"--d {d} --N {N} --geometry {geometry}: {str(e).splitlines()[-1]}") from None
+    widest = max(MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES)
+    if approx_sites(name, L) > widest:  # refused from the size alone: L = 1e9 would allocate GiB first
+        raise InputError(f"--L {L}: {name} has ~{approx_sites(name, L):.3g} beads per layer; the exact method "
+                         f"stops at {widest} beads (its covariance is n x n)")
     try:
         lat = make_lattice(name, L, boundary)
     except ValueError as e:
@@ -118,7 +123,7 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
     try:
         name, lat, q, ds = _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path)
     except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return ExitStatus.INVALID
     try:
         t0 = time.perf_counter()

@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from ..errors import ExitStatus
+from ..errors import ExitStatus, printable
 from ..reporting import is_current_file, make_report
 
 
@@ -45,7 +45,7 @@ def report_command(source: str, out: str | None, data_dir: str = "data", replace
             check_report_dir(rdir, report_source(None, dataset), replace)
         writable_dir(rdir, "--out")
     except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {printable(e)}", file=sys.stderr)
         return ExitStatus.INVALID
     try:
         index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=dataset, replace=replace)

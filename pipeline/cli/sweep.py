@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from .. import rates
-from ..errors import ExitStatus, InputError, OutputWriteError, SchedulerLost, SweepBusy, exit_status
+from ..errors import ExitStatus, InputError, OutputWriteError, SchedulerLost, SweepBusy, exit_status, printable
 from ..execute import calibrate
 from ..plan import Plan, plan_sweep
 from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, connect
@@ -198,7 +198,7 @@ class _ReportPreload:
 
 def _refused(e: Exception, hint: str = "") -> int:
     """One line on stderr, and the exit status :func:`pipeline.errors.exit_status` gives ``e``."""
-    print(f"error: {e}{hint}", file=sys.stderr)
+    print(f"error: {printable(e)}{hint}", file=sys.stderr)
     return int(exit_status(e))
 
 

@@ -56,6 +56,13 @@ MAX_GRID_POINTS = 6000
 """Dense eigen-decomposition limit for the exact mode integrator (n^2 memory, n^3 set-up)."""
 
 
+PARAMETER_RANGE = (1e-6, 1e6)
+"""Where the continuum's ``sigma``, ``gamma``, ``lambda`` (and at most ``t_c``) may lie, in units
+of ``w0`` and layers: ``sigma = 1e300`` overflowed the additive integration's variances."""
+MIN_STEP = 1e-3
+"""Smallest Euler step of the multiplicative noises, in layers (``1e-300`` planned 1e297 CPU-s)."""
+
+
 @dataclass(frozen=True)
 class Noise:
     """One noise hypothesis of eq. 7 (see the module doc for each ``kind``).
@@ -81,18 +88,24 @@ class Noise:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"continuum {name} must be finite and > 0, got {v!r}")
-        if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
-            raise ValueError(f"continuum gamma must be finite and > 0, got {self.gamma!r}")
+            if not PARAMETER_RANGE[0] <= v <= PARAMETER_RANGE[1]:
+                raise ValueError(f"continuum {name} must lie in [{PARAMETER_RANGE[0]:g}, {PARAMETER_RANGE[1]:g}], "
+                                 f"got {v!r} (in units of w0 and layers; beyond, the weights' moments leave float64)")
+        if self.gamma is not None and not (math.isfinite(self.gamma)
+                                           and PARAMETER_RANGE[0] <= self.gamma <= PARAMETER_RANGE[1]):
+            raise ValueError(f"continuum gamma must lie in [{PARAMETER_RANGE[0]:g}, {PARAMETER_RANGE[1]:g}], "
+                             f"got {self.gamma!r}")
         if (self.kind == "ou") != (self.t_c is not None):
             raise ValueError(f"t_c is required for ou noise and only for it (kind {self.kind!r}, "
                              f"t_c = {self.t_c!r})")
-        if self.t_c is not None and not (math.isfinite(self.t_c) and self.t_c > 0):
-            raise ValueError(f"t_c must be finite and > 0, got {self.t_c!r}")
+        if self.t_c is not None and not (math.isfinite(self.t_c) and 0 < self.t_c <= PARAMETER_RANGE[1]):
+            raise ValueError(f"t_c must be finite, > 0 and <= {PARAMETER_RANGE[1]:g} layers, got {self.t_c!r}")
         if self.step is not None:
             if self.kind in ADDITIVE:
                 raise ValueError(f"{self.kind} noise is integrated exactly; it takes no step")
-            if not (math.isfinite(self.step) and self.step > 0):
-                raise ValueError(f"step must be finite and > 0, got {self.step!r}")
+            if not (math.isfinite(self.step) and MIN_STEP <= self.step):
+                raise ValueError(f"step must be finite and >= {MIN_STEP:g} layers, got {self.step!r} (the Euler "
+                                 f"scheme takes 1/step steps per layer)")
 
     # the interface the planner and dataset use for q-distributions
     name = "continuum"

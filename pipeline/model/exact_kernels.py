@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
+from . import _numba_env  # sets the CPU target before numba loads
+
+_numba_env.harden_cache()  # a corrupt on-disk cache recompiles
 
 from numba import njit
 

@@ -29,7 +29,9 @@ are drawn for :data:`CHUNK_BEADS` beads at a time, on stack copies of the lanes'
 
 from __future__ import annotations
 
-from . import _numba_env  # noqa: F401  (sets the CPU target before numba loads)
+from . import _numba_env  # sets the CPU target before numba loads
+
+_numba_env.harden_cache()  # a corrupt on-disk cache recompiles
 
 from typing import NamedTuple
 

@@ -321,6 +321,15 @@ LATTICE_SHAPE = {"chain": (1, 2), "chain3": (1, 3), "box": (2, 4), "disk": (2, 4
 """Lattice name -> ``(d, N)``."""
 
 
+def approx_sites(name: str, L: int) -> float:
+    """Beads per layer of lattice ``name`` at size ``L``, from the name alone (no arrays built):
+    ``L`` in d = 1, ``L^2`` for the box and hcp, ``pi R^2`` for the disk; for refusing a size
+    before its arrays are allocated."""
+    if name not in LATTICES:
+        raise ValueError(f"unknown lattice {name!r}; known: {sorted(LATTICES)}")
+    return float(L) if name in ("chain", "chain3") else math.pi * float(L) ** 2 if name == "disk" else float(L) ** 2
+
+
 def make_lattice(name: str, L: int, boundary: str | tuple[str, ...]) -> Lattice:
     """Build lattice ``name`` of linear size ``L`` (radius for ``disk``) with ``boundary``."""
     if name not in LATTICES:

@@ -90,6 +90,15 @@ def _rows_html(res) -> str:
     return "\n".join(out)
 
 
+def _cell(x):
+    """A CSV cell that no spreadsheet runs as a formula: text read from a dataset (a crafted
+    lattice label ``=cmd|' /C calc'!A0``) that starts with ``= + - @``, a tab or a carriage return
+    is prefixed with ``'`` (OWASP's CSV-injection rule); numbers are written as they are."""
+    if isinstance(x, str) and x[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + x
+    return x
+
+
 def _write_csv(path: Path, header: list[str], rows: list[list], columns: dict[str, str], about: dict) -> list[str]:
     """Write ``path`` and, beside it, its W3C CSV-on-the-Web metadata ``<name>-metadata.json``
     (what each column means and what the table was made from: a CSV has no room of its own for
@@ -97,7 +106,7 @@ def _write_csv(path: Path, header: list[str], rows: list[list], columns: dict[st
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
-        w.writerows(rows)
+        w.writerows([[_cell(x) for x in row] for row in rows])
     meta = {"@context": "http://www.w3.org/ns/csvw", "url": path.name, **about,
             "tableSchema": {"columns": [{"name": h, "titles": h, "dc:description": columns[h]} for h in header]}}
     side = path.with_name(path.name + "-metadata.json")

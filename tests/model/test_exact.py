@@ -382,3 +382,21 @@ def test_monte_carlo_from_the_stationary_mean_agrees_with_the_exact_moments_of_t
         assert abs(v - e.weight_variance) < 4 * se, (depths[k], v, e.weight_variance, se)
     # the variance started at zero: at the first depth it is far below the stationary value
     assert ex[0].weight_variance < 0.2 * st_[0].weight_variance
+
+
+@pytest.mark.parametrize("name,L,boundary", [("chain", 3, "absorbing"), ("chain", 12, "absorbing"),
+                                             ("chain", 31, "absorbing"), ("box", 4, "absorbing"),
+                                             ("box", 7, ("absorbing", "periodic")), ("box", 6, ("periodic", "absorbing"))])
+def test_the_slowest_mode_in_closed_form_is_the_period_maps_eigenvalue(name, L, boundary):
+    """The chain's ``-1 / ln cos(pi / (2L + 1))`` (the box's divided by its walled axes), as
+    ``slowest_mode_depth`` now gives it without an eigensolve, against the leading eigenvalue of
+    the period map itself."""
+    import math
+
+    from pipeline.model import make_lattice
+    from pipeline.model.exact import mean_maps, period_map, slowest_mode_depth
+
+    lat = make_lattice(name, L, boundary)
+    B, _ = period_map(mean_maps(lat), int(lat.n_active[0]), 0.0)
+    lam = float(np.max(np.linalg.eigvalsh(B.toarray())))
+    assert slowest_mode_depth(lat) == pytest.approx(-lat.n_parity / math.log(lam), rel=1e-9)
