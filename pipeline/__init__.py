@@ -8,6 +8,7 @@ The Python API (:mod:`pipeline.api`)::
     ex = pipeline.exact("chain", 64)            # exact stationary moments of one point
     mc = pipeline.simulate("chain", 64, realisations=128)
     p = pipeline.point(ds, L=32, boundary="absorbing")   # one point, depth indexed
+    t = pipeline.analyse(ds)                    # every scene's results, one record per family and size
 
 Errors are the typed exceptions of :mod:`pipeline.errors`.
 """
@@ -16,7 +17,7 @@ __version__ = "0.1.0"
 
 _API = ("run_sweep", "report", "exact", "simulate", "resolve_sweep")
 _DATASET = ("load_dataset", "open_tasks", "point", "combine")
-__all__ = ["__version__", *_API, *_DATASET, "load_sweep", "shipped_sweeps", "errors", "units"]
+__all__ = ["__version__", *_API, *_DATASET, "analyse", "load_sweep", "shipped_sweeps", "errors", "units"]
 
 
 def __getattr__(name):
@@ -29,6 +30,10 @@ def __getattr__(name):
         from . import dataset
 
         return getattr(dataset, name)
+    if name == "analyse":
+        from .analysis.table import analyse
+
+        return analyse
     if name in ("load_sweep", "shipped_sweeps"):
         from . import spec
 

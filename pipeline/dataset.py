@@ -3,7 +3,7 @@
 Layout (``POINT_DIMS`` = lattice, L, boundary, q_dist, w0 first on every variable):
 
 - depth-resolved variables have dim ``depth_index``; the depth itself is the coordinate
-  ``depth`` (layers) and ``scaled_depth`` (``t/L^2``), both per point because schedules given in
+  ``depth`` (layers) and ``scaled_depth`` (``t/L_s^2``, as every figure scales it), both per point because schedules given in
   units of ``L^2`` differ between sizes.  Unused slots are NaN.
 - profiles have dims ``(parity, site)``: layers alternate their offset (see the lattice docs), so
   the two parities have their own bead positions, the coordinates ``position`` and
@@ -163,7 +163,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         cols = np.searchsorted(unified, st.depths)
         if D:
             arr("depth")[ix][: unified.size] = unified
-            arr("scaled_depth")[ix][: unified.size] = unified / pp.point.L**2
+            arr("scaled_depth")[ix][: unified.size] = unified / lat.scale_length**2
             arr("realisation_weight")[ix][:R][:, cols] = st.mean_weight
             arr("realisation_absorbed")[ix][:R][:, cols] = st.absorbed
         arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
@@ -215,7 +215,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         t = np.asarray(ex["depth"], dtype=float)
         if t.size:
             arr("depth")[ix][: t.size] = t
-            arr("scaled_depth")[ix][: t.size] = t / pp.point.L**2
+            arr("scaled_depth")[ix][: t.size] = t / pp.point.build_lattice().scale_length**2
         for name, val in ex.items():
             if name == "depth":
                 continue
@@ -242,23 +242,26 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     models = {q_dist_label(q): ("continuum" if isinstance(q_dist_of(q), Noise) else "qmodel")
               for q in plan.sweep.axes.q_dist}
     all_coords["model"] = ("q_dist", [models[q] for q in coords["q_dist"]], {
-        "long_name": "model of each q_dist entry: qmodel (eqs. 1-2) or continuum (eq. 7; the "
-                     "q_dist label names its noise)"})
+        "long_name": "model of each q_dist entry", "description": "qmodel (eqs. 1-2) or continuum (eq. 7; the "
+                                                                 "q_dist label names its noise)"})
     noises = {q_dist_label(q): q_dist_of(q) for q in plan.sweep.axes.q_dist}
     all_coords["continuum_noise"] = ("q_dist", [
         json.dumps(dataclasses.asdict(noises[q])) if isinstance(noises[q], Noise) else ""
-        for q in coords["q_dist"]], {"long_name": "parameters of a continuum entry's noise (JSON; "
-                                                 "pipeline.model.continuum.Noise), empty for the q-model"})
+        for q in coords["q_dist"]], {"long_name": "continuum noise parameters (JSON)",
+                                     "description": "parameters of a continuum entry's noise (JSON; "
+                                                    "pipeline.model.continuum.Noise), empty for the q-model"})
     all_coords.update(coord_vars)
     ds = xr.Dataset(data_vars, coords=all_coords)
     ds["scene_method"] = xr.Variable(POINT_DIMS + ("scene",), methods.astype(str), attrs={
-        "long_name": "method that served each scene at this point: exact or monte_carlo ('' where "
-                     "the scene does not run at this point)"})
+        "long_name": "method that served each scene", "description": "exact or monte_carlo ('' where "
+                                                                     "the scene does not run at this point)"})
     ds["initial_layer"] = xr.Variable(POINT_DIMS, initial.astype(str), attrs={
-        "long_name": "top layer of the Monte Carlo runs: empty (w0 on every bead, the paper) or "
-                     "stationary_mean (the exact stationary mean profile, parity 0: the mean is "
-                     "stationary at every depth, W(t) shows no transient); '' where nothing was simulated"})
-    ds.coords["scene"] = ("scene", scene_names, {"long_name": "scene of the sweep (pipeline.scene_registry)"})
+        "long_name": "top layer of the Monte Carlo runs",
+        "description": "empty (w0 on every bead, the paper) or stationary_mean (the exact stationary mean "
+                       "profile, parity 0: the mean is stationary at every depth, W(t) shows no transient); "
+                       "'' where nothing was simulated"})
+    ds.coords["scene"] = ("scene", scene_names, {"long_name": "scene of the sweep",
+                                                 "description": "a figure or table of the report (pipeline.scene_registry)"})
     _label_axes(ds)
     ds.attrs.update(attrs)
     ds.attrs["schema_version"] = DATASET_SCHEMA
@@ -279,7 +282,7 @@ def _v_coords(edges: np.ndarray) -> dict:
 def _label_axes(ds: xr.Dataset) -> None:
     """Names and units of the point axes ``L`` and ``w0``, and an index coordinate on every
     dimension that has none (so that datasets align when combined), in place."""
-    ds["L"].attrs.update(long_name="linear size (disk: radius R)", units=units.LENGTH)
+    ds["L"].attrs.update(long_name="linear size L (disk: radius R)", units=units.LENGTH)
     ds["w0"].attrs.update(long_name="grain weight", units=units.WEIGHT)
     for dim in ds.dims:
         if dim not in ds.coords:
@@ -685,6 +688,14 @@ def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
     return _per_realisation_dataset(merged, files, folder)
 
 
+def _scale_length(labels: tuple) -> float:
+    """``L_s`` of the point whose coordinate labels (``POINT_DIMS``) are ``labels``."""
+    from .model import make_lattice
+
+    lattice, L, boundary = labels[0], int(labels[1]), str(labels[2])
+    return make_lattice(lattice, L, tuple(boundary.split("+"))).scale_length
+
+
 def _per_realisation_dataset(merged: dict, files: list, folder) -> xr.Dataset:
     import xarray as xr
 
@@ -720,7 +731,7 @@ def _per_realisation_dataset(merged: dict, files: list, folder) -> xr.Dataset:
         arr("realisation_number", ("realisation",), np.int64, -1)[ix][:R] = st.realisations
         if D:
             arr("depth", ("depth_index",))[ix][:D] = st.depths
-            arr("scaled_depth", ("depth_index",))[ix][:D] = st.depths / labels[1] ** 2
+            arr("scaled_depth", ("depth_index",))[ix][:D] = st.depths / _scale_length(labels) ** 2
             arr("realisation_weight", ("realisation", "depth_index"))[ix][:R, :D] = st.mean_weight
             arr("realisation_absorbed", ("realisation", "depth_index"))[ix][:R, :D] = st.absorbed
         if n_bins and st.realisation_histogram is not None and st.histogram.size:

@@ -164,8 +164,14 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
             print(f"{t:9d} {out['mean_weight'][i]:14.8g} {out['weight_variance'][i]:14.8g} "
                   f"{out['mean_local_variance'][i]:14.8g} {out['absorbed'][i]:14.8g}")
     else:
-        print(f"  saturation weight W_s  = {out['saturation_weight']:.12g}   (W_s / L^2 = {out['saturation_weight'] / L**2:.6g})")
-        print(f"  Delta W^2 (stationary) = {out['weight_variance']:.12g}   (/ L^3 = {out['weight_variance'] / L**3:.6g})")
+        Ls, zeta2 = lat.scale_length, 4 - lat.d  # Delta W^2 ~ L_s^(2 zeta), zeta = (4 - d)/2
+        out.update(scale_length=Ls, saturation_weight_scaled=out["saturation_weight"] / (w0 * Ls**2),
+                   weight_variance_scaled=out["weight_variance"] / (w0**2 * Ls**zeta2))
+        print(f"  scale length L_s       = {Ls:.6g}   ({'R_eff' if name == 'disk' else 'the wall span L_w'})")
+        print(f"  saturation weight W_s  = {out['saturation_weight']:.12g}   "
+              f"(W_s / (w0 L_s^2) = {out['saturation_weight_scaled']:.6g})")
+        print(f"  Delta W^2 (stationary) = {out['weight_variance']:.12g}   "
+              f"(/ (w0^2 L_s^{zeta2}) = {out['weight_variance_scaled']:.6g}: d = {lat.d}, Delta W^2 ~ L_s^(4 - d))")
         print(f"  mean local variance    = {out['mean_local_variance']:.12g}")
         print(f"  absorbed per layer     = {out['absorbed']:.12g}")
     if json_path:

@@ -10,6 +10,8 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from ..store import atomic_path
 from .figures import draw_panels, figure_paths, panels_digest
 
@@ -67,25 +69,38 @@ def _accuracy_html(acc: dict) -> str:
             + "".join(rows) + "</table>")
 
 
-def _rows_html(res) -> str:
+def _records_html(table, scene: str, several: bool) -> str:
+    """The records of ``scene`` (:func:`pipeline.analysis.table.results_table`) as an HTML table,
+    with the family's columns where the sweep has ``several`` families."""
     from ..analysis.scenes import FLAG_SIGMAS
 
-    if not res.rows:
+    idx = np.flatnonzero(table.scene.values == scene) if table.sizes.get("record", 0) else []
+    if not len(idx):
         return ""
-    out = ["<table><tr><th>quantity</th><th>measured or exact</th><th>exact at this size and protocol</th>"
-           "<th>L → ∞ law</th><th>paper</th><th>deviation from exact [σ]</th><th>systematic</th><th>note</th></tr>"]
-    for r in res.rows:
-        dev = r.deviation
-        cls = ' class="flag"' if r.flagged else ""
-        flag = f" ⚠ &gt; {FLAG_SIGMAS:g}σ" if r.flagged else ""
-        if dev is not None and not r.flaggable:
+    v = {name: table[name].values for name in ("lattice", "boundary", "q_dist", "w0", "L", "method", "label", "value",
+                                                "error", "exact", "asymptotic", "paper", "deviation_sigma",
+                                                "systematic", "flagged", "error_is_lower_bound", "note")}
+    fam_head = "<th>lattice</th><th>boundary</th><th>q_dist</th><th>w0</th>" if several else ""
+    out = [f"<table><tr>{fam_head}<th>L</th><th>quantity</th><th>method</th><th>measured or exact</th>"
+           "<th>exact at this size and protocol</th><th>L → ∞ law</th><th>paper</th><th>deviation from exact [σ]</th>"
+           "<th>systematic</th><th>note</th></tr>"]
+    for i in idx:
+        dev = v["deviation_sigma"][i]
+        cls = ' class="flag"' if v["flagged"][i] else ""
+        flag = f" ⚠ &gt; {FLAG_SIGMAS:g}σ" if v["flagged"][i] else ""
+        if math.isfinite(dev) and v["error_is_lower_bound"][i]:
             flag = " (error is a lower bound: not flagged)"
-        sysd = "-" if r.systematic is None else f"{r.systematic:.2g}"
-        out.append(f"<tr{cls}><td class=q>{html.escape(r.quantity)}</td><td>{_fmt(r.value, r.error)}</td>"
-                   f"<td>{'-' if r.prediction is None else _fmt(r.prediction)}</td>"
-                   f"<td>{'-' if r.asymptotic is None else _fmt(r.asymptotic)}</td><td>{html.escape(r.paper)}</td>"
-                   f"<td>{'-' if dev is None else f'{dev:+.1f}'}{flag}</td><td>{sysd}</td>"
-                   f"<td class=q>{html.escape(r.note)}</td></tr>")
+        fam = (f"<td class=q>{html.escape(str(v['lattice'][i]))}</td><td class=q>{html.escape(str(v['boundary'][i]))}</td>"
+               f"<td class=q>{html.escape(str(v['q_dist'][i]))}</td><td>{v['w0'][i]:g}</td>") if several else ""
+        L = int(v["L"][i])
+        sysd = v["systematic"][i]
+        out.append(f"<tr{cls}>{fam}<td>{L if L else 'all'}</td><td class=q>{html.escape(str(v['label'][i]))}</td>"
+                   f"<td class=q>{html.escape(str(v['method'][i]))}</td><td>{_fmt(v['value'][i], v['error'][i])}</td>"
+                   f"<td>{_fmt(v['exact'][i])}</td><td>{_fmt(v['asymptotic'][i])}</td>"
+                   f"<td>{html.escape(str(v['paper'][i]))}</td>"
+                   f"<td>{'-' if not math.isfinite(dev) else f'{dev:+.1f}'}{flag}</td>"
+                   f"<td>{'-' if not math.isfinite(sysd) else f'{sysd:.2g}'}</td>"
+                   f"<td class=q>{html.escape(str(v['note'][i]))}</td></tr>")
     out.append("</table>")
     return "\n".join(out)
 
@@ -96,6 +111,15 @@ def _cell(x):
     is prefixed with ``'`` (OWASP's CSV-injection rule); numbers are written as they are."""
     if isinstance(x, str) and x[:1] in ("=", "+", "-", "@", "\t", "\r"):
         return "'" + x
+    return x
+
+
+def _csv_value(x):
+    """A table cell as Python: empty for NaN (no value), numbers as numbers."""
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return ""
     return x
 
 
@@ -113,30 +137,6 @@ def _write_csv(path: Path, header: list[str], rows: list[list], columns: dict[st
     with atomic_path(side) as tmp:
         tmp.write_text(json.dumps(meta, indent=1))
     return [path.name, side.name]
-
-
-def _table_columns() -> dict[str, str]:
-    """The columns of ``tables.csv``, in order, with what each means."""
-    from ..analysis.scenes import FLAG_SIGMAS
-
-    return {
-        "scene": "the scene (figure or table of the report) the row belongs to",
-        "key": "the quantity's short name (what accuracy targets name: b, zeta, tail_rate, ...)",
-        "L": "the one size L the row is measured at (empty: a fit or collapse over several sizes)",
-        "quantity": "what is measured, and at which point (L, boundary, q-distribution)",
-        "value": "the measured (Monte Carlo) or exact value; weights in units of w0, depths in layers",
-        "error": "one standard error of value, from resampling whole realisations (0: an exact value)",
-        "prediction_exact": "the exact value at the point's own size, depths, window and fit protocol "
-                            "(empty: none); deviation_sigma and flagged compare with it alone",
-        "asymptotic": "the law as L -> infinity (a finite-size gap to it is a reading, never a flag)",
-        "paper": "the number the paper gives, where it gives one",
-        "systematic": "a protocol systematic (e.g. a fit's spread over windows), beside the statistical error",
-        "deviation_sigma": "(value - prediction_exact) / error; for a variance the error it would have if "
-                           "the prediction held",
-        "flagged": f"True where |deviation_sigma| > {FLAG_SIGMAS:g} and the error is not known to be a lower "
-                   "bound: a real discrepancy",
-        "note": "how the value was obtained",
-    }
 
 
 PER_L_COLUMNS = {
@@ -454,20 +454,26 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     drawn = previous.get("figures", {}) if previous.get("inputs", {}).get("code") == inputs["code"] else {}
     figures: dict[str, str] = {}
     written: list[str] = ["tables.csv"]
-    from ..analysis.scenes import analyse  # here: checking that a report is current needs none of it
+    # here: checking that a report is current needs none of these
+    from ..analysis.scenes import analyse
+    from ..analysis.table import COLUMNS, results_table
+    from .summary import families, summary_html
 
     with _Drawers(jobs) as drawers:  # started first: they load matplotlib during the analysis
         results = analyse(ds)
+        table = results_table(ds, results)
+        several = len(families(table)) > 1
         pending: list = []  # figures to draw, after the loop (in parallel where jobs > 1)
         parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
                  f"<style>{_CSS}</style></head><body>",
                  f"<h1>{html.escape(ds.attrs.get('title', 'q-model sweep'))}</h1>"]
         if ds.attrs.get("complete") == "false":
             parts.append(f"<p class=missing>This dataset is incomplete: {html.escape(ds.attrs.get('incomplete_points', ''))}</p>")
-        parts.append("<p>Contents: " + ", ".join(f"<a href='#{r.name}'>{r.name}</a>" for r in results) + ", <a href='#provenance'>provenance</a></p>")
+        parts.append("<p>Contents: <a href='#summary'>summary</a>, " + ", ".join(f"<a href='#{r.name}'>{r.name}</a>" for r in results)
+                     + ", <a href='#provenance'>provenance</a></p>")
+        parts.append(summary_html(table, ds))
         if ds.attrs.get("accuracy"):
             parts.append(_accuracy_html(json.loads(ds.attrs["accuracy"])))
-        all_rows = []
         for res in results:
             parts.append(f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>")
             if res.missing:
@@ -484,7 +490,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
                              f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
             if res.reading:
                 parts.append(f"<p class=reading>{html.escape(res.reading)}</p>")
-            parts.append(_rows_html(res))
+            parts.append(_records_html(table, res.name, several))
             for n in res.notes:
                 parts.append(f"<p class=note>{html.escape(n)}</p>")
             extra = res.per_L
@@ -499,13 +505,12 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
                                  f"<td>{_fmt(e['W_s'], e['W_s_err'])}</td><td>{_fmt(e['t_s'], e['t_s_err'])}</td>"
                                  f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
                 parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
-            for r in res.rows:
-                all_rows.append([res.name, r.key, r.L, r.quantity, r.value, r.error, r.prediction, r.asymptotic,
-                                 r.paper, r.systematic, r.deviation, r.flagged, r.note])
         drawers.draw(pending)  # before index.html: the page never points at a figure not yet drawn
-    columns = _table_columns()
-    written += _write_csv(out / "tables.csv", list(columns), all_rows, columns,
-                          _table_about(ds, inputs, "every scene's rows"))[1:]
+    columns = {"record": "the record's number"} | dict(COLUMNS)
+    flat = table.reset_index("record") if table.sizes.get("record", 0) else table
+    csv_rows = [[i] + [_csv_value(flat[c].values[i]) for c in COLUMNS] for i in range(table.sizes.get("record", 0))]
+    written += _write_csv(out / "tables.csv", list(columns), csv_rows, columns,
+                          _table_about(ds, inputs, "every scene's results, one record per family and size"))[1:]
     prov = ["<h2 id=provenance>Provenance</h2><table>"]
     for k in ("source", "history", "git_commit", "code_hash", "seed", "precision", "library_versions", "host",
               "site_updates_total", "cpu_seconds_total", "method"):

@@ -96,6 +96,16 @@ def panels_digest(panels: list[dict], metadata: dict | None = None) -> str:
     return h.hexdigest()
 
 
+def _fit_y_to_x_range(ax, curves, lo: float, hi: float) -> None:
+    """The y range of what the curves draw within ``[lo, hi]`` in x (a log axis: the positive values)."""
+    import numpy as np
+
+    ys = [np.asarray(c.y)[(np.asarray(c.x) >= lo) & (np.asarray(c.x) <= hi)] for c in curves]
+    ys = np.concatenate([y[np.isfinite(y) & (y > 0)] for y in ys]) if ys else np.array([])
+    if ys.size:
+        ax.set_ylim(ys.min() / 1.3, ys.max() * 1.3)
+
+
 def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) -> list[Path]:
     """Draw ``panels`` side by side; write ``stem.png`` (DPI) and ``stem.svg`` (text as text,
     :data:`SVG_RC`); return the paths.
@@ -120,8 +130,12 @@ def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) ->
             col = _colour(c.group if grouped else c.L, sizes)
             if c.style == "data":
                 if c.err is not None and len(c.x) > 60:
+                    # a dense curve: the line, its band, and error bars on every k-th point, so that every
+                    # size shows its errors (a band narrower than the line read as a curve without any)
+                    k = -(-len(c.x) // 30)
                     ax.plot(c.x, c.y, "-", color=col, lw=1.3, label=c.label)
                     ax.fill_between(c.x, c.y - c.err, c.y + c.err, color=col, alpha=0.25, lw=0)
+                    ax.errorbar(c.x[::k], c.y[::k], yerr=c.err[::k], fmt="none", ecolor=col, capsize=2, lw=0.8)
                 elif c.err is not None:
                     ax.errorbar(c.x, c.y, yerr=c.err, fmt="o", ms=3, color=col, capsize=2, lw=1, label=c.label)
                 else:
@@ -132,6 +146,9 @@ def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) ->
                 ax.plot(c.x, c.y, ":", color=col if grouped else "#000000", lw=2.0, label=c.label)
         ax.set_xscale(panel.get("xscale", "linear"))
         ax.set_yscale(panel.get("yscale", "linear"))
+        if panel.get("xlim"):  # the range the scene reads (fig4: the collapse's), not every recorded depth
+            ax.set_xlim(*panel["xlim"])
+            _fit_y_to_x_range(ax, panel["curves"], *panel["xlim"])
         ax.set_xlabel(panel["xlabel"])
         ax.set_ylabel(panel["ylabel"])
         ax.set_title(panel["title"], fontsize=10)

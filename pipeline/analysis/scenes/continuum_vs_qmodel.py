@@ -78,9 +78,11 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             pv.append(ms["dW2"] if ms else math.nan), pw.append(ms["width2"] if ms else math.nan)
             if ms:
                 r.rows.append(Row(f"Delta W^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
-                                  st["dW2"], st["dW2_err"], ms["dW2"], L=p.L))
+                                  st["dW2"], st["dW2_err"], ms["dW2"], L=p.L, family=key,
+                                  key="dW2_vs_modes"))
                 r.rows.append(Row(f"width^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
-                                  wd["width2"], wd["width2_err"], ms["width2"], L=p.L))
+                                  wd["width2"], wd["width2_err"], ms["width2"], L=p.L, family=key,
+                                  key="width2_vs_modes"))
         if len(Ls) < 2:
             continue
         Ls_a = np.array(Ls, dtype=float)
@@ -107,9 +109,9 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             paper, note_w = "", "no closed form (multiplicative noise)"
         lab = _fam_label(key)
         r.rows.append(Row(f"zeta from Delta W^2 ~ L^(2 zeta) [{lab}]", zv["p"] / 2, zv.err("p") / 2,
-                          pred_v, paper, asymptotic=asym_v, key="zeta"))
+                          pred_v, paper, asymptotic=asym_v, key="zeta", family=key))
         r.rows.append(Row(f"zeta from the width^2 ~ L^(2 zeta) [{lab}]", zw["p"] / 2, zw.err("p") / 2,
-                          pred_w, "", note_w, asymptotic=asym_w, key="width_zeta"))
+                          pred_w, "", note_w, asymptotic=asym_w, key="width_zeta", family=key))
         summary[key] = {"L": Ls, "v": np.array(v), "dv": np.array(dv), "w": np.array(w), "dw": np.array(dw),
                         "zv": zv, "zw": zw, "q": is_q, "label": lab,
                         "growth": max(((g, p.L) for p in fam if (g := _window_growth(p)) is not None),
@@ -141,7 +143,8 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             # a test of the hypothesis, not of the measurement: no exact value to flag against
             z = (ratio - 1.0) / err if err > 0 else math.nan
             r.rows.append(Row(f"{name} ratio to the q-model at L = {L} [{s['label']}]", ratio, err,
-                              note=f"1 if the hypothesis holds; {z:+.1f} sigma from it", flaggable=False, L=L))
+                              note=f"1 if the hypothesis holds; {z:+.1f} sigma from it", flaggable=False, L=L, family=key,
+                              key="dW2_ratio" if name == "Delta W^2" else "width2_ratio"))
             amp_ok &= math.isfinite(z) and abs(z) <= FLAG_SIGMAS
             precise &= err <= 0.25 * abs(ratio)
             ratios.append(f"{name} x{ratio:.3g}")

@@ -33,7 +33,8 @@ def _profile_fit(x, y, s, boot, yex) -> Fit:
     return f
 
 
-def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper, L: int | None = None) -> None:
+def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper, L: int | None = None,
+                  family: tuple | None = None) -> None:
     lower_bound = f.extra.get("error_method") == "independent sites"
     for q in ("b", "c", "a"):
         if exact is True:
@@ -45,7 +46,7 @@ def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper, L: int
             pred = f.extra["exact"][q] if "exact" in f.extra else None
         note = "" if pred is not None or exact else "no exact profile at this size (not flagged)"
         r.rows.append(Row(f"{q} ({where})", value, err, pred, paper.get(q, ""), note,
-                          asymptotic=None if asym is None else asym[q], flaggable=not lower_bound, key=q, L=L))
+                          asymptotic=None if asym is None else asym[q], flaggable=not lower_bound, key=q, L=L, family=family))
 
 
 def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
@@ -92,6 +93,32 @@ def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
     return x[o], y[o], s[o], boot, ye
 
 
+def _law_words(p: PointData, asym) -> str:
+    """The stationary profile's law for the lattice and walls of ``p``, in words (what its
+    rows' L -> infinity column quotes)."""
+    g = float(p.ds.continuum_gamma)
+    if p.lattice == "chain":
+        return ("Law (eq. b6): exactly 4 x (L_w - x) w0 for the chain (Gamma = 1/8), so b = c = 4 and a = 0 in "
+                "these variables.")
+    if p.lattice == "chain3":
+        return (f"Law (eq. b6 with Gamma = {g:.4g}): w0 x (L_w - x) / (2 Gamma), so b = c = {1 / (2 * g):.4g}, "
+                f"a = 0 in these variables.")
+    if p.lattice == "disk":
+        return (f"Law (eq. b7, radius R_eff): w0 (R_eff^2 - r^2) / (4 Gamma), so a = c = {1 / (4 * g):.4g}, b = 0 "
+                f"in r / R_eff.")
+    if p.lattice == "box" and asym is not None and "curve" in asym:
+        return ("Law: the continuum solution of eq. 7 in the square, a double sine series (centre w / L_w^2 = "
+                f"0.0737 / Gamma = {0.0737 / g:.3f}); its centre row is no parabola, and the L -> infinity a, b, c "
+                "are the parabola fitted to that row.")
+    if p.lattice == "box":
+        return ("The channel (walls on one axis): no L -> infinity law is quoted for its centre row; the prediction "
+                "at each size is the same fit to the exact profile.")
+    if p.lattice == "hcp":
+        return ("No closed form: the rhombic silo's profile is known only exactly at each size (the prediction); "
+                "no L -> infinity law is quoted.")
+    return ""
+
+
 def scene_fig2(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)")
     pts = _points_with(ds, ("profile", "exact_profile"), r,
@@ -109,7 +136,7 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
             curves.append(Curve(f"L = {p.L}" + (" (exact)" if exact else ""), x, y, None if exact else s, L=p.L))
             parts.append((x, y, s, boot, yex, exact))
             f = _profile_fit(x, y, s, boot, None if exact else yex)
-            _profile_rows(r, f, exact, f"L = {p.L}", asym, paper, L=p.L)
+            _profile_rows(r, f, exact, f"L = {p.L}", asym, paper, L=p.L, family=key)
         X, Y, S = (np.concatenate([q[i] for q in parts]) for i in range(3))
         all_exact = all(q[5] for q in parts)
         boots = [q[3] for q in parts]
@@ -117,7 +144,8 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
         yexs = [q[4] for q in parts]
         yex = np.concatenate(yexs) if all(v is not None for v in yexs) else None
         f = _profile_fit(X, Y, S, boot, None if all_exact else yex)
-        _profile_rows(r, f, all_exact or (any(q[5] for q in parts) and "mixed"), "all L, collapse", asym, paper)
+        _profile_rows(r, f, all_exact or (any(q[5] for q in parts) and "mixed"), "all L, collapse", asym, paper,
+                      family=key)
         xx = np.linspace(0, 1, 200)
         curves.append(Curve(f"fit a + b x - c x^2: a = {f['a']:.3f}, b = {f['b']:.3f}, c = {f['c']:.3f}",
                             xx, f["a"] + f["b"] * xx - f["c"] * xx**2, style="fit"))
@@ -132,10 +160,14 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
                if f.extra["error_method"] == "bootstrap" else
                "per-site errors treated as independent: a lower bound (neighbouring sites are correlated), "
                "so these rows are not flagged")
-        note = (f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
-                f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
-                f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
-                f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}.")
+        if all_exact:  # exact profiles: no statistical error, no chi^2 that means anything
+            note = (f"{_fam_label(key)}: least squares with equal weights in w / L_s^2 against x / L_s "
+                    f"({_scale_words(lat)}), fitted to the exact stationary mean profile. {_law_words(fam[0], asym)}")
+        else:
+            note = (f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
+                    f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
+                    f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
+                    f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}. {_law_words(fam[0], asym)}")
         started = [str(p.L) for p, part in zip(fam, parts) if not part[5] and p.initial == "stationary_mean"]
         if started:
             note += (f" Monte Carlo from the exact stationary mean profile at L = {', '.join(started)} "
@@ -144,13 +176,9 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
         xl = "r / R_eff" if lat == "disk" else "x / L_w  (L_w = wall separation)"
         r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
-    r.reading = ("The stationary profiles of all sizes collapse in w/L_s^2 against x/L_s onto the parabola of "
-                 "eq. b6 (chain) or b7 (disk); since E[q] = 1/N the mean profile is exactly the fixed model's, "
-                 "4 x (L_w - x) w0 for the chain, so b = c = 4 and a = 0 exactly in these variables. The box's "
-                 "centre row is not a parabola: its prediction at each size is the exact (discrete) profile's "
-                 "fit, and its L -> infinity limit the continuum solution of eq. 7 in the square, a double "
-                 "sine series (centre w / L_w^2 = 0.0737 / Gamma = 0.589; the asymptotic a, b, c are the "
-                 "parabola fitted to its centre line).")
+    r.reading = ("The stationary profiles of all sizes collapse in w/L_s^2 against x/L_s. Since E[q] = 1/N the "
+                 "mean profile is the fixed model's whatever the q-distribution; each family's law is in its note "
+                 "below, and at each size the prediction is the same fit to the exact (discrete) profile.")
     return r
 
 

@@ -102,10 +102,10 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
             asym_W = _mean_asymptote(p)
             r.rows.append(Row(f"W_s / L_s^2 (L = {p.L})", f["W_s"] / norm, f.err("W_s") / norm,
                               None if ex is None else ex["W_s"] / norm, note=proto,
-                              asymptotic=asym_W, systematic=sysd["W_s"] / norm, key="W_s", L=p.L))
+                              asymptotic=asym_W, systematic=sysd["W_s"] / norm, key="W_s", L=p.L, family=key))
             r.rows.append(Row(f"t_s / L_s^2 (L = {p.L})", f["t_s"] / Ls2, f.err("t_s") / Ls2,
                               None if ex is None else ex["t_s"] / Ls2, note=proto,
-                              systematic=sysd["t_s"] / Ls2, key="t_s", L=p.L))
+                              systematic=sysd["t_s"] / Ls2, key="t_s", L=p.L, family=key))
             sm = slowest_mode(p)
             if sm is not None:
                 mode = sm.extra.get("mode")
@@ -114,7 +114,7 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
                                   note=(f"W_s - A exp(-t/tau_1) on t in [{sm.extra['fit_window'][0]:.0f}, "
                                         f"{sm.extra['fit_window'][1]:.0f}]"
                                         + (f"; exact slowest mode (protocol free): {mode / Ls2:.5f}" if mode else "")),
-                                  asymptotic=_tau1_asymptote(p), key="tau_1", L=p.L))
+                                  asymptotic=_tau1_asymptote(p), key="tau_1", L=p.L, family=key))
         r.panels.append({"title": _fam_label(key), "xlabel": "t / L_s^2", "ylabel": "W(t) / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
         r.notes.append(f"{_fam_label(key)}: Janssen fit W_s (1 - exp(-t/t_s)), unweighted, over every recorded "

@@ -30,6 +30,7 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
                        "no absorbing point with Delta W^2(t) (Monte Carlo or exact) in this dataset")
     if pts is None:
         return r
+    dims: set[int] = set()
     for key, fam in _families(pts).items():
         d = int(fam[0].ds.dimension)
         pred = (4 - d) / 2
@@ -71,26 +72,30 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
         lo, hi = zc.extra["tau_range"]
         r.rows.append(Row("zeta (collapse)", zeta, dz, zex, paper,
                           f"t/L_s^2 in [{lo:.3g}, {hi:.3g}]" + ("" if all_mc else "; exact curves: no statistical error")
-                          + note, asymptotic=pred, key="zeta"))
+                          + note, asymptotic=pred, key="zeta", family=key))
         st = [stationary(p) for p in fam]
         Ls = np.array([p.scale_length for p in fam])
         pl, w = _law(Ls, [s["dW2"] for s in st], [s["dW2_err"] for s in st])
         pex = None if pl.err("p") == 0 else _exact_power(Ls, [s.get("dW2_exact") for s in st], w)
         r.rows.append(Row("zeta (slope of stationary Delta W^2 vs L_s, / 2)", pl["p"] / 2, pl.err("p") / 2,
-                          None if pex is None else pex / 2, asymptotic=pred, key="zeta_slope"))
+                          None if pex is None else pex / 2, asymptotic=pred, key="zeta_slope", family=key))
         _width_rows(r, fam, Ls)
         for z, title in ((zeta, f"collapse at the fitted zeta = {zeta:.3f}"), (0.5, "at zeta = 1/2 (eq. b10, white noise)")):
             curves = [Curve(f"L_s = {L:.4g}", tau, v / L ** (2 * z), L=int(round(L))) for tau, v, L in curves_v]
             r.panels.append({"title": f"{_fam_label(key)}: {title}", "xlabel": "t / L_s^2",
-                             "ylabel": f"Delta W^2 / L_s^(2 x {z:.3g}) [w0^2]", "xscale": "linear",
-                             "yscale": "log", "curves": curves})
-        r.notes.append(f"{_fam_label(key)}: collapse cost = mean over a 40-point grid in log(t/L_s^2) of the variance "
-                       f"across sizes of log(Delta W^2) - 2 zeta log L_s, minimised over zeta; error: bootstrap over "
-                       f"realisations ({BOOTSTRAP} resamples). Prediction: the same collapse of the exact Delta W^2(t) "
-                       f"on the same depths and range; slopes: the same weighted fit to the exact stationary values. "
-                       f"{_scale_words(key[0])}.")
-    r.reading = ("The fluctuations collapse with zeta near 3/2 (eq. b11, noise correlated in depth); the "
-                 "white-noise exponent 1/2 (eq. b10) leaves the curves of different sizes far apart. The width "
+                             "ylabel": f"Delta W^2 / L_s^(2 x {z:.3g}) [w0^2]", "xscale": "log",
+                             "yscale": "log", "curves": curves, "xlim": (lo, hi)})
+        how = ("exact curves, no statistical error" if not all_mc and zc.err("zeta") == 0 else
+               f"error: bootstrap over realisations ({BOOTSTRAP} resamples). Prediction: the same collapse of "
+               f"the exact Delta W^2(t) on the same depths and range; slopes: the same weighted fit to the exact "
+               f"stationary values")
+        r.notes.append(f"{_fam_label(key)} (d = {d}, law zeta = (4 - d)/2 = {pred:g}): collapse cost = mean over a "
+                       f"40-point grid in log(t/L_s^2) of the variance across sizes of log(Delta W^2) - 2 zeta log L_s, "
+                       f"minimised over zeta; {how}. {_scale_words(key[0])}.")
+        dims.add(d)
+    laws = ", ".join(f"{(4 - d) / 2:g} in d = {d}" for d in sorted(dims))
+    r.reading = (f"The fluctuations collapse with zeta near (4 - d)/2 ({laws}: eq. b11, noise correlated in depth); "
+                 "the white-noise exponent (2 - d)/2 (eq. b10) leaves the curves of different sizes far apart. The width "
                  "(local roughness, eq. b0) grows with its own exponent, near 2: it is the observable that tells "
                  "the q-model from an additive frozen noise, which gives (4 - d)/2 for it too.")
     return r

@@ -143,7 +143,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                 note += "; Monte Carlo from the exact stationary mean profile (window from its second moments' relaxation)"
             r.rows.append(Row(f"tail {'exponent tau' if singular else 'rate lambda'} ({b}, L = {p.L})",
                               f[name], f.err(name), pred, note=note, asymptotic=asym, flaggable=flaggable,
-                              key="tail_rate", L=p.L))
+                              key="tail_rate", L=p.L, family=key))
             vv = np.linspace(f.extra["v_min"], f.extra["v_max"], 50)
             yy = np.exp(f["c"] - f[name] * (np.log(vv) if singular else vv)) / (total * (edges[1] - edges[0]))
             curves.append(Curve(f"{law} fit, L = {p.L}: {name} = {f[name]:.2f}", vv, yy, L=p.L, style="fit"))
@@ -170,9 +170,14 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                        "only: at L = 4 and t ~ 7 L^2 the tail near v = 3 lies ~2 % below it, which 2^16 realisations "
                        "resolve (3.3 standard errors in the tail rate). No exact finite-depth law is known, so these "
                        "rows are not flagged.")
-    r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v. With periodic "
-                 "walls P(v) of v = w/(t+1) approaches the finite layer's Beta (Dirichlet-marginal) law as t/L^2 "
-                 "grows, and that law tends to Gamma(N) = 4 v exp(-2v) (N = 2) as L grows."
+    laws = sorted({f"{k[0]}, q: {k[2]}: Gamma({g:g})" + _mean_field_words(g)
+                   for k, fam in _families(pts).items() if k[1] == "periodic" and k[2] != "singular"
+                   and (g := _gamma_shape_of(fam[0])) is not None})
+    r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v."
+                 + (" With periodic walls P(v) of v = w/(t+1) approaches the finite layer's Beta law "
+                    "v/n ~ Beta(N alpha, N alpha (n - 1)) (the Dirichlet marginal) as t/L^2 grows, and that law tends "
+                    "as L grows to Gamma(N alpha), N the beads below each bead and alpha the Dirichlet parameter of "
+                    "q (uniform: alpha = 1): " + "; ".join(laws) + "." if laws else "")
                  + (" Singular fractions build a river network: P(v) is a power law, not an exponential."
                     if used_power else ""))
     return r

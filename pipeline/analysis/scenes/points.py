@@ -157,10 +157,15 @@ def _select_points(ds: xr.Dataset, boundary: str | None) -> list[PointData]:
     return out
 
 
+def family_of(p: PointData) -> tuple:
+    """The family ``(lattice, boundary, q_dist, w0)`` a point belongs to (every size of it)."""
+    return (p.lattice, p.boundary, p.q_dist, p.w0)
+
+
 def _families(pts: list[PointData]) -> dict[tuple, list[PointData]]:
     fam: dict[tuple, list[PointData]] = {}
     for p in pts:
-        fam.setdefault((p.lattice, p.boundary, p.q_dist, p.w0), []).append(p)
+        fam.setdefault(family_of(p), []).append(p)
     return {k: sorted(v, key=lambda p: p.L) for k, v in fam.items()}
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from ...model.lattice import square_box_profile
 from ..fits import Fit, fit_janssen, fit_power_law, janssen_with_bootstrap
-from .points import PointData, _bootstrap_indices, _points_with, bootstrap_moments
+from .points import family_of, PointData, _bootstrap_indices, _points_with, bootstrap_moments
 from .result import Row, SEED, SceneResult, _B
 
 
@@ -231,9 +231,9 @@ def _width_rows(r: SceneResult, fam: list[PointData], Ls: np.ndarray) -> None:
             r.rows.append(Row(f"width^2 / L_s^4 (L = {p.L})", w["width2"] / p.scale_length**4,
                               w["width2_err"] / p.scale_length**4,
                               None if w.get("width2_exact") is None else w["width2_exact"] / p.scale_length**4,
-                              key="width2", L=p.L))
+                              key="width2", L=p.L, family=family_of(fam[0])))
     zw, wgt = _law(Ls, [w["width2"] for w in ws], [w["width2_err"] for w in ws])
     pex = None if zw.err("p") == 0 else _exact_power(Ls, [w.get("width2_exact") for w in ws], wgt)
     r.rows.append(Row("zeta_width (slope of the width^2 vs L_s, / 2)", zw["p"] / 2, zw.err("p") / 2,
                       None if pex is None else pex / 2, asymptotic=2.0,
-                      note="2 if P(w / L^2) has an L-independent shape", key="width_zeta"))
+                      note="2 if P(w / L^2) has an L-independent shape", key="width_zeta", family=family_of(fam[0])))

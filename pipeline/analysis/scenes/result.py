@@ -49,7 +49,10 @@ class Row:
     prediction / value`` (a score test): a low estimate, whose error is low with it, is then not
     over-flagged (at R = 128 the plain ratio put 2.5 % of exact values beyond 3 sigma).  ``L``: the
     one system size the row is measured at (None: a fit or collapse over several sizes), by which an
-    accuracy-driven sweep adds realisations only where a target is missed.
+    accuracy-driven sweep adds realisations only where a target is missed.  ``family``: the
+    ``(lattice, boundary, q_dist, w0)`` the row belongs to; ``size``: for a row between two sizes (a
+    local exponent), the larger, which with ``family`` and ``key`` tells it from the others
+    (:mod:`pipeline.analysis.table`).
     """
 
     quantity: str
@@ -64,6 +67,8 @@ class Row:
     key: str = ""
     variance: bool = False
     L: int | None = None
+    family: tuple | None = None  # (lattice, boundary, q_dist, w0) of the row, as PointData gives them
+    size: int | None = None  # where L is None: the size that tells the row from its family's others
 
     @property
     def deviation(self) -> float | None:

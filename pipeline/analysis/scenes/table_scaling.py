@@ -37,10 +37,10 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
                             "dW2_err": s["dW2_err"], "R": int(p.ds.n_realisations)})
             if not s.get("exact"):
                 r.rows.append(Row(f"W_s (L = {p.L}) [{fam_lab}]", s["W_s"], s["W_s_err"], s.get("W_s_exact"),
-                                  note="window average", key="W_s_L", L=p.L))
+                                  note="window average", key="W_s_L", L=p.L, family=key))
                 r.rows.append(Row(f"Delta W^2 (L = {p.L}) [{fam_lab}]", s["dW2"], s["dW2_err"], s.get("dW2_exact"),
                                   note="window average; exact: the stationary value", key="dW2_L", L=p.L,
-                                  variance=True))
+                                  variance=True, family=key))
         if len(rows) < 2:
             continue
         Ls = np.array([p.scale_length for p, _, _ in rows])
@@ -58,7 +58,7 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
             pex = None if fit.err("p") == 0 else _exact_power(Ls, [getex(s, f) for _, s, f in rows], w)
             half = 0.5 if q == "zeta" else 1.0
             r.rows.append(Row(f"{lab} [{fam_lab}]", fit["p"] * half, fit.err("p") * half,
-                              None if pex is None else pex * half, paper, asymptotic=asym * half, key=q))
+                              None if pex is None else pex * half, paper, asymptotic=asym * half, key=q, family=key))
         _width_rows(r, [p for p, _, _ in rows], Ls)
     r.reading = ("Power-law fits over the sizes of the sweep, against L_s. The prediction column is the same fit "
                  "to the exact values at these sizes: finite-size corrections (W_s = (2 L_w^2 + L_w) / 3 for the "

@@ -112,7 +112,8 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
                 if not exact_only:
                     r.rows.append(Row(f"local {qlab} (L {fam_q[i].L} -> {fam_q[i + 1].L}) [{lab}]", float(a[i]),
                                       float(err[i]), None if a_ex is None else float(a_ex[i]),
-                                      asymptotic=asym(d), key=f"{KEYS[q]}_local", variance=False))
+                                      asymptotic=asym(d), key=f"{KEYS[q]}_local", variance=False, family=key,
+                                      size=fam_q[i + 1].L))
             fit = extrapolate_in_inverse_size(Lbar, a, cov)
             largest = (f"{a[-1]:.4f}" + ("" if exact_only else f" ± {err[-1]:.4f}")
                        + f" (L {fam_q[-2].L} -> {fam_q[-1].L})")
@@ -123,7 +124,7 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
                                     f"{fit.extra.get('L_min', math.nan):.3g}); largest sizes: {largest}"
                                     + ("; exact values" if exact_only else "")
                                     + (f"; L = {', '.join(map(str, left_out))} left out (no value there)"
-                                       if left_out else ""))))
+                                       if left_out else "")), family=key))
             summary.append((d, q, fit, exact_only))
             x = 1.0 / Lbar
             panels[q]["curves"].append(Curve(lab, x, a, None if exact_only else err, group=lab))
