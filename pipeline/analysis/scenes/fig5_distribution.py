@@ -170,14 +170,19 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                        "only: at L = 4 and t ~ 7 L^2 the tail near v = 3 lies ~2 % below it, which 2^16 realisations "
                        "resolve (3.3 standard errors in the tail rate). No exact finite-depth law is known, so these "
                        "rows are not flagged.")
-    laws = sorted({f"{k[0]}, q: {k[2]}: Gamma({g:g})" + _mean_field_words(g)
-                   for k, fam in _families(pts).items() if k[1] == "periodic" and k[2] != "singular"
+    laws = sorted({f"{k[0]} (N = {int(fam[0].ds.neighbours)}), q: {k[2]}: Gamma({g:g})" + _mean_field_words(g)
+                   for k, fam in _families(pts).items() if k[2] != "singular"
                    and (g := _gamma_shape_of(fam[0])) is not None})
+    periodic = any(k[1] == "periodic" for k in _families(pts))
     r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v."
+                 + (" The mean-field law of the q-model (Coppersmith et al. 1996) is Gamma(N alpha), N the beads "
+                    "below each bead and alpha the Dirichlet parameter of q (uniform: alpha = 1): " + "; ".join(laws)
+                    + "." if laws else "")
                  + (" With periodic walls P(v) of v = w/(t+1) approaches the finite layer's Beta law "
-                    "v/n ~ Beta(N alpha, N alpha (n - 1)) (the Dirichlet marginal) as t/L^2 grows, and that law tends "
-                    "as L grows to Gamma(N alpha), N the beads below each bead and alpha the Dirichlet parameter of "
-                    "q (uniform: alpha = 1): " + "; ".join(laws) + "." if laws else "")
+                    "v/n ~ Beta(N alpha, N alpha (n - 1)) (the Dirichlet marginal) as t/L^2 grows, and that law "
+                    "tends to Gamma(N alpha) as L grows." if periodic else "")
+                 + (" With absorbing walls no law of P(v) is known: the mean-field law is a reading, not a "
+                    "prediction." if any(k[1] != "periodic" for k in _families(pts)) else "")
                  + (" Singular fractions build a river network: P(v) is a power law, not an exponential."
                     if used_power else ""))
     return r
