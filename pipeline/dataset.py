@@ -402,7 +402,9 @@ def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boun
     (layers) as an indexed dimension (``p.mean_weight.sel(depth=1000)``, ``interp(depth=...)``),
     the realisations trimmed to those simulated (no NaN padding: ``std("realisation")`` is the
     spread of real runs), and for d = 1 the two parities' beads as one profile along ``bead``,
-    sorted by ``position`` (``p.profile.plot(x="scaled_position")``).  Depth-resolved variables
+    sorted by ``position`` (``p.profile.plot(x="scaled_position")``); for d = 2 each bead's ``x``, ``y``
+    (and ``scaled_x``, ``scaled_y`` over L_s) as coordinates over ``(parity, site)``, so that
+    ``p.profile.plot.scatter(x="x", y="y", hue=...)`` draws the layer as a map.  Depth-resolved variables
     that were not computed at this point (periodic walls: W(t) = w0 (t + 1) exactly, so nothing
     is simulated there but P(v)) are left out, and ``attrs["not_computed"]`` says why.  Of a
     :func:`combine`d dataset, ``sweep`` names the sweep (needed where it combines several).
@@ -461,6 +463,14 @@ def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boun
         stacked = stacked.isel(bead=order)
         p = p.drop_vars(bead_vars).drop_dims(["parity", "site"], errors="ignore")
         p = p.merge(stacked.rename({"parity": "bead_parity", "site": "bead_site"}), compat="override")
+    elif "position" in p.coords and p.sizes.get("axis", 0) == 2:  # d = 2: every bead at its (x, y), a map
+        pos, Ls = p["position"].values, p["scale_length"].values if "scale_length" in p else np.nan
+        bead = ("parity", "site")
+        p = p.assign_coords(
+            x=(bead, pos[..., 0], {"long_name": "bead position x", "units": units.LENGTH}),
+            y=(bead, pos[..., 1], {"long_name": "bead position y", "units": units.LENGTH}),
+            scaled_x=(bead, pos[..., 0] / Ls, {"long_name": "x / L_s", "units": units.DIMENSIONLESS}),
+            scaled_y=(bead, pos[..., 1] / Ls, {"long_name": "y / L_s", "units": units.DIMENSIONLESS}))
     return p
 
 

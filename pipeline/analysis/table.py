@@ -139,7 +139,8 @@ def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> xr.Dataset:
     Returns
     -------
     xarray.Dataset
-        One record per (scene, quantity, family, size) over the dimension ``record``, indexed by
+        One record per (scene, quantity, family, size) over the dimension ``record`` (the scenes' and,
+        as scene ``stationary``, each absorbing point's W_s, Delta W^2 and width^2), indexed by
         ``scene, quantity, lattice, boundary, q_dist, w0, L`` (``L = 0``: a fit over several sizes),
         with the coordinates ``d`` and ``method`` and the variables of :data:`COLUMNS` (``value``,
         ``error``, ``exact``, ``asymptotic``, ``deviation_sigma``, ``flagged``, ``label``, ...), each
@@ -151,7 +152,18 @@ def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> xr.Dataset:
     >>> t.sel(scene="fig4_fluctuations", quantity="zeta", q_dist="dirichlet(3)").value
     """
     from ..dataset import check_sweep_dataset
-    from .scenes import analyse as scene_results
 
     check_sweep_dataset(ds, "analyse")
     return results_table(ds, scene_results(ds, scenes))
+
+
+def scene_results(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult]:
+    """The scenes' results on ``ds`` and, last, each point's stationary estimates
+    (:func:`~pipeline.analysis.scenes.quantities.point_estimates`, scene ``stationary``)."""
+    from .scenes import analyse as run_scenes, shared_points
+    from .scenes.quantities import point_estimates
+
+    with shared_points():
+        results = run_scenes(ds, scenes)
+        stationary = point_estimates(ds)
+    return results + ([stationary] if stationary.rows else [])

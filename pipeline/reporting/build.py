@@ -455,12 +455,11 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     figures: dict[str, str] = {}
     written: list[str] = ["tables.csv"]
     # here: checking that a report is current needs none of these
-    from ..analysis.scenes import analyse
-    from ..analysis.table import COLUMNS, results_table
+    from ..analysis.table import COLUMNS, results_table, scene_results
     from .summary import families, summary_html
 
     with _Drawers(jobs) as drawers:  # started first: they load matplotlib during the analysis
-        results = analyse(ds)
+        results = scene_results(ds)
         table = results_table(ds, results)
         several = len(families(table)) > 1
         pending: list = []  # figures to draw, after the loop (in parallel where jobs > 1)

@@ -88,7 +88,12 @@ def panels_digest(panels: list[dict], metadata: dict | None = None) -> str:
     h.update(repr(DPI).encode())
     h.update(repr(sorted((metadata or {}).items())).encode())
     for panel in panels:
-        h.update(repr(sorted((k, v) for k, v in panel.items() if k != "curves")).encode())
+        h.update(repr(sorted((k, v) for k, v in panel.items() if k not in ("curves", "map"))).encode())
+        if panel.get("map"):
+            m = panel["map"]
+            h.update(repr(m.get("label")).encode())
+            for k in ("x", "y", "c"):
+                h.update(np.ascontiguousarray(np.asarray(m[k], dtype=float)).tobytes())
         for c in panel["curves"]:
             h.update(repr((c.label, c.L, c.style, c.group, c.err is None)).encode())
             for a in (c.x, c.y) + (() if c.err is None else (c.err,)):
@@ -126,6 +131,13 @@ def draw_panels(panels: list[dict], stem: Path, metadata: dict | None = None) ->
             sizes = list(dict.fromkeys(c.group for c in panel["curves"] if c.group is not None))
         else:  # one colour per L
             sizes = sorted({c.L for c in panel["curves"] if c.L is not None})
+        if panel.get("map"):  # a d = 2 layer: the value at each bead's (x, y), one square per bead
+            m = panel["map"]
+            side = max(1.0, float(len(m["x"])) ** 0.5)
+            dots = ax.scatter(m["x"], m["y"], c=m["c"], s=(220.0 / side) ** 2, marker="s", cmap="viridis",
+                              linewidths=0)
+            fig.colorbar(dots, ax=ax, label=m.get("label", ""))
+            ax.set_aspect("equal")
         for c in panel["curves"]:
             col = _colour(c.group if grouped else c.L, sizes)
             if c.style == "data":

@@ -3,7 +3,7 @@ from their exact values at the same size and protocol must have unit variance.
 
 For every row with an exact prediction (W_s, Delta W^2, t_s, tau_1, b, c, a, zeta from the
 collapse and from the slope, the width and its exponent, the local exponents between successive sizes
-(zeta_vs_d)), ``sum z^2`` over the seeds is a chi^2 with 30 degrees of freedom if the errors
+(zeta_vs_d), and each point's stationary W_s, Delta W^2 and width^2 of ``pipeline.analyse``), ``sum z^2`` over the seeds is a chi^2 with 30 degrees of freedom if the errors
 are honest.  Rows with no exact value (the tail rate of P(v), with walls or periodic) are judged by
 their own spread: ``sum ((x - mean x) / error)^2`` over the seeds is a chi^2 with 29.  The band [chi^2_30(0.0005), chi^2_30(0.9995)] = [11.6, 63.4] holds it with
 probability 0.999 per quantity; errors 2x too small put the sum near 120, errors 2x too large near
@@ -18,6 +18,7 @@ import pytest
 from scipy import stats
 
 from pipeline.analysis.scenes import analyse
+from pipeline.analysis.scenes.quantities import point_estimates
 from pipeline.plan import plan_sweep
 from pipeline.run import run_in_memory
 from pipeline.spec import parse_sweep
@@ -51,7 +52,8 @@ def _over_seeds(base: dict, first_seed: int, check_plan=None):
         plan = plan_sweep(parse_sweep(spec, "coverage.yaml"))
         if check_plan is not None:
             assert check_plan(plan)
-        for res in analyse(run_in_memory(plan)):
+        ds = run_in_memory(plan)
+        for res in analyse(ds) + [point_estimates(ds)]:  # the scenes' rows and each point's stationary estimates
             assert res.missing is None, (res.name, res.missing)
             for row in res.rows:
                 if row.deviation is not None and row.flaggable:
@@ -85,6 +87,9 @@ def test_every_exact_quantity_is_covered(deviations):
               "local exponent of W_s ~ L_s^a", "local exponent of t_s ~ L_s^b"):
         assert q in kinds, (q, sorted(kinds))
     assert all(len(v) == SEEDS for v in deviations.values())
+    # each point's stationary estimates (pipeline.analyse, scene "stationary"), every size
+    stationary = {k for k in deviations if k.startswith("stationary: ")}
+    assert len(stationary) == 9, sorted(stationary)  # W_s, Delta W^2, width^2 at L = 8, 12, 16
 
 
 def test_errors_have_unit_variance_over_seeds(deviations):

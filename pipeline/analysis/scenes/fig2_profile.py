@@ -93,6 +93,20 @@ def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
     return x[o], y[o], s[o], boot, ye
 
 
+def _profile_map(p: PointData, title: str) -> dict:
+    """A map panel of the stationary profile of a d = 2 point (its largest size): ``<w> / (w0 L_s^2)``
+    at every bead's ``(x, y) / L_s``, both layer parities (Monte Carlo, or exact where served so)."""
+    exact = p.method("fig2_profile") == "exact" or not p.has("profile")
+    prof = (p.ds.exact_profile if exact else p.ds.profile).values
+    pos = p.ds.position.values
+    ok = np.isfinite(prof) & np.isfinite(pos[..., 0]) & np.isfinite(pos[..., 1])
+    Ls = p.scale_length
+    return {"title": f"{title}: L = {p.L}" + (" (exact)" if exact else ""), "xlabel": "x / L_s", "ylabel": "y / L_s",
+            "xscale": "linear", "yscale": "linear", "curves": [],
+            "map": {"x": pos[..., 0][ok] / Ls, "y": pos[..., 1][ok] / Ls, "c": prof[ok] / (Ls * Ls * p.w0),
+                    "label": "<w> / (w0 L_s^2)"}}
+
+
 def _law_words(p: PointData, asym) -> str:
     """The stationary profile's law for the lattice and walls of ``p``, in words (what its
     rows' L -> infinity column quotes)."""
@@ -176,6 +190,8 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
         xl = "r / R_eff" if lat == "disk" else "x / L_w  (L_w = wall separation)"
         r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
+        if int(fam[-1].ds.dimension) == 2:
+            r.panels.append(_profile_map(fam[-1], _fam_label(key)))
     r.reading = ("The stationary profiles of all sizes collapse in w/L_s^2 against x/L_s. Since E[q] = 1/N the "
                  "mean profile is the fixed model's whatever the q-distribution; each family's law is in its note "
                  "below, and at each size the prediction is the same fit to the exact (discrete) profile.")

@@ -237,3 +237,43 @@ def _width_rows(r: SceneResult, fam: list[PointData], Ls: np.ndarray) -> None:
     r.rows.append(Row("zeta_width (slope of the width^2 vs L_s, / 2)", zw["p"] / 2, zw.err("p") / 2,
                       None if pex is None else pex / 2, asymptotic=2.0,
                       note="2 if P(w / L^2) has an L-independent shape", key="width_zeta", family=family_of(fam[0])))
+
+
+STATIONARY = "stationary"
+"""The records of each point's stationary estimates (:func:`point_estimates`), beside the scenes'."""
+
+
+def point_estimates(ds: xr.Dataset) -> SceneResult:
+    """Each absorbing point's stationary ``W_s``, ``Delta W^2`` and width^2 (the mean local
+    variance ``tr K / n``, eq. b0), whatever scenes ran: window averages with bootstrap errors over
+    whole realisations (:func:`stationary`, :func:`width2`), beside the exact values at the same
+    protocol; exact values (error 0) where the point was served exactly.  Weights in units of
+    ``w0``; one row per point and quantity, ``L`` its size."""
+    from .points import points
+
+    r = SceneResult(STATIONARY, "Stationary estimates of each point (window averages, bootstrap errors)")
+    for p in points(ds, None):
+        if "absorbing" not in p.boundary:
+            continue
+        if "depth" in p.ds.variables:
+            st = stationary(p)
+        else:  # no depth was recorded (a profile-only sweep): the exact values, where the point has them
+            ex_W, ex_v = p.scalar("exact_saturation_weight"), p.scalar("exact_stationary_weight_variance")
+            st = ({"W_s": ex_W, "W_s_err": 0.0, "dW2": ex_v, "dW2_err": 0.0, "exact": True}
+                  if ex_W is not None and ex_v is not None else {})
+        wd = width2(p)
+        fam = family_of(p)
+        how = "exact stationary value" if st.get("exact") else "window average; error: bootstrap over realisations"
+        if st:
+            r.rows.append(Row(f"W_s (L = {p.L})", st["W_s"], st["W_s_err"], st.get("W_s_exact"), note=how,
+                              key="W_s", L=p.L, family=fam))
+            r.rows.append(Row(f"Delta W^2 (L = {p.L})", st["dW2"], st["dW2_err"], st.get("dW2_exact"), note=how,
+                              key="dW2", L=p.L, family=fam, variance=True))
+        if wd:
+            r.rows.append(Row(f"width^2 = mean local variance (L = {p.L})", wd["width2"], wd["width2_err"],
+                              wd.get("width2_exact"), note="exact tr K / n" if wd.get("exact") else
+                              "window average, unbiased; error: bootstrap over realisations",
+                              key="width2", L=p.L, family=fam, variance=True))
+    if not r.rows:
+        r.missing = "no absorbing point with a stationary window in this dataset"
+    return r
