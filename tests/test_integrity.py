@@ -600,3 +600,26 @@ def test_a_wide_absorbing_chain_runs_in_bounded_time():
     assert out.returncode == 0, out.stderr[-2000:]
     n, tau = out.stdout.split()
     assert int(n) == 1 and float(tau) == pytest.approx(-1 / math.log(math.cos(math.pi / 200001)), rel=1e-12)
+
+
+def test_provenance_names_the_code_without_git(tmp_path):
+    """Outside a git checkout (a non-editable install) ``git_commit`` is "unknown"; every output
+    still names its code: the package version (``source``) and ``code_hash``, the SHA-256 of the
+    package's source that the no-op check computes."""
+    from pipeline import __version__
+    from pipeline.provenance import attrs, code_hash
+
+    a = attrs("t", "c")
+    assert a["code_hash"] == code_hash() and len(a["code_hash"]) == 16
+    assert a["source"] == f"qmodel-pipeline {__version__}"
+    ds = pipeline.run_sweep(_tiny(axes={"lattice": ["chain"], "L": [6], "boundary": ["absorbing"]},
+                                  realisations=32, scenes={"fig1_mean_weight": {"method": "monte_carlo"}}))
+    assert ds.attrs["code_hash"] == code_hash()
+    # a copy of the package outside any checkout: git_commit unknown, code_hash the same
+    import shutil
+
+    shutil.copytree(ROOT / "pipeline", tmp_path / "pipeline", ignore=shutil.ignore_patterns("__pycache__"))
+    out = subprocess.run([sys.executable, "-c", "from pipeline.provenance import attrs; a = attrs('t', 'c'); "
+                          "print(a['git_commit'], a['code_hash'])"], capture_output=True, text=True, cwd=tmp_path,
+                         env=dict(os.environ, PYTHONPATH=str(tmp_path)), timeout=120)
+    assert out.stdout.split() == ["unknown", code_hash()], out.stdout + out.stderr

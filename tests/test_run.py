@@ -384,3 +384,32 @@ def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, t
     run._compute([], [], tmp_path, tmp_path, None, 1, "local", None, 60.0, False, print, [])
     assert seen["timeout"] >= 5 * 60.0
     assert dask.config.get("distributed.deploy.lost-worker-timeout", None) == before
+
+
+def test_a_point_with_one_failed_block_is_left_out_and_the_dataset_incomplete(tmp_path, capsys, monkeypatch):
+    """Of a point's three blocks of realisations the second fails: none of the point is merged
+    (a merge of the other two would pass for the point), the dataset says it is incomplete and
+    names the point, and the other point is whole; a rerun without the fault completes it."""
+    import pipeline.execute as execute
+
+    real = execute.compute_task
+
+    def flaky(task):
+        if task.point.L == 12 and task.start == 32:
+            raise RuntimeError("injected fault")
+        return real(task)
+
+    monkeypatch.setattr(execute, "compute_task", flaky)
+    spec = _spec(tmp_path, "flaky", axes={"lattice": ["chain"], "L": [8, 12], "boundary": ["absorbing"]},
+                 scenes={"fig3_transient": {"method": "monte_carlo"}})
+    status = sweep_command(str(spec), out=str(tmp_path / "d"), scheduler="sync", report=False, progress=False)
+    assert status == EXIT_TASKS_FAILED and "injected fault" in capsys.readouterr().err
+    ds = xr.open_dataset(tmp_path / "d/flaky/dataset.nc")
+    assert ds.attrs["complete"] == "false" and "L=12" in ds.attrs["incomplete_points"]
+    assert int(ds.sel(L=12).n_realisations.squeeze()) == 0
+    assert int(ds.sel(L=8).n_realisations.squeeze()) == 70
+    ds.close()
+    monkeypatch.setattr(execute, "compute_task", real)
+    assert sweep_command(str(spec), out=str(tmp_path / "d"), scheduler="sync", report=False, progress=False) == EXIT_OK
+    with xr.open_dataset(tmp_path / "d/flaky/dataset.nc") as ds:
+        assert ds.attrs["complete"] == "true" and int(ds.sel(L=12).n_realisations.squeeze()) == 70

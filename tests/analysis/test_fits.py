@@ -279,3 +279,20 @@ def test_extrapolation_in_inverse_size_recovers_the_limit_with_honest_errors():
         z = np.array(z)
         assert 0.61 < np.mean(np.abs(z) < 1) < 0.75, (L.size, np.mean(np.abs(z) < 1))
         assert abs(z.mean()) < 4 / np.sqrt(z.size), (L.size, z.mean())
+
+
+def test_a_power_law_through_two_sizes_propagates_the_log_errors_in_quadrature():
+    """``y = A L^p`` through two points: the error of ``p`` is ``hypot(se1/y1, se2/y2) / ln(L2/L1)``,
+    checked against a Monte Carlo of the formula itself (the two values drawn within their errors,
+    fixed seed; the spread of the slopes within 3 % of the stated error: 4000 draws know it to
+    ~1.1 %); adding the log-errors linearly is ~40 % too large here."""
+    from pipeline.analysis.fits import fit_power_law
+
+    L, y, se = np.array([16.0, 32.0]), np.array([100.0, 400.0]), np.array([3.0, 8.0])
+    f = fit_power_law(L, y, se)
+    assert f["p"] == pytest.approx(2.0, rel=1e-12) and f.extra["n"] == 2
+    rng = np.random.default_rng(11)
+    draws = y + se * rng.standard_normal((4000, 2))
+    slopes = np.log(draws[:, 1] / draws[:, 0]) / np.log(2.0)
+    assert f.err("p") == pytest.approx(slopes.std(ddof=1), rel=0.03)
+    assert f.err("p") == pytest.approx(np.hypot(0.03, 0.02) / np.log(2.0), rel=1e-12)

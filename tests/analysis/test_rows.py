@@ -57,3 +57,24 @@ def test_every_target_a_scene_declares_is_a_key_of_its_rows():
         keys = {r.key for r in res.rows}
         missing = set(SCENES[res.name].targets) - keys
         assert not missing, (res.name, missing, sorted(keys))
+
+
+def test_the_flag_is_symmetric_in_the_sign_of_the_deviation():
+    """A measurement far below the exact value is flagged as surely as one far above (a flag rule
+    that dropped the absolute value flagged only the high side), for means and variances."""
+    from hypothesis import given, strategies as st
+
+    @given(exact=st.floats(0.5, 100.0), err=st.floats(1e-3, 1.0), sigmas=st.floats(0.0, 10.0),
+           variance=st.booleans())
+    def check(exact, err, sigmas, variance):
+        up = Row("x", exact + sigmas * err, err, prediction=exact)
+        down = Row("x", exact - sigmas * err, err, prediction=exact)
+        assert abs(up.deviation + down.deviation) < 1e-9 * max(1.0, sigmas)
+        if abs(sigmas - FLAG_SIGMAS) > 1e-6:  # off the boundary, where rounding decides
+            assert up.flagged == down.flagged == (sigmas > FLAG_SIGMAS)
+        if variance and exact - sigmas * err > 0:
+            low = Row("v", exact - sigmas * err, err, prediction=exact, variance=True)
+            assert low.deviation <= 0 and low.flagged == (abs(low.deviation) > FLAG_SIGMAS)
+
+    check()
+    assert Row("x", 0.0, 0.1, prediction=1.0).flagged and Row("x", 2.0, 0.1, prediction=1.0).flagged

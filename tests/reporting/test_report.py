@@ -125,8 +125,10 @@ def test_the_report_tables_hold_the_scene_results(smoke_report):
 
     import xarray as xr
 
+    from pipeline.analysis.table import scene_results
+
     ds = xr.open_dataset(smoke_report / "data" / "smoke" / "dataset.nc").load()
-    results = analyse(ds)
+    results = scene_results(ds)  # the scenes' rows and each point's stationary estimates
     with open(smoke_report / "report" / "tables.csv") as f:
         rows = list(csv.DictReader(f))
     expected = [(s.name, r) for s in results for r in s.rows]
@@ -136,8 +138,9 @@ def test_the_report_tables_hold_the_scene_results(smoke_report):
         return float(text) if text not in ("", "None") else None
 
     for got, (scene, r) in zip(rows, expected):
-        assert got["scene"] == scene and got["quantity"] == r.quantity
-        for col, want in (("value", r.value), ("error", r.error), ("prediction_exact", r.prediction),
+        assert got["scene"] == scene and got["label"] == r.quantity and got["quantity"] == r.key
+        assert (got["lattice"], got["boundary"], got["q_dist"], float(got["w0"])) == r.family
+        for col, want in (("value", r.value), ("error", r.error), ("exact", r.prediction),
                           ("deviation_sigma", r.deviation)):
             g = num(got[col])
             if want is None or (isinstance(want, float) and not np.isfinite(want)):

@@ -36,14 +36,20 @@ def _profile_fit(x, y, s, boot, yex) -> Fit:
 def _profile_rows(r: SceneResult, f: Fit, exact, where: str, asym, paper, L: int | None = None,
                   family: tuple | None = None) -> None:
     lower_bound = f.extra.get("error_method") == "independent sites"
+    # an exact fit's a (or b for the disk) is zero to rounding: 1e-16, shown as 0
+    scale = max(abs(f["a"]), abs(f["b"]), abs(f["c"]))
+
+    def clean(x):
+        return 0.0 if x is not None and math.isfinite(x) and abs(x) < 1e-12 * scale else x
+
     for q in ("b", "c", "a"):
         if exact is True:
-            value, err, pred = f[q], 0.0, None
+            value, err, pred = clean(f[q]), 0.0, None
         elif exact == "mixed":  # some sizes exact, some Monte Carlo: no single error
             value, err, pred = f[q], math.nan, None
         else:
             value, err = f[q], f.err(q)
-            pred = f.extra["exact"][q] if "exact" in f.extra else None
+            pred = clean(f.extra["exact"][q]) if "exact" in f.extra else None
         note = "" if pred is not None or exact else "no exact profile at this size (not flagged)"
         r.rows.append(Row(f"{q} ({where})", value, err, pred, paper.get(q, ""), note,
                           asymptotic=None if asym is None else asym[q], flaggable=not lower_bound, key=q, L=L, family=family))

@@ -117,9 +117,11 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
                                   asymptotic=_tau1_asymptote(p), key="tau_1", L=p.L, family=key))
         r.panels.append({"title": _fam_label(key), "xlabel": "t / L_s^2", "ylabel": "W(t) / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
+        exact_only = all(p.method("fig3_transient") == "exact" or not p.mc()[0].size for p in fam)
+        errors = "the exact W(t): no statistical error" if exact_only else \
+            f"errors: bootstrap over realisations ({BOOTSTRAP} resamples)"
         r.notes.append(f"{_fam_label(key)}: Janssen fit W_s (1 - exp(-t/t_s)), unweighted, over every recorded "
-                       f"depth from 0 to the end of the stationary window; errors: bootstrap over realisations "
-                       f"({BOOTSTRAP} resamples). Systematic: half the spread of the same fit over the windows "
+                       f"depth from 0 to the end of the stationary window; {errors}. Systematic: half the spread of the same fit over the windows "
                        f"t < {', '.join(f'{k:g}' for k in JANSSEN_WINDOWS)} L_s^2 and the standard one (of "
                        f"{janssen_fit(fam[0], 'fig3_transient').extra['systematic_source']}): the "
                        f"single exponential is not the transient's law, so t_s depends on the window. Prediction: "

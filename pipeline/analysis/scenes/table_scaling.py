@@ -24,8 +24,10 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
                        "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset")
     if pts is None:
         return r
+    laws = set()
     for key, fam in _families(pts).items():
         d = int(fam[0].ds.dimension)
+        laws.add((key[0], key[1], d))
         fam_lab = _fam_label(key)
         rows = []
         for p in fam:
@@ -60,13 +62,18 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
             r.rows.append(Row(f"{lab} [{fam_lab}]", fit["p"] * half, fit.err("p") * half,
                               None if pex is None else pex * half, paper, asymptotic=asym * half, key=q, family=key))
         _width_rows(r, [p for p, _, _ in rows], Ls)
-    r.reading = ("Power-law fits over the sizes of the sweep, against L_s. The prediction column is the same fit "
-                 "to the exact values at these sizes: finite-size corrections (W_s = (2 L_w^2 + L_w) / 3 for the "
-                 "chain) keep the exponents below 2 and 3/2 at small L, and a departure from the L -> infinity law "
-                 "is a reading, not a flag.")
-    r.notes.append("W_s and Delta W^2: averages over the recorded depths in the stationary window; t_s: Janssen fit. "
-                   "Errors: bootstrap over realisations; exponents: weighted log-log fits (the exact prediction "
-                   "uses the same weights).")
+    words = "; ".join(f"{lat}, {b} (d = {d}): 2, 2, {(4 - d) / 2:g}, 2" for lat, b, d in sorted(laws))
+    chain = any(lat == "chain" for lat, _, _ in laws)
+    r.reading = ("Power-law fits over the sizes of the sweep, against L_s; the L -> infinity laws of the exponents "
+                 f"of W_s, t_s, and of zeta and zeta_width are {words}. The prediction column is the same fit to "
+                 "the exact values at these sizes: finite-size corrections"
+                 + (" (W_s = (2 L_w^2 + L_w) / 3 for the chain)" if chain else "")
+                 + " keep the exponents off their laws at small L, and a departure from the L -> infinity law is a "
+                 "reading, not a flag.")
+    r.notes.append("W_s and Delta W^2: averages over the recorded depths in the stationary window (exact points: the "
+                   "exact stationary values); t_s: Janssen fit. Monte Carlo errors: bootstrap over realisations; "
+                   "exponents: weighted log-log fits (the exact prediction uses the same weights); exact rows carry "
+                   "no statistical error.")
     return r
 
 
