@@ -170,19 +170,12 @@ def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool
 def _check_options(workers, memory_limit) -> None:
     """The local cluster's size and memory, checked before anything starts (``workers=-1`` used
     to start no worker and wait ``lost_timeout`` for one)."""
-    from .inputs import positive_int
+    from .inputs import memory_size, positive_int
 
     if workers is not None:
         positive_int(workers, "workers", maximum=1024)
     if memory_limit is not None:
-        from dask.utils import parse_bytes
-
-        try:
-            n = parse_bytes(memory_limit)
-        except (ValueError, TypeError):
-            raise InputError(f"memory_limit {memory_limit!r}: not a size (e.g. 4GiB, 500MB)") from None
-        if n < 2**27:
-            raise InputError(f"memory_limit {memory_limit!r}: below 128 MiB, too small for a worker process")
+        memory_size(memory_limit, "memory_limit")
 
 
 def _scheduler_label(scheduler) -> str | None:

@@ -110,3 +110,16 @@ def positive_float(value, option: str) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
         raise InputError(f"{option} must be finite and > 0, got {value!r}")
     return float(value)
+
+
+def memory_size(value, option: str) -> int:
+    """Bytes of a memory limit in Dask's syntax (``"4GiB"``, ``"500MB"``), at least 128 MiB."""
+    from dask.utils import parse_bytes
+
+    try:
+        n = parse_bytes(value)
+    except (ValueError, TypeError):
+        raise InputError(f"{option} {value!r}: not a size (e.g. 4GiB, 500MB)") from None
+    if n < 2**27:
+        raise InputError(f"{option} {value!r}: below 128 MiB, too small for a worker process")
+    return n

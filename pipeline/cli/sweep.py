@@ -85,7 +85,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
     """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
     from ..api import run_sweep_to_folder
-    from ..inputs import positive_float, positive_int, writable_dir
+    from ..inputs import memory_size, positive_float, positive_int, writable_dir
 
     try:
         sweep, _ = load_sweep(path)
@@ -94,7 +94,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         if workers is not None:
             positive_int(workers, "--workers", maximum=1024)
         if memory_limit is not None:
-            _check_memory_limit(memory_limit)
+            memory_size(memory_limit, "--worker-memory")
         positive_float(lost_timeout, "--lost-timeout")
         writable_dir(out, "--out")
         if report and not dry_run:
@@ -200,14 +200,3 @@ def _refused(e: Exception, hint: str = "") -> int:
     """One line on stderr, and the exit status :func:`pipeline.errors.exit_status` gives ``e``."""
     print(f"error: {printable(e)}{hint}", file=sys.stderr)
     return int(exit_status(e))
-
-
-def _check_memory_limit(value: str) -> None:
-    from dask.utils import parse_bytes
-
-    try:
-        n = parse_bytes(value)
-    except (ValueError, TypeError):
-        raise InputError(f"--worker-memory {value!r}: not a size (e.g. 4GiB, 500MB)") from None
-    if n < 2**27:
-        raise InputError(f"--worker-memory {value!r}: below 128 MiB, too small for a worker process")
