@@ -128,7 +128,7 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     attrs.update(sweep_yaml=text, sweep_hash=sweep_hash(sweep))  # the spec's, whatever the rounds add
     try:
         def run_once(p):
-            return run_in_memory(p, attrs, client=client), None
+            return run_in_memory(p, attrs, client=client, progress=progress), None
 
         if sweep.targets():
             ds, _ = accuracy_rounds(plan, run_once, log)

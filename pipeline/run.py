@@ -62,20 +62,32 @@ def _timed(job):
     return fn(task), time.process_time() - c0
 
 
-def run_in_memory(plan: Plan, attrs: dict | None = None, client=None):
+def run_in_memory(plan: Plan, attrs: dict | None = None, client=None, progress: bool = False):
     """Run ``plan`` with no files: the merged dataset (for notebooks, tests and small sweeps).
     ``client``: a ``distributed.Client`` to compute the tasks on, else this process, one after
-    the other.  Same tasks, streams and merge as :func:`run_plan`, so the same numbers."""
+    the other.  Same tasks, streams and merge as :func:`run_plan`, so the same numbers.
+    ``progress``: a ``tqdm.auto`` bar of the tasks (a widget in notebooks), wherever they run."""
+    from tqdm.auto import tqdm
+
     from .dataset import build_dataset
 
     tasks = plan.tasks
     every_exact = plan.exact_tasks
     exact_tasks = [[e for e in every_exact if e.point == pp.point] for pp in plan.points]
     jobs = [(compute_task, t) for t in tasks] + [(compute_exact, e) for ets in exact_tasks for e in ets]
-    if client is not None:
-        done = client.gather(client.map(_timed, jobs, pure=False))
-    else:
-        done = [_timed(job) for job in jobs]
+    with tqdm(total=len(jobs), unit="task", disable=not progress, mininterval=0.5) as bar:
+        if client is not None:
+            from distributed import as_completed
+
+            futures = client.map(_timed, jobs, pure=False)
+            for _ in as_completed(futures):
+                bar.update(1)
+            done = client.gather(futures)
+        else:
+            done = []
+            for job in jobs:
+                done.append(_timed(job))
+                bar.update(1)
     results = {task.hash: r for (_, task), (r, _) in zip(jobs, done)}
     merged: dict[int, Statistics] = {}
     for i, pp in enumerate(plan.points):

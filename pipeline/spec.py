@@ -386,9 +386,60 @@ class Sweep(_Model):
         return self.realisations[L] if isinstance(self.realisations, dict) else self.realisations
 
 
+SCHEMA_FILE = "sweep.schema.json"
+"""The sweep files' JSON Schema, shipped in the package (``pipeline/sweep.schema.json``); every
+shipped sweep names it on its first line for YAML editors (``# yaml-language-server: $schema=``)."""
+
+
+def sweep_schema() -> dict:
+    """The JSON Schema (draft 2020-12) of a sweep file, generated from the :class:`Sweep` model:
+    every key with its type, default, bounds and description.  ``python -m pipeline schema``
+    prints it; the shipped copy (:data:`SCHEMA_FILE`) is checked against it by the tests."""
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "qmodel-pipeline sweep file", **Sweep.model_json_schema(by_alias=True)}
+
+
+def _field_names() -> set[str]:
+    """Every key any section of a sweep file takes (field names and aliases of the spec models)."""
+    names: set[str] = set()
+
+    def walk(node):
+        if isinstance(node, dict):
+            names.update(node.get("properties", {}))
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(Sweep.model_json_schema(by_alias=True))
+    return names
+
+
+def _unknown_key(e: dict) -> str:
+    """One line for a key no section takes, with the nearest valid one (``alfa`` -> ``alpha``)."""
+    import difflib
+
+    key = str(e["loc"][-1])
+    where = ".".join(str(x) for x in e["loc"][:-1] if not str(x).startswith(("function-", "tagged-union")))
+    near = difflib.get_close_matches(key, sorted(_field_names()), n=1, cutoff=0.6)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    return f"  {where + '.' if where else ''}{key}: unknown key {key!r}{hint}"
+
+
 def _format_validation(path: str, err: ValidationError) -> str:
-    lines = [f"{path}: invalid sweep file ({err.error_count()} error(s))"]
-    for e in err.errors():
+    errors = err.errors()
+    unknown = [e for e in errors if e["type"] == "extra_forbidden"]
+    known = _field_names()
+    misspelt = [e for e in unknown if str(e["loc"][-1]) not in known]
+    if misspelt:  # a misspelt key: one line each, not one per alternative of a union (q_dist had seven)
+        lines = list(dict.fromkeys(_unknown_key(e) for e in misspelt))
+        return f"{path}: invalid sweep file: " + "; ".join(line.strip() for line in lines)
+    # keys valid somewhere, called unknown by the other alternatives of a union: left out where
+    # another error says what is wrong (a bad value of the alternative meant)
+    errors = [e for e in errors if e not in unknown] or errors
+    lines = [f"{path}: invalid sweep file ({len(errors)} error(s))"]
+    for e in errors:
         loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
         val = e.get("input")
         shown = repr(val) if not isinstance(val, dict) else "{...}"

@@ -116,3 +116,20 @@ def test_the_readme_python_example_runs_as_written(tmp_path, monkeypatch):
     for block in code:
         exec(compile(block, "README.md", "exec"), {})
     assert (tmp_path / "reports" / "smoke" / "index.html").exists()
+
+
+def test_progress_is_shown_in_memory_in_this_process_and_on_a_passed_client(capsys):
+    """``run_sweep(spec, progress=True)`` with no ``out`` draws a tqdm bar of the tasks, whether
+    they run here or on a Client passed in (it printed nothing)."""
+    import yaml
+    from distributed import Client, LocalCluster
+
+    spec = yaml.safe_load((Path(__file__).parent / "data" / "tiny.yaml").read_text())
+    spec["axes"] = {"lattice": ["chain"], "L": [6], "boundary": ["absorbing"]}
+    spec["scenes"] = {"fig1_mean_weight": {"method": "monte_carlo"}}
+    pipeline.run_sweep(spec, progress=True)
+    err = capsys.readouterr().err
+    assert "task" in err and "100%" in err
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as c:
+        pipeline.run_sweep(spec, scheduler=c, progress=True)
+    assert "100%" in capsys.readouterr().err

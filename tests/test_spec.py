@@ -37,7 +37,9 @@ def test_the_shipped_sweeps_are_valid():
     ({"axes__lattice": [{"d": 1, "N": 4}]}, "no lattice has d = 1, N = 4"),
     ({"axes__boundary": ["reflecting"]}, "axes.boundary.0"),
     ({"scenes": {"fig9_unknown": {}}}, "scenes.fig9_unknown"),
-    ({"colour": "blue"}, "colour: Extra inputs are not permitted"),
+    ({"colour": "blue"}, "colour: unknown key 'colour'"),
+    ({"windw": {}}, "windw: unknown key 'windw'; did you mean 'window'?"),
+    ({"axes__q_dist": [{"name": "dirichlet", "alfa": 3}]}, "axes.q_dist.0.alfa: unknown key 'alfa'; did you mean 'alpha'?"),
     ({"initial": "warm"}, "initial: Input should be 'auto', 'empty' or 'stationary_mean'"),
     ({"axes__w0": ["nan"]}, "axes.w0.0"),
     ({"axes__w0": [0.0]}, "w0 must be > 0"),
@@ -129,3 +131,39 @@ def test_a_zip_group_may_repeat_a_value_paired_with_another():
                           axes__boundary=["absorbing", ["periodic", "absorbing"]], realisations={8: 32, 12: 32}))
     assert [(p.lattice, p.boundary) for p in expand_points(s)] == [("chain", ("absorbing",)),
                                                                    ("box", ("periodic", "absorbing"))]
+
+
+def test_the_shipped_schema_is_the_models_and_every_shipped_sweep_validates_against_it():
+    """``pipeline/sweep.schema.json`` (what ``python -m pipeline schema`` prints, from the pydantic
+    models) validates every shipped sweep with jsonschema, and refuses a misspelt key; each shipped
+    sweep names it for YAML editors on its first line."""
+    import json
+
+    import jsonschema
+
+    from pipeline.spec import SCHEMA_FILE, shipped_sweeps, sweep_schema
+
+    root = Path(__file__).parents[1] / "pipeline"
+    shipped = json.loads((root / SCHEMA_FILE).read_text())
+    assert shipped == sweep_schema(), "regenerate it: python -m pipeline schema --out pipeline/sweep.schema.json"
+    validator = jsonschema.Draft202012Validator(shipped)
+    for name, f in shipped_sweeps().items():
+        text = f.read_text()
+        assert text.startswith(f"# yaml-language-server: $schema=../{SCHEMA_FILE}\n"), name
+        errors = list(validator.iter_errors(yaml.safe_load(text)))
+        assert not errors, (name, [e.message for e in errors[:3]])
+    bad = with_(windw={"start": "auto"})
+    assert any("windw" in e.message for e in validator.iter_errors(bad))
+    typo = with_(axes__q_dist=[{"name": "dirichlet", "alfa": 3}])
+    assert list(validator.iter_errors(typo))
+    assert "description" in shipped["properties"]["seed"] or "default" in shipped["properties"]["seed"]
+
+
+def test_the_schema_command_prints_the_schema(capsys):
+    import json
+
+    from pipeline.cli import main
+    from pipeline.spec import sweep_schema
+
+    assert main(["schema"]) == 0
+    assert json.loads(capsys.readouterr().out) == sweep_schema()

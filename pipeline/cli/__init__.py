@@ -12,7 +12,11 @@ import sys
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
     ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__)
+    version = f"qmodel-pipeline {__version__}"
+    ap.add_argument("--version", action="version", version=version)
     sub = ap.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("sweep", help="run a sweep file: tasks on Dask -> data/<name>/dataset.nc -> report")
@@ -42,17 +46,25 @@ def _parser() -> argparse.ArgumentParser:
                    help="overwrite a report folder that holds the report of another dataset")
 
     e = sub.add_parser("exact", help="exact first and second moments of one point (no Monte Carlo)")
-    e.add_argument("--L", type=int, required=True)
-    e.add_argument("--boundary", default="absorbing", choices=["periodic", "absorbing"])
-    e.add_argument("--q-dist", default="uniform", help="uniform, fixed, singular, dirichlet(ALPHA)")
-    e.add_argument("--d", type=int, default=1, choices=[1, 2])
+    e.add_argument("--L", type=int, required=True, help="linear size: beads per row (disk: radius R)")
+    e.add_argument("--lattice", default=None, choices=["chain", "chain3", "box", "disk", "hcp"],
+                   help="the lattice by the sweep files' name (overrides --d, --N, --geometry)")
+    e.add_argument("--boundary", default="absorbing",
+                   help="absorbing or periodic, or one per axis joined by ',' (e.g. absorbing,periodic: a channel)")
+    e.add_argument("--q-dist", default="uniform",
+                   help="as in a sweep file: uniform, fixed, singular, dirichlet(ALPHA), weak(EPSILON), "
+                        "two_valued(P), or the mapping form, e.g. '{name: dirichlet, alpha: 3}'")
+    e.add_argument("--d", type=int, default=1, choices=[1, 2], help="layer dimension (with --N, --geometry)")
     e.add_argument("--N", type=int, default=None, help="beads below each bead (d = 1: 2 or 3; d = 2: 4, box or disk, or 3, hcp)")
-    e.add_argument("--geometry", default="box", choices=["box", "disk"])
-    e.add_argument("--w0", type=float, default=1.0)
+    e.add_argument("--geometry", default="box", choices=["box", "disk"], help="d = 2, N = 4: the square box or the disk")
+    e.add_argument("--w0", type=float, default=1.0, help="grain weight w0 (default 1)")
     g = e.add_mutually_exclusive_group()
     g.add_argument("--stationary", action="store_true", help="the stationary state (direct solve; default)")
     g.add_argument("--depths", help="comma-separated depths, e.g. 100,1000 (march the recursion)")
-    e.add_argument("--json", metavar="FILE")
+    e.add_argument("--json", metavar="FILE", help="also write the results, with provenance, as JSON")
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of sweep files (for YAML editors and validators)")
+    sc.add_argument("--out", default=None, metavar="FILE", help="write it to FILE instead of printing it")
 
     b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost, the stages around the kernel")
     b.add_argument("target", nargs="?", default="engine",
@@ -68,8 +80,10 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="reports/bench", help="folder of the HTML page (default reports/bench)")
 
     d = sub.add_parser("demo", help="run the engine once and print W(t) (no sweep file needed)")
-    d.add_argument("--L", type=int, default=50)
-    d.add_argument("--realisations", type=int, default=64)
+    d.add_argument("--L", type=int, default=50, help="beads per layer of the chain (default 50)")
+    d.add_argument("--realisations", type=int, default=64, help="realisations to run (default 64)")
+    for parser in sub.choices.values():
+        parser.add_argument("--version", action="version", version=version)
     return ap
 
 
@@ -80,6 +94,11 @@ def main(argv: list[str] | None = None) -> int:
     install_terminate_handler()
     try:
         return int(_dispatch(args))
+    except BrokenPipeError:  # the reader went away (| head): no traceback, as other tools
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except InputError as e:  # what a command did not refuse itself (e.g. an unusable QMODEL_RATES)
         print(f"error: {printable(e)}", file=sys.stderr)
         return int(exit_status(e))
@@ -106,7 +125,9 @@ def _dispatch(args) -> int:
         from .exact import exact_command
 
         return exact_command(args.L, args.boundary, args.q_dist, args.d, args.N, args.geometry,
-                             args.w0, args.stationary, args.depths, args.json)
+                             args.w0, args.stationary, args.depths, args.json, lattice=args.lattice)
+    if args.command == "schema":
+        return _schema(args.out)
     if args.command == "bench":
         from ..bench import main as bench_main
 
@@ -117,3 +138,27 @@ def _dispatch(args) -> int:
         return demo_main(args.L, args.realisations)
     return 2
 
+
+
+def _schema(out: str | None) -> int:
+    """``python -m pipeline schema``: the sweep files' JSON Schema, generated from the spec models."""
+    import json
+    from pathlib import Path
+
+    from ..errors import ExitStatus
+    from ..inputs import InputError, writable_file
+    from ..spec import sweep_schema
+    from ..store import atomic_path
+
+    text = json.dumps(sweep_schema(), indent=1) + "\n"
+    if out is None:
+        sys.stdout.write(text)
+        return ExitStatus.OK
+    try:
+        writable_file(out, "--out")
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return ExitStatus.INVALID
+    with atomic_path(Path(out)) as tmp:
+        tmp.write_text(text)
+    return ExitStatus.OK

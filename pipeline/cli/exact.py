@@ -45,16 +45,20 @@ def _parse_depths(depths: str) -> list[int]:
     return out
 
 
-def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
+def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path, lattice=None):
     """The validated options: (lattice name, lattice, q, depths or None); :class:`InputError`
     naming the option otherwise."""
     positive_int(L, "--L")
     positive_float(w0, "--w0")
     N = N if N is not None else (2 if d == 1 else 4)
-    try:
-        name = _lattice_name(d, N, geometry)
-    except ValueError as e:
-        raise InputError(f"--d {d} --N {N} --geometry {geometry}: {str(e).splitlines()[-1]}") from None
+    if lattice is not None:
+        name = lattice
+    else:
+        try:
+            name = _lattice_name(d, N, geometry)
+        except ValueError as e:
+            raise InputError(f"--d {d} --N {N} --geometry {geometry}: {str(e).splitlines()[-1]}") from None
+    boundary = _boundary(boundary)
     widest = max(MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES)
     if approx_sites(name, L) > widest:  # refused from the size alone: L = 1e9 would allocate GiB first
         raise InputError(f"--L {L}: {name} has ~{approx_sites(name, L):.3g} beads per layer; the exact method "
@@ -72,10 +76,7 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
                             if limit == MAX_EXACT_SITES and name == "box" else
                             f" (its stationary state, --stationary: {MAX_SYMMETRIC_SITES})"
                             if limit == MAX_EXACT_SITES and name == "disk" else ""))
-    try:
-        q = parse_q_dist(q_dist)
-    except ValueError as e:
-        raise InputError(f"--q-dist {q_dist!r}: {e}") from None
+    q = _q_dist(q_dist)
     if ds is None and not lat.absorbing:
         raise InputError("--stationary: no stationary state with periodic boundaries "
                          "(W grows as w0 (t + 1)); give --depths")
@@ -105,23 +106,61 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path):
     return name, lat, q, ds
 
 
-def _argv(L, boundary, q_dist, d, N, geometry, w0, depths) -> list[str]:
+def _boundary(text: str) -> tuple[str, ...]:
+    """``absorbing``, ``periodic`` or one per axis (``absorbing,periodic``), as a sweep file's."""
+    parts = tuple(x.strip() for x in str(text).replace("+", ",").split(",") if x.strip())
+    if not parts or any(b not in ("absorbing", "periodic") for b in parts):
+        raise InputError(f"--boundary {text!r}: absorbing, periodic, or one per axis joined by ','")
+    return parts
+
+
+def _q_dist(text: str):
+    """A q-distribution in any form a sweep file takes: a name or label, or the mapping form."""
+    import yaml
+
+    from ..spec import QDistSpec
+
+    value = text
+    if str(text).strip().startswith("{"):
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise InputError(f"--q-dist {text!r}: not a mapping ({e})") from None
+        from pydantic import ValidationError
+
+        try:
+            value = QDistSpec.model_validate(value).model_dump(exclude_none=True)
+        except ValidationError as e:
+            why = "; ".join(f"{'.'.join(map(str, x['loc'])) or 'value'}: {x['msg']}" for x in e.errors())
+            raise InputError(f"--q-dist {text!r}: {why}") from None
+    try:
+        return parse_q_dist(value)
+    except ValueError as e:
+        raise InputError(f"--q-dist {text!r}: {e}") from None
+
+
+def _argv(L, boundary, q_dist, d, N, geometry, w0, depths, lattice=None) -> list[str]:
     """The options that name this computation, as typed on the command line."""
-    out = ["--L", str(L), "--boundary", boundary, "--q-dist", q_dist, "--d", str(d)]
-    if N is not None:
-        out += ["--N", str(N)]
-    if d == 2:
-        out += ["--geometry", geometry]
+    out = ["--L", str(L), "--boundary", boundary, "--q-dist", q_dist]
+    if lattice is not None:
+        out += ["--lattice", lattice]
+    else:
+        out += ["--d", str(d)]
+        if N is not None:
+            out += ["--N", str(N)]
+        if d == 2:
+            out += ["--geometry", geometry]
     out += ["--w0", repr(float(w0))]
     return out + (["--depths", depths] if depths is not None else ["--stationary"])
 
 
 def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None = None,
                   geometry: str = "box", w0: float = 1.0, stationary_only: bool = False,
-                  depths: str | None = None, json_path: str | None = None) -> int:
-    """``python -m pipeline exact``; returns the exit status (:mod:`pipeline.errors`)."""
+                  depths: str | None = None, json_path: str | None = None, *, lattice: str | None = None) -> int:
+    """``python -m pipeline exact``; returns the exit status (:mod:`pipeline.errors`).  ``lattice``:
+    the sweep files' name of the lattice, in place of ``d``, ``N``, ``geometry``."""
     try:
-        name, lat, q, ds = _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path)
+        name, lat, q, ds = _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path, lattice)
     except InputError as e:
         print(f"error: {printable(e)}", file=sys.stderr)
         return ExitStatus.INVALID
@@ -156,7 +195,7 @@ def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None 
 
     out["provenance"] = attrs(f"q-model exact moments: {name} L = {L} {boundary} q = {q.label} w0 = {w0:g}",
                               "python -m pipeline exact " + " ".join(_argv(L, boundary, q_dist, d, N, geometry, w0,
-                                                                           depths)))
+                                                                           depths, lattice)))
     print(f"exact moments: {name} L={L} {boundary} q={q.label} w0={w0:g} ({seconds:.2f} s)")
     if "depths" in out:
         print(f"{'t':>9} {'W(t)':>14} {'DeltaW^2':>14} {'<local var>':>14} {'absorbed':>14}")

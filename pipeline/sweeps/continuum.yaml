@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # The continuum equation (eq. 7) beside the q-model: which noise hypothesis reproduces the
 # q-model's fluctuations?  See pipeline/model/continuum.py for each noise and its units.
 name: continuum

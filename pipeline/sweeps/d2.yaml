@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # d = 2 settled beside d = 1: the paper's zeta = (4 - d)/2, W_s ~ L^2 and t_s ~ L^2 and the width
 # exponent, for every two-dimensional silo the pipeline has, uniform q, each family at the sizes
 # where its numbers decide:

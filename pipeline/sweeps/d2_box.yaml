@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # d = 2 at sizes that decide, exactly: the square box (absorbing walls on both axes) and the
 # channel up to L = 96.
 # Its mean maps are Kronecker products of two chain maps, so the exact stationary state is solved

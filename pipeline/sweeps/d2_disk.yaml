@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # d = 2: the cylindrical silo of eq. b7 (W(r) = 2 w0 (R^2 - r^2) for Gamma = 1/8) and the square box.
 name: d2_disk
 description: Two-dimensional silos, disk of radius R = L and square box, uniform q.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # The paper's figures 1-5 and the scaling table (Vazquez, Marin-Antuna and Sotolongo-Costa) by the
 # fastest route: d = 1, N = 2, uniform q, w0 = 1, absorbing walls at L = 50, 100, 200, 400, as in the
 # paper; periodic walls (fig. 1's linear growth is exact, w0 (t + 1); their P(v), not in the paper's

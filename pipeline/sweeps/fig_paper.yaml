@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # The paper's figures 1-5 by the paper's own protocol (Vazquez, Marin-Antuna and Sotolongo-Costa):
 # Monte Carlo for every figure, d = 1, N = 2, uniform q, w0 = 1, L = 50, 100, 200, 400, 1000
 # realisations for the three smaller sizes and 100 for L = 400 (~100 s on 2 cores).

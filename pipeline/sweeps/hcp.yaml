@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # Beyond the paper, as Coppersmith et al. (PRE 53, 4673, 1996) simulate: the q-model in 2+1
 # dimensions on close-packed triangular layers (hcp: each bead rests on the three beads of the
 # triangle below it, N = 3), uniform q, in a periodic rhombic column and in a 60-degree rhombic

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # The other q-distributions on the chain: the exponent zeta and the tail of P(v) against the
 # disorder (Dirichlet(alpha): alpha -> infinity approaches the fixed, noise-free model; weak(e):
 # a small disorder about the ordered split; two_valued(p): a bead sends p or 1 - p).

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # The paper's scenes at small sizes: the README's first command runs this (well under a minute).
 name: smoke
 description: >

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../sweep.schema.json
 # The paper's zeta = (4 - d)/2, W_s ~ L^2 and t_s ~ L^2 in d = 1 (the chain) and d = 2 (the square
 # box), both with absorbing walls and uniform q, settled by a finite-size analysis of exact values:
 # local exponents between successive sizes, extrapolated in 1/L (scene zeta_vs_d). Every number is

@@ -416,3 +416,31 @@ def test_exact_json_records_its_provenance(tmp_path, capsys):
     assert prov["source"].startswith("qmodel-pipeline") and prov["git_commit"] and prov["library_versions"]
     assert prov["history"].endswith("python -m pipeline exact --L 12 --boundary absorbing --q-dist uniform "
                                     "--d 1 --w0 2.0 --stationary")
+
+
+def test_every_option_of_every_command_is_in_the_readme_and_every_option_shown_exists():
+    """The README's usage and ``--help`` speak one vocabulary: each option of each command appears
+    in a README line that runs that command, and each option such a line shows is one it takes."""
+    import re
+    from pathlib import Path
+
+    from pipeline.cli import _parser
+
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    parser = _parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    shown: dict[str, set[str]] = {}
+    for line in readme.splitlines():
+        m = re.search(r"python -m pipeline (\w+)\b(.*)", line)
+        if m and m.group(1) in sub.choices:
+            code = m.group(2).split("#")[0]
+            shown.setdefault(m.group(1), set()).update(re.findall(r"(--[A-Za-z][A-Za-z0-9-]*)", code))
+    assert "--version" in readme
+    for name, p in sub.choices.items():
+        options = {o for a in p._actions for o in a.option_strings if o.startswith("--") and o != "--help"}
+        options.discard("--version")  # every command's; the README says so once
+        assert options <= shown.get(name, set()) | {"--version"}, (name, sorted(options - shown.get(name, set())))
+        unknown = shown.get(name, set()) - options - {"--version"}
+        assert not unknown, (name, sorted(unknown))
+        undocumented = [a.dest for a in p._actions if not a.help]
+        assert not undocumented, (name, undocumented)  # every option and argument has its help text
