@@ -70,11 +70,38 @@ def unregister(name: str) -> None:
     SCENES.pop(name, None)
 
 
+ENTRY_POINTS = "pipeline.scenes"
+"""The entry-point group of plug-in scenes: a package names a module (which registers its scene
+when imported, as the shipped scene modules do) or a :class:`Scene` object, e.g. in its
+``pyproject.toml``::
+
+    [project.entry-points."pipeline.scenes"]
+    my_scene = "my_package.my_scene"
+
+The command line, the planner and the report then know the scene by its name."""
+
+_PLUGINS_LOADED = False
+
+
 def scenes() -> dict[str, Scene]:
-    """Every registered scene, by name: the scene modules of :mod:`pipeline.analysis.scenes` are
-    imported on the first call (each registers itself), so that importing the spec or the planner
-    does not import the analysis."""
+    """Every registered scene, by name: the scene modules of :mod:`pipeline.analysis.scenes` and
+    those of the installed plug-ins (:data:`ENTRY_POINTS`) are imported on the first call (each
+    registers itself), so that importing the spec or the planner does not import the analysis.
+    A plug-in that fails to load raises ``ImportError`` naming its entry point."""
     import importlib
 
+    global _PLUGINS_LOADED
     importlib.import_module("pipeline.analysis.scenes")
+    if not _PLUGINS_LOADED:
+        _PLUGINS_LOADED = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINTS):
+            try:
+                obj = ep.load()
+            except Exception as e:  # noqa: BLE001 - said once, naming the plug-in
+                raise ImportError(f"plug-in scene {ep.name!r} ({ep.value}, entry point group {ENTRY_POINTS}) "
+                                  f"failed to load: {type(e).__name__}: {e}") from e
+            if isinstance(obj, Scene):
+                register(obj)
     return SCENES

@@ -2,6 +2,7 @@
 scene is one declaration and one analysis function (a toy scene below, added and removed)."""
 
 import importlib
+from pathlib import Path
 import sys
 
 import pytest
@@ -52,3 +53,44 @@ def test_unknown_scenes_are_refused_and_every_registered_scene_has_an_analysis()
     assert modules == set(scenes()), "a scene without its module, or a module without its scene"
     for name in modules:
         assert getattr(importlib.import_module(f"pipeline.analysis.scenes.{name}"), "SCENE").name == name
+
+
+def test_a_plug_in_scene_installed_by_entry_point_runs_from_the_command_line(tmp_path):
+    """A toy plug-in package, installed into the environment as an importable package with its
+    distribution metadata (``*.dist-info/entry_points.txt``, group ``pipeline.scenes``): the
+    command line validates a sweep that names its scene, the planner runs what it reads, and the
+    report shows its rows."""
+    import csv
+    import os
+    import subprocess
+    import sys
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    site = tmp_path / "site"
+    pkg = site / "toy_plugin"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text((root / "tests" / "toy_scene.py").read_text()
+                                     .replace("toy_deepest_weight", "toy_plugin_weight"))
+    info = site / "toy_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: toy-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[pipeline.scenes]\ntoy_plugin_weight = toy_plugin\n")
+    spec = yaml.safe_load((root / "tests" / "data" / "tiny.yaml").read_text())
+    spec.update(name="toy", axes={"lattice": ["chain"], "L": [6, 8], "boundary": ["absorbing"]},
+                scenes={"toy_plugin_weight": {"method": "monte_carlo"}})
+    f = tmp_path / "toy.yaml"
+    f.write_text(yaml.safe_dump(spec))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(root)]))
+    out = subprocess.run([sys.executable, "-m", "pipeline", "sweep", str(f), "--out", str(tmp_path / "data"),
+                          "--report-dir", str(tmp_path / "rep"), "--scheduler", "sync", "--no-progress"],
+                         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(tmp_path / "rep" / "tables.csv") as t:
+        rows = [r for r in csv.DictReader(t) if r["scene"] == "toy_plugin_weight"]
+    assert len(rows) == 2 and all(r["quantity"] == "W_deep" for r in rows)
+    # without the plug-in the same file is refused, naming the scene
+    bare = subprocess.run([sys.executable, "-m", "pipeline", "sweep", str(f), "--dry-run"], capture_output=True,
+                          text=True, env=dict(os.environ, PYTHONPATH=str(root)), cwd=tmp_path, timeout=120)
+    assert bare.returncode == 2 and "toy_plugin_weight" in bare.stderr

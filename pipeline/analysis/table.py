@@ -97,17 +97,17 @@ def _num(x) -> float:
 def results_table(ds: xr.Dataset, results: list[SceneResult]) -> xr.Dataset:
     """The records of :func:`records` as a dataset over ``record`` (a pandas MultiIndex of
     :data:`INDEX`, so that ``.sel(scene=..., quantity=..., q_dist=...)`` picks records), every
-    field a variable with its meaning as ``description``.  Raises ``ValueError`` naming the first
-    two records that share :data:`INDEX` (a scene that labels two records alike)."""
+    field a variable with its meaning as ``description``.  The shipped scenes give every record
+    its own :data:`INDEX` (tested); a plug-in scene whose rows name no family or size may not, and
+    ``attrs["shared_index"]`` then counts the records that share theirs with another (a ``.sel``
+    then returns them together)."""
     import xarray as xr
 
     rows = records(ds, results)
-    seen: dict[tuple, str] = {}
+    counts: dict[tuple, int] = {}
     for r in rows:
         k = tuple(r[c] for c in INDEX)
-        if k in seen:
-            raise ValueError(f"two records share {dict(zip(INDEX, k))}: {seen[k]!r} and {r['label']!r}")
-        seen[k] = r["label"]
+        counts[k] = counts.get(k, 0) + 1
     data = {}
     for name, what in COLUMNS.items():
         values = [r[name] for r in rows]
@@ -122,7 +122,8 @@ def results_table(ds: xr.Dataset, results: list[SceneResult]) -> xr.Dataset:
         t = t.set_index(record=list(INDEX))
     t.attrs = {"title": f"results of sweep {ds.attrs.get('sweep_name', '?')}",
                "sweep_name": str(ds.attrs.get("sweep_name", "")), "sweep_hash": str(ds.attrs.get("sweep_hash", "")),
-               "records": len(rows), "flagged": int(sum(r["flagged"] for r in rows))}
+               "records": len(rows), "flagged": int(sum(r["flagged"] for r in rows)),
+               "shared_index": int(sum(n for n in counts.values() if n > 1))}
     return t
 
 

@@ -42,7 +42,7 @@ def test_every_record_names_its_family_and_none_repeats(families):
     assert n > 40
     keys = {tuple(t[c].values[i].item() if hasattr(t[c].values[i], "item") else t[c].values[i] for c in INDEX)
             for i in range(n)}
-    assert len(keys) == n
+    assert len(keys) == n and t.attrs["shared_index"] == 0
     assert set(t.lattice.values) == {"chain", "box"} and set(t.q_dist.values) == {"uniform", "dirichlet(3)"}
     assert set(np.unique(t.d.values)) == {1, 2}
     # one .sel picks the Dirichlet box's exponents

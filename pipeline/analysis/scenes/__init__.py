@@ -20,7 +20,7 @@ import pkgutil
 from typing import TYPE_CHECKING
 
 
-from ...scene_registry import SCENES
+from ...scene_registry import scenes as registered_scenes
 from .points import PointData, points, shared_points
 from .result import BOOTSTRAP, FLAG_SIGMAS, SEED, Curve, Row, SceneResult
 
@@ -70,11 +70,12 @@ def largest_errors(by_size: dict[str, dict[str, dict[int | None, float]]]) -> di
 def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult]:
     """Every scene's result on ``ds`` (default: the sweep's scenes, from its attributes); a scene
     with no analysis, or whose analysis fails, is reported as missing and the others still run."""
-    names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(SCENES)
+    known = registered_scenes()  # the shipped scenes and the plug-ins' (entry points)
+    names = scenes or [s for s in ds.attrs.get("sweep_scenes", "").split(",") if s] or list(known)
     out = []
     with shared_points():
         for name in names:
-            fn = SCENES[name].analyse if name in SCENES else None
+            fn = known[name].analyse if name in known else None
             if fn is None:
                 out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
                 continue
