@@ -1,5 +1,7 @@
 """The Dask layer (``pipeline.cluster``): when a scheduler counts as left without workers."""
 
+from pathlib import Path
+
 from pipeline.cluster import WorkerWatch
 
 
@@ -56,3 +58,35 @@ def test_the_sweeps_dask_clients_leave_dasks_configuration_alone():
     finally:
         _shutdown(client, cluster, {}, owned)
     assert dask.config.get("scheduler", None) == before
+
+
+def test_the_readmes_jobqueue_recipe_runs(tmp_path, monkeypatch):
+    """The README's dask-jobqueue recipe, as written but on dask-jobqueue's local job class (each
+    "job" a local process) with a tiny sweep and one job: the sweep runs on the jobs' workers and
+    gives every point its realisations; the Slurm job script it would submit asks for the memory,
+    cores and walltime of the recipe."""
+    import re
+
+    import dask_jobqueue
+    from dask_jobqueue.local import LocalCluster as LocalJobCluster
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    code = re.search(r"<!-- the test suite runs this recipe[^>]*-->\n```python\n(.*?)```", readme, re.S).group(1)
+    assert "SLURMCluster(" in code and "scheduler=client" in code
+    args = re.search(r"SLURMCluster\((.*?)\)\n", code, re.S).group(1)
+    slurm = eval(f"dask_jobqueue.SLURMCluster({args})")  # the recipe's own arguments
+    try:
+        script = slurm.job_script()
+    finally:
+        slurm.close()
+    assert "#SBATCH --mem=4G" in script and "#SBATCH -t 02:00:00" in script and "--cpus-per-task=1" in script
+    monkeypatch.chdir(tmp_path)
+    local = (code.replace("from dask_jobqueue import SLURMCluster",
+                          "from dask_jobqueue.local import LocalCluster as SLURMCluster")
+             .replace('"sweeps/fig.yaml"', repr(str(Path(__file__).parent / "data" / "tiny.yaml")))
+             .replace("jobs=16", "jobs=1").replace(', walltime="02:00:00"', ""))
+    scope: dict = {}
+    exec(compile(local, "README.md", "exec"), scope)
+    assert int(scope["ds"].n_realisations.min()) == 70
+    assert (tmp_path / "data" / "tiny" / "dataset.nc").is_file()
+    assert LocalJobCluster is not None
