@@ -399,6 +399,53 @@ def sweep_schema() -> dict:
             "title": "qmodel-pipeline sweep file", **Sweep.model_json_schema(by_alias=True)}
 
 
+def sweep_reference() -> str:
+    """Every key of a sweep file as a Markdown page (``docs/sweep-keys.md``), generated from
+    :func:`sweep_schema`: per section, each key's type, default, bounds and description."""
+    schema = sweep_schema()
+    defs = schema.get("$defs", {})
+
+    def kind(node) -> str:
+        if "$ref" in node:
+            return f"section `{node['$ref'].rsplit('/', 1)[1]}`"
+        if "enum" in node:
+            return " \\| ".join(f"`{v}`" for v in node["enum"])
+        if "const" in node:
+            return f"`{node['const']}`"
+        for union in ("anyOf", "oneOf"):
+            if union in node:
+                return " or ".join(kind(n) for n in node[union])
+        if node.get("type") == "array":
+            return f"list of {kind(node.get('items', {}))}" if node.get("items") else "list"
+        if node.get("type") == "object" and "additionalProperties" in node and isinstance(node["additionalProperties"], dict):
+            return f"mapping to {kind(node['additionalProperties'])}"
+        return str(node.get("type", "any"))
+
+    def bounds(node) -> str:
+        words = {"minimum": ">=", "exclusiveMinimum": ">", "maximum": "<=", "exclusiveMaximum": "<",
+                 "minLength": "length >=", "maxLength": "length <=", "pattern": "matches"}
+        return ", ".join(f"{w} `{node[k]}`" for k, w in words.items() if k in node)
+
+    def table(title: str, node: dict) -> list[str]:
+        required = set(node.get("required", []))
+        out = [f"## {title}", "", node.get("description", "").strip().replace("\n", " "), "",
+               "| key | type | default | bounds | description |", "|---|---|---|---|---|"]
+        for key, prop in node.get("properties", {}).items():
+            default = "required" if key in required else f"`{prop['default']}`" if "default" in prop else ""
+            desc = prop.get("description", "").replace("|", "\\|").replace("\n", " ")
+            out.append(f"| `{key}` | {kind(prop)} | {default} | {bounds(prop)} | {desc} |")
+        return out + [""]
+
+    lines = ["# Sweep file keys", "",
+             "Generated from the spec models by `pipeline.spec.sweep_reference()` (the same source as "
+             "`python -m pipeline schema`, the JSON Schema `pipeline/sweep.schema.json`); "
+             "`tests/test_spec.py` checks that this page matches them. Unknown keys are errors.", ""]
+    lines += table("Top level", schema)
+    for name, node in defs.items():
+        lines += table(f"Section `{name}`", node)
+    return "\n".join(lines).rstrip() + "\n"
+
+
 def _field_names() -> set[str]:
     """Every key any section of a sweep file takes (field names and aliases of the spec models)."""
     names: set[str] = set()

@@ -167,3 +167,17 @@ def test_the_schema_command_prints_the_schema(capsys):
 
     assert main(["schema"]) == 0
     assert json.loads(capsys.readouterr().out) == sweep_schema()
+
+
+def test_the_key_reference_page_is_generated_from_the_models():
+    """``docs/sweep-keys.md`` lists every key of every section with its type, default, bounds and
+    description, as the models say today (regenerate: python -m pipeline schema --format markdown
+    --out docs/sweep-keys.md)."""
+    from pipeline.spec import sweep_reference, sweep_schema
+
+    page = (Path(__file__).parents[1] / "docs" / "sweep-keys.md").read_text()
+    assert page == sweep_reference()
+    schema = sweep_schema()
+    for node in [schema, *schema["$defs"].values()]:
+        for key in node.get("properties", {}):
+            assert f"| `{key}` |" in page, key

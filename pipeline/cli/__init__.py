@@ -65,6 +65,8 @@ def _parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("schema", help="print the JSON Schema of sweep files (for YAML editors and validators)")
     sc.add_argument("--out", default=None, metavar="FILE", help="write it to FILE instead of printing it")
+    sc.add_argument("--format", default="json", choices=["json", "markdown"],
+                    help="json: the JSON Schema; markdown: the reference page of every key (docs/sweep-keys.md)")
 
     b = sub.add_parser("bench", help="benchmarks: kernel throughput, error against cost, the stages around the kernel")
     b.add_argument("target", nargs="?", default="engine",
@@ -127,7 +129,7 @@ def _dispatch(args) -> int:
         return exact_command(args.L, args.boundary, args.q_dist, args.d, args.N, args.geometry,
                              args.w0, args.stationary, args.depths, args.json, lattice=args.lattice)
     if args.command == "schema":
-        return _schema(args.out)
+        return _schema(args.out, args.format)
     if args.command == "bench":
         from ..bench import main as bench_main
 
@@ -140,17 +142,17 @@ def _dispatch(args) -> int:
 
 
 
-def _schema(out: str | None) -> int:
+def _schema(out: str | None, form: str = "json") -> int:
     """``python -m pipeline schema``: the sweep files' JSON Schema, generated from the spec models."""
     import json
     from pathlib import Path
 
     from ..errors import ExitStatus
     from ..inputs import InputError, writable_file
-    from ..spec import sweep_schema
+    from ..spec import sweep_reference, sweep_schema
     from ..store import atomic_path
 
-    text = json.dumps(sweep_schema(), indent=1) + "\n"
+    text = json.dumps(sweep_schema(), indent=1) + "\n" if form == "json" else sweep_reference()
     if out is None:
         sys.stdout.write(text)
         return ExitStatus.OK
