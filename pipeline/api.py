@@ -239,12 +239,12 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
     from .inputs import positive_float
     from .model.exact import max_sites, stationary, transient
 
-    from .model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES
+    from .model.exact import site_limit
     from .model.lattice import approx_sites
 
-    widest = max(MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES)
+    widest = site_limit(lattice, depths is None)
     try:
-        too_many = approx_sites(lattice, L) > widest
+        too_many = approx_sites(lattice, L) > 1.05 * widest
     except (ValueError, TypeError) as e:
         raise InputError(f"lattice {lattice!r}, L {L!r}: {e}") from None
     if too_many:  # before any array is allocated

@@ -358,7 +358,9 @@ def _shown(value, limit: int = 60) -> str:
     crafted attribute must not drive the terminal)."""
     from .errors import printable
 
-    text = printable(repr(value if not isinstance(value, np.ndarray) else value.tolist()))
+    if isinstance(value, (np.ndarray, np.generic)):
+        value = value.tolist()
+    text = printable(repr(value))
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

@@ -317,8 +317,9 @@ def test_a_corrupt_numba_cache_recompiles(tmp_path):
 
 
 @pytest.mark.parametrize("argv,fragment", [
-    (["--L", "1000000000"], "the exact method stops at"),
-    (["--L", "10000000", "--depths", "10"], "the exact method stops at"),
+    (["--L", "1000000000"], "stops at 5000 beads"),
+    (["--L", "10000000", "--depths", "10"], "stops at 5000 beads"),
+    (["--lattice", "box", "--L", "100000"], "stops at 16384 beads"),
 ])
 def test_exact_refuses_a_size_before_allocating_it(capsys, argv, fragment):
     """``exact --L 1e9`` allocated 7.45 GiB and died with MemoryError; ``--L 1e7`` reached 2.1 GB
@@ -372,7 +373,7 @@ def test_a_task_beyond_the_planners_limit_is_refused_naming_it():
     (lambda: pipeline.simulate(depths=[1e30]), "depths: whole layers"),
     (lambda: pipeline.simulate(depths=[2.5]), "depths: whole layers"),
     (lambda: pipeline.exact(depths=[1e30]), "depths: whole layers"),
-    (lambda: pipeline.exact("chain", 10**9), "the exact method stops at"),
+    (lambda: pipeline.exact("chain", 10**9), "the exact method stops at 5000"),
 ])
 def test_the_api_checks_what_the_command_line_checks(tmp_path, monkeypatch, call, fragment):
     """Typed errors naming the argument, at once, and nothing written (``workers=-1`` used to wait

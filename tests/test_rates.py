@@ -138,9 +138,9 @@ def test_the_constants_calibrate_on_this_machine():
 
 
 @pytest.mark.parametrize("content,reason", [
-    (None, "FileNotFoundError"), ("{bad", "JSONDecodeError"), ("[1, 2]", "not a JSON object"),
+    (None, "No such file or directory"), ("{bad", "JSONDecodeError"), ("[1, 2]", "not a JSON object"),
     ('{"kernel": {}, "constants": {}, "machine": {}}', "no 'measured'"),
-    ("NEGATIVE", "no positive kernel rate for chain, uniform, float64"),
+    ("NEGATIVE", "kernel.chain.uniform.float64 = -1.0 is not a rate"),
     ("NO_CONSTANT", "constants.c_window = None"), ("BOOL_RATE", "kernel.box.uniform.float64 = True"),
     ("BAD_MARCH", "march.pairs.bead2 = -1.0")])
 def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tmp_path, monkeypatch, capsys,

@@ -39,7 +39,9 @@ def _rows(report: Path) -> dict[str, tuple[float, float]]:
     out = {}
     with open(report / "tables.csv", newline="") as f:
         for r in csv.DictReader(f):
-            out[f"{r['scene']}: {r['quantity']}"] = (float(r["value"]), float(r["error"] or "nan"))
+            # the label names the record in words (tables.csv: quantity is its key; records of other families
+            # of the same scene, quantity and size carry their family in the label where it matters)
+            out[f"{r['scene']}: {r['label']}"] = (float(r["value"] or "nan"), float(r["error"] or "nan"))
     per_L = report / "table_scaling_per_L.csv"
     if per_L.exists():
         with open(per_L, newline="") as f:

@@ -15,7 +15,8 @@ from ..inputs import InputError, positive_float, positive_int, writable_file
 from ..model import make_lattice, parse_q_dist
 from ..model.lattice import approx_sites
 from ..model.records import check_weights
-from ..model.exact import MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES, max_sites, stationary, transient
+from ..model.exact import (MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES, max_sites, site_limit,
+                           stationary, transient)
 from ..spec import LatticeSpec
 from ..store import atomic_path
 
@@ -59,10 +60,10 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path, lattice
         except ValueError as e:
             raise InputError(f"--d {d} --N {N} --geometry {geometry}: {str(e).splitlines()[-1]}") from None
     boundary = _boundary(boundary)
-    widest = max(MAX_EXACT_SITES, MAX_SEPARABLE_SITES, MAX_SYMMETRIC_SITES)
-    if approx_sites(name, L) > widest:  # refused from the size alone: L = 1e9 would allocate GiB first
+    widest = site_limit(name, depths is None)
+    if approx_sites(name, L) > 1.05 * widest:  # refused from the size alone: L = 1e9 would allocate GiB first
         raise InputError(f"--L {L}: {name} has ~{approx_sites(name, L):.3g} beads per layer; the exact method "
-                         f"stops at {widest} beads (its covariance is n x n)")
+                         f"stores an n x n covariance and stops at {widest} beads")
     try:
         lat = make_lattice(name, L, boundary)
     except ValueError as e:

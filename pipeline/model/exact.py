@@ -573,6 +573,16 @@ def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
     return fixed + per_bead * n + a * n**k, b * n * n * 8.0
 
 
+def site_limit(name: str, no_march: bool) -> int:
+    """:func:`max_sites` from the lattice's name alone (no arrays built): for refusing a size
+    before its lattice is allocated (``exact --L 1e9`` allocated 7.45 GiB first)."""
+    if no_march and name == "box":
+        return MAX_SEPARABLE_SITES
+    if no_march and name == "disk":
+        return MAX_SYMMETRIC_SITES
+    return MAX_EXACT_SITES
+
+
 def max_sites(lattice: Lattice, no_march: bool) -> int:
     """Beads per layer up to which the exact method takes this lattice.  Without the covariance
     march (``no_march``: the stationary state and the means, which march only ``m``), a separable

@@ -258,11 +258,12 @@ never written over it without ``replace``."""
 
 
 def report_source(ds=None, dataset_file: str | Path | None = None) -> str:
-    """The owner of a report made from ``dataset_file`` (or the in-memory ``ds``)."""
+    """The owner of a report made from ``dataset_file`` (its resolved path), or of the in-memory
+    ``ds`` (its sweep's name: a later run of the same sweep, any version, rebuilds its own report)."""
     if dataset_file is not None:
         return f"file {Path(dataset_file).resolve()}"
     attrs = getattr(ds, "attrs", {})
-    return f"in memory: sweep {attrs.get('sweep_name', '?')} (sweep hash {attrs.get('sweep_hash', '?')})"
+    return f"in memory: sweep {attrs.get('sweep_name', '?')}"
 
 
 def check_report_dir(out_dir: str | Path, source: str, replace: bool = False) -> None:
@@ -437,8 +438,10 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
             return out / "index.html"
         ds = load_dataset(dataset)
     out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / OWNER) as tmp:
-        tmp.write_text(json.dumps({"source": source, "sweep_name": str(ds.attrs.get("sweep_name", ""))}))
+    owner = json.dumps({"source": source, "sweep_name": str(ds.attrs.get("sweep_name", ""))})
+    if not (out / OWNER).is_file() or (out / OWNER).read_text() != owner:  # a current report is left untouched
+        with atomic_path(out / OWNER) as tmp:
+            tmp.write_text(owner)
     file_state = {}
     if dataset_file is not None:
         file_state = {"dataset_file": {"sha256": _file_digest(dataset_file), "sweep_hash": ds.attrs.get("sweep_hash")}}

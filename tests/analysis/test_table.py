@@ -65,11 +65,11 @@ def test_every_record_names_its_family_and_none_repeats(families):
 
 def test_the_records_are_the_scenes_rows(families):
     """The table holds the scenes' own numbers: value, error, exact value and flag, row for row."""
-    from pipeline.analysis.scenes import analyse
+    from pipeline.analysis.table import scene_results
 
     ds, _ = families
     t = pipeline.analyse(ds).reset_index("record")
-    rows = [(res.name, r) for res in analyse(ds) for r in res.rows]
+    rows = [(res.name, r) for res in scene_results(ds) for r in res.rows]
     assert len(rows) == t.sizes["record"]
     for i, (scene, r) in enumerate(rows):
         assert t.scene.values[i] == scene and t.label.values[i] == r.quantity

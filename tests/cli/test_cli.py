@@ -66,7 +66,7 @@ EXACT_BAD = [
     (["--L", "20", "--w0", "1e300"], "--w0: 1e+300 puts the weights at"),
     (["--L", "20", "--w0", "1e-320", "--depths", "10"], "--w0: 1e-320 puts the weights at"),
     (["--L", "abc"], "invalid int value"),
-    (["--L", "20", "--boundary", "wall"], "invalid choice"),
+    (["--L", "20", "--boundary", "wall"], "--boundary 'wall': absorbing, periodic, or one per axis"),
 ]
 
 
