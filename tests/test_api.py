@@ -110,8 +110,11 @@ def test_exact_and_simulate_of_one_point():
 def test_the_readme_python_example_runs_as_written(tmp_path, monkeypatch):
     text = (ROOT / "README.md").read_text()
     section = text.split("\n## Python", 1)[1].split("\n## ", 1)[0]
-    code = re.findall(r"```python\n(.*?)```", section, re.S)
-    assert code
+    # the blocks a comment gives to another test (the results table, the jobqueue recipe, which
+    # would submit batch jobs here) run there
+    code = re.findall(r"(<!-- the test suite runs this[^\n]*-->\n)?```python\n(.*?)```", section, re.S)
+    code = [block for marker, block in code if not marker]
+    assert len(code) == 1 and "pipeline.run_sweep(\"smoke\")" in code[0]
     monkeypatch.chdir(tmp_path)
     for block in code:
         exec(compile(block, "README.md", "exec"), {})
