@@ -13,7 +13,7 @@ The Python API (:mod:`pipeline.api`)::
 Errors are the typed exceptions of :mod:`pipeline.errors`.
 """
 
-__version__ = "0.1.0"
+from .version import __version__
 
 _API = ("run_sweep", "report", "exact", "simulate", "resolve_sweep")
 _DATASET = ("load_dataset", "open_tasks", "point", "combine")

@@ -12,37 +12,23 @@ The command line (:mod:`pipeline.cli`) is a thin layer over these functions and 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import units
-from .errors import InputError, SpecError
-from .plan import plan_sweep
-from .spec import Sweep, load_sweep, parse_sweep
+from .errors import InputError
+from .plan import Plan, plan_sweep
+from .run import RunOptions
+from .spec import resolve_source, resolve_sweep
 
 if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = ["run_sweep", "report", "exact", "simulate", "resolve_sweep"]
-
-
-def resolve_sweep(spec) -> tuple[Sweep, str]:
-    """``(Sweep, YAML text)`` of ``spec``: a validated :class:`~pipeline.spec.Sweep`, a mapping
-    with a sweep file's content, or the path (or shipped name, e.g. ``"smoke"``) of a sweep file.
-    Raises :class:`~pipeline.errors.SpecError` naming the field and value."""
-    import yaml
-
-    if isinstance(spec, Sweep):
-        return spec, yaml.safe_dump(spec.model_dump(mode="json", exclude_none=True), sort_keys=False)
-    if isinstance(spec, Mapping):
-        sweep = parse_sweep(dict(spec), "<mapping>")
-        return sweep, yaml.safe_dump(dict(spec), sort_keys=False)
-    if isinstance(spec, (str, Path)):
-        return load_sweep(spec)
-    raise SpecError(f"spec: a path, a shipped sweep's name, a mapping or a Sweep, got {type(spec).__name__}")
 
 
 def _call(name: str, **kw) -> str:
@@ -102,11 +88,13 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     call = _call("run_sweep", spec=str(spec) if isinstance(spec, (str, Path)) else type(spec).__name__,
                  out=None if out is None else str(out), scheduler=_scheduler_label(scheduler))
     if out is not None:  # it resolves, plans and checks the scheduler itself
-        res = run_sweep_to_folder(spec, out, scheduler=scheduler or "local", progress=progress, workers=workers,
-                                  memory_limit=memory_limit, replace=replace, log=log, command=call)
+        res = run_sweep_to_folder(spec, out, options=RunOptions(
+            scheduler=scheduler or "local", progress=progress, workers=workers, memory_limit=memory_limit,
+            replace=replace, log=log, command=call))
         with xr.open_dataset(res.dataset_path) as ds:
             return ds.load()
-    sweep, text = resolve_sweep(spec)
+    source = resolve_source(spec)
+    sweep = source.sweep
     plan = plan_sweep(sweep)
     scheduler = "sync" if scheduler is None else scheduler
     _check_scheduler(scheduler)
@@ -122,10 +110,8 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
             client, own, _ = _client(workers, None, log, memory_limit)
         else:
             client = connect(scheduler)
-    from .spec import sweep_hash
-
     attrs = provenance.attrs(f"q-model sweep {sweep.name}", call)
-    attrs.update(sweep_yaml=text, sweep_hash=sweep_hash(sweep))  # the spec's, whatever the rounds add
+    attrs.update(sweep_yaml=source.text, sweep_hash=source.hash)  # the spec's, whatever the rounds add
     try:
         def run_once(p):
             return run_in_memory(p, attrs, client=client, progress=progress), None
@@ -142,29 +128,33 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     return ds
 
 
-def run_sweep_to_folder(spec, out: str | Path, scheduler="local", progress: bool = False,
-                        workers: int | None = None, memory_limit: str | None = None, replace: bool = False,
-                        lost_timeout: float | None = None, log=None, command: str | None = None,
-                        on_submitted=None):
+def run_sweep_to_folder(spec, out: str | Path, *, options: RunOptions | None = None, plan: Plan | None = None,
+                        **option_values):
     """Run a sweep into ``out`` (resumable task files and ``<out>/<name>/dataset.nc``) and say
     what happened: the :class:`~pipeline.run.SweepResult` (tasks run and reused, failures, CPU
     and wall time, the dataset's path).  :func:`run_sweep` with ``out`` and the command line's
-    ``sweep`` both come here.  Parameters as :func:`run_sweep`; ``lost_timeout``: seconds
-    without a scheduler or workers before :class:`~pipeline.errors.SchedulerLost`; ``command``:
-    what the dataset's ``history`` records; ``on_submitted``: called once a round's tasks are out
-    on a Dask cluster (this process then only waits for them)."""
-    from .run import LOST_TIMEOUT, run_plan, run_to_targets
+    ``sweep`` both come here.  ``spec`` as :func:`run_sweep`, or the
+    :class:`~pipeline.spec.SweepSource` a caller has already read, with its ``plan`` (then
+    neither is made again); ``options`` a :class:`~pipeline.run.RunOptions`, or its fields as
+    keywords (``scheduler``, ``workers``, ``memory_limit``, ``progress``, ``lost_timeout``,
+    ``replace``, ``command``, ``log``, ``on_submitted``)."""
+    from .run import run_plan, run_to_targets
 
-    _check_options(workers, memory_limit)
-    sweep, text = resolve_sweep(spec)
-    plan = plan_sweep(sweep)
-    _check_scheduler(scheduler)
-    command = command or _call("run_sweep_to_folder", spec=str(spec) if isinstance(spec, (str, Path))
-                               else type(spec).__name__, out=str(out), scheduler=_scheduler_label(scheduler))
-    kw = dict(workers=workers, scheduler=scheduler, progress=progress, memory_limit=memory_limit,
-              lost_timeout=LOST_TIMEOUT if lost_timeout is None else lost_timeout, replace=replace,
-              command=command, log=log or (lambda *_: None), on_submitted=on_submitted)
-    return (run_to_targets if sweep.targets() else run_plan)(plan, Path(out), text, **kw)
+    if options is None:
+        defaults = {"log": lambda *_: None}
+        options = RunOptions(**(defaults | {k: v for k, v in option_values.items() if v is not None}))
+    elif option_values:
+        raise TypeError(f"run_sweep_to_folder: options and {sorted(option_values)} given together")
+    _check_options(options.workers, options.memory_limit)
+    source = resolve_source(spec)
+    if plan is None or plan.sweep is not source.sweep:
+        plan = plan_sweep(source.sweep)
+    _check_scheduler(options.scheduler)
+    if options.command == RunOptions.command:  # not named by the caller: the call itself
+        options = replace(options, command=_call(
+            "run_sweep_to_folder", spec=str(spec) if isinstance(spec, (str, Path)) else type(spec).__name__,
+            out=str(out), scheduler=_scheduler_label(options.scheduler)))
+    return (run_to_targets if source.sweep.targets() else run_plan)(plan, Path(out), source, options)
 
 
 def _check_options(workers, memory_limit) -> None:

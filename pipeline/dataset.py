@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,25 +27,14 @@ import numpy as np
 
 from .model.records import Statistics
 from .inputs import InputError, readable_file
-from .plan import Plan, PointPlan
+from .plan import Plan, PointPlan, point_coords
 from .model.continuum import Noise
-from .spec import boundary_label, q_dist_label, q_dist_of, sweep_hash
+from .spec import q_dist_label, q_dist_of, sweep_hash
 from . import units
 from .variables import POINT_DIMS, VARIABLES, attrs_for
 
 if TYPE_CHECKING:  # xarray is imported where a dataset is built or read: planning needs none of it
     import xarray as xr
-
-
-def point_coords(plan: Plan) -> dict[str, list]:
-    ax = plan.sweep.axes
-    return {
-        "lattice": list(dict.fromkeys(ax.lattice)),
-        "L": list(dict.fromkeys(ax.L)),
-        "boundary": list(dict.fromkeys(boundary_label(b) for b in ax.boundary)),
-        "q_dist": list(dict.fromkeys(q_dist_label(q) for q in ax.q_dist)),
-        "w0": list(dict.fromkeys(float(w) for w in ax.w0)),
-    }
 
 
 def _index(coords, pp: PointPlan) -> tuple[int, ...]:
@@ -103,26 +91,6 @@ def _geometry(arr, ix, lat, pp: PointPlan) -> None:
     if pp.mc_scenes and pp.sampled_window is not None:
         arr("mc_window_start")[ix] = pp.sampled_window[0]
         arr("mc_window_stop")[ix] = pp.sampled_window[1]
-
-
-def slots(plan: Plan) -> int:
-    """Slots of the dataset's point dimensions: the product of the axes' distinct values (a zip
-    group's included), every variable being dense over them."""
-    return math.prod(len(v) for v in point_coords(plan).values())
-
-
-def dense_bytes(plan: Plan) -> float:
-    """Bytes of the largest arrays :func:`build_dataset` will allocate for ``plan`` (estimated
-    from the plan alone): every variable is dense over the :func:`slots`, with the largest
-    realisation count, schedule and layer of any point (per-realisation depth records and, where
-    kept, per-realisation profiles dominate)."""
-    mc = [pp for pp in plan.points if pp.mc_scenes]
-    n_real = max([pp.realisations for pp in mc] + [1])
-    n_depth = max([len(pp.schedule) + len(pp.observables.depths) for pp in plan.points] + [1])
-    n_site = max([pp.point.build_lattice().n_sites for pp in plan.points] + [1])
-    keep = any(pp.keep_realisation_profiles for pp in mc)
-    per_slot = n_real * (2 * n_depth + 2 + (2 * n_site if keep else 0)) + 24 * n_site + 16 * n_depth
-    return 8.0 * slots(plan) * per_slot
 
 
 def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
@@ -661,7 +629,7 @@ def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
 
     files = _task_files(folder)
     if spec is not None:
-        from .api import resolve_sweep
+        from .spec import resolve_sweep
         from .plan import plan_sweep
 
         wanted = {t.filename for t in plan_sweep(resolve_sweep(spec)[0]).tasks}

@@ -26,7 +26,7 @@ from .model.continuum import Noise, continuum_lattice
 from .model.records import BLOCK, DIRICHLET_SAMPLER, Histogram, Observables, check_weights
 from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
-from .spec import Sweep, q_dist_of
+from .spec import Sweep, boundary_label, q_dist_label, q_dist_of
 
 SCHEMA_VERSION = 5
 """Bump when a task file's content would change for the same task (kernel, statistics, layout)."""
@@ -534,6 +534,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     transient ``Delta W^2`` (if the march is affordable) and, with periodic walls, the variance of
     ``v`` for P(v).  A flag in the report compares a measurement with these exact values at the
     point's own size and protocol, never with an asymptotic law only."""
+    from .machine import usable_memory_bytes
     from .model.exact import MAX_EXACT_SITES, max_sites, stationary_fits, translation_invariant
 
     if point.continuum:
@@ -544,7 +545,8 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     if point.is_absorbing:
         if "means" in wanted and schedule:
             needs.add("means")
-        if "stationary" in wanted and lat.n_sites <= max_sites(lat, True) and stationary_fits(lat):
+        if ("stationary" in wanted and lat.n_sites <= max_sites(lat, True)
+                and stationary_fits(lat, usable_memory_bytes())):
             needs.add("stationary")
         if "covariance" in wanted and schedule and lat.n_sites <= MAX_EXACT_SITES:
             depth = covariance_depth(lat, schedule)
@@ -653,7 +655,6 @@ def _check_weight_range(sweep: Sweep, point: Point, lat: Lattice, mc_depth: int 
 def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointPlan]:
     """:data:`REALISATION_PROFILE_DATASET_BYTES`: a sweep that zips small and large lattices, or
     many realisations with large layers, keeps no per-realisation profiles at all."""
-    from .dataset import slots
 
     if not any(pp.keep_realisation_profiles for pp in plans):
         return plans
@@ -666,9 +667,8 @@ def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointP
 
 def _check_dataset_fits(plan: Plan) -> None:
     """Refuse, before any work, a sweep whose dataset could not be built in this machine's memory
-    (its arrays are dense over the axes' product: see :func:`pipeline.dataset.dense_bytes`)."""
-    from .dataset import dense_bytes, slots
-    from .spec import machine_memory_bytes
+    (its arrays are dense over the axes' product: see :func:`dense_bytes`)."""
+    from .machine import machine_memory_bytes
 
     ram = machine_memory_bytes()
     need = dense_bytes(plan)
@@ -684,14 +684,14 @@ def _check_exact_fits(plan: Plan) -> None:
     """Refuse, before any work, a point whose exact scenes need a stationary solve that would not fit
     in this machine's memory (:func:`pipeline.model.exact.stationary_fits`), with the estimate.  (A
     Monte Carlo point's reference solve that would not fit is not planned: :func:`reference_needs`.)"""
+    from .machine import machine_memory_bytes, usable_memory_bytes
     from .model.exact import stationary_estimate, stationary_fits
-    from .spec import machine_memory_bytes
 
     for pp in plan.points:
         if "stationary" not in pp.exact_needs:
             continue
         lat = pp.point.build_lattice()
-        if not stationary_fits(lat):
+        if not stationary_fits(lat, usable_memory_bytes()):
             seconds, need = stationary_estimate(lat)
             p = pp.point
             raise PlanError(f"L: the exact stationary solve of {p.lattice} L = {p.L} {p.boundary_label} would "
@@ -743,3 +743,35 @@ def tasks_for(pp: PointPlan, sweep: Sweep) -> list[Task]:
         out.append(Task(pp.point, pp.observables, a, b, sweep.seed, sweep.precision,
                         pp.keep_realisation_profiles, task_seconds(pp, b - a, sweep.precision), pp.initial))
     return out
+
+
+def point_coords(plan: Plan) -> dict[str, list]:
+    """The dataset's point coordinates: each axis's distinct values in the sweep's order."""
+    ax = plan.sweep.axes
+    return {
+        "lattice": list(dict.fromkeys(ax.lattice)),
+        "L": list(dict.fromkeys(ax.L)),
+        "boundary": list(dict.fromkeys(boundary_label(b) for b in ax.boundary)),
+        "q_dist": list(dict.fromkeys(q_dist_label(q) for q in ax.q_dist)),
+        "w0": list(dict.fromkeys(float(w) for w in ax.w0)),
+    }
+
+
+def slots(plan: Plan) -> int:
+    """Slots of the dataset's point dimensions: the product of the axes' distinct values (a zip
+    group's included), every variable being dense over them."""
+    return math.prod(len(v) for v in point_coords(plan).values())
+
+
+def dense_bytes(plan: Plan) -> float:
+    """Bytes of the largest arrays :func:`pipeline.dataset.build_dataset` will allocate for ``plan`` (estimated
+    from the plan alone): every variable is dense over the :func:`slots`, with the largest
+    realisation count, schedule and layer of any point (per-realisation depth records and, where
+    kept, per-realisation profiles dominate)."""
+    mc = [pp for pp in plan.points if pp.mc_scenes]
+    n_real = max([pp.realisations for pp in mc] + [1])
+    n_depth = max([len(pp.schedule) + len(pp.observables.depths) for pp in plan.points] + [1])
+    n_site = max([pp.point.build_lattice().n_sites for pp in plan.points] + [1])
+    keep = any(pp.keep_realisation_profiles for pp in mc)
+    per_slot = n_real * (2 * n_depth + 2 + (2 * n_site if keep else 0)) + 24 * n_site + 16 * n_depth
+    return 8.0 * slots(plan) * per_slot

@@ -9,7 +9,7 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
-from . import __version__
+from .version import __version__
 
 LIBRARIES = ("numpy", "numba", "scipy", "xarray", "dask", "distributed", "netCDF4", "matplotlib", "pydantic")
 

@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,10 +24,11 @@ from .errors import InputError, OutputWriteError, SweepBusy, SweepInterrupted, T
 from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
 from .model.records import BLOCK, Statistics
 from .plan import Plan, Task, plan_sweep
+from .spec import SweepSource
 from .store import MANIFEST, read_task, write_manifest, write_netcdf
 
 __all__ = ["CONNECT_TIMEOUT", "LOST_TIMEOUT", "connect", "run_in_memory", "run_plan", "run_to_targets",
-           "SweepResult", "Failure"]
+           "RunOptions", "SweepResult", "Failure"]
 
 
 @dataclass
@@ -53,6 +55,27 @@ class SweepResult:
         self.ran += 1
         self.cpu_seconds += info["cpu_seconds"]
         self.site_updates += info.get("site_updates", 0)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a sweep runs into its folder (the numbers do not depend on any of it): ``scheduler``
+    "local" (a private LocalCluster of ``workers`` processes, ``memory_limit`` each, in Dask's
+    syntax), "sync" (this process), an address or a ``distributed.Client``; ``lost_timeout``
+    seconds without a scheduler or workers before :class:`~pipeline.errors.SchedulerLost`;
+    ``replace`` an existing dataset of another version of the sweep; ``command`` what the
+    dataset's ``history`` records; ``log`` one line per stage; ``on_submitted`` called once a
+    round's tasks are out on a Dask cluster (this process then only waits for them)."""
+
+    scheduler: object = "local"
+    workers: int | None = None
+    memory_limit: str | None = None
+    progress: bool = True
+    lost_timeout: float = LOST_TIMEOUT
+    replace: bool = False
+    command: str = "python -m pipeline sweep"
+    log: Callable[[str], object] = print
+    on_submitted: Callable[[], object] | None = None
 
 
 def _timed(job):
@@ -119,32 +142,29 @@ def _lock(out: Path):
     return lock
 
 
-def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = None,
-             scheduler: str | None = None, progress: bool = True, log=print,
-             command: str = "python -m pipeline sweep", locked: bool = False,
-             memory_limit: str | None = None, lost_timeout: float = LOST_TIMEOUT,
-             replace: bool = False, on_submitted=None) -> SweepResult:
-    """Run every missing task of ``plan`` and write ``out_dir/<name>/dataset.nc`` (``locked``:
-    the caller holds the folder's lock; ``memory_limit``: per local worker, in Dask's syntax).
+def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions = RunOptions(), *,
+             locked: bool = False) -> SweepResult:
+    """Run every missing task of ``plan`` (a plan of ``source``'s sweep, or of one of its accuracy
+    rounds) and write ``out_dir/<name>/dataset.nc`` (``locked``: the caller holds the folder's lock).
 
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM and :class:`SchedulerLost` when the
     scheduler cannot be reached or goes away; in both cases the workers are stopped first and
     every finished task file stays (a rerun resumes from them).  An existing ``dataset.nc`` of
     another version of the sweep (another sweep hash) is :class:`~pipeline.errors.InputError`
-    unless ``replace``; of the same version, its ``history`` is continued.  ``on_submitted``:
-    called once the tasks are out on a Dask cluster (this process then only waits for them)."""
+    unless ``options.replace``; of the same version, its ``history`` is continued."""
     from . import provenance
     from .dataset import build_dataset
 
     sweep = plan.sweep
+    log, sweep_text = options.log, source.text
     out = Path(out_dir) / sweep.name
     task_dir = out / "tasks"
     lock = None if locked else _lock(out)
     t_start = time.perf_counter()
     try:
-        this_hash = _text_hash(sweep_text, sweep)
+        this_hash = source.hash  # the file's, whatever the accuracy rounds add
         previous = _previous_attrs(out / "dataset.nc")
-        if previous is not None and previous["sweep_hash"] != this_hash and not replace:
+        if previous is not None and previous["sweep_hash"] != this_hash and not options.replace:
             raise InputError(f"{out / 'dataset.nc'} holds the dataset of another version of sweep "
                              f"{sweep.name!r} (sweep hash {previous['sweep_hash']}; "
                              f"{previous['history'].splitlines()[-1] if previous['history'] else 'no history'}); "
@@ -206,9 +226,8 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
             log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
         if todo or exact_todo:
             # the kernels load (or compile) here while the cluster starts; tasks go out once they have
-            _compute(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                     lost_timeout, progress, log, files, warm=(lambda: _KernelWarmer(plan).wait) if todo else None,
-                     on_submitted=on_submitted)
+            _compute(todo, exact_todo, task_dir, exact_dir, result, files, options,
+                     warm=(lambda: _KernelWarmer(plan).wait) if todo else None)
         # merge, point by point, reading every task file of the plan
         merged: dict[int, Statistics] = {}
         failed_hashes = {f.task.hash for f in result.failures}
@@ -242,7 +261,7 @@ def run_plan(plan: Plan, out_dir: Path, sweep_text: str, workers: int | None = N
         for t in tasks:
             if t.hash not in failed_hashes:
                 cpu_total += _task_cpu(task_dir / t.filename)
-        attrs = provenance.attrs(f"q-model sweep {sweep.name}", command)
+        attrs = provenance.attrs(f"q-model sweep {sweep.name}", options.command)
         attrs.update({
             "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": int(sweep.seed),
             "sweep_hash": this_hash, "inputs_hash": inputs,
@@ -319,11 +338,10 @@ def _inputs_hash(plan: Plan, sweep_text: str, this_hash: str) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def _text_hash(sweep_text: str, sweep=None) -> str:
-    """The sweep hash of the file the user ran (an accuracy-driven run changes the
-    realisations between rounds; the dataset still belongs to that file).  A stored text that no
-    longer parses (an older version's field, say) is a version of its own: ``unparsed-`` and the
-    hash of the text, which matches no current sweep."""
+def _text_hash(sweep_text: str) -> str:
+    """The sweep hash of a stored sweep text (a dataset without a ``sweep_hash`` attribute).  A
+    text that no longer parses (an older version's field, say) is a version of its own:
+    ``unparsed-`` and the hash of the text, which matches no current sweep."""
     import hashlib
 
     import yaml
@@ -333,8 +351,6 @@ def _text_hash(sweep_text: str, sweep=None) -> str:
     try:
         return sweep_hash(parse_sweep(yaml.safe_load(sweep_text)))
     except (SpecError, yaml.YAMLError, TypeError, AttributeError):
-        if sweep is not None:  # the text being run was validated; only stored texts can fail
-            return sweep_hash(sweep)
         return "unparsed-" + hashlib.sha256(sweep_text.encode()).hexdigest()[:16]
 
 
@@ -378,17 +394,16 @@ class _KernelWarmer(threading.Thread):
             raise self.error
 
 
-def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-             memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], warm=None,
-             on_submitted=None) -> None:
+def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, files: list[Path],
+             options: RunOptions, *, warm=None) -> None:
     """Run the tasks on Dask (``scheduler="sync"``: here, one after the other), recording each
     outcome in ``result`` (``files``: every file of the plan, to count what an interrupt keeps).
     ``warm``: starts the kernels' warming and returns what waits for it, which is called once the
     cluster is up, before any task is sent."""
-    if scheduler == "sync":
+    if options.scheduler == "sync":
         if warm is not None:
             warm()()
-        return _compute_here(todo, exact_todo, task_dir, exact_dir, result, progress, files)
+        return _compute_here(todo, exact_todo, task_dir, exact_dir, result, options.progress, files)
     import dask
     import distributed  # noqa: F401  (its defaults enter dask.config now: imported inside the
     # config.set below, they would be dropped with the key that set restores on the way out)
@@ -398,9 +413,8 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
     # every worker running it (memory limit), that look can fall between two restarts, and the
     # cluster was left with no nanny at all.  Whether workers are lost is the sweep's to say
     # (lost_timeout, cluster.WorkerWatch).
-    with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(lost_timeout, 1.0) * 10:g}s"}):
-        _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, workers, scheduler, memory_limit,
-                         lost_timeout, progress, log, files, warm, on_submitted)
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(options.lost_timeout, 1.0) * 10:g}s"}):
+        _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, files, options, warm=warm)
 
 
 def _quiet_exit(client) -> None:
@@ -414,10 +428,11 @@ def _quiet_exit(client) -> None:
         client.run(gc.freeze)
 
 
-def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, workers, scheduler,
-                     memory_limit, lost_timeout: float, progress: bool, log, files: list[Path], warm=None,
-                     on_submitted=None) -> None:
+def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, files: list[Path],
+                     options: RunOptions, *, warm=None) -> None:
     """:func:`_compute` on a Dask cluster."""
+    workers, scheduler, memory_limit = options.workers, options.scheduler, options.memory_limit
+    lost_timeout, progress, log, on_submitted = options.lost_timeout, options.progress, options.log, options.on_submitted
     import logging
 
     from tqdm.auto import tqdm
@@ -585,7 +600,8 @@ def _cost_per_realisation(plan: Plan, unit: str) -> dict[int, float]:
     return cost
 
 
-def run_to_targets(plan: Plan, out_dir: Path, sweep_text: str, log=print, **kw) -> SweepResult:
+def run_to_targets(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions = RunOptions()
+                   ) -> SweepResult:
     """An accuracy-driven sweep: run, merge, refit; while a scene's target standard error is not
     met and the budget allows, add realisations and run again (the finished blocks are reused).
 
@@ -600,20 +616,20 @@ def run_to_targets(plan: Plan, out_dir: Path, sweep_text: str, log=print, **kw) 
     sweep = plan.sweep
     lock = _lock(Path(out_dir) / sweep.name)
     try:
-        return _rounds(plan, out_dir, sweep_text, log, kw)
+        return _rounds(plan, out_dir, source, options)
     finally:
         lock.release()
 
 
-def _rounds(plan: Plan, out_dir: Path, sweep_text: str, log, kw) -> SweepResult:
+def _rounds(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions) -> SweepResult:
     import xarray as xr
 
     def run_once(plan):
-        res = run_plan(plan, out_dir, sweep_text, log=log, locked=True, **kw)
+        res = run_plan(plan, out_dir, source, options, locked=True)
         with xr.open_dataset(res.dataset_path) as ds:
             return ds.load(), res
 
-    ds, res = accuracy_rounds(plan, run_once, log)
+    ds, res = accuracy_rounds(plan, run_once, options.log)
     write_netcdf(ds, res.dataset_path)
     return res
 

@@ -1,9 +1,10 @@
 """The scenes (the paper's figures and table, and ours): what each one reads, which boundaries
 it needs simulated, what the exact method can give it, which quantities may have accuracy
-targets, and its analysis.  Spec validation, the planner, the accuracy loop and the report all
-read this one table (:func:`scenes`).  Each scene is one module of
-:mod:`pipeline.analysis.scenes`: its :class:`Scene` declaration, with its analysis, registered by
-:func:`register` when the module is imported; adding a scene is adding a module.
+targets.  Spec validation, the planner, the accuracy loop and the report all read this one table
+(:func:`scenes`).  The shipped scenes are declared here (:data:`SHIPPED`: data, so that the spec
+and the planner need nothing above them); each one's analysis is its module of
+:mod:`pipeline.analysis.scenes`, which records it by name (``analysis_of``).  A plug-in scene
+(:data:`ENTRY_POINTS`) brings its declaration and its analysis in one :class:`Scene`.
 """
 
 from __future__ import annotations
@@ -84,14 +85,10 @@ _PLUGINS_LOADED = False
 
 
 def scenes() -> dict[str, Scene]:
-    """Every registered scene, by name: the scene modules of :mod:`pipeline.analysis.scenes` and
-    those of the installed plug-ins (:data:`ENTRY_POINTS`) are imported on the first call (each
-    registers itself), so that importing the spec or the planner does not import the analysis.
-    A plug-in that fails to load raises ``ImportError`` naming its entry point."""
-    import importlib
-
+    """Every registered scene, by name: the shipped ones (:data:`SHIPPED`) and those of the
+    installed plug-ins (:data:`ENTRY_POINTS`), whose modules are imported on the first call (each
+    registers itself).  A plug-in that fails to load raises ``ImportError`` naming its entry point."""
     global _PLUGINS_LOADED
-    importlib.import_module("pipeline.analysis.scenes")
     if not _PLUGINS_LOADED:
         _PLUGINS_LOADED = True
         from importlib.metadata import entry_points
@@ -105,3 +102,42 @@ def scenes() -> dict[str, Scene]:
             if isinstance(obj, Scene):
                 register(obj)
     return SCENES
+
+
+SHIPPED: tuple[Scene, ...] = (
+    Scene(
+    "continuum_vs_qmodel", "The continuum hypotheses of eq. 7 against the q-model",
+    frozenset({"stationary", "profile"}), targets=("zeta", "width_zeta"), references=frozenset({"stationary"}),
+    no_exact_because="the continuum model is simulated"),
+    Scene(
+    "fig1_mean_weight", "Mean weight W(t) against depth (periodic: linear; walls: saturation)",
+    frozenset({"depths"}), exact=frozenset({"means"}), references=frozenset({"means"})),
+    Scene(
+    "fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)",
+    frozenset({"profile"}), exact=frozenset({"stationary"}), targets=("a", "b", "c"), references=frozenset({"stationary"})),
+    Scene(
+    "fig3_transient", "Transient W(t)/L_s^2 against t/L_s^2, with Janssen fits",
+    frozenset({"depths"}), exact=frozenset({"means"}), targets=("W_s", "t_s"), references=frozenset({"means"})),
+    Scene(
+    "fig4_fluctuations", "Fluctuations Delta W^2 / L_s^(2 zeta) against t/L_s^2, and the width",
+    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"covariance", "stationary"}), targets=("zeta",),
+    references=frozenset({"means", "stationary", "covariance"}), window_in_schedule=True),
+    Scene(
+    "fig5_distribution", "Distribution P(v) of the normalised weight",
+    frozenset({"histogram"}), boundaries=frozenset({"absorbing", "periodic"}), targets=("tail_rate",),
+    references=frozenset({"periodic_v"}), no_exact_because="P(v) needs Monte Carlo"),
+    Scene(
+    "table_scaling", "Scaling of W_s, t_s, Delta W^2 and the width with L_s",
+    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
+    targets=("zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
+    window_in_schedule=True, exact_cost_to_window=True),
+    Scene(
+    "zeta_vs_d", "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2",
+    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
+    targets=("zeta", "width_zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
+    window_in_schedule=True, exact_cost_to_window=True),
+)
+"""The shipped scenes' declarations (their analyses: :mod:`pipeline.analysis.scenes`)."""
+
+for _scene in SHIPPED:
+    register(_scene)

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -22,6 +23,7 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_valid
 
 from .errors import InputError, SpecError
 from .inputs import read_text_file
+from . import machine
 from .scene_registry import scenes as registered_scenes
 from .model.lattice import LATTICE_SHAPE
 from .model.continuum import NOISE_KINDS, Noise
@@ -34,14 +36,6 @@ BYTES_PER_BEAD = 32 * 8 * 12
 """Memory of one block of 32 realisations per bead of a layer, for the up-front check: two
 layers of state plus the window sums (4 arrays x 2 parities), with slack for the lattice tables
 (measured: ~700 B per bead without a window, see tests/stress/test_numerics.py)."""
-
-
-def machine_memory_bytes() -> int | None:
-    """Physical memory of this machine, or None where the OS does not say."""
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 class _Model(BaseModel):
@@ -315,7 +309,7 @@ class Sweep(_Model):
         if n_points > MAX_POINTS:
             raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
                              f"split it into several sweeps")
-        ram = machine_memory_bytes()
+        ram = machine.machine_memory_bytes()
         seen_geometry = set()
         for c in self.combinations():
             lat, L, b = c["lattice"], c["L"], c["boundary"]
@@ -614,3 +608,36 @@ def q_dist_label(value) -> str:
 def boundary_label(value) -> str:
     return value if isinstance(value, str) else "+".join(value) if len(set(value)) > 1 else value[0]
 
+
+@dataclass(frozen=True)
+class SweepSource:
+    """A validated sweep with the text it was read from (what a dataset stores) and its hash
+    (:func:`sweep_hash`), made once by :func:`resolve_source` and handed on from there."""
+
+    sweep: Sweep
+    text: str
+    hash: str
+
+
+def resolve_source(spec) -> SweepSource:
+    """The :class:`SweepSource` of ``spec``: a validated :class:`Sweep`, a mapping with a sweep
+    file's content, the path (or shipped name, e.g. ``"smoke"``) of a sweep file, or a
+    :class:`SweepSource` (returned as is).  Raises :class:`~pipeline.errors.SpecError` naming the
+    field and value."""
+    if isinstance(spec, SweepSource):
+        return spec
+    if isinstance(spec, Sweep):
+        sweep, text = spec, yaml.safe_dump(spec.model_dump(mode="json", exclude_none=True), sort_keys=False)
+    elif isinstance(spec, Mapping):
+        sweep, text = parse_sweep(dict(spec), "<mapping>"), yaml.safe_dump(dict(spec), sort_keys=False)
+    elif isinstance(spec, (str, Path)):
+        sweep, text = load_sweep(spec)
+    else:
+        raise SpecError(f"spec: a path, a shipped sweep's name, a mapping or a Sweep, got {type(spec).__name__}")
+    return SweepSource(sweep, text, sweep_hash(sweep))
+
+
+def resolve_sweep(spec) -> tuple[Sweep, str]:
+    """``(Sweep, YAML text)`` of ``spec`` (:func:`resolve_source`)."""
+    source = resolve_source(spec)
+    return source.sweep, source.text

@@ -286,16 +286,16 @@ def test_a_dataset_too_large_for_the_machine_is_refused_before_any_work(monkeypa
     its tasks ran (here with the machine's memory made small)."""
     import pytest
 
-    from pipeline import spec
-    from pipeline.dataset import dense_bytes
+    from pipeline import machine
+    from pipeline.plan import dense_bytes
     from pipeline.errors import PlanError
 
     s = parse_sweep(with_(scenes={"fig2_profile": {"method": "monte_carlo"}}))
     need = dense_bytes(plan_sweep(s))
-    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(1.5 * need))
+    monkeypatch.setattr(machine, "machine_memory_bytes", lambda: int(1.5 * need))
     with pytest.raises(PlanError, match=r"the dataset would need ~.* GiB .* dense over the axes' product"):
         plan_sweep(s)
-    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(2.5 * need))
+    monkeypatch.setattr(machine, "machine_memory_bytes", lambda: int(2.5 * need))
     plan_sweep(s)
 
 
@@ -320,7 +320,7 @@ def test_an_exact_stationary_solve_too_large_for_the_machine_is_refused_with_its
     the estimate and what to do (here with the machine's memory made small)."""
     import pytest
 
-    from pipeline import spec
+    from pipeline import machine
     from pipeline.errors import PlanError
     from pipeline.model.exact import stationary_estimate
     from pipeline.model.lattice import make_lattice
@@ -328,14 +328,14 @@ def test_an_exact_stationary_solve_too_large_for_the_machine_is_refused_with_its
     s = parse_sweep(with_(axes__lattice=["disk"], axes__L=[24], axes__boundary=["absorbing"],
                           scenes={"table_scaling": {"method": "exact"}}))
     need = stationary_estimate(make_lattice("disk", 24, "absorbing"))[1]
-    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(need))
+    monkeypatch.setattr(machine, "machine_memory_bytes", lambda: int(need))
     with pytest.raises(PlanError, match=r"^L: the exact stationary solve of disk L = 24 .* would need ~.* GiB"):
         plan_sweep(s)
     # a Monte Carlo point's reference solve that would not fit is left out, not refused
     mc = parse_sweep(with_(axes__lattice=["disk"], axes__L=[24], axes__boundary=["absorbing"],
                            scenes={"table_scaling": {"method": "monte_carlo"}}))
     assert "stationary" not in plan_sweep(mc).points[0].reference_needs
-    monkeypatch.setattr(spec, "machine_memory_bytes", lambda: int(1.3 * need))
+    monkeypatch.setattr(machine, "machine_memory_bytes", lambda: int(1.3 * need))
     assert "stationary" in plan_sweep(s).points[0].exact_needs
     assert "stationary" in plan_sweep(mc).points[0].reference_needs
 

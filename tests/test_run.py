@@ -306,16 +306,17 @@ def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
 def test_a_stored_sweep_text_that_no_longer_parses_is_another_version(tmp_path):
     """A dataset without a sweep hash whose stored YAML does not parse (an older version's
     field) belongs to no current sweep: refused, not silently taken for this one."""
-    from pipeline.run import _previous_attrs, _text_hash
-    from pipeline.spec import load_sweep
+    from pipeline.run import _previous_attrs
+    from pipeline.spec import resolve_source
 
-    sweep, text = load_sweep(TINY)
+    source = resolve_source(TINY)
+    text = source.text
     path = tmp_path / "dataset.nc"
     xr.Dataset(attrs={"sweep_yaml": text.replace("scenes:", "scenes_of_2025:"), "history": "old"}).to_netcdf(path)
     stored = _previous_attrs(path)["sweep_hash"]
-    assert stored.startswith("unparsed-") and stored != _text_hash(text, sweep)
+    assert stored.startswith("unparsed-") and stored != source.hash
     xr.Dataset(attrs={"sweep_yaml": text, "history": "same"}).to_netcdf(path)
-    assert _previous_attrs(path)["sweep_hash"] == _text_hash(text, sweep)
+    assert _previous_attrs(path)["sweep_hash"] == source.hash
 
 
 def test_tasks_are_submitted_together_longest_first(tmp_path):
@@ -347,7 +348,7 @@ import pipeline.run as run
 def compute_on_dask(*args, **kwargs):
     import distributed  # what the real one imports first, in a process that had not
 run._compute_on_dask = compute_on_dask
-run._compute([], [], ".", ".", None, 1, "local", None, 60.0, False, print, [])
+run._compute([], [], ".", ".", None, [], run.RunOptions(workers=1, lost_timeout=60.0, progress=False))
 print(dask.config.get("distributed.comm.timeouts.connect"))
 """
 
@@ -371,6 +372,7 @@ def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, t
     up after 60 s). While the sweep computes on Dask that timeout is well above ``lost_timeout``,
     and restored after."""
     import dask
+    import distributed  # noqa: F401  (its defaults in dask.config, as the sweep sees them)
 
     import pipeline.run as run
 
@@ -381,7 +383,7 @@ def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, t
 
     before = dask.config.get("distributed.deploy.lost-worker-timeout", None)
     monkeypatch.setattr(run, "_compute_on_dask", record)
-    run._compute([], [], tmp_path, tmp_path, None, 1, "local", None, 60.0, False, print, [])
+    run._compute([], [], tmp_path, tmp_path, None, [], run.RunOptions(workers=1, lost_timeout=60.0, progress=False))
     assert seen["timeout"] >= 5 * 60.0
     assert dask.config.get("distributed.deploy.lost-worker-timeout", None) == before
 
@@ -413,3 +415,36 @@ def test_a_point_with_one_failed_block_is_left_out_and_the_dataset_incomplete(tm
     assert sweep_command(str(spec), out=str(tmp_path / "d"), scheduler="sync", report=False, progress=False) == EXIT_OK
     with xr.open_dataset(tmp_path / "d/flaky/dataset.nc") as ds:
         assert ds.attrs["complete"] == "true" and int(ds.sel(L=12).n_realisations.squeeze()) == 70
+
+
+def test_a_sweep_command_reads_and_plans_its_file_once(tmp_path, monkeypatch):
+    """``python -m pipeline sweep X``: the file is read and validated once and planned once (with
+    accuracy targets: once, and once more per added round), the run is handed both; counted by
+    wrapping the functions every reader and planner goes through."""
+    import importlib
+
+    from pipeline import spec as spec_module
+
+    calls = {"parse": 0, "plan": 0}
+    parse, plan = spec_module.parse_sweep, plan_module.plan_sweep
+
+    def counting_parse(*a, **k):
+        calls["parse"] += 1
+        return parse(*a, **k)
+
+    def counting_plan(*a, **k):
+        calls["plan"] += 1
+        return plan(*a, **k)
+
+    monkeypatch.setattr(spec_module, "parse_sweep", counting_parse)
+    for module in ("pipeline.plan", "pipeline.api", "pipeline.cli.sweep", "pipeline.run", "pipeline.dataset"):
+        if hasattr(importlib.import_module(module), "plan_sweep"):
+            monkeypatch.setattr(sys.modules[module], "plan_sweep", counting_plan)
+    assert sweep_command(str(TINY), out=str(tmp_path / "d"), scheduler="sync", report=False,
+                         progress=False) == EXIT_OK
+    assert calls == {"parse": 1, "plan": 1}
+    # the rerun is current: read and planned once again, nothing run
+    calls.update(parse=0, plan=0)
+    assert sweep_command(str(TINY), out=str(tmp_path / "d"), scheduler="sync", report=False,
+                         progress=False) == EXIT_OK
+    assert calls == {"parse": 1, "plan": 1}

@@ -2,8 +2,9 @@
 scene is one declaration and one analysis function (a toy scene below, added and removed)."""
 
 import importlib
-from pathlib import Path
+import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -43,16 +44,25 @@ def test_a_new_scene_is_validated_planned_and_analysed(toy_scene):
 def test_unknown_scenes_are_refused_and_every_registered_scene_has_an_analysis():
     with pytest.raises(SpecError, match="scenes.fig7_spectrum: unknown scene"):
         parse_sweep(with_(scenes={"fig7_spectrum": {}}))
+    from pipeline.scene_registry import SHIPPED
+
+    assert len(SHIPPED) >= 7 and {s.name for s in SHIPPED} <= set(scenes())
+    # the spec and the planner read the declarations alone: the analysis is not imported for them
+    check = subprocess.run([sys.executable, "-c", "import sys; from pipeline.plan import plan_sweep; "
+                            "from pipeline.scene_registry import scenes; scenes(); "
+                            "print('pipeline.analysis' in sys.modules)"], capture_output=True, text=True)
+    assert check.stdout.strip() == "False", check.stderr
     import pipeline.analysis.scenes as package
 
-    assert len(scenes()) >= 7 and all(s.analyse is not None for s in SCENES.values())
-    # one module per scene, each declaring its own Scene
+    # one analysis module per shipped scene, recorded under the declaration's name
     import pkgutil
 
     modules = {m.name for m in pkgutil.iter_modules(package.__path__)} - {"result", "points", "quantities"}
-    assert modules == set(scenes()), "a scene without its module, or a module without its scene"
+    assert modules == {s.name for s in SHIPPED}, "a scene without its module, or a module without its scene"
     for name in modules:
-        assert getattr(importlib.import_module(f"pipeline.analysis.scenes.{name}"), "SCENE").name == name
+        module = importlib.import_module(f"pipeline.analysis.scenes.{name}")
+        assert module.SCENE is SCENES[name] and package.ANALYSES[name].__module__ == module.__name__
+    assert all(package.ANALYSES.get(s.name) or s.analyse for s in SCENES.values())
 
 
 def test_a_plug_in_scene_installed_by_entry_point_runs_from_the_command_line(tmp_path):

@@ -12,7 +12,7 @@ import sys
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .. import __version__
+    from ..version import __version__
 
     ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__)
     version = f"qmodel-pipeline {__version__}"

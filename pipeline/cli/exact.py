@@ -92,12 +92,12 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path, lattice
                              f"would take ~{seconds / 3600:.2g} h (the limit is {MAX_SECONDS / 3600:g} h); "
                              f"use --stationary or Monte Carlo")
     else:
+        from ..machine import machine_memory_bytes, usable_memory_bytes
         from ..model.exact import stationary_estimate, stationary_fits
-        from ..spec import machine_memory_bytes
 
         seconds, need = stationary_estimate(lat)
         ram = machine_memory_bytes()
-        if seconds > MAX_SECONDS or not stationary_fits(lat):
+        if seconds > MAX_SECONDS or not stationary_fits(lat, usable_memory_bytes()):
             have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
             raise InputError(f"--stationary: the stationary solve of {name} L = {L} ({lat.n_sites} beads) would "
                              f"take ~{seconds / 60:.2g} min and ~{need / 2**30:.2g} GiB{have} (limits: "

@@ -12,8 +12,8 @@ from .. import rates
 from ..errors import ExitStatus, InputError, OutputWriteError, SchedulerLost, SweepBusy, exit_status, printable
 from ..execute import calibrate
 from ..plan import Plan, plan_sweep
-from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, connect
-from ..spec import load_sweep
+from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, RunOptions, connect
+from ..spec import resolve_source
 
 EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
     ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
@@ -88,7 +88,8 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
     from ..inputs import memory_size, positive_float, positive_int, writable_dir
 
     try:
-        sweep, _ = load_sweep(path)
+        source = resolve_source(path)  # read, validated and planned once: the run is handed both
+        sweep = source.sweep
         rates.rates()  # a calibration the planner cannot use is refused here, before anything runs
         plan = plan_sweep(sweep)
         if workers is not None:
@@ -114,11 +115,11 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
         return EXIT_OK
     warming = _ReportPreload() if report else None
     try:
-        res = run_sweep_to_folder(path, out, scheduler=scheduler or "local", progress=progress,
-                                  workers=workers, memory_limit=memory_limit, replace=replace,
-                                  lost_timeout=lost_timeout, log=print,
-                                  command=f"python -m pipeline sweep {path}",
-                                  on_submitted=warming.start if warming else None)
+        options = RunOptions(scheduler=scheduler or "local", progress=progress, workers=workers,
+                             memory_limit=memory_limit, replace=replace, lost_timeout=lost_timeout, log=print,
+                             command=f"python -m pipeline sweep {path}",
+                             on_submitted=warming.start if warming else None)
+        res = run_sweep_to_folder(source, out, options=options, plan=plan)
     except (InputError, SweepBusy, SchedulerLost, OSError) as e:
         # InputError: e.g. the folder holds another version's dataset
         if isinstance(e, SchedulerLost):

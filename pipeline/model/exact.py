@@ -554,13 +554,11 @@ symmetry basis), which dominate small sizes: measured (warm, wall, two runs) box
 0.07-0.11, 0.34-0.48, 1.4-1.7 s against 0.002, 0.08, 0.76."""
 
 
-def stationary_fits(lattice: Lattice) -> bool:
-    """Whether :func:`stationary_estimate`'s memory is within 80 % of this machine's (the limit the
-    planner and ``exact --stationary`` both apply; True where the memory is unknown)."""
-    from ..spec import machine_memory_bytes
-
-    ram = machine_memory_bytes()
-    return ram is None or stationary_estimate(lattice)[1] <= 0.8 * ram
+def stationary_fits(lattice: Lattice, memory_bytes: float | None) -> bool:
+    """Whether :func:`stationary_estimate`'s memory is within ``memory_bytes`` (the planner and
+    ``exact --stationary`` pass 80 % of this machine's, :mod:`pipeline.machine`; True where it is
+    unknown, None)."""
+    return memory_bytes is None or stationary_estimate(lattice)[1] <= memory_bytes
 
 
 def stationary_estimate(lattice: Lattice) -> tuple[float, float]:

@@ -166,7 +166,7 @@ def _inputs(ds: xr.Dataset) -> dict:
 
 def _this_code() -> str:
     """The code that writes the report, as its files name it."""
-    from .. import __version__
+    from ..version import __version__
     from ..provenance import code_hash, git_commit
 
     return f"qmodel-pipeline {__version__} at git {git_commit()} (code {code_hash()})"

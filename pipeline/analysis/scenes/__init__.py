@@ -1,9 +1,9 @@
 """Scene analyses: dataset -> numbers, curves and fits for each figure and table of the paper.
 
-One module per scene (``fig1_mean_weight.py``, ...), each declaring its :class:`Scene` (what it
-reads, its boundaries, what the exact method gives it, its target quantities, its analysis) and
-registering it; every module of this package is imported here, so a new scene is one new
-module.  Shared pieces: :mod:`.result` (rows, curves, the flag rule), :mod:`.points` (dataset
+One module per scene (``fig1_mean_weight.py``, ...), each the analysis of a scene declared in
+:data:`pipeline.scene_registry.SHIPPED` (what it reads, its boundaries, what the exact method
+gives it, its target quantities), recorded by name with ``analysis_of``; every module of this
+package is imported here.  Shared pieces: :mod:`.result` (rows, curves, the flag rule), :mod:`.points` (dataset
 access), :mod:`.quantities` (stationary moments, widths, Janssen fits, laws in L).
 
 Reads the dataset only (variables and attributes); knows nothing of how it was produced.
@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 from ...scene_registry import scenes as registered_scenes
 from .points import PointData, points, shared_points
-from .result import BOOTSTRAP, FLAG_SIGMAS, SEED, Curve, Row, SceneResult
+from .result import ANALYSES, BOOTSTRAP, FLAG_SIGMAS, SEED, Curve, Row, SceneResult
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -75,7 +75,7 @@ def analyse(ds: xr.Dataset, scenes: list[str] | None = None) -> list[SceneResult
     out = []
     with shared_points():
         for name in names:
-            fn = known[name].analyse if name in known else None
+            fn = (ANALYSES.get(name) or known[name].analyse) if name in known else None
             if fn is None:
                 out.append(SceneResult(name, name, missing=f"unknown scene {name!r}"))
                 continue

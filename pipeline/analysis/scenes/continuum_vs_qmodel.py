@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
 from ..fits import fit_power_law
-from .result import BOOTSTRAP, Curve, FLAG_SIGMAS, Row, SceneResult
+from .result import BOOTSTRAP, Curve, FLAG_SIGMAS, Row, SceneResult, analysis_of
 from .points import PointData, _fam_label, _families, _points_with
 from .quantities import _exact_power, stationary, width2
 
@@ -185,8 +184,4 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "continuum_vs_qmodel", "The continuum hypotheses of eq. 7 against the q-model",
-    frozenset({"stationary", "profile"}), targets=("zeta", "width_zeta"), references=frozenset({"stationary"}),
-    no_exact_because="the continuum model is simulated",
-    analyse=scene_continuum))
+SCENE = analysis_of("continuum_vs_qmodel", scene_continuum)

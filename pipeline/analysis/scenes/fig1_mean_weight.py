@@ -9,8 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
-from .result import Curve, SceneResult
+from .result import Curve, SceneResult, analysis_of
 from .quantities import _janssen, _mean_curve, _mean_curve_points, janssen_fit
 
 if TYPE_CHECKING:
@@ -40,7 +39,4 @@ def scene_fig1(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "fig1_mean_weight", "Mean weight W(t) against depth (periodic: linear; walls: saturation)",
-    frozenset({"depths"}), exact=frozenset({"means"}), references=frozenset({"means"}),
-    analyse=scene_fig1))
+SCENE = analysis_of("fig1_mean_weight", scene_fig1)

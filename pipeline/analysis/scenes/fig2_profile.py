@@ -10,9 +10,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
 from ..fits import Fit, fit_profile, fit_profile_bootstrap
-from .result import BOOTSTRAP, Curve, Row, SceneResult, _B
+from .result import BOOTSTRAP, Curve, Row, SceneResult, _B, analysis_of
 from .points import PointData, _bootstrap_indices, _fam_label, _families, _points_with
 from .quantities import _profile_asymptote, _scale_words
 
@@ -204,7 +203,4 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)",
-    frozenset({"profile"}), exact=frozenset({"stationary"}), targets=("a", "b", "c"), references=frozenset({"stationary"}),
-    analyse=scene_fig2))
+SCENE = analysis_of("fig2_profile", scene_fig2)

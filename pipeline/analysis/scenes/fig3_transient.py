@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ...model.lattice import RHOMBUS_EIGENVALUE
-from ...scene_registry import Scene, register
 from ..fits import Fit, fit_slowest_mode, slowest_mode_with_bootstrap
-from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, _B
+from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, _B, analysis_of
 from .quantities import JANSSEN_WINDOWS, _janssen, _mean_curve, _mean_curve_points, _profile_asymptote, _scale_words, janssen_fit
 from .points import PointData, _fam_label, _families
 
@@ -132,7 +131,4 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "fig3_transient", "Transient W(t)/L_s^2 against t/L_s^2, with Janssen fits",
-    frozenset({"depths"}), exact=frozenset({"means"}), targets=("W_s", "t_s"), references=frozenset({"means"}),
-    analyse=scene_fig3))
+SCENE = analysis_of("fig3_transient", scene_fig3)

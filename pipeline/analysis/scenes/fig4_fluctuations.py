@@ -10,9 +10,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
 from ..fits import Fit, fit_collapse, variance_curves, zeta_with_bootstrap
-from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
+from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, analysis_of
 from .points import PointData, _fam_label, _families, _points_with
 from .quantities import _exact_power, _law, _scale_words, _width_rows, stationary
 
@@ -101,8 +100,4 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "fig4_fluctuations", "Fluctuations Delta W^2 / L_s^(2 zeta) against t/L_s^2, and the width",
-    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"covariance", "stationary"}), targets=("zeta",),
-    references=frozenset({"means", "stationary", "covariance"}), window_in_schedule=True,
-    analyse=scene_fig4))
+SCENE = analysis_of("fig4_fluctuations", scene_fig4)

@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
 from ..fits import fit_tail, tail_with_bootstrap
-from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult
+from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, analysis_of
 from .points import PointData, _fam_label, _families, _points_with
 
 if TYPE_CHECKING:
@@ -188,8 +187,4 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "fig5_distribution", "Distribution P(v) of the normalised weight",
-    frozenset({"histogram"}), boundaries=frozenset({"absorbing", "periodic"}), targets=("tail_rate",),
-    references=frozenset({"periodic_v"}), no_exact_because="P(v) needs Monte Carlo",
-    analyse=scene_fig5))
+SCENE = analysis_of("fig5_distribution", scene_fig5)

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ...scene_registry import SCENES, Scene
 
 
 
@@ -95,3 +98,18 @@ class SceneResult:
     reading: str = ""
     notes: list[str] = field(default_factory=list)
     per_L: list[dict] = field(default_factory=list)  # a table of per-size values (table_scaling)
+
+
+ANALYSES: dict[str, Callable[..., SceneResult]] = {}
+"""The analysis of each shipped scene, by name (its declaration is in
+:data:`pipeline.scene_registry.SHIPPED`; a plug-in's :class:`~pipeline.scene_registry.Scene`
+carries its own ``analyse``)."""
+
+
+def analysis_of(name: str, analyse: Callable[..., SceneResult]) -> Scene:
+    """Record ``analyse`` (dataset -> :class:`SceneResult`) as the analysis of the shipped scene
+    ``name`` and return that scene's declaration."""
+    if name not in SCENES:
+        raise ValueError(f"scene {name!r} has no declaration in pipeline.scene_registry.SHIPPED")
+    ANALYSES[name] = analyse
+    return SCENES[name]

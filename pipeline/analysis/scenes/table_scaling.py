@@ -9,8 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
-from .result import Row, SceneResult
+from .result import Row, SceneResult, analysis_of
 from .quantities import _exact_power, _law, _width_rows, janssen_fit, stationary
 from .points import _fam_label, _families, _points_with
 
@@ -77,9 +76,4 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    "table_scaling", "Scaling of W_s, t_s, Delta W^2 and the width with L_s",
-    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
-    targets=("zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
-    window_in_schedule=True, exact_cost_to_window=True,
-    analyse=scene_table))
+SCENE = analysis_of("table_scaling", scene_table)

@@ -19,11 +19,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...scene_registry import Scene, register
 from ..fits import extrapolate_in_inverse_size, local_exponents
 from .points import PointData, _fam_label, _families, points
 from .quantities import exact_width2, janssen_fit, stationary, width2
-from .result import Curve, Row, SceneResult
+from .result import Curve, Row, SceneResult, analysis_of
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -157,9 +156,4 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
     return r
 
 
-SCENE = register(Scene(
-    NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2",
-    frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
-    targets=tuple(KEYS.values()), references=frozenset({"means", "stationary"}),
-    window_in_schedule=True, exact_cost_to_window=True,
-    analyse=scene_zeta_vs_d))
+SCENE = analysis_of("zeta_vs_d", scene_zeta_vs_d)

@@ -1,0 +1,129 @@
+"""The package's import layers (README "Layout"): every import of ``pipeline/``, at module and
+function level (``TYPE_CHECKING`` ones included), goes to the importing module's own layer or
+below, and the import graph has no cycle."""
+
+from __future__ import annotations
+
+import ast
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_layers() -> list[list[str]]:
+    """The README's layers, lowest first, each a list of top-level names of ``pipeline``."""
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"<!-- layers -->\n```\n(.*?)```", text, re.S)
+    assert block, "README.md has no <!-- layers --> block"
+    return [line.split() for line in block.group(1).splitlines() if line.strip()]
+
+
+def module_name(package: Path, path: Path) -> str:
+    parts = list(path.relative_to(package.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(package: Path) -> dict[str, set[str]]:
+    """``{module: modules of the package it imports}`` over every ``.py`` file below ``package``
+    (an imported name that is itself a module counts as that module)."""
+    files = {module_name(package, p): p for p in package.rglob("*.py")}
+    top = package.name
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        here = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name.split(".")[0] == top}
+            elif isinstance(node, ast.ImportFrom):
+                base = (here[:len(here) - node.level + 1] if node.level else [])
+                target = ".".join(base + ([node.module] if node.module else []))
+                if target.split(".")[0] != top:
+                    continue
+                for a in node.names:
+                    found.add(f"{target}.{a.name}" if f"{target}.{a.name}" in files else target)
+            elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                  and node.func.attr == "import_module" and node.args
+                  and isinstance(node.args[0], ast.Constant) and str(node.args[0].value).startswith(top)):
+                found.add(node.args[0].value)  # importlib.import_module("pipeline.x"): an import all the same
+        graph[name] = {m for m in found if m != name}
+    return graph
+
+
+def layer_of(module: str, layers: list[list[str]]) -> int:
+    """The layer of ``pipeline.x.y`` is that of ``x`` (``__init__`` for the package itself)."""
+    parts = module.split(".")
+    head = parts[1] if len(parts) > 1 else "__init__"
+    for i, names in enumerate(layers):
+        if head in names:
+            return i
+    raise AssertionError(f"{module}: {head!r} is in no layer of README.md's Layout")
+
+
+def violations(package: Path, layers: list[list[str]]) -> list[str]:
+    """Every import that goes to a higher layer, and every cycle, in words."""
+    graph = imports(package)
+    out = [f"{a} imports {b} (layer {layer_of(b, layers) + 1} above its {layer_of(a, layers) + 1})"
+           for a in sorted(graph) for b in sorted(graph[a]) if layer_of(b, layers) > layer_of(a, layers)]
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(graph.get(m, ())):
+            if state.get(n) == 1:
+                out.append("cycle: " + " -> ".join(stack[stack.index(n):] + [n]))
+            elif n in graph and n not in state:
+                visit(n)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+    return out
+
+
+def test_every_import_goes_down_the_layers_and_none_is_in_a_cycle():
+    layers = readme_layers()
+    assert violations(ROOT / "pipeline", layers) == []
+    # every top-level module and subpackage is in exactly one layer
+    names = [n for layer in layers for n in layer]
+    assert len(names) == len(set(names))
+    tree = {p.stem for p in (ROOT / "pipeline").glob("*.py")} | {
+        p.name for p in (ROOT / "pipeline").iterdir() if (p / "__init__.py").exists()}
+    assert tree == set(names), (sorted(tree - set(names)), sorted(set(names) - tree))
+
+
+def test_the_model_imports_nothing_of_the_package_outside_it():
+    graph = imports(ROOT / "pipeline")
+    outside = {(a, b) for a, bs in graph.items() if a.startswith("pipeline.model")
+               for b in bs if not b.startswith("pipeline.model")}
+    assert outside == set()
+
+
+@pytest.mark.parametrize("module,line,expect", [
+    ("model/lattice.py", "from ..api import run_sweep", "pipeline.model.lattice imports pipeline.api"),
+    ("plan.py", "from .dataset import build_dataset", "pipeline.plan imports pipeline.dataset"),
+    ("store.py", "from .store import write_netcdf", None),  # its own module: not an import of another
+    ("dataset.py", "from .run import run_plan", "pipeline.dataset imports pipeline.run"),
+])
+def test_a_planted_upward_import_is_found(tmp_path, module, line, expect):
+    """The check itself: an upward import planted in a copy of the package is reported, with the
+    cycle it closes where it closes one."""
+    copy = tmp_path / "pipeline"
+    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    target = copy / module
+    target.write_text(target.read_text() + f"\n\ndef _planted():\n    {line}\n")
+    found = violations(copy, readme_layers())
+    if expect is None:
+        assert found == []
+    else:
+        assert any(v.startswith(expect) for v in found), found
+        if module == "dataset.py":  # run imports dataset: the planted import closes a cycle too
+            assert any(v.startswith("cycle:") and "pipeline.run" in v for v in found), found
