@@ -82,7 +82,7 @@ def records(ds: xr.Dataset, results: list[SceneResult]) -> list[dict]:
             dev = r.deviation
             out.append({
                 "scene": res.name, "quantity": r.key, "lattice": lattice, "d": d, "boundary": boundary,
-                "q_dist": q_dist, "w0": float(w0), "L": int(L), "method": _method(ds, res.name, fam, int(L)),
+                "q_dist": q_dist, "w0": float(w0), "L": int(L), "method": r.method or _method(ds, res.name, fam, int(L)),
                 "label": r.quantity, "value": _num(r.value), "error": _num(r.error), "exact": _num(r.prediction),
                 "asymptotic": _num(r.asymptotic), "paper": r.paper, "systematic": _num(r.systematic),
                 "deviation_sigma": _num(dev), "flagged": bool(r.flagged), "error_is_lower_bound": not r.flaggable,

@@ -40,7 +40,8 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("report", help="build the HTML/PNG report of a dataset (or of a sweep file's dataset)")
     r.add_argument("source", help="dataset.nc, or the sweep YAML whose dataset is under --data")
-    r.add_argument("--out", default=None, help="report folder (default: reports/<sweep name>/)")
+    r.add_argument("--out", "--report-dir", dest="out", default=None,
+                   help="report folder (default: reports/<sweep name>/); --report-dir as in sweep")
     r.add_argument("--data", default="data", help="where sweep datasets live (with a YAML source)")
     r.add_argument("--replace", action="store_true",
                    help="overwrite a report folder that holds the report of another dataset")

@@ -45,6 +45,8 @@ def test_every_record_names_its_family_and_none_repeats(families):
     assert len(keys) == n and t.attrs["shared_index"] == 0
     assert set(t.lattice.values) == {"chain", "box"} and set(t.q_dist.values) == {"uniform", "dirichlet(3)"}
     assert set(np.unique(t.d.values)) == {1, 2}
+    # every record says how it was obtained, the point estimates too (here every scene ran Monte Carlo)
+    assert set(t.method.values) == {"monte_carlo"}, sorted(set(t.method.values))
     # one .sel picks the Dirichlet box's exponents
     z = t.sel(scene="table_scaling", quantity="zeta", lattice="box", q_dist="dirichlet(3)", L=0)
     assert z.sizes["record"] == 1 and float(z.asymptotic.squeeze()) == 1.0 and np.isfinite(z.value).all()

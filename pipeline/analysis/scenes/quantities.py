@@ -264,16 +264,18 @@ def point_estimates(ds: xr.Dataset) -> SceneResult:
         wd = width2(p)
         fam = family_of(p)
         how = "exact stationary value" if st.get("exact") else "window average; error: bootstrap over realisations"
+        method = "exact" if st.get("exact") else "monte_carlo"
         if st:
             r.rows.append(Row(f"W_s (L = {p.L})", st["W_s"], st["W_s_err"], st.get("W_s_exact"), note=how,
-                              key="W_s", L=p.L, family=fam))
+                              key="W_s", L=p.L, family=fam, method=method))
             r.rows.append(Row(f"Delta W^2 (L = {p.L})", st["dW2"], st["dW2_err"], st.get("dW2_exact"), note=how,
-                              key="dW2", L=p.L, family=fam, variance=True))
+                              key="dW2", L=p.L, family=fam, variance=True, method=method))
         if wd:
             r.rows.append(Row(f"width^2 = mean local variance (L = {p.L})", wd["width2"], wd["width2_err"],
                               wd.get("width2_exact"), note="exact tr K / n" if wd.get("exact") else
                               "window average, unbiased; error: bootstrap over realisations",
-                              key="width2", L=p.L, family=fam, variance=True))
+                              key="width2", L=p.L, family=fam, variance=True,
+                              method="exact" if wd.get("exact") else "monte_carlo"))
     if not r.rows:
         r.missing = "no absorbing point with a stationary window in this dataset"
     return r

@@ -55,7 +55,8 @@ class Row:
     accuracy-driven sweep adds realisations only where a target is missed.  ``family``: the
     ``(lattice, boundary, q_dist, w0)`` the row belongs to; ``size``: for a row between two sizes (a
     local exponent), the larger, which with ``family`` and ``key`` tells it from the others
-    (:mod:`pipeline.analysis.table`).
+    (:mod:`pipeline.analysis.table`).  ``method``: ``exact`` or ``monte_carlo`` for a row that no
+    scene's method decides (the point estimates); empty: the scene's method at the row's points.
     """
 
     quantity: str
@@ -72,6 +73,7 @@ class Row:
     L: int | None = None
     family: tuple | None = None  # (lattice, boundary, q_dist, w0) of the row, as PointData gives them
     size: int | None = None  # where L is None: the size that tells the row from its family's others
+    method: str = ""
 
     @property
     def deviation(self) -> float | None:
