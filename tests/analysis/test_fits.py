@@ -296,3 +296,170 @@ def test_a_power_law_through_two_sizes_propagates_the_log_errors_in_quadrature()
     slopes = np.log(draws[:, 1] / draws[:, 0]) / np.log(2.0)
     assert f.err("p") == pytest.approx(slopes.std(ddof=1), rel=0.03)
     assert f.err("p") == pytest.approx(np.hypot(0.03, 0.02) / np.log(2.0), rel=1e-12)
+
+
+# --- against independent references (mutation run, tests/mutation.md) ---------------------------
+
+def test_local_exponents_covariance_is_the_delta_method_of_the_log_ratios():
+    """With unequal relative errors per size, the covariance of the local exponents is the delta
+    method's ``J diag((se/y)^2) J^T`` (``J``: +-1/ln(L_{i+1}/L_i) on the two sizes of each
+    exponent), the whole symmetric matrix, built here independently of the code's loop."""
+    from pipeline.analysis.fits import local_exponents
+
+    L = np.array([8.0, 12.0, 16.0, 24.0, 32.0, 48.0])
+    y = 3.0 * L**1.5
+    se = y * np.array([0.01, 0.03, 0.005, 0.02, 0.04, 0.015])
+    _, _, cov = local_exponents(L, y, se)
+    r = np.log(L[1:] / L[:-1])
+    J = np.zeros((5, 6))
+    J[np.arange(5), np.arange(5)] = -1 / r
+    J[np.arange(5), np.arange(1, 6)] = 1 / r
+    np.testing.assert_allclose(cov, J @ np.diag((se / y) ** 2) @ J.T, rtol=1e-12, atol=0)
+
+
+def _polyfit_limit(x, a, degree, sigma=None):
+    """The intercept of a (weighted) polynomial fit in x = 1/Lbar, and its error (numpy's polyfit)."""
+    if sigma is None:
+        return float(np.polyfit(x, a, degree)[-1]), 0.0
+    c, cov = np.polyfit(x, a, degree, w=1 / sigma, cov="unscaled")
+    return float(c[-1]), float(np.sqrt(cov[-1, -1]))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7])
+def test_extrapolation_follows_its_documented_rule_against_polyfit(n):
+    """For every count of exponents the limit, its error, the systematic, ``n``, ``degree`` and
+    ``L_min`` are those the docstring states, computed here with ``numpy.polyfit`` on the selected
+    exponents: exponents with a cubic term (so that each rule gives its own answer) and independent
+    errors that differ per size (so that the weights matter)."""
+    from pipeline.analysis.fits import extrapolate_in_inverse_size
+
+    Lbar = np.array([6.0, 9.0, 13.0, 19.0, 27.0, 38.0, 54.0])[-n:]
+    x = 1 / Lbar
+    a = 1.0 - 1.7 * x + 9.0 * x**2 + 40.0 * x**3
+    sigma = np.array([0.004, 0.002, 0.003, 0.001, 0.0025, 0.0015, 0.002])[-n:]
+    for cov, s in ((np.zeros((n, n)), None), (np.diag(sigma**2), sigma)):
+        f = extrapolate_in_inverse_size(Lbar, a, cov)
+        if n == 1:
+            assert np.isnan(f["a_inf"]) and np.isnan(f.err("a_inf")) and f.extra["n"] == 1
+            assert f.extra["degree"] == 0 and np.isnan(f.extra["systematic"])
+            continue
+        k, degree = (5, 2) if n >= 5 else (n, 1)
+        sel = slice(n - k, n)
+        value, err = _polyfit_limit(x[sel], a[sel], degree, None if s is None else s[sel])
+        assert f["a_inf"] == pytest.approx(value, rel=1e-9, abs=1e-12)
+        assert f.err("a_inf") == pytest.approx(err, rel=1e-6, abs=1e-15)
+        assert (f.extra["n"], f.extra["degree"], f.extra["L_min"]) == (k, degree, Lbar[n - k])
+        if n == 2:
+            assert np.isnan(f.extra["systematic"])
+            continue
+        j = 4 if n >= 5 else n - 1  # the line over the largest four, or without the smallest size
+        other, _ = _polyfit_limit(x[n - j:], a[n - j:], 1, None if s is None else s[n - j:])
+        assert f.extra["systematic"] == pytest.approx(abs(value - other), rel=1e-8, abs=1e-13)
+        assert f.extra["systematic"] > 1e-4  # the cubic term: each rule answers differently
+
+
+def test_exact_exponents_among_noisy_ones_pin_the_extrapolation():
+    """Exact exponents (variance 0) among noisy ones are known far better than the noisy: with two
+    exact exponents and one noisy far off their line, the limit is the line through the exact
+    two (the regularisation that makes the covariance invertible stays below the noisy variance,
+    whatever its scale; here 1e-6)."""
+    from pipeline.analysis.fits import extrapolate_in_inverse_size
+
+    Lbar = np.array([10.0, 20.0, 40.0])
+    a = np.array([1.0 - 1.7 / 10 + 0.1, 1.0 - 1.7 / 20, 1.0 - 1.7 / 40])  # the first is noisy and off
+    cov = np.diag([1e-6, 0.0, 0.0])
+    f = extrapolate_in_inverse_size(Lbar, a, cov)
+    assert f["a_inf"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_perfect_collapse_costs_nothing():
+    """``collapse_cost`` is the mean over the grid of the variance across sizes: zero at the true
+    exponent of curves ``L^(2 zeta) f(t/L^2)`` however much ``f`` varies along the grid, and
+    positive away from it."""
+    from pipeline.analysis.fits import collapse_cost
+
+    grid = np.linspace(np.log(0.05), np.log(2.0), 40)
+    curves = []
+    for L in (16.0, 32.0, 64.0):
+        tau = np.geomspace(0.01, 4.0, 200)
+        curves.append((tau, L**3.0 * tau * (1 + tau) ** -1.5, L))
+    assert collapse_cost(1.5, curves, grid) < 1e-20
+    assert collapse_cost(1.4, curves, grid) > 1e-3
+
+
+def test_a_profile_point_without_an_error_or_value_is_left_out_of_the_bootstrap_fits():
+    """Sites whose ``se`` is 0 or not finite, or where a resample is not finite, are left out:
+    the rows equal the fits of the profile without them."""
+    from pipeline.analysis.fits import fit_profile_bootstrap
+
+    rng = np.random.default_rng(3)
+    x = np.linspace(0.02, 0.98, 30)
+    se = np.full(x.size, 0.01)
+    rows = 0.01 + 3.9 * x - 3.95 * x * x + rng.normal(0, 0.01, (3, x.size))
+    keep = np.ones(x.size, bool)
+    keep[[4, 11, 20]] = False
+    se_bad, rows_bad = se.copy(), rows.copy()
+    se_bad[4], se_bad[11] = 0.0, np.nan
+    rows_bad[:, 20] = np.nan
+    np.testing.assert_allclose(fit_profile_bootstrap(x, rows_bad, se_bad),
+                               fit_profile_bootstrap(x[keep], rows[:, keep], se[keep]), rtol=1e-12)
+
+
+def test_a_depth_without_a_value_is_left_out_of_the_janssen_fit():
+    t = np.geomspace(1, 3000, 30)
+    W = janssen(t, 500.0, 700.0) * (1 + 0.01 * np.sin(t))
+    from pipeline.analysis.fits import fit_janssen
+
+    Wn = W.copy()
+    Wn[7] = np.nan
+    keep = np.arange(t.size) != 7
+    f, g = fit_janssen(t, Wn), fit_janssen(t[keep], W[keep])
+    assert (f["W_s"], f["t_s"]) == pytest.approx((g["W_s"], g["t_s"]), rel=1e-10)
+
+
+def _bootstrap_reference(model, t, Wr, B, seed, p0):
+    """Each resample's least-squares fit by scipy (tight tolerances), for the bootstrap errors."""
+    from scipy.optimize import curve_fit
+
+    from pipeline.analysis.fits import bootstrap_weights
+
+    Y = bootstrap_weights(Wr.shape[0], B, seed) @ Wr / Wr.shape[0]
+    return np.array([curve_fit(model, t, y, p0=p0, xtol=1e-15, ftol=1e-15, gtol=1e-15, maxfev=100000)[0]
+                     for y in Y])
+
+
+def test_the_janssen_bootstrap_is_the_spread_of_each_resamples_least_squares_fit():
+    """``janssen_with_bootstrap``'s errors are the standard deviations (ddof 1) of the resamples'
+    own least-squares fits, W_s and t_s each its own column, reproduced with scipy's curve_fit; the
+    fit window is the depths'."""
+    rng = np.random.default_rng(5)
+    t = np.concatenate([np.geomspace(1, 3000, 30), np.linspace(3000, 6000, 10)])
+    R, B, seed = 60, 40, 17
+    Wr = (janssen(t, 500.0, 700.0)[None, :] + rng.normal(0, 30.0, (R, 1)) * (t / t.max()) ** 0.5
+          + rng.normal(0, 5.0, (R, t.size)))
+    f = janssen_with_bootstrap(t, Wr, B=B, seed=seed)
+    ref = _bootstrap_reference(janssen, t, Wr, B, seed, (f["W_s"], f["t_s"]))
+    assert f.err("W_s") == pytest.approx(ref[:, 0].std(ddof=1), rel=1e-6)
+    assert f.err("t_s") == pytest.approx(ref[:, 1].std(ddof=1), rel=1e-6)
+    assert f.extra["fit_window"] == (1.0, 6000.0)
+
+
+def test_the_slowest_mode_bootstrap_is_the_spread_of_each_resamples_least_squares_fit():
+    """The same for ``W(t) = W_s - A exp(-t / tau_1)``: the error of ``tau_1`` is the standard
+    deviation (ddof 1) of the resamples' own fits (scipy), and the central fit is the mean curve's."""
+    from scipy.optimize import curve_fit
+
+    from pipeline.analysis.fits import slowest_mode_with_bootstrap
+
+    def late(t, W_s, A, tau):
+        return W_s - A * np.exp(-t / tau)
+
+    rng = np.random.default_rng(6)
+    t = np.linspace(400.0, 3000.0, 25)
+    R, B, seed = 50, 40, 23
+    Wr = late(t, 500.0, 300.0, 650.0)[None, :] + rng.normal(0, 4.0, (R, t.size)) + rng.normal(0, 10.0, (R, 1))
+    f = slowest_mode_with_bootstrap(t, Wr, 500.0, B, seed)
+    central = curve_fit(late, t, Wr.mean(axis=0), p0=(500.0, 300.0, 600.0), xtol=1e-15, ftol=1e-15, gtol=1e-15)[0]
+    assert f["tau_1"] == pytest.approx(central[2], rel=1e-7)
+    ref = _bootstrap_reference(late, t, Wr, B, seed, central)
+    assert f.err("tau_1") == pytest.approx(ref[:, 2].std(ddof=1), rel=1e-6)
