@@ -463,3 +463,67 @@ def test_the_slowest_mode_bootstrap_is_the_spread_of_each_resamples_least_square
     assert f["tau_1"] == pytest.approx(central[2], rel=1e-7)
     ref = _bootstrap_reference(late, t, Wr, B, seed, central)
     assert f.err("tau_1") == pytest.approx(ref[:, 2].std(ddof=1), rel=1e-6)
+
+
+def test_the_zeta_bootstrap_fits_regular_resamples_at_once():
+    """Resamples whose variance is positive at every depth go through the closed form together;
+    only the central fit calls :func:`fit_collapse` (a resample fitted on its own costs ~1 ms, so
+    the fallback taken for every resample is a 1000-resample run slowed 100-fold)."""
+    import pipeline.analysis.fits as fits
+
+    items = _noisy_collapse_items(4)
+    calls = []
+    real = fits.fit_collapse
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    try:
+        fits.fit_collapse = counted
+        fits.zeta_with_bootstrap(items, B=30, seed=4)
+    finally:
+        fits.fit_collapse = real
+    assert len(calls) == 1
+
+
+def test_the_zeta_bootstrap_with_unequal_realisations_and_its_own_range():
+    """Sizes with different realisation counts (the unbiased variance per size matters: a biased
+    one moves each size by its own factor) and a fit range other than the default: the error is
+    the spread of one fit per resample over that range, and the range reported is the grid's."""
+    from pipeline.analysis.fits import variance_curves
+
+    items = _noisy_collapse_items(9)
+    items = [(t, Wr[:R], L) for (t, Wr, L), R in zip(items, (12, 40, 25))]
+    B, seed, rng_range = 30, 9, (0.1, 1.5)
+    res = zeta_with_bootstrap(items, B=B, seed=seed, tau_range=rng_range)
+    zeta, grid = fit_collapse(variance_curves(items), rng_range)
+    assert res["zeta"] == zeta
+    rng = np.random.default_rng(seed)
+    one = []
+    for _ in range(B):
+        idx = [rng.integers(0, Wr.shape[0], Wr.shape[0]) for _, Wr, _ in items]
+        one.append(fit_collapse(variance_curves(items, idx), rng_range)[0])
+    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+    assert res.extra["tau_range"] == pytest.approx((np.exp(grid[0]), np.exp(grid[-1])), rel=1e-14)
+    # the unbiased variance: with ddof = 0 the three sizes' factors (R-1)/R differ, and zeta moves
+    biased = [(t / L**2, Wr.var(axis=0)[t > 0], L) for t, Wr, L in items]
+    assert abs(fit_collapse(biased, rng_range)[0] - zeta) > 1e-4
+
+
+def test_a_depth_where_every_realisation_agrees_is_left_out_of_the_collapse():
+    """A depth whose variance over the realisations is 0 has no log: it is dropped from that size's
+    curve (depth 0 too), and zeta equals that of the curves without it."""
+    from pipeline.analysis.fits import variance_curves
+
+    items = _noisy_collapse_items(5)
+    t, Wr, L = items[0]
+    j = int(np.searchsorted(t, 0.5 * L * L))
+    Wr[:, j] = 1024.0  # equal values whose mean is exact, so the variance is exactly 0
+    t0 = np.concatenate([[0.0], t])
+    items0 = [(t0, np.concatenate([np.full((Wr.shape[0], 1), 7.0), Wr], axis=1), L)] + items[1:]
+    curves = variance_curves(items0)
+    assert curves[0][0].size == t.size - 1 and np.all(curves[0][1] > 0)
+    keep = np.arange(t.size) != j
+    without = [(t[keep], Wr[:, keep], L)] + items[1:]
+    assert fit_collapse(curves)[0] == pytest.approx(fit_collapse(variance_curves(without))[0], rel=1e-13)

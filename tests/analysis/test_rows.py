@@ -2,7 +2,10 @@
 exact value in standard errors, and for a variance the score form that keeps a low estimate, whose
 error is low with it, from being over-flagged."""
 
+import math
+
 import numpy as np
+import pytest
 
 from pipeline.analysis.scenes import FLAG_SIGMAS, Row
 
@@ -78,3 +81,32 @@ def test_the_flag_is_symmetric_in_the_sign_of_the_deviation():
 
     check()
     assert Row("x", 0.0, 0.1, prediction=1.0).flagged and Row("x", 2.0, 0.1, prediction=1.0).flagged
+
+
+@pytest.mark.parametrize("value, error, prediction, variance, expected", [
+    (10.0, 1.0, 7.0, False, 3.0),
+    (10.0, 2.0, 13.0, False, -1.5),
+    (4.0, 0.5, 2.0, True, 8.0),  # score form: (4 - 2) / (0.5 * 2 / 4)
+    (4.0, 0.5, 2.0, False, 4.0),
+    (-1.0, 0.5, 2.0, True, -6.0),  # a variance estimate <= 0 (impossible, but read): the plain form
+    (4.0, 0.5, -2.0, True, 12.0),
+    (1.0, 0.0, 2.0, False, None), (1.0, -1.0, 2.0, False, None), (1.0, math.nan, 2.0, False, None),
+    (1.0, 1.0, None, False, None), (1.0, 1.0, math.nan, False, None), (1.0, 1.0, math.inf, False, None),
+    (math.nan, 1.0, 2.0, False, None), (math.inf, 1.0, 2.0, False, None),
+])
+def test_the_deviation_in_standard_errors(value, error, prediction, variance, expected):
+    from pipeline.analysis.scenes.result import deviation_sigma
+
+    d = deviation_sigma(value, error, prediction, variance=variance)
+    assert d == expected if expected is None else d == pytest.approx(expected, rel=1e-15)
+
+
+@pytest.mark.parametrize("deviation, flaggable, flagged", [
+    (3.0, True, False), (-3.0, True, False),  # "more than" 3 sigma: exactly 3 is not a flag
+    (3.0000001, True, True), (-3.0000001, True, True), (1e9, False, False), (None, True, False), (0.0, True, False),
+])
+def test_the_flag_rule_at_its_edges(deviation, flaggable, flagged):
+    from pipeline.analysis.scenes.result import FLAG_SIGMAS, is_flagged
+
+    assert FLAG_SIGMAS == 3.0
+    assert is_flagged(deviation, flaggable=flaggable) is flagged

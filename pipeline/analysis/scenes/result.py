@@ -77,17 +77,28 @@ class Row:
 
     @property
     def deviation(self) -> float | None:
-        if (self.prediction is None or not math.isfinite(self.prediction) or not (self.error > 0)
-                or not math.isfinite(self.value)):
-            return None
-        if self.variance and self.value > 0 and self.prediction > 0:
-            return (self.value - self.prediction) / (self.error * self.prediction / self.value)
-        return (self.value - self.prediction) / self.error
+        return deviation_sigma(self.value, self.error, self.prediction, variance=self.variance)
 
     @property
     def flagged(self) -> bool:
-        d = self.deviation
-        return self.flaggable and d is not None and abs(d) > FLAG_SIGMAS
+        return is_flagged(self.deviation, flaggable=self.flaggable)
+
+
+def deviation_sigma(value: float, error: float, prediction: float | None, *, variance: bool = False) -> float | None:
+    """``(value - prediction) / error`` in standard errors; for a variance (positive, its error
+    proportional to it) the score form ``(value - prediction) / (error * prediction / value)``.
+    None where there is nothing to compare: no finite prediction or value, or no positive error."""
+    if prediction is None or not math.isfinite(prediction) or not (error > 0) or not math.isfinite(value):
+        return None
+    if variance and value > 0 and prediction > 0:
+        return (value - prediction) / (error * prediction / value)
+    return (value - prediction) / error
+
+
+def is_flagged(deviation: float | None, *, flaggable: bool = True) -> bool:
+    """The flag rule: more than :data:`FLAG_SIGMAS` standard errors from the exact value, either
+    side, where the error is not a known lower bound."""
+    return flaggable and deviation is not None and abs(deviation) > FLAG_SIGMAS
 
 
 @dataclass
