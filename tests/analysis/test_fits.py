@@ -173,6 +173,17 @@ def test_a_resample_with_a_vanishing_variance_is_fitted_on_its_own():
         except ValueError:
             pass
     assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+    # the same over a range of its own: the resamples fitted on their own use it too
+    res = zeta_with_bootstrap(items, B=B, seed=8, tau_range=(0.1, 1.2))
+    rng = np.random.default_rng(8)
+    one = []
+    for _ in range(B):
+        idx = [rng.integers(0, W.shape[0], W.shape[0]) for _, W, _ in items]
+        try:
+            one.append(fit_collapse(variance_curves(items, idx), (0.1, 1.2))[0])
+        except ValueError:
+            pass
+    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
 
 
 def test_exponential_tail_rate():
@@ -460,7 +471,12 @@ def test_the_slowest_mode_bootstrap_is_the_spread_of_each_resamples_least_square
     Wr = late(t, 500.0, 300.0, 650.0)[None, :] + rng.normal(0, 4.0, (R, t.size)) + rng.normal(0, 10.0, (R, 1))
     f = slowest_mode_with_bootstrap(t, Wr, 500.0, B, seed)
     central = curve_fit(late, t, Wr.mean(axis=0), p0=(500.0, 300.0, 600.0), xtol=1e-15, ftol=1e-15, gtol=1e-15)[0]
-    assert f["tau_1"] == pytest.approx(central[2], rel=1e-7)
+    assert (f["W_s"], f["A"], f["tau_1"]) == pytest.approx(tuple(central), rel=1e-7)
+    from pipeline.analysis.fits import fit_slowest_mode
+
+    alone = fit_slowest_mode(t, Wr.mean(axis=0), 500.0)
+    assert set(alone.errors) == {"tau_1"} and np.isnan(alone.err("tau_1"))  # no error without a bootstrap
+    assert alone.extra["fit_window"] == (400.0, 3000.0)
     ref = _bootstrap_reference(late, t, Wr, B, seed, central)
     assert f.err("tau_1") == pytest.approx(ref[:, 2].std(ddof=1), rel=1e-6)
 
@@ -471,20 +487,21 @@ def test_the_zeta_bootstrap_fits_regular_resamples_at_once():
     the fallback taken for every resample is a 1000-resample run slowed 100-fold)."""
     import pipeline.analysis.fits as fits
 
-    items = _noisy_collapse_items(4)
-    calls = []
     real = fits.fit_collapse
+    for scale in (1.0, 1e-3):  # variances far above and far below 1 (weights in units of w0 or not)
+        items = [(t, scale * Wr, L) for t, Wr, L in _noisy_collapse_items(4)]
+        calls = []
 
-    def counted(*a, **k):
-        calls.append(1)
-        return real(*a, **k)
+        def counted(*a, **k):
+            calls.append(1)
+            return real(*a, **k)
 
-    try:
-        fits.fit_collapse = counted
-        fits.zeta_with_bootstrap(items, B=30, seed=4)
-    finally:
-        fits.fit_collapse = real
-    assert len(calls) == 1
+        try:
+            fits.fit_collapse = counted
+            fits.zeta_with_bootstrap(items, B=30, seed=4)
+        finally:
+            fits.fit_collapse = real
+        assert len(calls) == 1, scale
 
 
 def test_the_zeta_bootstrap_with_unequal_realisations_and_its_own_range():
@@ -506,8 +523,11 @@ def test_the_zeta_bootstrap_with_unequal_realisations_and_its_own_range():
         one.append(fit_collapse(variance_curves(items, idx), rng_range)[0])
     assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
     assert res.extra["tau_range"] == pytest.approx((np.exp(grid[0]), np.exp(grid[-1])), rel=1e-14)
-    # the unbiased variance: with ddof = 0 the three sizes' factors (R-1)/R differ, and zeta moves
-    biased = [(t / L**2, Wr.var(axis=0)[t > 0], L) for t, Wr, L in items]
+    # the unbiased variance per size (here computed independently): with ddof = 0 the three sizes'
+    # factors (R-1)/R differ, and zeta moves
+    unbiased = [(t / L**2, Wr.var(axis=0, ddof=1), L) for t, Wr, L in items]
+    assert zeta == pytest.approx(fit_collapse(unbiased, rng_range)[0], rel=1e-13)
+    biased = [(t / L**2, Wr.var(axis=0), L) for t, Wr, L in items]
     assert abs(fit_collapse(biased, rng_range)[0] - zeta) > 1e-4
 
 
@@ -521,9 +541,188 @@ def test_a_depth_where_every_realisation_agrees_is_left_out_of_the_collapse():
     j = int(np.searchsorted(t, 0.5 * L * L))
     Wr[:, j] = 1024.0  # equal values whose mean is exact, so the variance is exactly 0
     t0 = np.concatenate([[0.0], t])
-    items0 = [(t0, np.concatenate([np.full((Wr.shape[0], 1), 7.0), Wr], axis=1), L)] + items[1:]
+    depth0 = 7.0 + np.arange(Wr.shape[0])[:, None]  # depth 0 is never read, whatever its variance
+    items0 = [(t0, np.concatenate([depth0, Wr], axis=1), L)] + items[1:]
     curves = variance_curves(items0)
     assert curves[0][0].size == t.size - 1 and np.all(curves[0][1] > 0)
     keep = np.arange(t.size) != j
     without = [(t[keep], Wr[:, keep], L)] + items[1:]
     assert fit_collapse(curves)[0] == pytest.approx(fit_collapse(variance_curves(without))[0], rel=1e-13)
+
+
+def test_a_power_law_fit_keeps_every_positive_point_and_matches_weighted_polyfit():
+    """``y = A L^p`` through three or more sizes is the weighted line in log-log (sigma = se/y):
+    p, A, their errors (absolute sigma, not rescaled by chi^2) and chi^2/dof as numpy's polyfit
+    gives them; values and errors below 1 count, non-positive values and errors do not; with fewer
+    than two usable sizes, nothing is fitted; through two, A is the line's."""
+    L = np.array([8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0])
+    rng = np.random.default_rng(12)
+    y = 0.01 * L**1.5 * (1 + 0.02 * rng.standard_normal(L.size))
+    se = 0.01 * 0.03 * L**1.5  # below 1, as y
+    f = fit_power_law(L, y, se)
+    lx, ly, ls = np.log(L), np.log(y), se / y
+    c, cov = np.polyfit(lx, ly, 1, w=1 / ls, cov="unscaled")
+    assert (f["p"], f["A"]) == pytest.approx((c[0], np.exp(c[1])), rel=1e-8)
+    assert f.err("p") == pytest.approx(np.sqrt(cov[0, 0]), rel=1e-6)
+    assert f.err("A") == pytest.approx(np.exp(c[1]) * np.sqrt(cov[1, 1]), rel=1e-6)
+    chi2 = np.sum(((ly - np.polyval(c, lx)) / ls) ** 2) / (L.size - 2)
+    assert abs(chi2 - 1) > 0.1 and f.extra["chi2_per_dof"] == pytest.approx(chi2, rel=1e-6)
+    assert f.extra["n"] == L.size
+    three = fit_power_law(L[:3], y[:3], se[:3])  # one degree of freedom: chi^2 / 1
+    c3 = np.polyfit(lx[:3], ly[:3], 1, w=1 / ls[:3])
+    assert three.extra["chi2_per_dof"] == pytest.approx(np.sum(((ly[:3] - np.polyval(c3, lx[:3])) / ls[:3]) ** 2),
+                                                        rel=1e-6)
+    # points without a positive value or a positive finite error are left out
+    y2, se2 = y.copy(), se.copy()
+    y2[1], se2[3], se2[5] = -1.0, 0.0, np.nan
+    keep = np.array([True, False, True, False, True, False, True])
+    g, h = fit_power_law(L, y2, se2), fit_power_law(L[keep], y[keep], se[keep])
+    assert (g["p"], g.err("p"), g.extra["n"]) == pytest.approx((h["p"], h.err("p"), 4), rel=1e-10)
+    # two sizes: the line through them, A included
+    two = fit_power_law(L[:2], y[:2], se[:2])
+    assert two["A"] == pytest.approx(y[0] / L[0] ** two["p"], rel=1e-12) and np.isnan(two.err("A"))
+    # fewer than two: nothing
+    one = fit_power_law(L, np.where(np.arange(L.size) == 2, y, 0.0), se)
+    assert one.extra["n"] == 1 and all(np.isnan([one["p"], one["A"], one.err("p"), one.err("A")]))
+
+
+def test_a_profile_site_without_a_value_or_error_is_left_out_of_the_fit():
+    from pipeline.analysis.fits import fit_profile
+
+    x = np.linspace(0.02, 0.98, 30)
+    rng = np.random.default_rng(4)
+    y = 0.01 + 3.9 * x - 3.95 * x * x + rng.normal(0, 0.01, x.size)
+    se = np.full(x.size, 0.01)
+    y2, se2, x2 = y.copy(), se.copy(), x.copy()
+    y2[3], se2[8], se2[15], x2[21] = np.nan, 0.0, np.inf, np.nan
+    keep = ~np.isin(np.arange(x.size), [3, 8, 15, 21])
+    f, g = fit_profile(x2, y2, se2), fit_profile(x[keep], y[keep], se[keep])
+    for k in "abc":
+        assert f[k] == pytest.approx(g[k], rel=1e-9) and f.err(k) == pytest.approx(g.err(k), rel=1e-9)
+
+
+def test_the_collapse_grid_is_40_points_over_the_common_positive_range():
+    """The grid spans, in log tau, the overlap of the sizes' ranges of positive variance within
+    ``tau_range`` (40 points, both ends included); a zero or missing variance is not data (its
+    depth neither widens the range nor enters a curve); ranges that do not overlap, or meet at one
+    depth, are refused."""
+    def curve(lo, hi, L):
+        tau = np.geomspace(lo, hi, 50)
+        return tau, L**3 * tau**0.7, L  # a power of tau: log-log interpolation is exact
+
+    curves = [curve(0.06, 3.0, 16.0), curve(0.1, 1.5, 32.0)]
+    tau, d, L = curves[1]
+    tau = np.concatenate([[0.09], tau, [1.6]])
+    d = np.concatenate([[0.0], d, [0.0]])  # zero variances just outside the positive ones
+    curves[1] = (tau, d, L)
+    zeta, grid = fit_collapse(curves, (0.05, 2.0))
+    assert grid.size == 40
+    assert (grid[0], grid[-1]) == pytest.approx((np.log(0.1), np.log(1.5)), rel=1e-12)
+    assert zeta == pytest.approx(1.5, abs=1e-9)
+    for bad in (np.nan, 0.0):  # inside the range: left out of the curve, not read as log 0
+        d_bad = d.copy()
+        d_bad[10] = bad
+        assert fit_collapse([curves[0], (tau, d_bad, L)], (0.05, 2.0))[0] == pytest.approx(zeta, abs=1e-9)
+    with pytest.raises(ValueError, match="do not overlap"):
+        fit_collapse([curve(0.06, 0.1, 16.0), curve(0.2, 1.0, 32.0)], (0.05, 2.0))
+    with pytest.raises(ValueError, match="do not overlap"):
+        fit_collapse([curve(0.06, 0.2, 16.0), curve(0.2, 1.0, 32.0)], (0.05, 2.0))
+    with pytest.raises(ValueError, match="at least two sizes"):
+        fit_collapse([curve(0.06, 1.0, 16.0), curve(0.06, 1.0, 16.0)], (0.05, 2.0))
+
+
+def test_bootstrap_weights_draw_every_realisation_alike():
+    """Each row is a multinomial draw of R realisations, each with probability 1/R: rows sum to R,
+    and each realisation's mean multiplicity over B rows is 1 within 4 standard errors (its
+    variance per row is 1 - 1/R)."""
+    from pipeline.analysis.fits import bootstrap_weights
+
+    R, B = 5, 4000
+    w = bootstrap_weights(R, B, seed=3)
+    assert w.shape == (B, R) and np.all(w.sum(axis=1) == R) and w.dtype == float
+    se = np.sqrt((1 - 1 / R) / B)
+    assert np.all(np.abs(w.mean(axis=0) - 1) < 4 * se), w.mean(axis=0)
+
+
+@pytest.mark.parametrize("law", ["exponential", "power"])
+def test_the_tail_fit_recovers_an_exact_law_over_its_inclusive_range(law):
+    """Expected counts of an exact law (``exp(c - lambda v)`` or ``exp(c) v^-tau``) in the range
+    ``[v_min, v_max]``, ends included, and counts that follow no law outside it (and at v <= 0):
+    the Poisson fit returns the law's parameters, its Fisher errors and the range it used."""
+    v = np.linspace(-0.5, 6.0, 27)  # a bin at v = 1.0 and at v = 4.0 exactly
+    c, s = 8.0, 1.7
+    x = np.log(np.where(v > 0, v, 1.0)) if law == "power" else v
+    counts = np.exp(c - s * x)
+    inside = (v >= 1.0) & (v <= 4.0)
+    counts[~inside] = 1e6 * (1 + np.arange(v.size))[~inside] % 7  # no law at all
+    f = fit_tail(v, counts, 1.0, 4.0, law=law)
+    name = "lambda" if law == "exponential" else "tau"
+    assert (f[name], f["c"]) == pytest.approx((s, c), rel=1e-10)
+    mu = np.exp(c - s * x[inside])
+    X = np.stack([np.ones(inside.sum()), -x[inside]], axis=1)
+    cov = np.linalg.inv(X.T @ (mu[:, None] * X))
+    assert (f.err(name), f.err("c")) == pytest.approx((np.sqrt(cov[1, 1]), np.sqrt(cov[0, 0])), rel=1e-10)
+    assert f.extra == {"v_min": 1.0, "v_max": 4.0, "law": law, "n_bins": int(inside.sum()),
+                       "error_method": "Poisson (independent counts)"}
+
+
+def test_the_tail_fit_needs_three_populated_bins():
+    """Three bins with counts (expected counts below 1 included) are enough; two are refused,
+    naming the range."""
+    v = np.array([1.0, 1.5, 2.0, 2.5])
+    assert np.isfinite(fit_tail(v, np.array([0.9, 0.5, 0.3, 0.0]), 1.0)["lambda"])
+    with pytest.raises(ValueError, match=r"fewer than 3 populated bins in the tail range \[1.0, None\]"):
+        fit_tail(v, np.array([0.9, 0.5, 0.0, 0.0]), 1.0)
+
+
+@pytest.mark.parametrize("law", ["exponential", "power"])
+def test_the_tail_bootstrap_is_the_spread_of_each_resamples_fit(law):
+    """``tail_with_bootstrap``: the central fit is that of the summed histogram over ``[v_min,
+    v_max]``, the error the standard deviation (ddof 1) of each resample's own :func:`fit_tail` over
+    the same range, the Poisson error kept beside it, and the method named with R and B."""
+    from pipeline.analysis.fits import bootstrap_weights, tail_with_bootstrap
+
+    rng = np.random.default_rng(21)
+    edges = np.linspace(0.0, 6.0, 41)
+    v = 0.5 * (edges[1:] + edges[:-1])
+    R, B, seed = 30, 25, 5
+    rc = np.array([np.histogram(rng.exponential(1 / (1.8 * rng.gamma(10, 0.1)), 300), edges)[0]
+                   for _ in range(R)])
+    f = tail_with_bootstrap(v, rc, 1.0, 3.5, B=B, seed=seed, law=law)
+    name = "lambda" if law == "exponential" else "tau"
+    g = fit_tail(v, rc.sum(axis=0), 1.0, 3.5, law=law)
+    assert f[name] == g[name] and f.extra["poisson_error"] == g.err(name)
+    boot = bootstrap_weights(R, B, seed) @ rc
+    ref = [fit_tail(v, b, 1.0, 3.5, law=law)[name] for b in boot]
+    assert f.err(name) == pytest.approx(np.std(ref, ddof=1), rel=1e-8)
+    assert set(f.errors) == {name, "c"} and np.isnan(f.err("c"))
+    assert f.extra["error_method"] == f"bootstrap over {R} realisations ({B} resamples)"
+    assert f.extra["v_max"] <= 3.5
+
+
+def test_the_tail_fit_never_reads_a_bin_at_v_0():
+    """``v > 0`` always (a power law's ``log v``): a bin at v = 0 is left out even with v_min = 0."""
+    v = np.linspace(0.0, 4.0, 17)
+    counts = np.where(v > 0, 50.0 * np.where(v > 0, v, 1.0) ** -1.3, 1e9)
+    for law in ("power", "exponential"):
+        f = fit_tail(v, counts, 0.0, law=law)
+        assert f.extra["n_bins"] == 16 and np.isfinite(f["c"])
+    assert fit_tail(v, counts, 0.0, law="power")["tau"] == pytest.approx(1.3, rel=1e-10)
+
+
+def test_the_batched_least_squares_reaches_each_rows_optimum_from_a_distant_start():
+    """``_gauss_newton`` (Levenberg-Marquardt over the bootstrap's rows at once) from a start far
+    from every row's optimum (W_s 3x too small, t_s 5x too large) ends where scipy's least squares
+    does, row by row: cost and parameters."""
+    from scipy.optimize import curve_fit
+
+    from pipeline.analysis.fits import _gauss_newton, _janssen_model
+
+    rng = np.random.default_rng(31)
+    t = np.concatenate([np.geomspace(1, 3000, 30), np.linspace(3000, 6000, 10)])
+    Y = (janssen(t, 500.0, 700.0)[None, :] * (1 + 0.1 * rng.standard_normal((12, 1)))
+         + rng.normal(0, 8.0, (12, t.size)))
+    P = _gauss_newton(_janssen_model, t, Y, np.array([160.0, 3500.0]))
+    for y, p in zip(Y, P):
+        ref = curve_fit(janssen, t, y, p0=(500.0, 700.0), xtol=1e-15, ftol=1e-15, gtol=1e-15)[0]
+        assert p == pytest.approx(ref, rel=1e-7)

@@ -110,3 +110,34 @@ def test_the_flag_rule_at_its_edges(deviation, flaggable, flagged):
 
     assert FLAG_SIGMAS == 3.0
     assert is_flagged(deviation, flaggable=flaggable) is flagged
+
+
+def test_the_flag_rules_defaults_are_a_plain_flaggable_quantity():
+    """Called without keywords: a plain (not variance) deviation, and an error that may be flagged;
+    a variance's score form needs both the estimate and the prediction positive (0: the plain form)."""
+    from pipeline.analysis.scenes.result import deviation_sigma, is_flagged
+
+    assert deviation_sigma(4.0, 0.5, 2.0) == 4.0
+    assert is_flagged(5.0) is True
+    assert deviation_sigma(0.0, 0.5, 2.0, variance=True) == -4.0
+    assert deviation_sigma(3.0, 0.5, 0.0, variance=True) == 6.0
+
+
+def test_an_analysis_is_recorded_only_for_a_declared_scene():
+    """``analysis_of`` records a shipped scene's analysis and returns its declaration; a name that
+    nothing declares is refused, naming it."""
+    from pipeline.analysis.scenes.result import ANALYSES, analysis_of
+    from pipeline.scene_registry import SCENES
+
+    name = "fig2_profile"
+    before = ANALYSES[name]
+    try:
+        def mine(ds):
+            return None
+
+        assert analysis_of(name, mine) is SCENES[name] and ANALYSES[name] is mine
+    finally:
+        ANALYSES[name] = before
+    with pytest.raises(ValueError, match="'fig9_nothing' has no declaration"):
+        analysis_of("fig9_nothing", mine)
+    assert "fig9_nothing" not in ANALYSES
