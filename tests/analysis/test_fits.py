@@ -157,33 +157,30 @@ def test_the_vectorised_zeta_bootstrap_equals_one_fit_per_resample(seed):
 def test_a_resample_with_a_vanishing_variance_is_fitted_on_its_own():
     """Two realisations that agree at one depth: a resample drawing one of them twice has zero
     variance at every depth and is left out; the others keep every point (as fit by fit)."""
-    from pipeline.analysis.fits import variance_curves
 
     items = _noisy_collapse_items(6, R=3)
     t, Wr, L = items[1]
     Wr[1, 5] = Wr[0, 5]  # depth 5: a resample of realisations {0, 1} only has zero variance there
-    B = 40
-    res = zeta_with_bootstrap(items, B=B, seed=8)
-    rng = np.random.default_rng(8)
+    for tau_range in ((0.05, 2.0), (0.1, 1.2)):  # a range of its own: the resamples fitted alone use it too
+        res = zeta_with_bootstrap(items, B=40, seed=8, tau_range=tau_range)
+        one = _one_fit_per_resample(items, 40, 8, tau_range)
+        assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+
+
+def _one_fit_per_resample(items, B, seed, tau_range):
+    """zeta of each resample fitted on its own (the bootstrap's random stream), leaving out those
+    that :func:`fit_collapse` refuses."""
+    from pipeline.analysis.fits import variance_curves
+
+    rng = np.random.default_rng(seed)
     one = []
     for _ in range(B):
         idx = [rng.integers(0, W.shape[0], W.shape[0]) for _, W, _ in items]
         try:
-            one.append(fit_collapse(variance_curves(items, idx), (0.05, 2.0))[0])
+            one.append(fit_collapse(variance_curves(items, idx), tau_range)[0])
         except ValueError:
             pass
-    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
-    # the same over a range of its own: the resamples fitted on their own use it too
-    res = zeta_with_bootstrap(items, B=B, seed=8, tau_range=(0.1, 1.2))
-    rng = np.random.default_rng(8)
-    one = []
-    for _ in range(B):
-        idx = [rng.integers(0, W.shape[0], W.shape[0]) for _, W, _ in items]
-        try:
-            one.append(fit_collapse(variance_curves(items, idx), (0.1, 1.2))[0])
-        except ValueError:
-            pass
-    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+    return one
 
 
 def test_exponential_tail_rate():
@@ -516,12 +513,8 @@ def test_the_zeta_bootstrap_with_unequal_realisations_and_its_own_range():
     res = zeta_with_bootstrap(items, B=B, seed=seed, tau_range=rng_range)
     zeta, grid = fit_collapse(variance_curves(items), rng_range)
     assert res["zeta"] == zeta
-    rng = np.random.default_rng(seed)
-    one = []
-    for _ in range(B):
-        idx = [rng.integers(0, Wr.shape[0], Wr.shape[0]) for _, Wr, _ in items]
-        one.append(fit_collapse(variance_curves(items, idx), rng_range)[0])
-    assert res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
+    one = _one_fit_per_resample(items, B, seed, rng_range)
+    assert len(one) == B and res.err("zeta") == pytest.approx(float(np.std(one, ddof=1)), rel=1e-9)
     assert res.extra["tau_range"] == pytest.approx((np.exp(grid[0]), np.exp(grid[-1])), rel=1e-14)
     # the unbiased variance per size (here computed independently): with ddof = 0 the three sizes'
     # factors (R-1)/R differ, and zeta moves
