@@ -93,6 +93,20 @@ def _geometry(arr, ix, lat, pp: PointPlan) -> None:
         arr("mc_window_stop")[ix] = pp.sampled_window[1]
 
 
+REALISATION_ARRAYS = ("realisation_weight", "realisation_absorbed", "realisation_profile",
+                      "realisation_mean_sq", "realisation_histogram")
+"""The per-realisation arrays a dataset may hold (``keep.realisations``)."""
+
+UNREAD = ("realisation_absorbed",)
+"""Per-realisation arrays no analysis reads (``keep.realisations: auto`` leaves them in the task files)."""
+
+
+def dropped_realisation_arrays(keep) -> tuple[str, ...]:
+    """The per-realisation arrays ``dataset.nc`` leaves out under ``keep.realisations``: auto the
+    unread ones, true none, false all."""
+    return () if keep is True else REALISATION_ARRAYS if keep is False else UNREAD
+
+
 def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
                   exact: dict[int, dict] | None = None) -> xr.Dataset:
     """One dataset for the sweep; ``merged[i]`` holds the Monte Carlo statistics of
@@ -199,6 +213,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
 
     data_vars, coord_vars = {}, {}
     coordinate_names = {"depth", "scaled_depth", "position", "scaled_position"}
+    for name in dropped_realisation_arrays(plan.sweep.keep.realisations):
+        arrays.pop(name, None)
     for name, a in arrays.items():
         dims = POINT_DIMS + VARIABLES[name].dims
         target = coord_vars if name in coordinate_names else data_vars
@@ -233,6 +249,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     _label_axes(ds)
     ds.attrs.update(attrs)
     ds.attrs["schema_version"] = DATASET_SCHEMA
+    ds.attrs["keep_realisations"] = str(plan.sweep.keep.realisations).lower()
     ds.attrs.setdefault("sweep_hash", sweep_hash(plan.sweep))
     ds.attrs["method"] = ("mixed" if exact and merged else "exact" if exact else "monte_carlo")
     ds.attrs["scenes"] = json.dumps({f"{pp.point.lattice}/{pp.point.L}/{pp.point.boundary_label}/"

@@ -573,6 +573,10 @@ def plan_sweep(sweep: Sweep) -> Plan:
             continue
         exact_scenes, method_costs = _scene_methods(sweep, point, lat, scenes)
         mc_scenes = [s for s in scenes if s not in exact_scenes]
+        if mc_scenes and sweep.keep.realisations is False:
+            raise PlanError(f"keep.realisations: false, but {point.lattice} L = {point.L} {point.boundary_label} "
+                            f"runs {', '.join(mc_scenes)} by Monte Carlo, whose errors are bootstraps over "
+                            f"the realisations: keep them (auto) or make those scenes exact")
         exact_needs = frozenset().union(*(SCENES[s].exact for s in exact_scenes))
         needs = set().union(*(SCENES[s].observables for s in mc_scenes))
         any_depths = any(SCENES[s].depth_resolved for s in scenes)

@@ -245,6 +245,17 @@ class Budget(_Model):
         return self
 
 
+class Keep(_Model):
+    """What ``dataset.nc`` stores beyond the moments; the task files keep everything, and
+    ``pipeline.open_tasks`` reads every realisation from them whatever this says."""
+
+    realisations: Union[Literal["auto"], bool] = Field(
+        "auto", description="per-realisation arrays in dataset.nc: auto (those the sweep's analyses read: "
+                            "W_r(t), the window's histogram and profile where recorded; not A_r(t)), true (all), "
+                            "or false (none; refused where a Monte Carlo scene runs: its errors are bootstraps "
+                            "over realisations)")
+
+
 class Sweep(_Model):
     """A whole sweep file."""
 
@@ -270,6 +281,7 @@ class Sweep(_Model):
                                                    "(pipeline.scene_registry.scenes())")
     task_seconds: FiniteFloat = Field(3.0, gt=0, description="target run time of one task")
     budget: Budget | None = Field(None, description="spending limit of an accuracy-driven sweep")
+    keep: Keep = Field(default_factory=Keep, description="what dataset.nc stores beyond the moments")
 
     @model_validator(mode="after")
     def _check(self):
@@ -569,7 +581,9 @@ def sweep_hash(sweep: "Sweep") -> str:
     another version of it."""
     import hashlib
 
-    return hashlib.sha256(sweep.model_dump_json().encode()).hexdigest()[:32]
+    # a default ``keep`` leaves the hash of a file that does not name it as it was
+    default_keep = sweep.keep == Keep()
+    return hashlib.sha256(sweep.model_dump_json(exclude={"keep"} if default_keep else None).encode()).hexdigest()[:32]
 
 
 def _expanded_size(data) -> int:

@@ -194,7 +194,8 @@ def test_open_tasks_returns_every_realisation_of_a_multi_block_sweep(on_disk):
             if b == "absorbing":  # the very numbers of the dataset, realisation by realisation
                 np.testing.assert_array_equal(p.depth, q.depth)
                 np.testing.assert_array_equal(p.realisation_weight, q.realisation_weight)
-                np.testing.assert_array_equal(p.realisation_absorbed, q.realisation_absorbed)
+                # A_r(t), which no analysis reads, is in the task files, not in dataset.nc (keep: auto)
+                assert "realisation_absorbed" in p and "realisation_absorbed" not in q
     np.testing.assert_array_equal(rt.v_edge, ds.v_edge)
     assert "units" in rt.realisation_weight.attrs and rt.attrs["task_files"] == 12
 
@@ -266,3 +267,33 @@ def test_the_dataset_says_which_top_layer_each_point_s_monte_carlo_started_from(
         z = (p.profile.values - p.exact_profile.values) / p.profile_se.values
         assert np.nanmax(np.abs(z)) < 4.5 and np.isfinite(z).sum() == 2 * L
     assert "initial_layer" in ds and ds.initial_layer.attrs["long_name"].startswith("top layer")
+
+
+def test_keep_realisations_chooses_the_per_realisation_arrays_of_dataset_nc():
+    """``keep.realisations``: auto (the default) stores the per-realisation arrays the analyses
+    read and leaves A_r(t) in the task files; true stores them all, the same numbers; false
+    stores none and is refused, naming the key and the scenes, where a Monte Carlo scene needs
+    them. A sweep file that does not name ``keep`` keeps its sweep hash."""
+    from pipeline.dataset import REALISATION_ARRAYS
+    from pipeline.errors import PlanError
+    from pipeline.spec import sweep_hash
+
+    d = yaml.safe_load(TINY.read_text())
+    d["axes"]["boundary"] = ["absorbing"]
+    d["axes"]["L"] = [8]
+    auto = pipeline.run_sweep(d)
+    assert auto.attrs["keep_realisations"] == "auto"
+    assert "realisation_absorbed" not in auto
+    assert {"realisation_weight", "realisation_histogram", "realisation_profile", "realisation_mean_sq"} <= set(auto)
+    every = pipeline.run_sweep({**d, "keep": {"realisations": True}})
+    assert set(REALISATION_ARRAYS) <= set(every) and every.attrs["keep_realisations"] == "true"
+    for name in set(REALISATION_ARRAYS) - {"realisation_absorbed"}:
+        np.testing.assert_array_equal(every[name].values, auto[name].values)
+    with pytest.raises(PlanError, match=r"keep.realisations: false, but chain L = 8 absorbing runs fig1_mean_weight"):
+        pipeline.run_sweep({**d, "keep": {"realisations": False}})
+    exact = {**d, "keep": {"realisations": False},
+             "scenes": {"fig1_mean_weight": {"method": "exact"}, "fig4_fluctuations": {"method": "exact"}}}
+    none = pipeline.run_sweep(exact)
+    assert not set(REALISATION_ARRAYS) & set(none) and none.attrs["keep_realisations"] == "false"
+    plain, named = parse_sweep(d), parse_sweep({**d, "keep": {"realisations": "auto"}})
+    assert sweep_hash(plain) == sweep_hash(named) != sweep_hash(parse_sweep({**d, "keep": {"realisations": True}}))
