@@ -129,6 +129,8 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     sizes = {"depth_index": n_depth, "realisation": n_real, "parity": 2, "site": n_site,
              "axis": d_max, "v_edge": n_bins + 1, "v_bin": n_bins, "side": 2}
     arrays: dict[str, np.ndarray] = {}
+    # never allocated, rather than built and dropped: they are most of a dataset's memory
+    dropped = set(dropped_realisation_arrays(plan.sweep.keep.realisations))
 
     def arr(name, dtype=float, fill=np.nan):
         if name not in arrays:
@@ -146,13 +148,14 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         if D:
             arr("depth")[ix][: unified.size] = unified
             arr("scaled_depth")[ix][: unified.size] = unified / lat.scale_length**2
-            arr("realisation_weight")[ix][:R][:, cols] = st.mean_weight
-            arr("realisation_absorbed")[ix][:R][:, cols] = st.absorbed
+            for name, values in (("realisation_weight", st.mean_weight), ("realisation_absorbed", st.absorbed)):
+                if name not in dropped:
+                    arr(name)[ix][:R][:, cols] = values
         arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
-        if st.realisation_profile is not None:
+        if st.realisation_profile is not None and "realisation_profile" not in dropped:
             Pp, nn = st.realisation_profile.shape[1:]
             arr("realisation_profile")[ix][:R, :Pp, :nn] = st.realisation_profile
-        if st.realisation_mean_sq is not None:
+        if st.realisation_mean_sq is not None and "realisation_mean_sq" not in dropped:
             arr("realisation_mean_sq")[ix][:R] = st.realisation_mean_sq
         arr("site_updates")[ix] = st.site_updates
         arr("conservation_residual")[ix] = float(np.max(np.abs(st.residual))) if st.residual.size else np.nan
@@ -178,7 +181,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
             arr("pdf")[ix] = c[1:-1] / (total * width)
             arr("pdf_se")[ix] = np.sqrt(c[1:-1]) / (total * width)
             arr("v_scale")[ix] = h.scale
-            if st.realisation_histogram is not None:
+            if st.realisation_histogram is not None and "realisation_histogram" not in dropped:
                 arr("realisation_histogram", dtype=np.int64, fill=0)[ix][:R] = st.realisation_histogram[:, 1:-1]
 
     scene_names = list(plan.sweep.scenes)
@@ -213,8 +216,6 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
 
     data_vars, coord_vars = {}, {}
     coordinate_names = {"depth", "scaled_depth", "position", "scaled_position"}
-    for name in dropped_realisation_arrays(plan.sweep.keep.realisations):
-        arrays.pop(name, None)
     for name, a in arrays.items():
         dims = POINT_DIMS + VARIABLES[name].dims
         target = coord_vars if name in coordinate_names else data_vars
