@@ -297,3 +297,16 @@ def test_keep_realisations_chooses_the_per_realisation_arrays_of_dataset_nc():
     assert not set(REALISATION_ARRAYS) & set(none) and none.attrs["keep_realisations"] == "false"
     plain, named = parse_sweep(d), parse_sweep({**d, "keep": {"realisations": "auto"}})
     assert sweep_hash(plain) == sweep_hash(named) != sweep_hash(parse_sweep({**d, "keep": {"realisations": True}}))
+
+
+@pytest.mark.parametrize("keep, says", [
+    ({"realisations": "maybe"}, r"keep\.realisations.*got 'maybe'"),
+    ({"realisations": 3}, r"keep\.realisations.*got 3"),
+    ({"realisation": True}, r"keep\.realisation: unknown key 'realisation'; did you mean 'realisations'\?"),
+    ("all", r"keep: Input should be a valid dictionary"),
+])
+def test_a_bad_keep_is_refused_naming_the_field(keep, says):
+    from pipeline.errors import SpecError
+
+    with pytest.raises(SpecError, match=says):
+        parse_sweep({**yaml.safe_load(TINY.read_text()), "keep": keep})
