@@ -24,6 +24,7 @@ from .errors import InputError
 from .plan import Plan, plan_sweep
 from .run import RunOptions
 from .spec import resolve_source, resolve_sweep
+from .store import read_dataset
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -78,10 +79,9 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
         As the command line's exit statuses 5, 3 and 4.
     """
     from . import provenance
-    import xarray as xr
-
     from .cluster import connect
-    from .run import accuracy_rounds, run_in_memory
+    from .accuracy import accuracy_rounds
+    from .run import run_in_memory
 
     _check_options(workers, memory_limit)
     log = log or (lambda *_: None)
@@ -91,8 +91,7 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
         res = run_sweep_to_folder(spec, out, options=RunOptions(
             scheduler=scheduler or "local", progress=progress, workers=workers, memory_limit=memory_limit,
             replace=replace, log=log, command=call))
-        with xr.open_dataset(res.dataset_path) as ds:
-            return ds.load()
+        return read_dataset(res.dataset_path)
     source = resolve_source(spec)
     sweep = source.sweep
     plan = plan_sweep(sweep)
@@ -105,9 +104,9 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
         if isinstance(scheduler, Client):
             client = scheduler
         elif scheduler == "local":
-            from .cluster import _client
+            from .cluster import connect_client
 
-            client, own, _ = _client(workers, None, log, memory_limit)
+            client, own, _ = connect_client(workers, None, log, memory_limit)
         else:
             client = connect(scheduler)
     attrs = provenance.attrs(f"q-model sweep {sweep.name}", call)
@@ -138,7 +137,8 @@ def run_sweep_to_folder(spec, out: str | Path, *, options: RunOptions | None = N
     neither is made again); ``options`` a :class:`~pipeline.run.RunOptions`, or its fields as
     keywords (``scheduler``, ``workers``, ``memory_limit``, ``progress``, ``lost_timeout``,
     ``replace``, ``command``, ``log``, ``on_submitted``)."""
-    from .run import run_plan, run_to_targets
+    from .accuracy import run_to_targets
+    from .run import run_plan
 
     if options is None:
         defaults = {"log": lambda *_: None}

@@ -10,6 +10,7 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 from .errors import SchedulerLost
 
@@ -20,7 +21,7 @@ POLL_SECONDS = 1.0
 
 
 @contextlib.contextmanager
-def _signals_ignored():
+def signals_ignored():
     """SIGINT and SIGTERM ignored (inherited by the worker processes started inside, so that a
     Ctrl-C, which the terminal sends to every process of the group, reaches only this one, which
     then shuts the workers down in order; and so that a second Ctrl-C cannot break a cleanup)."""
@@ -56,7 +57,7 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
                             f"({type(e).__name__}: {e})") from None
 
 
-def _client(workers: int | None, scheduler, log, memory_limit: str | None = None):
+def connect_client(workers: int | None, scheduler, log, memory_limit: str | None = None):
     """``(client, cluster, owned)``: ``scheduler`` a ``distributed.Client`` (used as is, never
     closed here), an address, or ``None``/``"local"`` for a private LocalCluster."""
     from dask.distributed import Client, LocalCluster
@@ -80,7 +81,7 @@ def _client(workers: int | None, scheduler, log, memory_limit: str | None = None
     # which hands them out in the order submitted (longest first, run.submission_order).  Dask's
     # default (1.1) lets a single-threaded worker hold two, so a long task could wait behind
     # another long one while the other worker ran dry, until work stealing moved it.
-    with _signals_ignored(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+    with signals_ignored(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
         # silence_logs=CRITICAL: a worker whose heartbeat races the shutdown logs a traceback;
         # what matters (a failed task, a worker killed over its memory) the sweep reports itself
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -103,7 +104,7 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
-def _memory_limits(client) -> str:
+def memory_limits(client) -> str:
     try:
         limits = {w.get("memory_limit") for w in client.scheduler_info()["workers"].values()}
     except Exception:  # noqa: BLE001 - only for a message
@@ -149,7 +150,7 @@ def _workers_joined(client) -> int | None:
         return None
 
 
-def _completed(client, futures, address: str, lost_timeout: float):
+def completed(client, futures, address: str, lost_timeout: float):
     """Yield the futures as they finish; :class:`SchedulerLost` when the scheduler goes away
     (its futures are cancelled at once) or no worker is left for ``lost_timeout`` seconds."""
     from concurrent.futures import CancelledError
@@ -195,15 +196,23 @@ def _completed(client, futures, address: str, lost_timeout: float):
             raise SchedulerLost(f"the Dask scheduler at {address} has had no worker for {lost_timeout:g} s")
 
 
-def _shutdown(client, cluster, futures, owned: bool = True) -> None:
+def shut_down(client, cluster, futures, owned: bool = True) -> None:
     """Cancel what is left and stop the workers, quietly: after an interrupt or a lost scheduler
     the connection may already be half closed (and distributed would log the failed
     reconnection as an error with a traceback; the sweep reports what happened itself)."""
-    quiet = logging.getLogger("distributed")
+    with quiet_log("distributed"):
+        _close(client, cluster, futures, owned)
+
+
+@contextlib.contextmanager
+def quiet_log(name: str):
+    """The logger ``name`` silenced (CRITICAL only) inside: distributed logs a lost or closing
+    connection as an error with a traceback, where the sweep says itself what was lost and kept."""
+    quiet = logging.getLogger(name)
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)
     try:
-        _close(client, cluster, futures, owned)
+        yield
     finally:
         quiet.setLevel(level)
 
@@ -218,3 +227,109 @@ def _close(client, cluster, futures, owned: bool) -> None:
     if cluster is not None:
         with contextlib.suppress(Exception):
             cluster.close(timeout=20)
+
+
+def _run_job(job):
+    """``job = (function, *arguments)``: one function for every task of a sweep, so that they are
+    submitted together, as one graph (:func:`run_on_dask`)."""
+    fn, *args = job
+    return fn(*args)
+
+
+def _quiet_exit(client) -> None:
+    """Leave the objects of this sweep's own workers out of their last garbage collection, which
+    is most of a worker's exit with numba, xarray and distributed loaded: closing a 2-worker
+    cluster then takes ~0.05 s instead of ~0.4 (measured).  Only on the normal way out, with
+    every task done."""
+    import gc
+
+    with contextlib.suppress(Exception):
+        client.run(gc.freeze)
+
+
+def run_on_dask(jobs, *, workers: int | None, scheduler, memory_limit: str | None, lost_timeout: float,
+                progress: bool, log, on_submitted, warm, on_result, on_failure, postfix, scratch=()) -> int | None:
+    """Run ``jobs`` (``[(key, (function, task, *arguments))]``, in the order given) on a Dask
+    cluster (:func:`connect_client`) and shut it down in order.  Each outcome goes to
+    ``on_result(info)`` or ``on_failure(task, message, traceback)``; ``postfix()`` is the progress
+    bar's note.  ``warm``: starts the kernels' warming and returns what waits for it (called
+    before any job is sent).  Returns the signal that stopped it (SIGINT, SIGTERM) or ``None``;
+    temporary files left in the ``scratch`` folders by the cluster's own workers are removed."""
+    import dask
+    import distributed  # noqa: F401  (its defaults enter dask.config now: imported inside the
+    # config.set below, they would be dropped with the key that set restores on the way out)
+
+    # Dask's LocalCluster closes a nanny whose worker is not registered when it looks, 15 s
+    # (distributed.deploy.lost-worker-timeout) after that worker's removal: with a task that kills
+    # every worker running it (memory limit), that look can fall between two restarts, and the
+    # cluster was left with no nanny at all.  Whether workers are lost is the sweep's to say
+    # (lost_timeout, WorkerWatch).
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(lost_timeout, 1.0) * 10:g}s"}):
+        return _run_on_dask(jobs, workers=workers, scheduler=scheduler, memory_limit=memory_limit,
+                            lost_timeout=lost_timeout, progress=progress, log=log, on_submitted=on_submitted,
+                            warm=warm, on_result=on_result, on_failure=on_failure, postfix=postfix, scratch=scratch)
+
+
+def _run_on_dask(jobs, *, workers, scheduler, memory_limit, lost_timeout, progress, log, on_submitted, warm,
+                 on_result, on_failure, postfix, scratch) -> int | None:
+    import sys
+    import traceback
+
+    from tqdm.auto import tqdm
+
+    from .errors import Terminated
+
+    # the warming starts now, with distributed imported: it then shares the interpreter with the
+    # cluster's start, which mostly waits for its worker processes (~0.2 s earlier tasks than
+    # when it competed with those imports)
+    ready = warm() if warm is not None else None
+    client, cluster, owned = connect_client(workers, scheduler, log, memory_limit)
+    limits = memory_limits(client)  # now, while every worker is up
+    futures: dict = {}
+    stopped_by = None
+    with quiet_log("distributed.client"):
+        try:
+            # One graph for all of them (one client.map): the scheduler then sees every task group
+            # whole, queues the tasks and hands them to free workers in this order.  Submitted one
+            # by one, the first of each group were sent to workers at once, two or more to one
+            # worker, and a long task could wait there while the other worker ran dry (fig.yaml:
+            # one worker idle ~6 s of ~37).
+            if ready is not None:
+                ready()
+            submitted = client.map(_run_job, [job for _, job in jobs], key=[key for key, _ in jobs],
+                                   pure=False, retries=2)
+            futures = {fut: job[1] for fut, (_, job) in zip(submitted, jobs)}
+            if on_submitted is not None:
+                on_submitted()
+            with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
+                      dynamic_ncols=True, mininterval=0.5) as bar:
+                where = scheduler if isinstance(scheduler, str) and scheduler != "local" else "the cluster"
+                for fut, info in completed(client, futures, where, lost_timeout):
+                    if fut.status == "error":
+                        exc = fut.exception()
+                        tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
+                        msg = f"{type(exc).__name__}: {exc}"
+                        if type(exc).__name__ == "KilledWorker":
+                            msg = (f"every worker that ran it died (memory limit per worker: {limits}): the "
+                                   f"task needs more memory than that, or crashed; try --worker-memory, "
+                                   f"fewer --workers or a smaller task_seconds")
+                            tb = ""
+                        on_failure(futures[fut], msg, tb)
+                    else:
+                        on_result(info)
+                    bar.set_postfix_str(postfix(), refresh=False)
+                    bar.update(1)
+            if cluster is not None:
+                _quiet_exit(client)
+        except KeyboardInterrupt:
+            stopped_by = signal.SIGINT
+        except Terminated as e:
+            stopped_by = e.signum
+        finally:
+            with signals_ignored():
+                shut_down(client, cluster, futures, owned)
+                if cluster is not None:  # its workers are gone: any temporary file is an orphan
+                    for folder in scratch:
+                        for stale in Path(folder).glob(".*.tmp"):
+                            stale.unlink(missing_ok=True)
+    return None if stopped_by is None else int(stopped_by)

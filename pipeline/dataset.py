@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,6 +29,7 @@ from .inputs import InputError, readable_file
 from .plan import Plan, PointPlan, point_coords
 from .model.continuum import Noise
 from .spec import q_dist_label, q_dist_of, sweep_hash
+from .store import dataset_to_stats, open_dataset, read_manifest, read_task_file, task_files
 from . import units
 from .variables import POINT_DIMS, VARIABLES, attrs_for
 
@@ -358,15 +358,13 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
     dataset, a schema other than this version's (``SCHEMA_VERSION``), another sweep's dataset
     (``expected_sweep_hash``), or a checksum failure while reading (corrupted data).
     """
-    import xarray as xr
-
     path = readable_file(path, "dataset")
     with open(path, "rb") as f:
         head = f.read(8)
     if not any(head.startswith(m) for m in _NETCDF_MAGIC):
         raise InputError(f"{path}: not a netCDF dataset (the file does not start with a netCDF/HDF5 signature)")
     try:
-        ds = xr.open_dataset(path, engine="netcdf4")
+        ds = open_dataset(path)
     except Exception as e:  # noqa: BLE001 - any failure to open is the same answer to the user
         raise InputError(f"{path}: not a readable netCDF dataset ({type(e).__name__}: {e})") from None
     with ds:
@@ -604,14 +602,6 @@ def _attrs_json(attrs: dict) -> bytes:
                        for k, v in attrs.items()}, sort_keys=True, default=plain).encode()
 
 
-def _task_files(folder: Path) -> list[Path]:
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"open_tasks: {folder} is not a folder")
-    tasks = folder / "tasks" if (folder / "tasks").is_dir() else folder
-    return sorted(tasks.glob("task-*.nc"))
-
-
 def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
     """Every realisation stored in a sweep's task files, as one dataset (works on an unfinished
     sweep too: whatever blocks are on disk).
@@ -641,11 +631,7 @@ def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
         ``realisation_number`` (the stream of each slot, -1 where padded) and ``n_realisations``.
         :func:`point` gives one point's tidy view.  Every file's checksums are verified.
     """
-    import xarray as xr
-
-    from .store import dataset_to_stats
-
-    files = _task_files(folder)
+    files = task_files(folder)
     if spec is not None:
         from .spec import resolve_sweep
         from .plan import plan_sweep
@@ -653,8 +639,6 @@ def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
         wanted = {t.filename for t in plan_sweep(resolve_sweep(spec)[0]).tasks}
         files = [f for f in files if f.name in wanted]
     elif not every_version and files:
-        from .store import read_manifest
-
         current = read_manifest(files[0].parent)
         if current is not None:
             files = [f for f in files if f.name in current]
@@ -662,13 +646,7 @@ def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
         raise InputError(f"open_tasks: no task files of {'that sweep ' if spec is not None else ''}in {folder}")
     series: dict[tuple, list] = {}  # point labels -> [(identity without realisations, stats)]
     for f in files:
-        try:
-            with xr.open_dataset(f, engine="netcdf4") as t:
-                t = t.load()  # verifies every chunk's checksum
-        except Exception as e:  # noqa: BLE001
-            raise InputError(f"{f}: unreadable task file ({type(e).__name__}: {e})") from None
-        if not str(t.attrs.get("task_hash", "")).startswith(f.stem.removeprefix("task-")):
-            raise InputError(f"{f}: its task_hash attribute does not match its name")
+        t = read_task_file(f)
         labels = tuple(t[d].values.item() for d in POINT_DIMS)
         ident = json.loads(t.attrs["task_identity"])
         ident.pop("realisations")

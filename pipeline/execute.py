@@ -16,7 +16,7 @@ from .model.continuum import simulate_continuum
 from .model.lattice import make_lattice
 from .model.records import Statistics, stream_key
 from .plan import Plan, Task
-from .store import read_task, write_netcdf, write_task
+from .store import read_exact, read_task, write_netcdf, write_task
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -153,22 +153,6 @@ def execute_exact(task, path: str) -> dict:
     ds.attrs["cpu_seconds"] = time.process_time() - c0
     write_netcdf(ds, p)
     return {"hash": task.hash, "skipped": False, "cpu_seconds": time.process_time() - c0}
-
-
-def read_exact(path: Path, expected_hash: str) -> dict:
-    """The arrays of an exact-moment file; :class:`TaskFileInvalid` if it is unreadable,
-    corrupted or another point's."""
-    import xarray as xr
-
-    try:
-        with xr.open_dataset(path) as ds:
-            if ds.attrs.get("task_hash") != expected_hash:
-                raise TaskFileInvalid(f"{path}: stored hash does not match")
-            return {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
-    except TaskFileInvalid:
-        raise
-    except Exception as e:
-        raise TaskFileInvalid(f"{path}: unreadable exact-moment file ({type(e).__name__}: {e})") from e
 
 
 def warm_kernels(plan: Plan) -> None:

@@ -1,16 +1,13 @@
-"""Plan -> tasks (:mod:`pipeline.execute`, on Dask: :mod:`pipeline.cluster`) -> task files ->
-merged dataset; the accuracy-driven rounds.  Resumable: a task whose file exists
+"""Plan -> tasks (:mod:`pipeline.execute`, on Dask: :func:`pipeline.cluster.run_on_dask`) -> task
+files -> merged dataset (the accuracy-driven rounds around it: :mod:`pipeline.accuracy`).  Resumable: a task whose file exists
 and whose stored hash matches is not run again; an interrupted sweep, rerun, runs only what is
 missing; a file that fails to read is reported and recomputed, never merged.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import math
 import signal
-import sys
 import threading
 import time
 import traceback
@@ -18,17 +15,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .cluster import (CONNECT_TIMEOUT, LOST_TIMEOUT, _client, _completed, _memory_limits, _shutdown,
-                      _signals_ignored, connect)
+from .cluster import CONNECT_TIMEOUT, LOST_TIMEOUT, connect, run_on_dask
 from .errors import InputError, OutputWriteError, SweepBusy, SweepInterrupted, TaskFileInvalid, Terminated
-from .execute import compute_exact, compute_task, execute_exact, execute_task, read_exact, warm_kernels
-from .model.records import BLOCK, Statistics
-from .plan import Plan, Task, plan_sweep
+from .execute import compute_exact, compute_task, execute_exact, execute_task, warm_kernels
+from .model.records import Statistics
+from .plan import Plan, Task
 from .spec import SweepSource
-from .store import MANIFEST, read_task, write_manifest, write_netcdf
+from .store import MANIFEST, read_attrs, read_exact, read_task, write_manifest, write_netcdf
 
-__all__ = ["CONNECT_TIMEOUT", "LOST_TIMEOUT", "connect", "run_in_memory", "run_plan", "run_to_targets",
-           "RunOptions", "SweepResult", "Failure"]
+__all__ = ["CONNECT_TIMEOUT", "LOST_TIMEOUT", "connect", "run_in_memory", "run_plan", "RunOptions",
+           "SweepResult", "Failure"]
 
 
 @dataclass
@@ -129,7 +125,7 @@ def run_in_memory(plan: Plan, attrs: dict | None = None, client=None, progress: 
     return build_dataset(plan, merged, base | (attrs or {}), exact_results)
 
 
-def _lock(out: Path):
+def sweep_lock(out: Path):
     from filelock import FileLock, Timeout
 
     out.mkdir(parents=True, exist_ok=True)
@@ -159,7 +155,7 @@ def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions
     log, sweep_text = options.log, source.text
     out = Path(out_dir) / sweep.name
     task_dir = out / "tasks"
-    lock = None if locked else _lock(out)
+    lock = None if locked else sweep_lock(out)
     t_start = time.perf_counter()
     try:
         this_hash = source.hash  # the file's, whatever the accuracy rounds add
@@ -308,15 +304,9 @@ def _check_writable(folder: Path) -> None:
 def _previous_attrs(path: Path) -> dict | None:
     """``sweep_hash``, ``history``, ``inputs_hash`` and ``complete`` of an existing dataset
     (``None``: no readable one)."""
-    import netCDF4
-
-    if not path.exists():
-        return None
-    try:
-        with netCDF4.Dataset(path) as nc:
-            attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
-    except OSError:
-        return None  # unreadable: it is rebuilt
+    attrs = read_attrs(path)
+    if attrs is None:
+        return None  # none, or unreadable: it is rebuilt
     h = attrs.get("sweep_hash") or (_text_hash(str(attrs["sweep_yaml"])) if "sweep_yaml" in attrs else None)
     return {"sweep_hash": h, "history": str(attrs.get("history", "")),
             "inputs_hash": str(attrs.get("inputs_hash", "")), "complete": str(attrs.get("complete", ""))}
@@ -360,14 +350,8 @@ def submission_order(todo, exact_todo, task_dir: Path, exact_dir: Path) -> list[
     plan's order."""
     jobs = [(t.seconds, f"qmodel-{t.hash[:24]}", (execute_task, t, str(task_dir / t.filename))) for t in todo]
     jobs += [(t.seconds, f"exact-{t.hash[:24]}", (execute_exact, t, str(exact_dir / t.filename))) for t in exact_todo]
+    # longest first, so that the last tasks to finish are short ones
     return [(key, job) for _, key, job in sorted(jobs, key=lambda j: -j[0])]
-
-
-def _run_job(job) -> dict:
-    """``execute_task`` or ``execute_exact`` of ``(function, task, path)``: one function for
-    every task of a sweep, so that they are submitted together (:func:`_compute`)."""
-    fn, task, path = job
-    return fn(task, path)
 
 
 class _KernelWarmer(threading.Thread):
@@ -404,100 +388,14 @@ def _compute(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepRes
         if warm is not None:
             warm()()
         return _compute_here(todo, exact_todo, task_dir, exact_dir, result, options.progress, files)
-    import dask
-    import distributed  # noqa: F401  (its defaults enter dask.config now: imported inside the
-    # config.set below, they would be dropped with the key that set restores on the way out)
-
-    # Dask's LocalCluster closes a nanny whose worker is not registered when it looks, 15 s
-    # (distributed.deploy.lost-worker-timeout) after that worker's removal: with a task that kills
-    # every worker running it (memory limit), that look can fall between two restarts, and the
-    # cluster was left with no nanny at all.  Whether workers are lost is the sweep's to say
-    # (lost_timeout, cluster.WorkerWatch).
-    with dask.config.set({"distributed.deploy.lost-worker-timeout": f"{max(options.lost_timeout, 1.0) * 10:g}s"}):
-        _compute_on_dask(todo, exact_todo, task_dir, exact_dir, result, files, options, warm=warm)
-
-
-def _quiet_exit(client) -> None:
-    """Leave the objects of this sweep's own workers out of their last garbage collection, which
-    is most of a worker's exit with numba, xarray and distributed loaded: closing a 2-worker
-    cluster then takes ~0.05 s instead of ~0.4 (measured).  Only on the normal way out, with
-    every task done."""
-    import gc
-
-    with contextlib.suppress(Exception):
-        client.run(gc.freeze)
-
-
-def _compute_on_dask(todo, exact_todo, task_dir: Path, exact_dir: Path, result: SweepResult, files: list[Path],
-                     options: RunOptions, *, warm=None) -> None:
-    """:func:`_compute` on a Dask cluster."""
-    workers, scheduler, memory_limit = options.workers, options.scheduler, options.memory_limit
-    lost_timeout, progress, log, on_submitted = options.lost_timeout, options.progress, options.log, options.on_submitted
-    import logging
-
-    from tqdm.auto import tqdm
-
-    # the warming starts now, with distributed imported: it then shares the interpreter with the
-    # cluster's start, which mostly waits for its worker processes (~0.2 s earlier tasks than
-    # when it competed with those imports)
-    ready = warm() if warm is not None else None
-    client, cluster, owned = _client(workers, scheduler, log, memory_limit)
-    limits = _memory_limits(client)  # now, while every worker is up
-    futures: dict = {}
-    stopped_by = None
-    # the client logs a lost connection as an error with a traceback; the sweep says itself
-    # what was lost and what is kept
-    client_log = logging.getLogger("distributed.client")
-    client_level = client_log.level
-    client_log.setLevel(logging.CRITICAL)
-    try:
-        # Longest first, so that the last tasks to finish are short ones.  One graph for all of
-        # them (one client.map): the scheduler then sees every task group whole, queues the tasks
-        # and hands them to free workers in this order.  Submitted one by one, the first of each
-        # group were sent to workers at once, two or more to one worker, and a long task could
-        # wait there while the other worker ran dry (fig.yaml: one worker idle ~6 s of ~37).
-        if ready is not None:
-            ready()
-        jobs = submission_order(todo, exact_todo, task_dir, exact_dir)
-        submitted = client.map(_run_job, [job for _, job in jobs], key=[key for key, _ in jobs],
-                               pure=False, retries=2)
-        futures = {fut: job[1] for fut, (_, job) in zip(submitted, jobs)}
-        if on_submitted is not None:
-            on_submitted()
-        with tqdm(total=len(futures), unit="task", disable=not progress, file=sys.stderr,
-                  dynamic_ncols=True, mininterval=0.5) as bar:
-            t0 = time.perf_counter()
-            where = scheduler if isinstance(scheduler, str) and scheduler != "local" else "the cluster"
-            for fut, info in _completed(client, futures, where, lost_timeout):
-                task = futures[fut]
-                if fut.status == "error":
-                    exc = fut.exception()
-                    tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
-                    msg = f"{type(exc).__name__}: {exc}"
-                    if type(exc).__name__ == "KilledWorker":
-                        msg = (f"every worker that ran it died (memory limit per worker: {limits}): the "
-                               f"task needs more memory than that, or crashed; try --worker-memory, "
-                               f"fewer --workers or a smaller task_seconds")
-                        tb = ""
-                    result.failures.append(Failure(task, msg, tb))
-                else:
-                    result.record(info)
-                rate = result.site_updates / max(time.perf_counter() - t0, 1e-9)
-                bar.set_postfix_str(f"{rate:.3g} site-updates/s", refresh=False)
-                bar.update(1)
-        if cluster is not None:
-            _quiet_exit(client)
-    except KeyboardInterrupt:
-        stopped_by = signal.SIGINT
-    except Terminated as e:
-        stopped_by = e.signum
-    finally:
-        with _signals_ignored():
-            _shutdown(client, cluster, futures, owned)
-            if cluster is not None:  # its workers are gone: any temporary file is an orphan
-                for stale in list(task_dir.glob(".*.tmp")) + list(exact_dir.glob(".*.tmp")):
-                    stale.unlink(missing_ok=True)
-        client_log.setLevel(client_level)
+    t0 = time.perf_counter()
+    stopped_by = run_on_dask(
+        submission_order(todo, exact_todo, task_dir, exact_dir), workers=options.workers,
+        scheduler=options.scheduler, memory_limit=options.memory_limit, lost_timeout=options.lost_timeout,
+        progress=options.progress, log=options.log, on_submitted=options.on_submitted, warm=warm,
+        on_result=lambda info: result.record(info), on_failure=lambda task, msg, tb: result.failures.append(Failure(task, msg, tb)),
+        postfix=lambda: f"{result.site_updates / max(time.perf_counter() - t0, 1e-9):.3g} site-updates/s",
+        scratch=(task_dir, exact_dir))
     if stopped_by is not None:
         raise SweepInterrupted(int(stopped_by), sum(f.exists() for f in files), len(files))
 
@@ -523,182 +421,5 @@ def _compute_here(todo, exact_todo, task_dir: Path, exact_dir: Path, result: Swe
         raise SweepInterrupted(e.signum, sum(f.exists() for f in files), len(files)) from None
 
 
-def growth_factor(ratio: float) -> float:
-    """How many times the realisations of a size should grow when its worst target quantity has
-    ``ratio`` = achieved / target standard error: 1 where met; else the ``R^(-1/2)`` law with a
-    20 % margin, ``1.2 ratio^2``, kept between 1.25x and 4x (2x where the error is not finite)."""
-    if ratio <= 1.0:
-        return 1.0
-    if not math.isfinite(ratio):
-        return 2.0
-    return min(4.0, max(1.25, 1.2 * min(ratio, 2.0) ** 2))  # capped before squaring: a target of 1e-300 overflowed
-
-
-def size_factors(by_size: dict, targets: dict[str, dict[str, float]], sizes) -> dict[int, float]:
-    """``{L: growth factor}`` from :func:`~pipeline.analysis.scenes.achieved_errors_by_size`: each
-    size grows by its own rows' worst ratio to their targets (a P(v) tail met at L = 50 adds
-    nothing there while L = 400 grows); rows over several sizes (``L`` None: a fit of zeta, a
-    collapse) make every size grow by theirs."""
-    worst: dict[int | None, float] = {}
-    for scene, keys in targets.items():
-        for key, target in keys.items():
-            for L, err in by_size[scene][key].items():
-                worst[L] = max(worst.get(L, 0.0), err / target)
-    shared = growth_factor(worst.get(None, 0.0))
-    return {L: max(shared, growth_factor(worst.get(L, 0.0))) for L in sizes}
-
-
-def within_budget(factors: dict[int, float], realisations: dict[int, int], cost: dict[int, float], spent: float,
-                  limit: float) -> tuple[dict[int, float], bool]:
-    """``factors`` cut so that the next round's total is expected within ``limit``: the total
-    scales as ``sum_L cost_L R_L f_L / sum_L cost_L R_L`` from ``spent`` (``cost``: per realisation
-    of size L, in the budget's unit); every ``f_L`` becomes ``f_L^c`` with the largest ``c`` in
-    [0, 1] that fits (one common ``c``: the sizes keep their order of need).  Returns the factors and
-    whether they were cut."""
-    now = sum(cost.get(L, 0.0) * R for L, R in realisations.items())
-    if now <= 0.0:
-        return factors, False
-
-    def total(c):
-        return spent * sum(cost.get(L, 0.0) * R * factors[L] ** c for L, R in realisations.items()) / now
-
-    if total(1.0) <= limit:
-        return factors, False
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if total(mid) <= limit else (lo, mid)
-    return {L: f**lo for L, f in factors.items()}, True
-
-
-def _grown_realisations(R, factors: dict[int, float], capped: bool):
-    """The realisations of each size times its factor in whole blocks of the kernel: rounded up, or
-    down when a budget cut the factors (then possibly unchanged: nothing more fits); a size whose
-    factor is 1 keeps its count.  An int stays an int while every size grows alike."""
-    def scale(r, f):
-        if f <= 1.0:
-            return r
-        x = r * f / BLOCK
-        return max(r, int(math.floor(x)) * BLOCK) if capped else max(r + BLOCK, int(math.ceil(x)) * BLOCK)
-    by_L = {L: scale(R[L] if isinstance(R, dict) else R, f) for L, f in factors.items()}
-    if not isinstance(R, dict) and len(set(by_L.values())) == 1:
-        return next(iter(by_L.values()))
-    return by_L
-
-
-def _cost_per_realisation(plan: Plan, unit: str) -> dict[int, float]:
-    """What one more realisation of each size costs, summed over its Monte Carlo points, in the
-    budget's ``unit`` (``cpu_seconds``: the planner's cost model; ``site_updates``: exact)."""
-    from .plan import seconds_per_realisation
-
-    cost: dict[int, float] = {}
-    for pp in plan.points:
-        if pp.mc_scenes and pp.realisations:
-            c = (pp.site_updates / pp.realisations if unit == "site_updates"
-                 else seconds_per_realisation(pp, plan.sweep.precision))
-            cost[pp.point.L] = cost.get(pp.point.L, 0.0) + c
-    return cost
-
-
-def run_to_targets(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions = RunOptions()
-                   ) -> SweepResult:
-    """An accuracy-driven sweep: run, merge, refit; while a scene's target standard error is not
-    met and the budget allows, add realisations and run again (the finished blocks are reused).
-
-    Each size L grows by its own rows: the ``R^(-1/2)`` law of its worst unmet target (times 1.2,
-    between 1.25x and 4x; :func:`size_factors`), rows over several sizes (a fit of zeta) growing
-    every size; a size whose rows meet their targets keeps its realisations.  The growth is cut
-    to what the budget leaves (:func:`within_budget`: each size's cost per realisation from the
-    planner's cost model, or exact for a budget in site-updates).
-    The rounds, achieved errors and the outcome (``targets met`` or ``budget exhausted``) are
-    stored in the dataset's ``accuracy`` attribute and shown by the report.
-    """
-    sweep = plan.sweep
-    lock = _lock(Path(out_dir) / sweep.name)
-    try:
-        return _rounds(plan, out_dir, source, options)
-    finally:
-        lock.release()
-
-
-def _rounds(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions) -> SweepResult:
-    import xarray as xr
-
-    def run_once(plan):
-        res = run_plan(plan, out_dir, source, options, locked=True)
-        with xr.open_dataset(res.dataset_path) as ds:
-            return ds.load(), res
-
-    ds, res = accuracy_rounds(plan, run_once, options.log)
-    write_netcdf(ds, res.dataset_path)
-    return res
-
-
-def accuracy_rounds(plan: Plan, run_once, log=print):
-    """The rounds of an accuracy-driven sweep (:func:`run_to_targets`) with any runner:
-    ``run_once(plan) -> (dataset, handle)``; returns the last round's dataset, its ``accuracy``
-    attribute set, and its handle."""
-    from .analysis.scenes import achieved_errors_by_size, largest_errors
-
-    sweep = plan.sweep
-    targets = sweep.targets()
-    budget = sweep.budget
-    rounds = []
-    status = "budget exhausted"
-    for k in range(1, (budget.max_rounds if budget else 8) + 1):
-        ds, handle = run_once(plan)
-        by_size = achieved_errors_by_size(ds, targets)
-        achieved = largest_errors(by_size)
-        spent = {"cpu_seconds": float(ds.attrs.get("cpu_seconds_total", 0.0)),
-                 "site_updates": float(ds.attrs.get("site_updates_total", 0.0))}
-        R = sweep.realisations
-        rounds.append({"round": k, "realisations": R, **spent, "achieved": achieved,
-                       "achieved_by_size": {s: {q: {"fit" if L is None else str(L): e for L, e in v.items()}
-                                                for q, v in keys.items()} for s, keys in by_size.items()}})
-        ratios = [achieved[s][q] / t for s, tq in targets.items() for q, t in tq.items()]
-        worst = max(ratios)
-        log(f"accuracy round {k}: realisations {R}, " + ", ".join(
-            f"{s}.{q} {achieved[s][q]:.3g} (target {t:g})" for s, tq in targets.items() for q, t in tq.items()))
-        if worst <= 1.0:
-            status = "targets met"
-            break
-        sizes = sorted(set(sweep.axes.L))
-        factors = size_factors(by_size, targets, sizes)
-        capped = False
-        if budget is not None:
-            key = "cpu_seconds" if budget.cpu_seconds is not None else "site_updates"
-            limit = budget.cpu_seconds if budget.cpu_seconds is not None else budget.site_updates
-            if spent[key] <= 0:
-                break
-            now = {L: sweep.realisations_for(L) for L in sizes}
-            factors, capped = within_budget(factors, now, _cost_per_realisation(plan, key), spent[key], limit)
-        if k == (budget.max_rounds if budget else 8):
-            status = "round limit reached"
-            break
-        new_R = _grown_realisations(R, factors, capped)
-        before, after = _per_size(R, sizes), _per_size(new_R, sizes)
-        if after == before:
-            break  # not one more block fits in the budget
-        grown = [L for L in sizes if after[L] > before[L]]
-        log(f"accuracy: next round adds realisations at L = {', '.join(map(str, grown))}")
-        sweep = sweep.model_copy(update={"realisations": new_R})
-        plan = plan_sweep(sweep)
-    summary = {"status": status, "targets": targets, "budget": budget.model_dump() if budget else None,
-               "rounds": rounds}
-    log(f"accuracy: {status} after {len(rounds)} round(s)")
-    ds.attrs["accuracy"] = json.dumps(summary)
-    return ds, handle
-
-
-def _per_size(R, sizes) -> dict[int, int]:
-    return {L: R[L] if isinstance(R, dict) else R for L in sizes}
-
-
 def _task_cpu(path: Path) -> float:
-    import netCDF4
-
-    try:
-        with netCDF4.Dataset(path) as nc:
-            return float(getattr(nc, "cpu_seconds", 0.0))
-    except OSError:
-        return 0.0
+    return float((read_attrs(path) or {}).get("cpu_seconds", 0.0))

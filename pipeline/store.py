@@ -1,6 +1,7 @@
-"""Storage: task files (one netCDF4 file per task, named by the task's hash) and the merged
-dataset; every write goes to a temporary name in the same folder and is renamed into place, so
-a file that exists under its final name is complete.  HDF5 Fletcher-32 checksums on every
+"""Storage: every read and write of a netCDF file -- task files (one per task, named by the task's
+hash), exact-moment files and the merged dataset -- goes through this module (``tests/test_layers.py``
+finds any other).  Every write goes to a temporary name in the same folder and is renamed into
+place, so a file that exists under its final name is complete.  HDF5 Fletcher-32 checksums on every
 variable make a corrupted chunk fail to read instead of being merged.
 """
 
@@ -16,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import OutputWriteError, TaskFileInvalid
+from .errors import InputError, OutputWriteError, TaskFileInvalid
 from .model.records import Statistics
 from .model.stats import DyadicSum
 
@@ -207,10 +208,8 @@ def write_task(path: Path, task_hash: str, identity: dict, stats: Statistics, ex
 
 def read_task(path: Path, expected_hash: str) -> Statistics:
     """Load a task file; :class:`TaskFileInvalid` if it is unreadable, corrupted or not this task's."""
-    import xarray as xr  # here: the report's and the rerun's checks that nothing changed need none
-
     try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
+        with open_dataset(path) as ds:
             if ds.attrs.get("task_hash") != expected_hash:
                 raise TaskFileInvalid(f"{path}: stored task hash {ds.attrs.get('task_hash')!r} "
                                       f"does not match {expected_hash!r}")
@@ -223,3 +222,67 @@ def read_task(path: Path, expected_hash: str) -> Statistics:
     if not np.all(np.isfinite(stats.mean_weight)):
         raise TaskFileInvalid(f"{path}: non-finite weights stored")
     return stats
+
+
+def read_attrs(path: Path) -> dict | None:
+    """The global attributes of a netCDF file, read without its data (``None``: no such file, or
+    not readable as netCDF)."""
+    import netCDF4
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        with netCDF4.Dataset(path) as nc:
+            return {k: nc.getncattr(k) for k in nc.ncattrs()}
+    except OSError:
+        return None
+
+
+def open_dataset(path: Path) -> xr.Dataset:
+    """A netCDF file opened lazily (to check its attributes before reading its data); the caller
+    closes it.  Errors are the netCDF library's."""
+    import xarray as xr
+
+    return xr.open_dataset(path, engine="netcdf4")
+
+
+def read_dataset(path: Path) -> xr.Dataset:
+    """A netCDF file read whole into memory (every chunk's checksum verified) and closed."""
+    with open_dataset(path) as ds:
+        return ds.load()
+
+
+def read_exact(path: Path, expected_hash: str) -> dict:
+    """The arrays of an exact-moment file; :class:`TaskFileInvalid` if it is unreadable,
+    corrupted or another point's."""
+    try:
+        with open_dataset(path) as ds:
+            if ds.attrs.get("task_hash") != expected_hash:
+                raise TaskFileInvalid(f"{path}: stored hash does not match")
+            return {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
+    except TaskFileInvalid:
+        raise
+    except Exception as e:
+        raise TaskFileInvalid(f"{path}: unreadable exact-moment file ({type(e).__name__}: {e})") from e
+
+
+def task_files(folder: Path) -> list[Path]:
+    """The task files of a sweep's folder (``data/<sweep>`` or its ``tasks/``), sorted by name."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"open_tasks: {folder} is not a folder")
+    tasks = folder / "tasks" if (folder / "tasks").is_dir() else folder
+    return sorted(tasks.glob("task-*.nc"))
+
+
+def read_task_file(path: Path) -> xr.Dataset:
+    """One task file as stored (checksums verified), for :func:`pipeline.dataset.open_tasks`;
+    :class:`~pipeline.errors.InputError` if it is unreadable or its hash is not its name's."""
+    try:
+        ds = read_dataset(path)
+    except Exception as e:  # noqa: BLE001
+        raise InputError(f"{path}: unreadable task file ({type(e).__name__}: {e})") from None
+    if not str(ds.attrs.get("task_hash", "")).startswith(Path(path).stem.removeprefix("task-")):
+        raise InputError(f"{path}: its task_hash attribute does not match its name")
+    return ds

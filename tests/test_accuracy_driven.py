@@ -79,7 +79,7 @@ def test_targets_are_validated():
 
 
 def test_each_size_grows_by_its_own_rows():
-    from pipeline.run import growth_factor, size_factors
+    from pipeline.accuracy import growth_factor, size_factors
 
     targets = {"fig5_distribution": {"tail_rate": 0.01}}
     by_size = {"fig5_distribution": {"tail_rate": {8: 0.005, 16: 0.02}}}
@@ -91,7 +91,7 @@ def test_each_size_grows_by_its_own_rows():
 
 
 def test_the_budget_cuts_every_size_by_one_power():
-    from pipeline.run import _grown_realisations, within_budget
+    from pipeline.accuracy import grown_realisations, within_budget
 
     R, cost = {8: 128, 16: 128}, {8: 1.0, 16: 8.0}
     # both sizes at 4x would cost 4x what was spent (900); the limit allows 2x: f^(1/2)
@@ -100,9 +100,9 @@ def test_the_budget_cuts_every_size_by_one_power():
     # only the cheap size grows: within the limit, uncut
     f, cut = within_budget({8: 4.0, 16: 1.0}, R, cost, spent=900.0, limit=1800.0)
     assert not cut and f == {8: 4.0, 16: 1.0}
-    assert _grown_realisations(128, {8: 4.0, 16: 1.0}, False) == {8: 512, 16: 128}
-    assert _grown_realisations(128, {8: 1.5, 16: 1.5}, False) == 192  # alike: stays an int
-    assert _grown_realisations({8: 128, 16: 64}, {8: 1.1, 16: 1.0}, True) == {8: 128, 16: 64}  # no block fits
+    assert grown_realisations(128, {8: 4.0, 16: 1.0}, False) == {8: 512, 16: 128}
+    assert grown_realisations(128, {8: 1.5, 16: 1.5}, False) == 192  # alike: stays an int
+    assert grown_realisations({8: 128, 16: 64}, {8: 1.1, 16: 1.0}, True) == {8: 128, 16: 64}  # no block fits
 
 
 def test_a_size_that_meets_its_target_keeps_its_realisations(tmp_path):

@@ -42,7 +42,7 @@ def test_the_sweeps_dask_clients_leave_dasks_configuration_alone():
     import dask
     import pytest
 
-    from pipeline.cluster import _client, _shutdown, connect
+    from pipeline.cluster import connect_client, shut_down, connect
     from pipeline.errors import SchedulerLost
     from pipeline.inputs import InputError
 
@@ -52,11 +52,11 @@ def test_the_sweeps_dask_clients_leave_dasks_configuration_alone():
     with pytest.raises(SchedulerLost):
         connect("tcp://127.0.0.1:9", timeout=0.5)
     assert dask.config.get("scheduler", None) == before
-    client, cluster, owned = _client(1, "local", log=lambda *_: None)
+    client, cluster, owned = connect_client(1, "local", log=lambda *_: None)
     try:
         assert client.submit(sum, [1, 2]).result() == 3
     finally:
-        _shutdown(client, cluster, {}, owned)
+        shut_down(client, cluster, {}, owned)
     assert dask.config.get("scheduler", None) == before
 
 

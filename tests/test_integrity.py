@@ -455,7 +455,7 @@ def test_continuum_extremes_are_refused_naming_the_field(q, fragment):
 def test_an_unreachable_target_with_a_budget_ends_by_the_budget():
     """``targets: {zeta: 1e-300}`` with a budget: the growth factor of an error 1e299 times its
     target overflowed; now the rounds grow by at most 4x and stop at the budget, saying so."""
-    from pipeline.run import growth_factor
+    from pipeline.accuracy import growth_factor
 
     assert growth_factor(1e299) == 4.0 and growth_factor(1.5) == pytest.approx(2.7)
     spec = _tiny(axes={"lattice": ["chain"], "L": [6, 8], "boundary": ["absorbing"]}, realisations=32,
@@ -515,11 +515,11 @@ def test_the_dashboard_link_is_printed_only_where_it_opens(tmp_path):
     scheduler is printed where it serves one."""
     import urllib.request
 
-    from pipeline.cluster import _client, _has_bokeh
+    from pipeline.cluster import connect_client, _has_bokeh
     from tests.conftest import dask_processes
 
     lines = []
-    client, cluster, _ = _client(1, None, lines.append)
+    client, cluster, _ = connect_client(1, None, lines.append)
     try:
         if _has_bokeh():
             assert "dashboard http" in lines[0]
@@ -533,7 +533,7 @@ def test_the_dashboard_link_is_printed_only_where_it_opens(tmp_path):
         cluster.close()
     with dask_processes(tmp_path, dict(os.environ)) as (address, _):
         lines.clear()
-        client, _, _ = _client(None, address, lines.append)
+        client, _, _ = connect_client(None, address, lines.append)
         client.close()
     assert lines[0].startswith(f"connected to Dask scheduler {address}")
     assert ("dashboard http" in lines[0]) == _has_bokeh(), lines

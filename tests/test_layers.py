@@ -127,3 +127,60 @@ def test_a_planted_upward_import_is_found(tmp_path, module, line, expect):
         assert any(v.startswith(expect) for v in found), found
         if module == "dataset.py":  # run imports dataset: the planted import closes a cycle too
             assert any(v.startswith("cycle:") and "pipeline.run" in v for v in found), found
+
+
+def private_imports(package: Path) -> list[str]:
+    """Every ``from ... import _name`` of one module of the package from another: a name used
+    across modules is public (a private module of a package, ``_x.py``, would be one too)."""
+    out = []
+    for path in sorted(package.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").split(".")[0] == package.name):
+                out += [f"{path.relative_to(package.parent)}: {node.module or '.'}.{a.name}"
+                        for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+    return out
+
+
+def test_no_module_imports_a_private_name_of_another():
+    assert private_imports(ROOT / "pipeline") == []
+
+
+def test_a_planted_private_import_is_found(tmp_path):
+    copy = tmp_path / "pipeline"
+    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    (copy / "run.py").write_text((copy / "run.py").read_text() + "\n\ndef _planted():\n    from .store import _encoding\n")
+    assert private_imports(copy) == ["pipeline/run.py: store._encoding"]
+
+
+FILE_IO = re.compile(r"\bnetCDF4\b|open_dataset|open_mfdataset|to_netcdf|open_dataarray")
+
+
+def netcdf_outside_storage(package: Path) -> list[str]:
+    """Lines outside ``store.py`` that open or write a netCDF file themselves (docstrings and
+    comments aside): every task file, exact file and dataset is read and written by the storage
+    layer."""
+    out = []
+    for path in sorted(package.rglob("*.py")):
+        if path.relative_to(package) == Path("store.py"):
+            continue
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] + [getattr(node, "module", None) or ""]
+                if any(n.split(".")[0] == "netCDF4" for n in names):
+                    out.append(f"{path.relative_to(package.parent)}:{node.lineno}: imports netCDF4")
+            elif isinstance(node, ast.Attribute) and FILE_IO.fullmatch(node.attr):
+                out.append(f"{path.relative_to(package.parent)}:{node.lineno}: .{node.attr}")
+    return out
+
+
+def test_only_the_storage_layer_reads_or_writes_netcdf():
+    assert netcdf_outside_storage(ROOT / "pipeline") == []
+
+
+def test_a_planted_netcdf_read_outside_storage_is_found(tmp_path):
+    copy = tmp_path / "pipeline"
+    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    (copy / "api.py").write_text((copy / "api.py").read_text()
+                                 + "\n\ndef _planted(p):\n    import xarray as xr\n    return xr.open_dataset(p)\n")
+    assert [v.split(": ")[1] for v in netcdf_outside_storage(copy)] == [".open_dataset"]

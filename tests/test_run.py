@@ -279,7 +279,8 @@ def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
     import shutil
 
     from pipeline.plan import plan_sweep
-    from pipeline.execute import execute_exact, read_exact
+    from pipeline.execute import execute_exact
+    from pipeline.store import read_exact
     from pipeline.spec import load_sweep
     from pipeline.store import TaskFileInvalid
 
@@ -344,10 +345,11 @@ _CONFIG_SCRIPT = """
 import sys
 import dask
 assert "distributed" not in sys.modules
+import pipeline.cluster as cluster
 import pipeline.run as run
-def compute_on_dask(*args, **kwargs):
+def run_on_dask(*args, **kwargs):
     import distributed  # what the real one imports first, in a process that had not
-run._compute_on_dask = compute_on_dask
+cluster._run_on_dask = run_on_dask
 run._compute([], [], ".", ".", None, [], run.RunOptions(workers=1, lost_timeout=60.0, progress=False))
 print(dask.config.get("distributed.comm.timeouts.connect"))
 """
@@ -374,6 +376,7 @@ def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, t
     import dask
     import distributed  # noqa: F401  (its defaults in dask.config, as the sweep sees them)
 
+    import pipeline.cluster as cluster
     import pipeline.run as run
 
     seen = {}
@@ -382,7 +385,7 @@ def test_the_sweep_keeps_the_nannies_of_workers_that_a_task_kills(monkeypatch, t
         seen["timeout"] = dask.utils.parse_timedelta(dask.config.get("distributed.deploy.lost-worker-timeout"))
 
     before = dask.config.get("distributed.deploy.lost-worker-timeout", None)
-    monkeypatch.setattr(run, "_compute_on_dask", record)
+    monkeypatch.setattr(cluster, "_run_on_dask", record)
     run._compute([], [], tmp_path, tmp_path, None, [], run.RunOptions(workers=1, lost_timeout=60.0, progress=False))
     assert seen["timeout"] >= 5 * 60.0
     assert dask.config.get("distributed.deploy.lost-worker-timeout", None) == before

@@ -15,11 +15,10 @@ SWEEPS = ("q_distributions", "d2_disk")
 
 
 def bench_estimate(quick: bool = False, log=print) -> list[dict]:
-    import xarray as xr
-
     from ..api import run_sweep
     from ..plan import plan_sweep
     from ..spec import load_sweep, shipped_sweeps
+    from ..store import read_attrs
 
     rows = []
     for name in (("smoke",) if quick else SWEEPS):
@@ -35,8 +34,7 @@ def bench_estimate(quick: bool = False, log=print) -> list[dict]:
                            t.precision if method == "monte_carlo" else "float64")
                     est[key] += t.seconds
                     (path,) = Path(tmp).rglob(t.filename)
-                    with xr.open_dataset(path) as ds:
-                        meas[key] += float(ds.attrs["cpu_seconds"])
+                    meas[key] += float(read_attrs(path)["cpu_seconds"])
         for (method, lattice, q, precision), e in sorted(est.items()):
             m = meas[(method, lattice, q, precision)]
             rows.append({"sweep": name, "method": method, "lattice": lattice, "q_dist": q, "precision": precision,

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from .stages import _wall
+from .stages import timed_command
 
 SWEEPS = ("fig", "fig_paper")
 
@@ -58,7 +58,7 @@ def bench_paper(quick: bool = False, log=print) -> dict:
         for name in SWEEPS:
             spec = str(_quick_file(name, tmp)) if quick else name
             report = tmp / f"report-{name}"
-            seconds, _ = _wall(["-m", "pipeline", "sweep", spec, "--out", str(tmp / f"data-{name}"),
+            seconds, _ = timed_command(["-m", "pipeline", "sweep", spec, "--out", str(tmp / f"data-{name}"),
                                 "--report-dir", str(report), "--no-progress"], tmp)
             runs[name] = {"seconds": seconds, "rows": _rows(report)}
             log(f"sweep {name}: {seconds:.1f} s wall (fresh interpreter, report included)")

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 
-def _wall(args: list[str], cwd: Path) -> tuple[float, str]:
+def timed_command(args: list[str], cwd: Path) -> tuple[float, str]:
     t = time.perf_counter()
     r = subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=3600)
     seconds = time.perf_counter() - t
@@ -46,9 +46,9 @@ def bench_stages(sweep: str = "smoke") -> dict:
         tmp = Path(tmp)
         run = ["-m", "pipeline", "sweep", sweep, "--out", str(tmp / "data"), "--report-dir",
                str(tmp / "report"), "--no-progress"]
-        first, _ = _wall(run, tmp)
+        first, _ = timed_command(run, tmp)
         rows.append({"stage": f"sweep {sweep}: first run (tasks, dataset, report)", "seconds": first})
-        again, out = _wall(run, tmp)
+        again, out = timed_command(run, tmp)
         if "is current" not in out or "nothing redrawn" not in out:
             raise RuntimeError(f"the rerun of {sweep} was not a no-op:\n{out}")
         rows.append({"stage": f"sweep {sweep}: rerun, everything current", "seconds": again})
@@ -56,12 +56,12 @@ def bench_stages(sweep: str = "smoke") -> dict:
 
         name = load_sweep(sweep_path(sweep))[0].name
         dataset = tmp / "data" / name / "dataset.nc"
-        fresh, _ = _wall(["-m", "pipeline", "report", str(dataset), "--out", str(tmp / "report2")], tmp)
+        fresh, _ = timed_command(["-m", "pipeline", "report", str(dataset), "--out", str(tmp / "report2")], tmp)
         rows.append({"stage": "report from scratch (fresh process: imports, analysis, every figure)",
                      "seconds": fresh})
-        same, _ = _wall(["-m", "pipeline", "report", str(dataset), "--out", str(tmp / "report2")], tmp)
+        same, _ = timed_command(["-m", "pipeline", "report", str(dataset), "--out", str(tmp / "report2")], tmp)
         rows.append({"stage": "report again, unchanged (fresh process)", "seconds": same})
-        _, out = _wall(["-c", (
+        _, out = timed_command(["-c", (
             "import time, sys; from pipeline.dataset import load_dataset; from pipeline.reporting import make_report; "
             "from pipeline.analysis.scenes import analyse; ds = load_dataset(sys.argv[1]); "
             "t = time.perf_counter(); analyse(ds); a = time.perf_counter() - t; "
@@ -71,7 +71,7 @@ def bench_stages(sweep: str = "smoke") -> dict:
         rows.append({"stage": "in one process: the scenes' analysis alone", "seconds": analysis})
         rows.append({"stage": "in one process: the whole report (analysis and figures)", "seconds": report})
     for stage, code in _STARTUP.items():
-        seconds, out = _wall(["-c", code], Path.cwd())
+        seconds, out = timed_command(["-c", code], Path.cwd())
         inner = out.strip().splitlines()[-1] if out.strip() else ""
         rows.append({"stage": f"start-up: {stage}", "seconds": float(inner) if inner else seconds})
     for r in rows:

@@ -156,10 +156,9 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
             if current:
                 index = rdir / "index.html"
             else:
-                import xarray as xr
+                from ..store import read_dataset
 
-                with xr.open_dataset(res.dataset_path) as ds:
-                    ds = ds.load()
+                ds = read_dataset(res.dataset_path)
                 current = is_current(ds, rdir)
                 index = make_report(ds, rdir, jobs=min(4, os.cpu_count() or 1), dataset_file=res.dataset_path,
                                     replace=replace)

@@ -3,7 +3,7 @@
 Nothing here knows of YAML, Dask or files.
 """
 
-from . import _numba_env  # noqa: F401  (before numba is imported anywhere)
+from . import numba_env  # noqa: F401  (before numba is imported anywhere)
 from .records import Histogram, NonFiniteWeight, Observables, Statistics, seed_states, stream_key
 from .lattice import LATTICE_SHAPE, LATTICES, Lattice, make_lattice
 from .qdist import Q_DISTS, QDist, parse_q_dist

@@ -430,11 +430,11 @@ def stable_step(g: Grid, noise: Noise) -> float:
 
 
 def _run_multiplicative(g, noise, w0, events, seeds, w, record):
-    """Ito simplified weak Euler in real space (Numba, :func:`.continuum_euler._euler_segment`); one xoshiro256+
+    """Ito simplified weak Euler in real space (Numba, :func:`.continuum_euler.euler_segment`); one xoshiro256+
     stream per realisation, seeded as the q-model's (``seeds``: ``(4, R)`` states)."""
     from scipy import sparse
 
-    from .continuum_euler import _euler_segment  # Numba: loaded where a continuum run needs it
+    from .continuum_euler import euler_segment  # Numba: loaded where a continuum run needs it
 
     gam = (noise.gamma or g.gamma) / noise.lam
     tau = noise.step if noise.step is not None else 1.0
@@ -461,7 +461,7 @@ def _run_multiplicative(g, noise, w0, events, seeds, w, record):
         if t_next == 0:
             continue
         steps = max(1, int(math.ceil((t_next - t) / tau - 1e-9)))
-        _euler_segment(W, S, A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data,
+        euler_segment(W, S, A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data,
                        w0 / noise.lam, noise.sigma / noise.lam, conserved, bi, bj, steps, (t_next - t) / steps)
         t = t_next
         record(t_next, W)

@@ -8,13 +8,13 @@ import math
 
 import numpy as np
 
-from . import _numba_env  # sets the CPU target before numba loads
+from . import numba_env  # sets the CPU target before numba loads
 
-_numba_env.harden_cache()  # a corrupt on-disk cache recompiles
+numba_env.harden_cache()  # a corrupt on-disk cache recompiles
 
 from numba import njit
 
-from .kernel import xoshiro_step
+from .streams import xoshiro_step
 
 
 @njit(inline="always")
@@ -26,7 +26,7 @@ def _xo_bits(S, r):
 
 
 @njit(cache=True, nogil=True)
-def _euler_segment(W, S, indptr, indices, data, src, sig, conserved, bi, bj, steps, dt):
+def euler_segment(W, S, indptr, indices, data, src, sig, conserved, bi, bj, steps, dt):
     """``steps`` Ito Euler steps of ``dt`` for every realisation (rows of ``W``, in place):
     ``w += dt (src - A w) + kick``, ``kick_i = sig w_i sqrt(dt) z_i`` (multiplicative) or the
     bond transfers ``J_b = sig w_b sqrt(dt) z_b`` moved from ``bi`` to ``bj`` (conserved).

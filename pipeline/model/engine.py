@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import beta_table, kernel
+from . import beta_table, fractions, kernel
 from .lattice import Lattice
 from .qdist import QDist
 from .records import (BLOCK, STATUS_OK, Histogram, NonFiniteWeight, Observables, Statistics, check_weights,
@@ -28,10 +28,10 @@ _NO_TABLES = np.zeros(1)
 
 def kernel_tables(q_dist: QDist, N: int) -> np.ndarray:
     """What the kernel draws a bead's fractions from: for Dirichlet q and ``N <= 4`` a fresh array,
-    room for two beads' fractions (``kernel.FRACTIONS_HEAD``) then the Beta tables of
+    room for two beads' fractions (``fractions.FRACTIONS_HEAD``) then the Beta tables of
     :func:`beta_table.dirichlet_tables`; else nothing."""
     if q_dist.name == "dirichlet" and N <= 4:
-        return np.concatenate([np.zeros(kernel.FRACTIONS_HEAD),
+        return np.concatenate([np.zeros(fractions.FRACTIONS_HEAD),
                                beta_table.dirichlet_tables(N, q_dist.kernel_alpha)])
     return _NO_TABLES
 

@@ -152,7 +152,7 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
     """``offsets[p, s]`` (``P x N``) if, at every parity ``p``, bead ``k`` of the layer below rests
     on exactly the beads ``k + offsets[p, s]`` that lie in the layer, all layers having one width
     (the chains with walls), else ``None``.  Such a lattice's covariance marches by
-    :func:`~.exact_kernels._shift_march` (contiguous reads: ~10x less time per layer)."""
+    :func:`~.exact_kernels.shift_march` (contiguous reads: ~10x less time per layer)."""
     P, sink, N = lattice.n_parity, lattice.n_sites, lattice.N
     n = int(lattice.n_active[0])
     if any(int(lattice.n_active[p]) != n for p in range(P)) or not 2 <= N <= 4:
@@ -249,10 +249,10 @@ class _Layers:
 
     def march(self, p0: int, layers: int, m: np.ndarray, K: np.ndarray, w0: float):
         """``layers`` layers from parity ``p0``.  A lattice with :func:`shift_offsets` marches by
-        shifts (:mod:`.exact_kernels`): the chain two layers per pass in place (``_shift_march_pairs``,
-        an odd layer by ``_shift_march_in_place``), others with a second buffer (``_shift_march``);
+        shifts (:mod:`.exact_kernels`): the chain two layers per pass in place (``shift_march_pairs``,
+        an odd layer by ``shift_march_in_place``), others with a second buffer (``shift_march``);
         any other lattice by :meth:`step`, layer by layer."""
-        from .exact_kernels import _mirror, _shift_march, _shift_march_in_place, _shift_march_pairs
+        from .exact_kernels import mirror_triangle, shift_march, shift_march_in_place, shift_march_pairs
 
         if self.shifts is None or layers == 0:
             for t in range(layers):
@@ -295,16 +295,16 @@ class _Layers:
                     self._buffers["ring"] = (np.zeros(n + 2 * pad), np.zeros(n + 2 * pad), np.zeros((2, n + 2 * pad)))
                 row_start, rj, rb, rw = self._buffers["rows", d]
                 m1, m2, ring = self._buffers["ring"]
-                mr = _shift_march_pairs(Kr, mr, m1, m2, np.empty(n), np.empty(n), ring, self.shifts, row_start,
+                mr = shift_march_pairs(Kr, mr, m1, m2, np.empty(n), np.empty(n), ring, self.shifts, row_start,
                                         rj, rb, rw, pad, n, float(w0), self.inv_n, p0, pairs)
-                _mirror(Kr, pad, n, d == 1)
+                mirror_triangle(Kr, pad, n, d == 1)
             if layers % 2 or not pairs:
                 other = ms[1] if mr is ms[0] else ms[0]
-                mr = _shift_march_in_place(Kr, mr, other, np.empty(n), np.empty(n), self.shifts, pj, pa, pb, pw,
+                mr = shift_march_in_place(Kr, mr, other, np.empty(n), np.empty(n), self.shifts, pj, pa, pb, pw,
                                            counts, pad, n, float(w0), self.inv_n, (p0 + 2 * pairs) % P,
                                            layers - 2 * pairs)
         else:
-            Kr, _, mr, _ = _shift_march(Ks[0], Ks[1], ms[0], ms[1], self.shifts, pj, pa, pb, pw, counts, pad,
+            Kr, _, mr, _ = shift_march(Ks[0], Ks[1], ms[0], ms[1], self.shifts, pj, pa, pb, pw, counts, pad,
                                         n, float(w0), self.inv_n, p0, layers)
         return mr[inner].copy(), Kr[inner, inner].copy()
 
@@ -322,7 +322,7 @@ class _Layers:
 
     def step(self, p: int, m: np.ndarray, K: np.ndarray, w0: float):
         """One layer of parity ``p``: ``(m, K) -> (m', K')`` (Numba, ``O(n^2 N)``)."""
-        from .exact_kernels import _covariance_step
+        from .exact_kernels import covariance_step
 
         n_dst = self.n[(p + 1) % len(self.n)]
         key = (n_dst, K.shape[0])
@@ -331,7 +331,7 @@ class _Layers:
         scratch, scratch_t = self._buffers[key]
         out = np.empty((n_dst, n_dst))
         pj, pa, pb, pw = self.pairs[p]
-        _covariance_step(np.ascontiguousarray(K), m, self.sources[p], self.inv_n, pj, pa, pb, pw,
+        covariance_step(np.ascontiguousarray(K), m, self.sources[p], self.inv_n, pj, pa, pb, pw,
                          out, scratch, scratch_t)
         return w0 + self.A[p] @ m, out
 
@@ -459,7 +459,7 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
     five dense blocks of about ``n/8 .. n/4`` beads; the unknowns are the diagonals on one bead
     per orbit (the stationary state is D4-invariant).  ``O(n^3 / 50)`` work, the full ``K`` only at
     the end."""
-    from .exact_kernels import _symmetrise
+    from .exact_kernels import symmetrise
 
     A, P = layers.A, len(layers.n)
     U = [symmetry.adapted_basis(perms[p]) for p in range(P)]
@@ -512,7 +512,7 @@ def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> l
     covariances = []
     for p in range(P):
         K = symmetry.assemble(U[p], blocks[p])
-        _symmetrise(K)
+        symmetrise(K)
         covariances.append(K)
         blocks[p] = None
     return _cycle_moments(means, covariances, layers, w0)
@@ -653,7 +653,7 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
     eigenbasis ``V_x (x) V_y`` (each ``B_.`` symmetric), so every solve in it is a division and
     every change of basis four small matrix products; the same unknowns (the diagonals) and the
     same GMRES as the general path."""
-    from .exact_kernels import _divide_by_one_minus_outer, _symmetrise
+    from .exact_kernels import divide_by_one_minus_outer, symmetrise
 
     A = layers.A
     P = 2
@@ -689,7 +689,7 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
         S0 = layers.sparse_noise(0, vs[0])
         R = layers.sparse_noise(1, vs[1]) + A[1] @ S0 @ A[1].T
         Y = _left_kron(R @ basis["M"], Vx, Vy)
-        _divide_by_one_minus_outer(Y, lam)
+        divide_by_one_minus_outer(Y, lam)
         if not final:
             d0 = kron_diagonal(_left_kron(Y, Vx.T, Vy.T), Vx, Vy)
             d1 = kron_diagonal(_left_kron(Y, AVx.T, AVy.T), AVx, AVy) + S0.diagonal()
@@ -697,9 +697,9 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
         del basis["M"]
         K0 = _to_basis(Y, Vx.T, Vy.T)
         del Y
-        _symmetrise(K0)
+        symmetrise(K0)
         K1 = _to_basis(K0, factors[0][0].T, factors[0][1].T)  # A_0 K_0 A_0^T
-        _symmetrise(K1)
+        symmetrise(K1)
         S = S0.tocoo()
         np.add.at(K1, (S.row, S.col), S.data)
         return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
@@ -855,7 +855,7 @@ def periodic_local_variance(lattice: Lattice, q_dist: QDist, w0: float, depths) 
     size), with ``Delta W^2 = 0`` exactly (the k = 0 mode carries no noise: ``sum_i w_i`` is
     conserved).  Returns an array in the order of ``depths``.
     """
-    from .exact_kernels import _circulant_march
+    from .exact_kernels import circulant_march
 
     if not translation_invariant(lattice):
         raise ValueError(f"{lattice.name} with boundary {lattice.boundary} is not translation invariant")
@@ -882,7 +882,7 @@ def periodic_local_variance(lattice: Lattice, q_dist: QDist, w0: float, depths) 
     rec = depths[order]
     out = np.empty(rec.size)
     if rec.size:
-        _circulant_march(np.array(gain), np.array(noise), float(w0), n, int(rec[-1]), rec, out)
+        circulant_march(np.array(gain), np.array(noise), float(w0), n, int(rec[-1]), rec, out)
     res = np.empty(rec.size)
     res[order] = out
     return res

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _numba_env  # sets the CPU target before numba loads
+from . import numba_env  # sets the CPU target before numba loads
 
-_numba_env.harden_cache()  # a corrupt on-disk cache recompiles
+numba_env.harden_cache()  # a corrupt on-disk cache recompiles
 
 from numba import njit
 
@@ -45,7 +45,7 @@ def _transpose(X, out):
 
 
 @njit(cache=True)
-def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
+def covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
     """One layer of the centred recursion: ``out = A K A^T + sum_j (K_jj + m_j^2) D_j``
     (``A`` by its source table ``src``; ``D_j`` by the entries ``(pa, pb, pw)`` of bead ``pj``)."""
     _gather_rows(K, src, inv_n, scratch)  # A K   (n' x n)
@@ -63,10 +63,10 @@ def _covariance_step(K, m, src, inv_n, pj, pa, pb, pw, out, scratch, scratch_t):
 
 
 @njit(cache=True)
-def _shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0, layers):
+def shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0, layers):
     """``layers`` layers of the centred recursion (eq. in the module doc) on a lattice whose bead
     ``k`` rests on the beads ``k + offsets[p, s]`` that exist (:func:`.exact.shift_offsets`: chain3 with
-    walls; the chain, two sources on one side, goes by :func:`_shift_march_pairs`).
+    walls; the chain, two sources on one side, goes by :func:`shift_march_pairs`).
 
     ``K``, ``m``: the covariance and mean inside a zero border of width ``pad`` (shape
     ``(n + 2 pad,) * 2``, ``(n + 2 pad,)``), so a source beyond the wall reads 0 and every read is
@@ -110,13 +110,13 @@ def _shift_march(K, K_next, m, m_next, offsets, pj, pa, pb, pw, n_pairs, pad, n,
 
 
 @njit(cache=True)
-def _shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0,
+def shift_march_in_place(K, m, m_next, diag, row, offsets, pj, pa, pb, pw, n_pairs, pad, n, w0, inv_n, p0,
                           layers):
-    """:func:`_shift_march` for two sources on one side (``offsets[p]`` both <= 0 or both >= 0:
+    """:func:`shift_march` for two sources on one side (``offsets[p]`` both <= 0 or both >= 0:
     the chain), overwriting ``K``: row ``i`` reads rows ``i + o`` only, so rows taken in the order
     that leaves those unread until then (descending for ``o <= 0``) need one buffer, half the
     memory traffic (L = 400 then fits a core's L2 cache).  ``diag``, ``row``: scratch of ``n``.
-    Same sums in the same order as :func:`_shift_march`: bit-identical results."""
+    Same sums in the same order as :func:`shift_march`: bit-identical results."""
     inv_n2 = inv_n * inv_n
     width = n + 2 * pad
     Kf = K.reshape(-1)
@@ -155,9 +155,9 @@ def _combine(dst, at, src, b00, b01, b10, b11, lo, hi, scale):
 
 
 @njit(cache=True)
-def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj, pb, pw, pad, n, w0, inv_n, p0,
+def shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj, pb, pw, pad, n, w0, inv_n, p0,
                        pairs):
-    """Two layers per pass of :func:`_shift_march_in_place` (the chain: parity ``p0``'s sources
+    """Two layers per pass of :func:`shift_march_in_place` (the chain: parity ``p0``'s sources
     on one side, the next parity's on the other): each row of the first layer is made, with its
     noise, in a ring of two rows as the second layer's row that needs it is; ``K`` is read and
     written once per two layers.  ``K`` is symmetric, so only one triangle is made: with the rows
@@ -165,7 +165,7 @@ def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj,
     (the upper triangle for +1, the lower for -1; half the work).  Every entry read lies in that
     triangle but ``(x, x + 1)``-type ones beside the diagonal, whose twin across it is read instead
     (bit-identical: ``K`` is exactly symmetric).  On return only that triangle of ``K`` holds the
-    result (:func:`_mirror` completes it).  Noise entries by row, of that triangle only: those of
+    result (:func:`mirror_triangle` completes it).  Noise entries by row, of that triangle only: those of
     row ``r`` at parity ``p`` are ``row_start[p, r] .. row_start[p, r + 1]`` of ``pj[p], pb[p],
     pw[p]`` (sorted stably by row).  The same sums in the same order as two single layers:
     bit-identical results.  ``K`` and ``ring`` are read through flat views, row ``x``'s column
@@ -225,7 +225,7 @@ def _shift_march_pairs(K, m, m1, m2, diag0, diag1, ring, offsets, row_start, pj,
 
 
 @njit(cache=True)
-def _mirror(K, pad, n, upper):
+def mirror_triangle(K, pad, n, upper):
     """Complete a symmetric ``K`` (padded by ``pad``) from its upper (``upper``) or lower triangle."""
     for i in range(n):
         for k in range(i + 1, n):
@@ -235,7 +235,7 @@ def _mirror(K, pad, n, upper):
                 K[pad + i, pad + k] = K[pad + k, pad + i]
 
 @njit(cache=True, nogil=True)
-def _divide_by_one_minus_outer(Y, lam):
+def divide_by_one_minus_outer(Y, lam):
     """``Y /= 1 - lam lam^T`` in place (the solve of ``(I - T) K = R`` in the eigenbasis of ``B``)."""
     n = lam.size
     for a in range(n):
@@ -245,7 +245,7 @@ def _divide_by_one_minus_outer(Y, lam):
 
 
 @njit(cache=True, nogil=True)
-def _symmetrise(K):
+def symmetrise(K):
     """``K <- (K + K^T) / 2`` in place, in tiles (no second ``n x n`` array)."""
     n = K.shape[0]
     tile = 64
@@ -258,7 +258,7 @@ def _symmetrise(K):
                     K[j, i] = x
 
 @njit(cache=True)
-def _circulant_march(gain, noise, w0, n, t_stop, record, out):
+def circulant_march(gain, noise, w0, n, t_stop, record, out):
     """March the symbol ``k`` of the circulant covariance: ``k' = |a_p|^2 k + (K_jj + m^2) s_p``
     (``gain[p]``, ``noise[p]``), ``K_jj = mean(k)``, ``m = w0 (t + 1)``; ``out[i] = K_jj`` at
     depth ``record[i]`` (ascending)."""
@@ -285,7 +285,7 @@ def _circulant_march(gain, noise, w0, n, t_stop, record, out):
 
 
 @njit(cache=True, nogil=True)
-def _add_block(out, Kb, idx, val):
+def add_block(out, Kb, idx, val):
     """``out += C K_b C^T`` for the columns ``C`` given by row (:func:`.symmetry.rows`): ``O(n^2)``."""
     n, r = idx.shape
     for i in range(n):

@@ -184,12 +184,12 @@ def sandwich_diagonal(K: np.ndarray, idx: np.ndarray, val: np.ndarray) -> np.nda
 
 def assemble(U: AdaptedBasis, blocks: dict[str, np.ndarray]) -> np.ndarray:
     """The dense ``n x n`` matrix ``sum_b U_b K_b U_b^T`` (``E`` on both rows)."""
-    from .exact_kernels import _add_block
+    from .exact_kernels import add_block
 
     n = U.orbit.size
     out = np.zeros((n, n))
     for b, Kb in blocks.items():
         for key in _keys(b):
             idx, val = U.rows[key]
-            _add_block(out, np.ascontiguousarray(Kb), idx, val)
+            add_block(out, np.ascontiguousarray(Kb), idx, val)
     return out

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..analysis.scenes import Curve
 from ..store import atomic_path
-from .build import _CSS
+from .build import CSS
 from .figures import draw_panels
 
 
@@ -48,7 +48,7 @@ def accuracy_panels(acc: dict) -> list[dict]:
 def write_bench_page(result: dict, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>qmodel benchmarks</title>"
-             f"<style>{_CSS}</style></head><body><h1>Benchmarks</h1>"]
+             f"<style>{CSS}</style></head><body><h1>Benchmarks</h1>"]
     if "engine" in result:
         rows = [[r["lattice"], r["d"], r["N"], r["boundary"], r["L"], r["dtype"], r["workers"],
                  _g(r["site_updates_per_s"]), _g(r["site_updates_per_s_per_core"]), f"{r['ns_per_update']:.2f}",

@@ -18,7 +18,7 @@ from .figures import draw_panels, figure_paths, panels_digest
 if TYPE_CHECKING:
     import xarray as xr
 
-_CSS = """
+CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
 table{border-collapse:collapse;margin:.8em 0;font-size:.9em}td,th{border:1px solid #ddd;padding:.25em .6em;text-align:right}
@@ -467,7 +467,7 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
         several = len(families(table)) > 1
         pending: list = []  # figures to draw, after the loop (in parallel where jobs > 1)
         parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{html.escape(ds.attrs.get('title', 'q-model report'))}</title>"
-                 f"<style>{_CSS}</style></head><body>",
+                 f"<style>{CSS}</style></head><body>",
                  f"<h1>{html.escape(ds.attrs.get('title', 'q-model sweep'))}</h1>"]
         if ds.attrs.get("complete") == "false":
             parts.append(f"<p class=missing>This dataset is incomplete: {html.escape(ds.attrs.get('incomplete_points', ''))}</p>")

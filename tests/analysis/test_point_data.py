@@ -88,12 +88,12 @@ def test_the_scenes_bootstrap_draws_every_realisation_alike_and_repeats_with_its
     """Resamples of R realisations: indices in [0, R), each realisation drawn 1/R of the time
     (4 standard errors over 200 x 5 draws), the same resamples on every call (the scenes'
     fixed seed: a report's errors do not change from run to run)."""
-    from pipeline.analysis.scenes.points import _bootstrap_indices
+    from pipeline.analysis.scenes.points import bootstrap_indices
     from pipeline.analysis.scenes.result import BOOTSTRAP
 
     R = 5
-    idx = _bootstrap_indices(R)
+    idx = bootstrap_indices(R)
     assert idx.shape == (BOOTSTRAP, R) and idx.min() >= 0 and idx.max() < R
     freq = np.bincount(idx.ravel(), minlength=R) / idx.size
     assert np.all(np.abs(freq - 1 / R) < 4 * np.sqrt((1 / R) * (1 - 1 / R) / idx.size)), freq
-    np.testing.assert_array_equal(idx, _bootstrap_indices(R))
+    np.testing.assert_array_equal(idx, bootstrap_indices(R))

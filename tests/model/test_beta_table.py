@@ -11,6 +11,8 @@ from scipy import stats
 
 from pipeline.model import beta_table as BT
 from pipeline.model import kernel as K
+from pipeline.model import streams as S
+from pipeline.model import fractions as F
 from pipeline.model.engine import seed_states
 
 ALPHAS = (1e-3, 1e-2, 0.1, 0.5, 1.0, 3.0, 10.0, 100.0, 1e3)
@@ -38,11 +40,11 @@ def test_the_error_measure_sees_a_wrong_table(a, b):
 def _draw_log2(n, s, tab):
     left = np.empty(n, dtype=np.bool_)
     y = np.empty(n)
-    r = K._side_offset(tab, 0)
+    r = F._side_offset(tab, 0)
     us = tab[0]
     for i in range(n):
         l = np.uint64(i % K.BLOCK)
-        left[i], y[i] = K._beta_log2(tab, 0, r, us, K._next_bits(s, l) >> np.uint64(32))
+        left[i], y[i] = F._beta_log2(tab, 0, r, us, S.next_bits(s, l) >> np.uint64(32))
     return left, y
 
 
@@ -50,7 +52,7 @@ def _draw_log2(n, s, tab):
 def _exp2(y):
     out = np.empty_like(y)
     for i in range(y.size):
-        out[i] = K._exp2_nonpositive(y[i])
+        out[i] = F._exp2_nonpositive(y[i])
     return out
 
 

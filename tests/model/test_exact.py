@@ -230,7 +230,7 @@ def test_dirichlet_monte_carlo_delta_w2_and_local_variance_equal_the_exact_value
 @pytest.mark.parametrize("name,L", [("chain", 9), ("chain", 40), ("chain3", 11)])
 @pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 0.5), QDist("weak", 0.3)], ids=lambda q: q.label)
 def test_the_shift_march_equals_the_general_layer_step(name, L, q):
-    """The chains with walls march by contiguous shifts (``exact._shift_march``); from a random
+    """The chains with walls march by contiguous shifts (``exact.shift_march``); from a random
     symmetric start and w0 = 1.3, 1 to 3 L layers equal the general sparse step's to 1e-13
     (rounding order differs), the covariance stays exactly symmetric, and the absorbed load is
     the injected load less the column's."""
@@ -267,7 +267,7 @@ def test_only_the_chains_with_walls_march_by_shifts():
 @pytest.mark.parametrize("L", [3, 21])
 @pytest.mark.parametrize("p0", [0, 1])
 def test_two_layers_per_pass_are_bit_identical_to_single_layers(p0, L):
-    """The chain marches two layers per pass (``exact._shift_march_pairs``), making one triangle
+    """The chain marches two layers per pass (``exact.shift_march_pairs``), making one triangle
     of the symmetric covariance (the upper one for ``p0`` = 0, the lower for 1): the same sums in
     the same order as layer by layer, so the result is bit-identical (7 layers: 3 pairs and 1
     single), L = 3 included (every row beside a wall)."""

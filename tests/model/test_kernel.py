@@ -7,6 +7,7 @@ uniform and independent within their stated tolerance.
 """
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from numba import njit
 
 from pipeline.model import Observables, QDist, make_lattice, simulate
 from pipeline.model import kernel as K
+from pipeline.model import streams as S
+from pipeline.model import fractions as F
 
 
 @pytest.mark.parametrize("boundary", ["periodic", "absorbing"])
@@ -78,9 +81,9 @@ def _draw_split(n, seed_state, three):
     out = np.empty((n, 3))
     for i in range(n):
         if three:
-            a, b, c = K._units3(s, np.uint64(i % K.BLOCK))
+            a, b, c = S.units3(s, np.uint64(i % K.BLOCK))
         else:
-            a, b = K._units2(s, np.uint64(i % K.BLOCK))
+            a, b = S.units2(s, np.uint64(i % K.BLOCK))
             c = 1.5
         out[i, 0] = a - 1.0  # u = m - 1, exact
         out[i, 1] = b - 1.0
@@ -107,7 +110,7 @@ def test_split_draws_are_uniform_and_uncorrelated(three):
     assert abs(np.mean(u < 0.25) - np.mean(u > 0.75)) < 4 * np.sqrt(2 * 0.25 * 0.75 / (n * u.shape[1]))
 
 
-@njit(fastmath=K._CONTRACT)
+@njit(fastmath=K.CONTRACT)
 def _uniform_shares(n, seed_state, weights, N):
     """Shares from the kernel's uniform N = 3, 4 and paired N = 2 paths (compiled with the scatter
     loops' flags), beside the sorted unit draws taken from an identical copy of the stream."""
@@ -119,17 +122,17 @@ def _uniform_shares(n, seed_state, weights, N):
         l = np.uint64(i % K.BLOCK)
         w = weights[i]
         if N == 2:
-            a, b = K._uniform_shares_pair(s, l, w, 2.0 * w)
+            a, b = F._uniform_shares_pair(s, l, w, 2.0 * w)
             shares[i, 0] = a
             shares[i, 1] = b
-            units[i, 0], units[i, 1] = K._units2(t, l)
+            units[i, 0], units[i, 1] = S.units2(t, l)
         elif N == 3:
-            shares[i, 0], shares[i, 1], shares[i, 2] = K._uniform_shares3(s, l, w)
-            x, y = K._units2(t, l)
+            shares[i, 0], shares[i, 1], shares[i, 2] = F._uniform_shares3(s, l, w)
+            x, y = S.units2(t, l)
             units[i, 0], units[i, 1] = min(x, y), max(x, y)
         else:
-            shares[i, 0], shares[i, 1], shares[i, 2], shares[i, 3] = K._uniform_shares4(s, l, w)
-            x, y, z = K._units3(t, l)
+            shares[i, 0], shares[i, 1], shares[i, 2], shares[i, 3] = F._uniform_shares4(s, l, w)
+            x, y, z = S.units3(t, l)
             units[i, 0] = min(x, y, z)
             units[i, 2] = max(x, y, z)
             units[i, 1] = x + y + z - units[i, 0] - units[i, 2]  # exact on the unit grid
@@ -190,7 +193,7 @@ def _gamma_sample(n, seed_state, alpha, in_logs):
     lg = np.empty(3)
     out = np.empty(3 * n)
     for i in range(n):
-        K._gamma_variates(s, np.uint64(i % K.BLOCK), alpha, 3, lg, in_logs)
+        F._gamma_variates(s, np.uint64(i % K.BLOCK), alpha, 3, lg, in_logs)
         out[3 * i:3 * i + 3] = lg
     return out
 
@@ -200,7 +203,7 @@ def _normal_sample(n, seed_state):
     s = seed_state.copy()
     out = np.empty((n, 2))
     for i in range(n):
-        out[i, 0], out[i, 1] = K._normal_pair(s, np.uint64(i % K.BLOCK))
+        out[i, 0], out[i, 1] = S.normal_pair(s, np.uint64(i % K.BLOCK))
     return out
 
 
@@ -246,13 +249,13 @@ def test_gamma_variates_follow_the_gamma_law(alpha, in_logs):
 @njit
 def _dirichlet_beads(n, seed_state, lg, N):
     """``n`` beads' fractions (all N, the last as the remainder) of every lane, read from slots
-    0 and 1 of ``lg`` after ``kernel._prepare`` as the scatter loops do."""
+    0 and 1 of ``lg`` after ``fractions.prepare_fractions`` as the scatter loops do."""
     s = seed_state.copy()
     out = np.empty((n, 2, N, K.BLOCK))
-    lg[K._COUNT] = K.CHUNK_BEADS
+    lg[F.CHUNK_COUNT_SLOT] = F.CHUNK_BEADS
     for i in range(n):
-        K._next_dirichlet(s, lg, N, 0)
-        K._next_dirichlet(s, lg, N, 1)
+        F._next_dirichlet(s, lg, N, 0)
+        F._next_dirichlet(s, lg, N, 1)
         for slot in range(2):
             for l in range(K.BLOCK):
                 rest = 1.0
@@ -336,3 +339,25 @@ def test_the_plain_scatter_conserves_and_splits_with_the_right_variance(name, L,
         se = np.sqrt(max(np.mean((x - x.mean()) ** 4) - v**2, 1e-30) / R)
         assert abs(x.mean() - 1) < 4.5 * np.sqrt(var_true / R), i
         assert abs(v - var_true) < 4.5 * se, (i, v, var_true, se)
+
+
+def test_a_cached_kernel_is_stamped_by_every_file_it_inlines(tmp_path, monkeypatch):
+    """Numba keys a cached kernel by its own file only; ``run_block`` inlines ``streams.py`` and
+    ``fractions.py``, so every kernel of ``model/`` is stamped by all of ``model/``'s sources: an
+    edit to one sibling file changes the stamp (the kernel recompiles), an untouched tree keeps it."""
+    from numba.core import caching
+
+    from pipeline.model import numba_env
+
+    numba_env.harden_cache()
+    locator = caching.InTreeCacheLocator(K.run_block.py_func, str(Path(K.__file__)))
+    assert locator.get_source_stamp() == numba_env.model_stamp()
+    copy = tmp_path / "model"
+    copy.mkdir()
+    for f in Path(K.__file__).parent.glob("*.py"):
+        (copy / f.name).write_bytes(f.read_bytes())
+    monkeypatch.setattr(numba_env, "_MODEL", copy)
+    before = numba_env.model_stamp()
+    assert numba_env.model_stamp() == before
+    (copy / "fractions.py").write_text((copy / "fractions.py").read_text() + "\n# an edit\n")
+    assert numba_env.model_stamp() != before

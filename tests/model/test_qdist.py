@@ -8,30 +8,31 @@ import pytest
 from numba import literally, njit
 
 from pipeline.model import kernel as K
+from pipeline.model import fractions as F
 from pipeline.model.engine import seed_states
 from pipeline.model.qdist import Q_DISTS, TWO_VALUED, WEAK, PARAMETERS, QDist, parse_q_dist
 
 N_DRAWS = 2_000_000
 
 
-@njit(fastmath=K._CONTRACT)
+@njit(fastmath=K.CONTRACT)
 def _draw_shares(n, s, dist, N, param, out):
-    """``n`` splits of a unit load through ``kernel._shares`` (``dist``, ``N`` compile-time)."""
+    """``n`` splits of a unit load through ``fractions.bead_shares`` (``dist``, ``N`` compile-time)."""
     lg = np.zeros(8 * K.BLOCK)
     for i in range(n):
         l = np.uint64(i % K.BLOCK)
-        sh = K._shares(literally(dist), literally(N), s, l, param, lg, 1.0)
+        sh = F.bead_shares(literally(dist), literally(N), s, l, param, lg, 1.0)
         for k in range(N):
             out[i, k] = sh[k]
 
 
-@njit(fastmath=K._CONTRACT)
+@njit(fastmath=K.CONTRACT)
 def _draw_pairs(n, s, dist, param, out):
-    """First shares of two unit loads through ``kernel._shares_pair`` (the N = 2 paired loops)."""
+    """First shares of two unit loads through ``fractions.pair_shares`` (the N = 2 paired loops)."""
     lg = np.zeros(8 * K.BLOCK)
     for i in range(n):
         l = np.uint64(i % K.BLOCK)
-        a, b = K._shares_pair(literally(dist), s, l, param, lg, 1.0, 1.0)
+        a, b = F.pair_shares(literally(dist), s, l, param, lg, 1.0, 1.0)
         out[i, 0] = a
         out[i, 1] = b
 

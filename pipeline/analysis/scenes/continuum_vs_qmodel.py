@@ -13,8 +13,8 @@ import numpy as np
 
 from ..fits import fit_power_law
 from .result import BOOTSTRAP, Curve, FLAG_SIGMAS, Row, SceneResult, analysis_of
-from .points import PointData, _fam_label, _families, _points_with
-from .quantities import _exact_power, stationary, width2
+from .points import PointData, family_label, point_families, points_with
+from .quantities import exact_power, stationary, width2
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -54,16 +54,16 @@ def _mode_sums(p: PointData, noise) -> dict[str, float] | None:
 def scene_continuum(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("continuum_vs_qmodel",
                     "Continuum noise hypotheses (eq. 7) against the q-model: stationary Delta W^2 and width")
-    pts = _points_with(ds, ("weight_variance",), r,
+    pts = points_with(ds, ("weight_variance",), r,
                        "no absorbing point with stationary Delta W^2 in this dataset")
     if pts is None:
         return r
-    fams = _families(pts)
+    fams = point_families(pts)
     summary: dict[tuple, dict] = {}
     curves_v, curves_w = [], []
     for key, fam in fams.items():
         if len(fam) < 2:
-            r.notes.append(f"{_fam_label(key)}: one size only; no exponent")
+            r.notes.append(f"{family_label(key)}: one size only; no exponent")
             continue
         noise = _noise_of(fam[0])
         Ls, v, dv, w, dw, pv, pw = [], [], [], [], [], [], []
@@ -76,10 +76,10 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             ms = _mode_sums(p, noise)
             pv.append(ms["dW2"] if ms else math.nan), pw.append(ms["width2"] if ms else math.nan)
             if ms:
-                r.rows.append(Row(f"Delta W^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
+                r.rows.append(Row(f"Delta W^2 at L = {p.L}, simulated vs mode sum [{family_label(key)}]",
                                   st["dW2"], st["dW2_err"], ms["dW2"], L=p.L, family=key,
                                   key="dW2_vs_modes"))
-                r.rows.append(Row(f"width^2 at L = {p.L}, simulated vs mode sum [{_fam_label(key)}]",
+                r.rows.append(Row(f"width^2 at L = {p.L}, simulated vs mode sum [{family_label(key)}]",
                                   wd["width2"], wd["width2_err"], ms["width2"], L=p.L, family=key,
                                   key="width2_vs_modes"))
         if len(Ls) < 2:
@@ -95,8 +95,8 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
             note_w = "L -> infinity: 2 if P(v), v = w/L^2, has an L-independent shape (fig. 5)"
             ex_v = [p.scalar("exact_stationary_weight_variance") for p in fam if p.L in Ls]
             ex_w = [p.scalar("exact_mean_local_variance") for p in fam if p.L in Ls]
-            pv_ = _exact_power(Ls_a, ex_v, np.array(dv))
-            pw_ = _exact_power(Ls_a, ex_w, np.array(dw))
+            pv_ = exact_power(Ls_a, ex_v, np.array(dv))
+            pw_ = exact_power(Ls_a, ex_w, np.array(dw))
             pred_v = None if pv_ is None else pv_ / 2
             pred_w = None if pw_ is None else pw_ / 2
         elif np.all(np.isfinite(pv)):
@@ -106,7 +106,7 @@ def scene_continuum(ds: xr.Dataset) -> SceneResult:
         else:
             pred_v = pred_w = None
             paper, note_w = "", "no closed form (multiplicative noise)"
-        lab = _fam_label(key)
+        lab = family_label(key)
         r.rows.append(Row(f"zeta from Delta W^2 ~ L^(2 zeta) [{lab}]", zv["p"] / 2, zv.err("p") / 2,
                           pred_v, paper, asymptotic=asym_v, key="zeta", family=key))
         r.rows.append(Row(f"zeta from the width^2 ~ L^(2 zeta) [{lab}]", zw["p"] / 2, zw.err("p") / 2,

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .result import Curve, SceneResult, analysis_of
-from .quantities import _janssen, _mean_curve, _mean_curve_points, janssen_fit
+from .quantities import janssen_law, mean_curve, mean_curve_points, janssen_fit
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -18,17 +18,17 @@ if TYPE_CHECKING:
 
 def scene_fig1(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig1_mean_weight", "Global mean weight W(t) (eq. c1)")
-    pts = _mean_curve_points(ds, r)
+    pts = mean_curve_points(ds, r)
     if pts is None:
         return r
     curves = []
     tmax = 0.0
     for p in sorted(pts, key=lambda p: p.L):
-        t, W, se, tag = _mean_curve(p)
+        t, W, se, tag = mean_curve(p)
         curves.append(Curve(f"L = {p.L}, absorbing{tag}", t + 1, W / p.w0, None if se is None else se / p.w0, L=p.L))
         f = janssen_fit(p, "fig1_mean_weight")
         tt = np.geomspace(1, t.max() + 1, 200)
-        curves.append(Curve(f"Janssen fit, L = {p.L}", tt, _janssen(tt, f) / p.w0, L=p.L, style="fit"))
+        curves.append(Curve(f"Janssen fit, L = {p.L}", tt, janssen_law(tt, f) / p.w0, L=p.L, style="fit"))
         tmax = max(tmax, t.max())
     tt = np.geomspace(1, tmax + 1, 100)
     curves.append(Curve("periodic: w0 (t + 1) (exact)", tt, tt, style="theory"))

@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..fits import Fit, fit_profile, fit_profile_bootstrap
-from .result import BOOTSTRAP, Curve, Row, SceneResult, _B, analysis_of
-from .points import PointData, _bootstrap_indices, _fam_label, _families, _points_with
-from .quantities import _profile_asymptote, _scale_words
+from .result import BOOTSTRAP, Curve, Row, SceneResult, resamples, analysis_of
+from .points import PointData, bootstrap_indices, family_label, point_families, points_with
+from .quantities import profile_asymptote, scale_words
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -69,7 +69,7 @@ def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
     if (not exact and "realisation_profile" in p.ds
             and np.isfinite(p.ds.realisation_profile.values[0]).any()):
         rp = p.ds.realisation_profile.values[:R]
-        idx = _bootstrap_indices(R, _B(B))
+        idx = bootstrap_indices(R, resamples(B))
     xs, ys, ss, bs, es = [], [], [], [], []
     for par in range(prof.shape[0]):
         ok = np.isfinite(prof[par]) & np.isfinite(pos[par, :, 0])
@@ -140,15 +140,15 @@ def _law_words(p: PointData, asym) -> str:
 
 def scene_fig2(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig2_profile", "Stationary weight profile w/L_s^2 against x/L_s (eq. b6 / b7)")
-    pts = _points_with(ds, ("profile", "exact_profile"), r,
+    pts = points_with(ds, ("profile", "exact_profile"), r,
                        "no absorbing point with a stationary profile (Monte Carlo or exact) in this dataset")
     if pts is None:
         return r
-    for key, fam in _families(pts).items():
+    for key, fam in point_families(pts).items():
         curves, parts = [], []
         lat = key[0]
         paper = {"b": "3.91 ± 0.1", "c": "3.92 ± 0.1", "a": "0.02 ± 0.01"} if lat == "chain" else {}
-        asym = _profile_asymptote(fam[0])
+        asym = profile_asymptote(fam[0])
         for p in fam:
             exact = p.method("fig2_profile") == "exact" or not p.has("profile")
             x, y, s, boot, yex = _scaled_profile(p, exact=exact)
@@ -180,11 +180,11 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
                "per-site errors treated as independent: a lower bound (neighbouring sites are correlated), "
                "so these rows are not flagged")
         if all_exact:  # exact profiles: no statistical error, no chi^2 that means anything
-            note = (f"{_fam_label(key)}: least squares with equal weights in w / L_s^2 against x / L_s "
-                    f"({_scale_words(lat)}), fitted to the exact stationary mean profile. {_law_words(fam[0], asym)}")
+            note = (f"{family_label(key)}: least squares with equal weights in w / L_s^2 against x / L_s "
+                    f"({scale_words(lat)}), fitted to the exact stationary mean profile. {_law_words(fam[0], asym)}")
         else:
-            note = (f"{_fam_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
-                    f"x / L_s ({_scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
+            note = (f"{family_label(key)}: weighted least squares (1/se^2 per site) in w / L_s^2 against "
+                    f"x / L_s ({scale_words(lat)}); parameter errors: {how}. Prediction: the same fit, same "
                     f"sites and weights, to the exact stationary mean profile. chi^2/dof of the collapse "
                     f"fit with independent errors: {f.extra['chi2_per_dof']:.2f}. {_law_words(fam[0], asym)}")
         started = [str(p.L) for p, part in zip(fam, parts) if not part[5] and p.initial == "stationary_mean"]
@@ -193,10 +193,10 @@ def scene_fig2(ds: xr.Dataset) -> SceneResult:
                      f"(the window reached in about half the depth).")
         r.notes.append(note)
         xl = "r / R_eff" if lat == "disk" else "x / L_w  (L_w = wall separation)"
-        r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
+        r.panels.append({"title": family_label(key), "xlabel": xl, "ylabel": "<w> / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
         if int(fam[-1].ds.dimension) == 2:
-            r.panels.append(_profile_map(fam[-1], _fam_label(key)))
+            r.panels.append(_profile_map(fam[-1], family_label(key)))
     r.reading = ("The stationary profiles of all sizes collapse in w/L_s^2 against x/L_s. Since E[q] = 1/N the "
                  "mean profile is the fixed model's whatever the q-distribution; each family's law is in its note "
                  "below, and at each size the prediction is the same fit to the exact (discrete) profile.")

@@ -12,9 +12,9 @@ import numpy as np
 
 from ...model.lattice import RHOMBUS_EIGENVALUE
 from ..fits import Fit, fit_slowest_mode, slowest_mode_with_bootstrap
-from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, _B, analysis_of
-from .quantities import JANSSEN_WINDOWS, _janssen, _mean_curve, _mean_curve_points, _profile_asymptote, _scale_words, janssen_fit
-from .points import PointData, _fam_label, _families
+from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, resamples, analysis_of
+from .quantities import JANSSEN_WINDOWS, janssen_law, mean_curve, mean_curve_points, profile_asymptote, scale_words, janssen_fit
+from .points import PointData, family_label, point_families
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -38,7 +38,7 @@ def slowest_mode(p: PointData, B: int | None = None) -> Fit | None:
         sel = (t >= SLOWEST_MODE_START * Ls2) & (t < stop)
         if sel.sum() < 5 or Wr.shape[0] < 2:
             return None
-        f = slowest_mode_with_bootstrap(t[sel], Wr[:, sel], tau0, _B(B), SEED)
+        f = slowest_mode_with_bootstrap(t[sel], Wr[:, sel], tau0, resamples(B), SEED)
         ref = p.exact_at("exact_mean_weight", t[sel])
         if ref is not None:
             f.extra["exact"] = fit_slowest_mode(t[sel], ref / p.w0, tau0)["tau_1"]
@@ -56,7 +56,7 @@ def slowest_mode(p: PointData, B: int | None = None) -> Fit | None:
 
 def _mean_asymptote(p: PointData) -> float | None:
     """``W_s / L_s^2`` of the continuum profile: chain 2/3 (mean of 4 x (1 - x)), chain3 1/4, disk 1."""
-    a = _profile_asymptote(p)
+    a = profile_asymptote(p)
     if a is None:
         return None
     if p.lattice == "disk":  # mean of a - c (r/R)^2 over the disk
@@ -81,19 +81,19 @@ def _tau1_asymptote(p: PointData) -> float | None:
 
 def scene_fig3(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig3_transient", "Transient W(t)/L_s^2 against t/L_s^2, with Janssen fits")
-    pts = _mean_curve_points(ds, r)
+    pts = mean_curve_points(ds, r)
     if pts is None:
         return r
-    for key, fam in _families(pts).items():
+    for key, fam in point_families(pts).items():
         curves = []
         for p in fam:
-            t, W, se, tag = _mean_curve(p, "fig3_transient")
+            t, W, se, tag = mean_curve(p, "fig3_transient")
             Ls2 = p.scale_length**2
             norm = Ls2 * p.w0
             curves.append(Curve(f"L = {p.L}{tag}", t / Ls2, W / norm, None if se is None else se / norm, L=p.L))
             f = janssen_fit(p, "fig3_transient")
             tt = np.linspace(0, t.max(), 200)
-            curves.append(Curve(f"Janssen, L = {p.L}", tt / Ls2, _janssen(tt, f) / norm, L=p.L, style="fit"))
+            curves.append(Curve(f"Janssen, L = {p.L}", tt / Ls2, janssen_law(tt, f) / norm, L=p.L, style="fit"))
             ex = f.extra.get("exact")
             lo, hi = f.extra["fit_window"]
             sysd = f.extra["systematic"]
@@ -114,17 +114,17 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
                                         f"{sm.extra['fit_window'][1]:.0f}]"
                                         + (f"; exact slowest mode (protocol free): {mode / Ls2:.5f}" if mode else "")),
                                   asymptotic=_tau1_asymptote(p), key="tau_1", L=p.L, family=key))
-        r.panels.append({"title": _fam_label(key), "xlabel": "t / L_s^2", "ylabel": "W(t) / L_s^2 [w0]",
+        r.panels.append({"title": family_label(key), "xlabel": "t / L_s^2", "ylabel": "W(t) / L_s^2 [w0]",
                          "xscale": "linear", "yscale": "linear", "curves": curves})
         exact_only = all(p.method("fig3_transient") == "exact" or not p.mc()[0].size for p in fam)
         errors = "the exact W(t): no statistical error" if exact_only else \
             f"errors: bootstrap over realisations ({BOOTSTRAP} resamples)"
-        r.notes.append(f"{_fam_label(key)}: Janssen fit W_s (1 - exp(-t/t_s)), unweighted, over every recorded "
+        r.notes.append(f"{family_label(key)}: Janssen fit W_s (1 - exp(-t/t_s)), unweighted, over every recorded "
                        f"depth from 0 to the end of the stationary window; {errors}. Systematic: half the spread of the same fit over the windows "
                        f"t < {', '.join(f'{k:g}' for k in JANSSEN_WINDOWS)} L_s^2 and the standard one (of "
                        f"{janssen_fit(fam[0], 'fig3_transient').extra['systematic_source']}): the "
                        f"single exponential is not the transient's law, so t_s depends on the window. Prediction: "
-                       f"the same fit to the exact W(t) on the same depths. {_scale_words(key[0])}.")
+                       f"the same fit to the exact W(t) on the same depths. {scale_words(key[0])}.")
     r.reading = ("In scaled variables the transients of all sizes collapse: t_s ~ L^2 and W_s ~ L^2. Janssen's "
                  "single exponential is an approximation (the exact transient is a sum of modes), so t_s carries "
                  "a window systematic; the slowest mode's depth tau_1 does not.")

@@ -12,8 +12,8 @@ import numpy as np
 
 from ..fits import Fit, fit_collapse, variance_curves, zeta_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, analysis_of
-from .points import PointData, _fam_label, _families, _points_with
-from .quantities import _exact_power, _law, _scale_words, _width_rows, stationary
+from .points import PointData, family_label, point_families, points_with
+from .quantities import exact_power, family_law, scale_words, width_rows, stationary
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -25,17 +25,17 @@ def _items(fam: list[PointData]):
 
 def scene_fig4(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig4_fluctuations", "Fluctuations Delta W^2 / L_s^(2 zeta) against t/L_s^2, and the width")
-    pts = _points_with(ds, ("weight_variance", "exact_weight_variance"), r,
+    pts = points_with(ds, ("weight_variance", "exact_weight_variance"), r,
                        "no absorbing point with Delta W^2(t) (Monte Carlo or exact) in this dataset")
     if pts is None:
         return r
     dims: set[int] = set()
-    for key, fam in _families(pts).items():
+    for key, fam in point_families(pts).items():
         d = int(fam[0].ds.dimension)
         pred = (4 - d) / 2
         paper = "1.50 ± 0.05" if key[0] == "chain" else ""
         if len(fam) < 2:
-            r.notes.append(f"{_fam_label(key)}: one size only; no collapse possible")
+            r.notes.append(f"{family_label(key)}: one size only; no collapse possible")
             continue
         exact_curves = []
         for p in fam:
@@ -74,23 +74,23 @@ def scene_fig4(ds: xr.Dataset) -> SceneResult:
                           + note, asymptotic=pred, key="zeta", family=key))
         st = [stationary(p) for p in fam]
         Ls = np.array([p.scale_length for p in fam])
-        pl, w = _law(Ls, [s["dW2"] for s in st], [s["dW2_err"] for s in st])
-        pex = None if pl.err("p") == 0 else _exact_power(Ls, [s.get("dW2_exact") for s in st], w)
+        pl, w = family_law(Ls, [s["dW2"] for s in st], [s["dW2_err"] for s in st])
+        pex = None if pl.err("p") == 0 else exact_power(Ls, [s.get("dW2_exact") for s in st], w)
         r.rows.append(Row("zeta (slope of stationary Delta W^2 vs L_s, / 2)", pl["p"] / 2, pl.err("p") / 2,
                           None if pex is None else pex / 2, asymptotic=pred, key="zeta_slope", family=key))
-        _width_rows(r, fam, Ls)
+        width_rows(r, fam, Ls)
         for z, title in ((zeta, f"collapse at the fitted zeta = {zeta:.3f}"), (0.5, "at zeta = 1/2 (eq. b10, white noise)")):
             curves = [Curve(f"L_s = {L:.4g}", tau, v / L ** (2 * z), L=int(round(L))) for tau, v, L in curves_v]
-            r.panels.append({"title": f"{_fam_label(key)}: {title}", "xlabel": "t / L_s^2",
+            r.panels.append({"title": f"{family_label(key)}: {title}", "xlabel": "t / L_s^2",
                              "ylabel": f"Delta W^2 / L_s^(2 x {z:.3g}) [w0^2]", "xscale": "log",
                              "yscale": "log", "curves": curves, "xlim": (lo, hi)})
         how = ("exact curves, no statistical error" if not all_mc and zc.err("zeta") == 0 else
                f"error: bootstrap over realisations ({BOOTSTRAP} resamples). Prediction: the same collapse of "
                f"the exact Delta W^2(t) on the same depths and range; slopes: the same weighted fit to the exact "
                f"stationary values")
-        r.notes.append(f"{_fam_label(key)} (d = {d}, law zeta = (4 - d)/2 = {pred:g}): collapse cost = mean over a "
+        r.notes.append(f"{family_label(key)} (d = {d}, law zeta = (4 - d)/2 = {pred:g}): collapse cost = mean over a "
                        f"40-point grid in log(t/L_s^2) of the variance across sizes of log(Delta W^2) - 2 zeta log L_s, "
-                       f"minimised over zeta; {how}. {_scale_words(key[0])}.")
+                       f"minimised over zeta; {how}. {scale_words(key[0])}.")
         dims.add(d)
     laws = ", ".join(f"{(4 - d) / 2:g} in d = {d}" for d in sorted(dims))
     r.reading = (f"The fluctuations collapse with zeta near (4 - d)/2 ({laws}: eq. b11, noise correlated in depth); "

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..fits import fit_tail, tail_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, analysis_of
-from .points import PointData, _fam_label, _families, _points_with
+from .points import PointData, family_label, point_families, points_with
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -78,13 +78,13 @@ def _mean_field_words(k: float) -> str:
 
 def scene_fig5(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig5_distribution", "Distribution P(v) of the normalised weight")
-    pts = _points_with(ds, ("pdf",), r, "no histogram in this dataset", None)
+    pts = points_with(ds, ("pdf",), r, "no histogram in this dataset", None)
     if pts is None:
         return r
     v = ds.v.values
     edges = ds.v_edge.values
     used_beta = used_power = False
-    for key, fam in _families(pts).items():
+    for key, fam in point_families(pts).items():
         curves = []
         lat, b, q, w0 = key
         for p in fam:
@@ -109,7 +109,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                     f = fit_tail(v, counts, v_lo, v_hi, law)
                     flaggable = False
             except ValueError as e:
-                r.notes.append(f"{_fam_label(key)}, L = {p.L}: no tail fit ({e})")
+                r.notes.append(f"{family_label(key)}, L = {p.L}: no tail fit ({e})")
                 continue
             total = counts.sum() + float(p.ds.histogram_outside.values.sum())
             pred = asym = None
@@ -153,7 +153,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                 curves.append(Curve(f"L -> infinity: Gamma({k:g}) law" + _mean_field_words(k),
                                     vv, _gamma_pdf(k, vv), style="theory"))
         xl = "v = w / (w0 (t + 1))" if b == "periodic" else "v = w / (w0 L^2)"
-        r.panels.append({"title": _fam_label(key), "xlabel": xl, "ylabel": "P(v)", "xscale": "linear",
+        r.panels.append({"title": family_label(key), "xlabel": xl, "ylabel": "P(v)", "xscale": "linear",
                          "yscale": "log", "curves": curves})
     r.notes.append("Tail fit: Poisson maximum likelihood over the bins (not least squares on log counts), exponential "
                    "over v from twice the mean of v to the last bin with >= 25 counts (singular q: a power law from "
@@ -170,9 +170,9 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                        "resolve (3.3 standard errors in the tail rate). No exact finite-depth law is known, so these "
                        "rows are not flagged.")
     laws = sorted({f"{k[0]} (N = {int(fam[0].ds.neighbours)}), q: {k[2]}: Gamma({g:g})" + _mean_field_words(g)
-                   for k, fam in _families(pts).items() if k[2] != "singular"
+                   for k, fam in point_families(pts).items() if k[2] != "singular"
                    and (g := _gamma_shape_of(fam[0])) is not None})
-    periodic = any(k[1] == "periodic" for k in _families(pts))
+    periodic = any(k[1] == "periodic" for k in point_families(pts))
     r.reading = ("P(v) of different sizes collapse in v = w/L^2 and decay exponentially at large v."
                  + (" The mean-field law of the q-model (Coppersmith et al. 1996) is Gamma(N alpha), N the beads "
                     "below each bead and alpha the Dirichlet parameter of q (uniform: alpha = 1): " + "; ".join(laws)
@@ -181,7 +181,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                     "v/n ~ Beta(N alpha, N alpha (n - 1)) (the Dirichlet marginal) as t/L^2 grows, and that law "
                     "tends to Gamma(N alpha) as L grows." if periodic else "")
                  + (" With absorbing walls no law of P(v) is known: the mean-field law is a reading, not a "
-                    "prediction." if any(k[1] != "periodic" for k in _families(pts)) else "")
+                    "prediction." if any(k[1] != "periodic" for k in point_families(pts)) else "")
                  + (" Singular fractions build a river network: P(v) is a power law, not an exponential."
                     if used_power else ""))
     return r

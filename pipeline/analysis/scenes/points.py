@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .result import SEED, SceneResult, _B
+from .result import SEED, SceneResult, resamples
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -162,19 +162,19 @@ def family_of(p: PointData) -> tuple:
     return (p.lattice, p.boundary, p.q_dist, p.w0)
 
 
-def _families(pts: list[PointData]) -> dict[tuple, list[PointData]]:
+def point_families(pts: list[PointData]) -> dict[tuple, list[PointData]]:
     fam: dict[tuple, list[PointData]] = {}
     for p in pts:
         fam.setdefault(family_of(p), []).append(p)
     return {k: sorted(v, key=lambda p: p.L) for k, v in fam.items()}
 
 
-def _fam_label(key) -> str:
+def family_label(key) -> str:
     lat, b, q, w0 = key
     return f"{lat}, {b}, q: {q}, w0 = {w0:g}"
 
 
-def _points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, missing: str,
+def points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, missing: str,
                  boundary: str | None = "absorbing"):
     """The points that carry any of ``variables``; none: ``r.missing`` says so, ``None`` is returned."""
     pts = [p for p in points(ds, boundary) if any(p.has(v) for v in variables)]
@@ -184,8 +184,8 @@ def _points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, mis
     return pts
 
 
-def _bootstrap_indices(R: int, B: int | None = None, seed: int = SEED) -> np.ndarray:
-    return np.random.default_rng(seed).integers(0, R, size=(_B(B), R))
+def bootstrap_indices(R: int, B: int | None = None, seed: int = SEED) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, R, size=(resamples(B), R))
 
 
 def bootstrap_moments(x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -8,8 +8,8 @@ import numpy as np
 
 from ...model.lattice import square_box_profile
 from ..fits import Fit, fit_janssen, fit_power_law, janssen_with_bootstrap
-from .points import family_of, PointData, _bootstrap_indices, _points_with, bootstrap_moments
-from .result import Row, SEED, SceneResult, _B
+from .points import family_of, PointData, bootstrap_indices, points_with, bootstrap_moments
+from .result import Row, SEED, SceneResult, resamples
 
 
 _JANSSEN_CACHE: dict = {}
@@ -32,7 +32,7 @@ def stationary(p: PointData, B: int | None = None) -> dict[str, float]:
     Ww = Wr[:, m]
     W_s = float(Ww.mean())
     dW2 = float(Ww.var(axis=0, ddof=1).mean())
-    idx = _bootstrap_indices(Wr.shape[0], _B(B))
+    idx = bootstrap_indices(Wr.shape[0], resamples(B))
     means, variances = bootstrap_moments(Ww, idx)  # per resample and window depth
     bs_W = means.mean(axis=1)
     bs_v = variances.mean(axis=1)
@@ -82,7 +82,7 @@ def width2(p: PointData, B: int | None = None) -> dict[str, float]:
         return float(msq[idx].mean() - (sub.mean(axis=0) ** 2).mean() + sub.var(axis=0, ddof=1).mean() / len(idx))
 
     value = est(np.arange(R))
-    idx = _bootstrap_indices(R, _B(B))
+    idx = bootstrap_indices(R, resamples(B))
     means, variances = bootstrap_moments(m, idx)  # the same estimate, every resample at once
     bs = msq[idx].mean(axis=1) - (means**2).mean(axis=1) + variances.mean(axis=1) / R
     return {"width2": value, "width2_err": float(bs.std(ddof=1)), "width2_exact": exact}
@@ -107,7 +107,7 @@ def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int | None = Non
     ``t < k L_s^2``, k in :data:`JANSSEN_WINDOWS`, and the standard one: of the exact curve where
     known, else of the data).
     """
-    B = _B(B)
+    B = resamples(B)
     use_exact = p.has("exact_mean_weight") and (p.method(scene) == "exact" or p.mc()[0].size == 0)
     key = (p.lattice, p.L, p.boundary, p.q_dist, p.w0, p.ds.depth.values.tobytes(), B, use_exact,
            p.realisation_weight().tobytes() if not use_exact else b"")
@@ -160,12 +160,12 @@ def _janssen_in_units_of_w0(p: PointData, use_exact: bool, stop: float, B: int) 
     return f
 
 
-def _mean_curve_points(ds, r):
-    return _points_with(ds, ("mean_weight", "exact_mean_weight"), r,
+def mean_curve_points(ds, r):
+    return points_with(ds, ("mean_weight", "exact_mean_weight"), r,
                         "no absorbing point with W(t) (Monte Carlo or exact) in this dataset")
 
 
-def _mean_curve(p: PointData, scene: str = "fig1_mean_weight"):
+def mean_curve(p: PointData, scene: str = "fig1_mean_weight"):
     """``(t, W, se or None, label tag)``: by the scene's method (exact, or Monte Carlo)."""
     if p.has("mean_weight") and not (p.method(scene) == "exact" and p.has("exact_mean_weight")):
         t, ok = p.depths()
@@ -176,11 +176,11 @@ def _mean_curve(p: PointData, scene: str = "fig1_mean_weight"):
     return t, W, None, " (exact)"
 
 
-def _janssen(t, f: Fit):
+def janssen_law(t, f: Fit):
     return f["W_s"] * (1 - np.exp(-t / f["t_s"]))
 
 
-def _profile_asymptote(p: PointData) -> dict | None:
+def profile_asymptote(p: PointData) -> dict | None:
     """``a, b, c`` of the continuum profile (eq. b6 / b7) in ``w / L_s^2`` against ``x / L_s``.
     The box's (absorbing on both axes) is no parabola: ``a, b, c`` are then those of the parabola
     fitted to its centre line (:func:`pipeline.model.lattice.square_box_profile` at ``Y = 1/2``), and ``curve`` is the
@@ -199,19 +199,19 @@ def _profile_asymptote(p: PointData) -> dict | None:
     return None
 
 
-def _scale_words(lattice: str) -> str:
+def scale_words(lattice: str) -> str:
     return ("L_s = R_eff = sqrt(n / pi) + 1/2, the effective radius of the staircase wall" if lattice == "disk"
             else "L_s = L_w, the wall separation")
 
 
-def _exact_power(Ls, y_exact, se) -> float | None:
+def exact_power(Ls, y_exact, se) -> float | None:
     """The exponent of the same weighted power-law fit applied to exact values (the prediction)."""
     if y_exact is None or any(v is None or not math.isfinite(v) for v in y_exact):
         return None
     return fit_power_law(np.asarray(Ls), np.asarray(y_exact, dtype=float), np.asarray(se, dtype=float))["p"]
 
 
-def _law(Ls, y, dy):
+def family_law(Ls, y, dy):
     y, dy = np.asarray(y, dtype=float), np.asarray(dy, dtype=float)
     if np.all(dy == 0):  # exact values: an equal-weight fit, no statistical error
         f = fit_power_law(np.asarray(Ls), y, 1e-9 * y)
@@ -221,7 +221,7 @@ def _law(Ls, y, dy):
     return fit_power_law(np.asarray(Ls), y, w), w
 
 
-def _width_rows(r: SceneResult, fam: list[PointData], Ls: np.ndarray) -> None:
+def width_rows(r: SceneResult, fam: list[PointData], Ls: np.ndarray) -> None:
     """Width^2 per size and its exponent, against the exact stationary ``tr K / n``."""
     ws = [width2(p) for p in fam]
     if not all(ws):
@@ -232,8 +232,8 @@ def _width_rows(r: SceneResult, fam: list[PointData], Ls: np.ndarray) -> None:
                               w["width2_err"] / p.scale_length**4,
                               None if w.get("width2_exact") is None else w["width2_exact"] / p.scale_length**4,
                               key="width2", L=p.L, family=family_of(fam[0])))
-    zw, wgt = _law(Ls, [w["width2"] for w in ws], [w["width2_err"] for w in ws])
-    pex = None if zw.err("p") == 0 else _exact_power(Ls, [w.get("width2_exact") for w in ws], wgt)
+    zw, wgt = family_law(Ls, [w["width2"] for w in ws], [w["width2_err"] for w in ws])
+    pex = None if zw.err("p") == 0 else exact_power(Ls, [w.get("width2_exact") for w in ws], wgt)
     r.rows.append(Row("zeta_width (slope of the width^2 vs L_s, / 2)", zw["p"] / 2, zw.err("p") / 2,
                       None if pex is None else pex / 2, asymptotic=2.0,
                       note="2 if P(w / L^2) has an L-independent shape", key="width_zeta", family=family_of(fam[0])))

@@ -21,7 +21,7 @@ SEED = 12345
 FLAG_SIGMAS = 3.0
 
 
-def _B(B: int | None) -> int:
+def resamples(B: int | None) -> int:
     return BOOTSTRAP if B is None else B
 
 

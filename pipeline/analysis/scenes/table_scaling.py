@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .result import Row, SceneResult, analysis_of
-from .quantities import _exact_power, _law, _width_rows, janssen_fit, stationary
-from .points import _fam_label, _families, _points_with
+from .quantities import exact_power, family_law, width_rows, janssen_fit, stationary
+from .points import family_label, point_families, points_with
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -19,15 +19,15 @@ if TYPE_CHECKING:
 
 def scene_table(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("table_scaling", "Scaling of W_s, t_s, Delta W^2 and the width with L_s")
-    pts = _points_with(ds, ("weight_variance", "exact_stationary_weight_variance"), r,
+    pts = points_with(ds, ("weight_variance", "exact_stationary_weight_variance"), r,
                        "no absorbing point with stationary W_s and Delta W^2 (Monte Carlo or exact) in this dataset")
     if pts is None:
         return r
     laws = set()
-    for key, fam in _families(pts).items():
+    for key, fam in point_families(pts).items():
         d = int(fam[0].ds.dimension)
         laws.add((key[0], key[1], d))
-        fam_lab = _fam_label(key)
+        fam_lab = family_label(key)
         rows = []
         for p in fam:
             s = stationary(p)
@@ -55,12 +55,12 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
                  2.0 * (4 - d) / 2, "zeta from Delta W^2 ~ L_s^(2 zeta)", "1.50 ± 0.05" if key[0] == "chain" else "")):
             y = [get(s, f) for _, s, f in rows]
             dy = [geterr(s, f) for _, s, f in rows]
-            fit, w = _law(Ls, y, dy)
-            pex = None if fit.err("p") == 0 else _exact_power(Ls, [getex(s, f) for _, s, f in rows], w)
+            fit, w = family_law(Ls, y, dy)
+            pex = None if fit.err("p") == 0 else exact_power(Ls, [getex(s, f) for _, s, f in rows], w)
             half = 0.5 if q == "zeta" else 1.0
             r.rows.append(Row(f"{lab} [{fam_lab}]", fit["p"] * half, fit.err("p") * half,
                               None if pex is None else pex * half, paper, asymptotic=asym * half, key=q, family=key))
-        _width_rows(r, [p for p, _, _ in rows], Ls)
+        width_rows(r, [p for p, _, _ in rows], Ls)
     words = "; ".join(f"{lat}, {b} (d = {d}): 2, 2, {(4 - d) / 2:g}, 2" for lat, b, d in sorted(laws))
     chain = any(lat == "chain" for lat, _, _ in laws)
     r.reading = ("Power-law fits over the sizes of the sweep, against L_s; the L -> infinity laws of the exponents "

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..fits import extrapolate_in_inverse_size, local_exponents
-from .points import PointData, _fam_label, _families, points
+from .points import PointData, family_label, point_families, points
 from .quantities import exact_width2, janssen_fit, stationary, width2
 from .result import Curve, Row, SceneResult, analysis_of
 
@@ -81,11 +81,11 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
     panels = {q: {"title": lab, "xlabel": "1 / Lbar  (Lbar = sqrt(L_s L_s'))", "ylabel": "local exponent",
                   "curves": []} for q, (lab, _, _) in QUANTITIES.items()}
     summary = []
-    for key, fam in _families(pts).items():
+    for key, fam in point_families(pts).items():
         if len(fam) < 3:
             continue
         d = int(fam[0].ds.dimension)
-        lab = f"d = {d}: {_fam_label(key)}"
+        lab = f"d = {d}: {family_label(key)}"
         measured = [_measure(p) for p in fam]
         for q, (qlab, factor, asym) in QUANTITIES.items():
             # the sizes that have the quantity (a Monte Carlo point without per-realisation

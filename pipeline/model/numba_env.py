@@ -6,7 +6,11 @@ Every process that loads the kernels (Dask workers too) imports this module firs
 the same target and share Numba's on-disk cache.  A user's own ``NUMBA_CPU_FEATURES`` wins.
 """
 
+import hashlib
 import os
+from pathlib import Path
+
+_MODEL = Path(__file__).resolve().parent
 
 
 def _configure() -> None:
@@ -55,3 +59,36 @@ def harden_cache() -> None:
 
     cls._load_index, cls._load_data = _load_index, _load_data
     cls._qmodel_hardened = True
+
+    # A cached kernel's entry is keyed by its own file's stamp; the kernels of model/ inline
+    # functions and compile-time constants of their sibling files (streams, fractions, beta_table,
+    # qdist, records), whose edits would otherwise be served stale from the cache.
+    mixin = caching._SourceFileBackedLocatorMixin
+    own_stamp = mixin.get_source_stamp
+
+    def get_source_stamp(self):
+        if Path(self._py_file).resolve().parent == _MODEL:
+            return model_stamp()
+        return own_stamp(self)
+
+    mixin.get_source_stamp = get_source_stamp
+
+
+def model_stamp() -> bytes:
+    """SHA-256 over the source of every module of ``model/``: the stamp of each of their cached
+    kernels, so that an edit to any of them recompiles all."""
+    files = sorted(_MODEL.glob("*.py"))
+    key = tuple((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+    return _stamp(key)
+
+
+_STAMPS: dict = {}
+
+
+def _stamp(key: tuple) -> bytes:
+    if key not in _STAMPS:
+        h = hashlib.sha256()
+        for name, _, _ in key:
+            h.update(name.encode() + b"\0" + (_MODEL / name).read_bytes())
+        _STAMPS[key] = h.digest()
+    return _STAMPS[key]
