@@ -23,7 +23,7 @@ from . import rates
 from .errors import PlanError
 from .scene_registry import SCENES, scenes as registered_scenes
 from .model.continuum import Noise, continuum_lattice
-from .model.records import BLOCK, DIRICHLET_SAMPLER, Histogram, Observables, check_weights
+from .model.records import BLOCK, BLOCK_BYTES_PER_BEAD, DIRICHLET_SAMPLER, Histogram, Observables, check_weights
 from .model.lattice import Lattice, make_lattice
 from .model.qdist import QDist
 from .spec import Sweep, boundary_label, q_dist_label, q_dist_of
@@ -448,7 +448,7 @@ def covariance_depth(lat: Lattice, schedule) -> int:
 def _exact_cost(needs: set, lat: Lattice, layers: float, march_depth: int | None = None) -> float:
     """Estimated CPU-seconds of the exact ``needs`` of a point to depth ``layers``; the covariance
     march to ``march_depth`` (default: the collapse's end, ~1.25 of it on a log schedule)."""
-    from .model.exact import covariance_layer_seconds, means_seconds, stationary_estimate
+    from .rates import covariance_layer_seconds, means_seconds, stationary_estimate
 
     cost = 0.0
     if needs & {"means", "covariance"}:  # the task computes W(t) for either (execute.compute_exact)
@@ -535,7 +535,8 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
     ``v`` for P(v).  A flag in the report compares a measurement with these exact values at the
     point's own size and protocol, never with an asymptotic law only."""
     from .machine import usable_memory_bytes
-    from .model.exact import MAX_EXACT_SITES, max_sites, stationary_fits, translation_invariant
+    from .model.exact import MAX_EXACT_SITES, max_sites, translation_invariant
+    from .rates import stationary_fits
 
     if point.continuum:
         return frozenset(), 0
@@ -625,6 +626,7 @@ def plan_sweep(sweep: Sweep) -> Plan:
                                exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth,
                                method_costs, initial, mc_window))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
+    check_blocks_fit(plan)
     _check_dataset_fits(plan)
     _check_exact_fits(plan)
     _check_task_seconds(plan)
@@ -669,6 +671,25 @@ def _profiles_within_budget(sweep: Sweep, plans: list[PointPlan]) -> list[PointP
     return [replace(pp, keep_realisation_profiles=False) for pp in plans]
 
 
+def check_blocks_fit(plan: Plan) -> None:
+    """Refuse, before any work, a Monte Carlo point whose block of ``BLOCK`` realisations would
+    need more than 80 % of this machine's memory (:data:`~pipeline.model.records.BLOCK_BYTES_PER_BEAD`
+    per bead of a layer).  The sweep file's own limit (``spec.MAX_SITES``) is the same on every
+    machine; this one is the machine's (:mod:`pipeline.machine`)."""
+    from .machine import machine_memory_bytes
+
+    ram = machine_memory_bytes()
+    if ram is None:
+        return
+    for pp in plan.points:
+        need = pp.sites * BLOCK_BYTES_PER_BEAD
+        if pp.mc_scenes and need > 0.8 * ram:
+            p = pp.point
+            raise PlanError(f"lattice {p.lattice} with L = {p.L} has ~{pp.sites:.3g} beads per layer; a block of "
+                            f"{BLOCK} realisations would need ~{need / 2**30:.1f} GiB per worker; this machine "
+                            f"has {ram / 2**30:.1f} GiB")
+
+
 def _check_dataset_fits(plan: Plan) -> None:
     """Refuse, before any work, a sweep whose dataset could not be built in this machine's memory
     (its arrays are dense over the axes' product: see :func:`dense_bytes`)."""
@@ -686,10 +707,10 @@ def _check_dataset_fits(plan: Plan) -> None:
 
 def _check_exact_fits(plan: Plan) -> None:
     """Refuse, before any work, a point whose exact scenes need a stationary solve that would not fit
-    in this machine's memory (:func:`pipeline.model.exact.stationary_fits`), with the estimate.  (A
+    in this machine's memory (:func:`pipeline.rates.stationary_fits`), with the estimate.  (A
     Monte Carlo point's reference solve that would not fit is not planned: :func:`reference_needs`.)"""
     from .machine import machine_memory_bytes, usable_memory_bytes
-    from .model.exact import stationary_estimate, stationary_fits
+    from .rates import stationary_estimate, stationary_fits
 
     for pp in plan.points:
         if "stationary" not in pp.exact_needs:

@@ -28,6 +28,8 @@ from functools import lru_cache
 from pathlib import Path
 
 from .errors import InputError
+from .model.exact import d4_symmetric, march_path, separable_factors
+from .model.lattice import Lattice
 from .model.records import BLOCK
 
 RATES_FILE = Path(__file__).with_name("rates.json")
@@ -159,10 +161,8 @@ def rates() -> dict:
 
 def march_cost() -> dict:
     """The exact method's covariance march cost per path (``bead2``, ``bead``, ``layer``:
-    :func:`pipeline.model.exact.covariance_layer_seconds`): the calibration's ``march`` section
-    where it has one, the coded :data:`pipeline.model.exact.MARCH_COST` for the rest."""
-    from .model.exact import MARCH_COST
-
+    :func:`covariance_layer_seconds`): the calibration's ``march`` section
+    where it has one, the coded :data:`MARCH_COST` for the rest."""
     measured = rates().get("march", {})
     return {path: {**c, **measured.get(path, {})} for path, c in MARCH_COST.items()}
 
@@ -249,7 +249,7 @@ def calibrate_march(quick: bool = False, log=print) -> dict:
         for L in ((s // 4 for s in sizes) if quick else sizes):
             lat = make_lattice(name, L, "absorbing")
             q = QDist("uniform")
-            layers = exact._Layers(lat, q)
+            layers = exact.LayerMaps(lat, q)
             (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
             n_layers = 2 * max(50, int((2e6 if quick else 5e7) / lat.n_sites**2 / 2))
             dt = fastest_cpu_seconds(lambda: layers.march(0, n_layers, start.mean, start.cov, 1.0), repeats)
@@ -368,3 +368,74 @@ def write(calibration: dict, path: str | Path) -> Path:
     _load.cache_clear()
     _resolved.cache_clear()
     return path
+
+
+# The exact method's price list (the planner's, beside the kernel's above): what a march, a means
+# solve and a stationary solve of a lattice cost, from its size and structure alone.
+
+MARCH_COST = {"pairs": {"bead2": 1.75e-10, "bead": 3.1e-8, "layer": 0.0},
+              "shift": {"bead2": 1.63e-9, "bead": 8.7e-8, "layer": 0.0},
+              "general": {"bead2": 2.5e-9, "bead": 0.0, "layer": 2e-5}}
+"""CPU-seconds of one layer of the covariance march per bead^2, per bead and per layer, by the
+march's path (:func:`pipeline.model.exact.march_path`), at the speed of the shipped calibration (``pipeline/rates.json``);
+``python -m pipeline bench rates`` measures them on the machine at hand (its ``march`` section).
+Measured here (the chain and chain3 with walls alternating, L = 50-400): the pairs' per-bead term
+(a row's set-up) is 27 % of a layer at L = 400 and 70 % at L = 50; chain3's march is 7.5x the
+chain's per layer at L = 400 (a full matrix with two buffers, three sources per bead).  The general
+path's ``bead2`` is per source of a bead (times N): 2.4-2.5e-9 measured for the periodic chain
+(N = 2) and the box and disk (N = 4), 3.1e-9 for hcp (N = 3), at L = 8-400."""
+
+
+def covariance_layer_seconds(lattice: Lattice, cost: dict | None = None) -> float:
+    """Estimated CPU-seconds of one layer of the covariance march, means included:
+    ``bead2 n^2 + bead n + layer`` with the coefficients of its :func:`~pipeline.model.exact.march_path` in ``cost``
+    (default :data:`MARCH_COST`; the planner passes the calibration's, :func:`march_cost`);
+    on the general path ``bead2`` is per source, times the lattice's N (its gathers sum N rows)."""
+    n = float(lattice.n_sites)
+    path = march_path(lattice)
+    c = (cost or MARCH_COST)[path]
+    per_bead2 = c["bead2"] * (lattice.N if path == "general" else 1)
+    return n * n * per_bead2 + n * c["bead"] + c["layer"]
+
+
+STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5), "symmetric": (5.8e-10, 2.8, 4.6)}
+"""Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (wall,
+2 cores).  Separable (the box), measured at L = 48, 64, 96, 128: 3.1, 12.0 (17.3 in a slower hour),
+66.6, 276 s, and 0.71 GB at L = 64, 8.6 GB at L = 128; symmetric (the disk), at R = 32, 48, 64: 6.2,
+40, 185 s and 0.69, 1.9, 5.2 GB."""
+STATIONARY_SMALL = {"general": (0.008, 0.0), "separable": (0.01, 3.5e-4), "symmetric": (0.04, 2.5e-4)}
+"""Seconds ``fixed + per_bead n`` a stationary solve adds to ``a n^k`` (the set-up: the maps, the
+symmetry basis), which dominate small sizes: measured (warm, wall, two runs) box L = 16, 24, 32:
+0.12-0.14, 0.47-0.54, 0.68-0.98 s where ``a n^k`` gives 0.02, 0.13, 0.48; disk R = 8, 16, 24:
+0.07-0.11, 0.34-0.48, 1.4-1.7 s against 0.002, 0.08, 0.76."""
+
+
+def stationary_fits(lattice: Lattice, memory_bytes: float | None) -> bool:
+    """Whether :func:`stationary_estimate`'s memory is within ``memory_bytes`` (the planner and
+    ``exact --stationary`` pass 80 % of this machine's, :mod:`pipeline.machine`; True where it is
+    unknown, None)."""
+    return memory_bytes is None or stationary_estimate(lattice)[1] <= memory_bytes
+
+
+def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
+    """``(seconds, bytes)`` a :func:`pipeline.model.exact.stationary` solve of ``lattice`` is expected to take."""
+    kind = ("separable" if separable_factors(lattice) is not None else
+            "symmetric" if d4_symmetric(lattice) else "general")
+    a, k, b = STATIONARY_COST[kind]
+    fixed, per_bead = STATIONARY_SMALL[kind]
+    n = float(lattice.n_sites)
+    return fixed + per_bead * n + a * n**k, b * n * n * 8.0
+
+
+MEANS_COST = {"eigen_per_bead3": 1e-9, "eigen_fixed": 0.05, "layer": 2e-5, "per_bead_layer": 2e-9}
+"""CPU-seconds of the means (:func:`pipeline.model.exact.mean_at_depths`): its eigenbasis (``n^3``) with walls, else
+the layer march (per layer, per bead and layer); measured on this machine (``n = 100 .. 2000``)."""
+
+
+def means_seconds(lattice: Lattice, depth: float, max_dense: int = 2500) -> float:
+    """Estimated CPU-seconds of :func:`pipeline.model.exact.mean_at_depths` down to ``depth``."""
+    c = MEANS_COST
+    n = float(lattice.n_active[0])
+    if lattice.absorbing and n <= max_dense:
+        return c["eigen_fixed"] + c["eigen_per_bead3"] * n**3
+    return depth * (c["layer"] + lattice.n_sites * c["per_bead_layer"])

@@ -23,19 +23,16 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_valid
 
 from .errors import InputError, SpecError
 from .inputs import read_text_file
-from . import machine
 from .scene_registry import scenes as registered_scenes
 from .model.lattice import LATTICE_SHAPE
+from .model.records import BLOCK_BYTES_PER_BEAD
 from .model.continuum import NOISE_KINDS, Noise
 from .model.qdist import PARAMETERS, Q_DISTS, QDist, parse_q_dist
 
 
 MAX_SITES = 4_000_000  # beads per layer; beyond this a block of 32 realisations needs > ~10 GB
+# (whether a smaller one fits this machine is the planner's to say: plan.check_blocks_fit)
 MAX_POINTS = 10_000  # parameter points in one sweep; more is a typo or several sweeps
-BYTES_PER_BEAD = 32 * 8 * 12
-"""Memory of one block of 32 realisations per bead of a layer, for the up-front check: two
-layers of state plus the window sums (4 arrays x 2 parities), with slack for the lattice tables
-(measured: ~700 B per bead without a window, see tests/stress/test_numerics.py)."""
 
 
 class _Model(BaseModel):
@@ -321,7 +318,6 @@ class Sweep(_Model):
         if n_points > MAX_POINTS:
             raise ValueError(f"the sweep has {n_points} parameter points (limit {MAX_POINTS}); "
                              f"split it into several sweeps")
-        ram = machine.machine_memory_bytes()
         seen_geometry = set()
         for c in self.combinations():
             lat, L, b = c["lattice"], c["L"], c["boundary"]
@@ -335,13 +331,10 @@ class Sweep(_Model):
                 raise ValueError("the disk silo has an absorbing wall only; sweep it separately "
                                  "from periodic boundaries")
             sites = L**d if lat != "disk" else math.pi * L * L
-            need = sites * BYTES_PER_BEAD
-            if sites > MAX_SITES or (ram is not None and need > 0.8 * ram):
-                have = f"; this machine has {ram / 2**30:.1f} GiB" if ram else ""
+            if sites > MAX_SITES:
                 raise ValueError(
-                    f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer; a block of "
-                    f"32 realisations would need ~{need / 2**30:.1f} GiB per worker{have} "
-                    f"(limit {MAX_SITES} beads)")
+                    f"lattice {lat} with L = {L} has ~{sites:.3g} beads per layer (limit {MAX_SITES} beads; "
+                    f"a block of 32 realisations would need ~{sites * BLOCK_BYTES_PER_BEAD / 2**30:.0f} GiB per worker)")
         known = registered_scenes()
         for scene in self.scenes:
             if scene not in known:

@@ -322,7 +322,7 @@ def test_an_exact_stationary_solve_too_large_for_the_machine_is_refused_with_its
 
     from pipeline import machine
     from pipeline.errors import PlanError
-    from pipeline.model.exact import stationary_estimate
+    from pipeline.rates import stationary_estimate
     from pipeline.model.lattice import make_lattice
 
     s = parse_sweep(with_(axes__lattice=["disk"], axes__L=[24], axes__boundary=["absorbing"],
@@ -500,3 +500,22 @@ def test_p_of_v_in_the_window_is_the_same_law_from_either_top_layer():
     assert np.all(np.isfinite(z)) and np.max(np.abs(z)) < 4, z
     # power: the tail's bins are in the test (v up to 2.4, ~4x the mean of v), with counts to compare
     assert b[:, -1].mean() > 0.01 * b[:, 0].mean()
+
+
+def test_a_block_beyond_this_machine_is_refused_by_the_planner_not_the_sweep_file(monkeypatch):
+    """The sweep file's validity is the same on every machine (``spec.MAX_SITES``); whether a block
+    of realisations fits this machine's memory is the planner's check: a sweep valid here loads
+    on a machine of 1 GiB, and its plan is refused there naming the lattice, L and the memory."""
+    from pipeline import machine
+    from pipeline.errors import PlanError
+
+    spec = {"name": "big", "seed": 1, "axes": {"lattice": ["box"], "L": [600], "boundary": ["absorbing"]},
+            "depths": {"max": 4, "unit": "layers", "points": 2}, "realisations": 32,
+            "scenes": {"fig1_mean_weight": {"method": "monte_carlo"}}}
+    monkeypatch.setattr(machine, "machine_memory_bytes", lambda: 2**30)
+    sweep = parse_sweep(spec)  # valid: 360 000 beads per layer, within MAX_SITES
+    with pytest.raises(PlanError, match=r"^lattice box with L = 600 has ~3\.6e\+05 beads per layer; .* "
+                                        r"~1\.0 GiB per worker; this machine has 1\.0 GiB"):
+        plan_sweep(sweep)
+    monkeypatch.setattr(machine, "machine_memory_bytes", lambda: 64 * 2**30)
+    assert plan_sweep(sweep).points

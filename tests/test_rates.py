@@ -185,7 +185,8 @@ def test_the_exact_march_is_priced_by_its_path_with_the_calibrations_coefficient
     ~4x too cheap at L = 50); a calibration's ``march`` section replaces the coded coefficients,
     and ``bench rates`` measures them (quick here: positive, per path)."""
     from pipeline.model import make_lattice
-    from pipeline.model.exact import MARCH_COST, covariance_layer_seconds, march_path
+    from pipeline.model.exact import march_path
+    from pipeline.rates import MARCH_COST, covariance_layer_seconds
     from pipeline.plan import _exact_cost
 
     chain, chain3, box = (make_lattice(n, L, "absorbing") for n, L in (("chain", 100), ("chain3", 100), ("box", 8)))
@@ -213,7 +214,7 @@ def test_the_general_march_and_small_stationary_solves_are_priced_by_what_they_d
     stationary solve costs its set-up (box L = 16: 0.12-0.14 s measured where the large-size law
     alone gave 0.02 s)."""
     from pipeline.model import make_lattice
-    from pipeline.model.exact import MARCH_COST, STATIONARY_COST, covariance_layer_seconds, stationary_estimate
+    from pipeline.rates import MARCH_COST, STATIONARY_COST, covariance_layer_seconds, stationary_estimate
 
     box, chain = make_lattice("box", 16, "absorbing"), make_lattice("chain", 256, "periodic")
     assert box.n_sites == chain.n_sites == 256

@@ -1,8 +1,8 @@
 """``python -m pipeline bench exact``: the exact method's speed and reach.
 
 - The covariance march of the chain and chain3 with walls by contiguous shifts
-  (``exact._Layers.march``: the chain two layers per pass, chain3 one) against the general sparse
-  layer step it replaced for them (``exact._Layers.step``), per layer, the least CPU time of three
+  (``exact.LayerMaps.march``: the chain two layers per pass, chain3 one) against the general sparse
+  layer step it replaced for them (``exact.LayerMaps.step``), per layer, the least CPU time of three
   alternating repeats, the largest difference of their covariances, and the planner's estimate
   (:func:`pipeline.rates.march_cost`, calibrated by ``bench rates``) beside them.
 - The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and
@@ -26,13 +26,13 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
 
     from ..model import QDist, make_lattice
     from ..model import exact
-    from ..rates import fastest_cpu_seconds, march_cost
+    from ..rates import covariance_layer_seconds, fastest_cpu_seconds, march_cost
 
     rows = []
     for name, L in [(name, L) for name in ("chain", "chain3") for L in ((50, 100) if quick else MARCH_SIZES)]:
         lat = make_lattice(name, L, "absorbing")
         q = QDist("uniform")
-        layers = exact._Layers(lat, q)
+        layers = exact.LayerMaps(lat, q)
         (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
         n_layers = max(200, int(4e7 / L**2))  # enough that copying K in and out is small
 
@@ -54,7 +54,7 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
         row = {"lattice": name, "L": L, "layers": n_layers,
                "general_ms_per_layer": 1e3 * t_general / n_layers, "shift_ms_per_layer": 1e3 * t_shift / n_layers,
                "speedup": t_general / t_shift, "max_relative_difference": diff,
-               "planner_ms_per_layer": 1e3 * exact.covariance_layer_seconds(lat, march_cost())}
+               "planner_ms_per_layer": 1e3 * covariance_layer_seconds(lat, march_cost())}
         rows.append(row)
         log(f"march {name} L={L}: general {row['general_ms_per_layer']:.4f} ms/layer, shifts "
             f"{row['shift_ms_per_layer']:.4f} ms/layer: {row['speedup']:.2f}x; difference {diff:.1e}; "
@@ -67,6 +67,7 @@ def bench_stationary(quick: bool = False, log=print) -> list[dict]:
 
     from ..model import QDist, make_lattice
     from ..model import exact
+    from ..rates import stationary_estimate
 
     sizes = {"box": (16, 24), "disk": (8, 12)} if quick else STATIONARY_SIZES
     rows = []
@@ -76,7 +77,7 @@ def bench_stationary(quick: bool = False, log=print) -> list[dict]:
             t0 = time.perf_counter()
             fast = exact.stationary(lat, QDist("uniform"), 1.0)
             seconds = time.perf_counter() - t0
-            est_s, est_bytes = exact.stationary_estimate(lat)
+            est_s, est_bytes = stationary_estimate(lat)
             row = {"lattice": name, "L": L, "beads": lat.n_sites, "seconds": seconds,
                    "estimated_seconds": est_s, "estimated_bytes": est_bytes}
             text = ""

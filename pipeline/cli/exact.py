@@ -93,7 +93,7 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path, lattice
                              f"use --stationary or Monte Carlo")
     else:
         from ..machine import machine_memory_bytes, usable_memory_bytes
-        from ..model.exact import stationary_estimate, stationary_fits
+        from ..rates import stationary_estimate, stationary_fits
 
         seconds, need = stationary_estimate(lat)
         ram = machine_memory_bytes()

@@ -57,17 +57,6 @@ if TYPE_CHECKING:
 # reach and cost only, and loads neither it nor a compiler.
 
 MAX_EXACT_SITES = 5000
-MARCH_COST = {"pairs": {"bead2": 1.75e-10, "bead": 3.1e-8, "layer": 0.0},
-              "shift": {"bead2": 1.63e-9, "bead": 8.7e-8, "layer": 0.0},
-              "general": {"bead2": 2.5e-9, "bead": 0.0, "layer": 2e-5}}
-"""CPU-seconds of one layer of the covariance march per bead^2, per bead and per layer, by the
-march's path (:func:`march_path`), at the speed of the shipped calibration (``pipeline/rates.json``);
-``python -m pipeline bench rates`` measures them on the machine at hand (its ``march`` section).
-Measured here (the chain and chain3 with walls alternating, L = 50-400): the pairs' per-bead term
-(a row's set-up) is 27 % of a layer at L = 400 and 70 % at L = 50; chain3's march is 7.5x the
-chain's per layer at L = 400 (a full matrix with two buffers, three sources per bead).  The general
-path's ``bead2`` is per source of a bead (times N): 2.4-2.5e-9 measured for the periodic chain
-(N = 2) and the box and disk (N = 4), 3.1e-9 for hcp (N = 3), at L = 8-400."""
 MAX_SEPARABLE_SITES = 16384
 """Beads per layer up to which the stationary state of a separable lattice (the box: its mean
 maps are Kronecker products of two chain maps) is solved in its product eigenbasis
@@ -176,7 +165,7 @@ def shift_offsets(lattice: Lattice) -> np.ndarray | None:
 
 
 def march_path(lattice: Lattice) -> str:
-    """Which loop marches ``lattice``'s covariance (:meth:`_Layers.march`): ``pairs`` (two sources
+    """Which loop marches ``lattice``'s covariance (:meth:`LayerMaps.march`): ``pairs`` (two sources
     on one side, the parities on opposite sides: the chain with walls, two layers per pass, one
     triangle), ``shift`` (other :func:`shift_offsets` lattices: chain3 with walls, a full matrix
     and a second buffer) or ``general`` (a sparse layer step from Python)."""
@@ -191,19 +180,7 @@ def _one_sided(shifts: np.ndarray) -> bool:
     return shifts.shape[1] == 2 and all(o.max() <= 0 or o.min() >= 0 for o in shifts)
 
 
-def covariance_layer_seconds(lattice: Lattice, cost: dict | None = None) -> float:
-    """Estimated CPU-seconds of one layer of the covariance march, means included:
-    ``bead2 n^2 + bead n + layer`` with the coefficients of its :func:`march_path` in ``cost``
-    (default :data:`MARCH_COST`; the planner passes the calibration's, :func:`pipeline.rates.march_cost`);
-    on the general path ``bead2`` is per source, times the lattice's N (its gathers sum N rows)."""
-    n = float(lattice.n_sites)
-    path = march_path(lattice)
-    c = (cost or MARCH_COST)[path]
-    per_bead2 = c["bead2"] * (lattice.N if path == "general" else 1)
-    return n * n * per_bead2 + n * c["bead"] + c["layer"]
-
-
-class _Layers:
+class LayerMaps:
     """The lattice's mean maps ``A_p`` (sparse, ``n_{p+1} x n_p``) and noise injection ``S_p``."""
 
     def __init__(self, lattice: Lattice, q_dist: QDist, max_sites: int = MAX_EXACT_SITES):
@@ -357,7 +334,7 @@ def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, initial_mean=N
         raise ValueError("depths must be >= 0")
     if initial_mean is None:
         check_weights(lattice, w0, max(depths, default=0))
-    layers = _Layers(lattice, q_dist)
+    layers = LayerMaps(lattice, q_dist)
     m, K = _initial(lattice, w0, initial_mean, initial_cov)
     injected = m.sum()
     out = []
@@ -406,7 +383,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     check_weights(lattice, w0, math.inf)
     factors = separable_factors(lattice) if structure else None
     perms = _d4_permutations(lattice.name, lattice.L, tuple(lattice.boundary)) if structure and not factors else None
-    layers = _Layers(lattice, q_dist, max_sites(lattice, True) if structure else MAX_EXACT_SITES)
+    layers = LayerMaps(lattice, q_dist, max_sites(lattice, True) if structure else MAX_EXACT_SITES)
     if factors:
         return _stationary_separable(layers, factors, w0, rtol)
     if perms is not None:
@@ -453,7 +430,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
     return _cycle_moments(means, cycle(v, True)[0], layers, w0)
 
 
-def _stationary_symmetric(layers: "_Layers", perms, w0: float, rtol: float) -> list[Moments]:
+def _stationary_symmetric(layers: "LayerMaps", perms, w0: float, rtol: float) -> list[Moments]:
     """:func:`stationary` for a D4-symmetric lattice (the disk): the same cycle and GMRES on the
     diagonals, in the symmetry-adapted basis (:mod:`.symmetry`), where every map of the cycle is
     five dense blocks of about ``n/8 .. n/4`` beads; the unknowns are the diagonals on one bead
@@ -530,7 +507,7 @@ def _solve_diagonals(cycle, n: int, rtol: float) -> np.ndarray:
     return v
 
 
-def _cycle_moments(means, covariances, layers: "_Layers", w0: float) -> list[Moments]:
+def _cycle_moments(means, covariances, layers: "LayerMaps", w0: float) -> list[Moments]:
     """One :class:`Moments` per parity; ``absorbed``: the mean load absorbed per layer of that
     parity, what comes in (``w0 n``) minus what stays."""
     P = len(means)
@@ -540,35 +517,6 @@ def _cycle_moments(means, covariances, layers: "_Layers", w0: float) -> list[Mom
         absorbed = float(means[p].sum() + w0 * layers.n[q] - means[q].sum())
         res.append(Moments(p, means[p], covariances[p], absorbed))
     return res
-
-
-STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5), "symmetric": (5.8e-10, 2.8, 4.6)}
-"""Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (wall,
-2 cores).  Separable (the box), measured at L = 48, 64, 96, 128: 3.1, 12.0 (17.3 in a slower hour),
-66.6, 276 s, and 0.71 GB at L = 64, 8.6 GB at L = 128; symmetric (the disk), at R = 32, 48, 64: 6.2,
-40, 185 s and 0.69, 1.9, 5.2 GB."""
-STATIONARY_SMALL = {"general": (0.008, 0.0), "separable": (0.01, 3.5e-4), "symmetric": (0.04, 2.5e-4)}
-"""Seconds ``fixed + per_bead n`` a stationary solve adds to ``a n^k`` (the set-up: the maps, the
-symmetry basis), which dominate small sizes: measured (warm, wall, two runs) box L = 16, 24, 32:
-0.12-0.14, 0.47-0.54, 0.68-0.98 s where ``a n^k`` gives 0.02, 0.13, 0.48; disk R = 8, 16, 24:
-0.07-0.11, 0.34-0.48, 1.4-1.7 s against 0.002, 0.08, 0.76."""
-
-
-def stationary_fits(lattice: Lattice, memory_bytes: float | None) -> bool:
-    """Whether :func:`stationary_estimate`'s memory is within ``memory_bytes`` (the planner and
-    ``exact --stationary`` pass 80 % of this machine's, :mod:`pipeline.machine`; True where it is
-    unknown, None)."""
-    return memory_bytes is None or stationary_estimate(lattice)[1] <= memory_bytes
-
-
-def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
-    """``(seconds, bytes)`` a :func:`stationary` solve of ``lattice`` is expected to take."""
-    kind = ("separable" if separable_factors(lattice) is not None else
-            "symmetric" if d4_symmetric(lattice) else "general")
-    a, k, b = STATIONARY_COST[kind]
-    fixed, per_bead = STATIONARY_SMALL[kind]
-    n = float(lattice.n_sites)
-    return fixed + per_bead * n + a * n**k, b * n * n * 8.0
 
 
 def site_limit(name: str, no_march: bool) -> int:
@@ -648,7 +596,7 @@ def _to_basis(X: np.ndarray, U: np.ndarray, W: np.ndarray) -> np.ndarray:
     return _left_kron(np.ascontiguousarray(_left_kron(X, U, W).T), U, W)
 
 
-def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) -> list[Moments]:
+def _stationary_separable(layers: "LayerMaps", factors, w0: float, rtol: float) -> list[Moments]:
     """:func:`stationary` for a separable lattice: the period map ``B = B_x (x) B_y`` has the
     eigenbasis ``V_x (x) V_y`` (each ``B_.`` symmetric), so every solve in it is a division and
     every change of basis four small matrix products; the same unknowns (the diagonals) and the
@@ -706,20 +654,6 @@ def _stationary_separable(layers: "_Layers", factors, w0: float, rtol: float) ->
 
     v = _solve_diagonals(cycle, offsets[-1], rtol)
     return _cycle_moments(means, cycle(v, True, final=True)[0], layers, w0)
-
-
-MEANS_COST = {"eigen_per_bead3": 1e-9, "eigen_fixed": 0.05, "layer": 2e-5, "per_bead_layer": 2e-9}
-"""CPU-seconds of the means (:func:`mean_at_depths`): its eigenbasis (``n^3``) with walls, else
-the layer march (per layer, per bead and layer); measured on this machine (``n = 100 .. 2000``)."""
-
-
-def means_seconds(lattice: Lattice, depth: float, max_dense: int = 2500) -> float:
-    """Estimated CPU-seconds of :func:`mean_at_depths` down to ``depth``."""
-    c = MEANS_COST
-    n = float(lattice.n_active[0])
-    if lattice.absorbing and n <= max_dense:
-        return c["eigen_fixed"] + c["eigen_per_bead3"] * n**3
-    return depth * (c["layer"] + lattice.n_sites * c["per_bead_layer"])
 
 
 def mean_at_depths(lattice: Lattice, w0: float, depths, max_dense: int = 2500) -> list[tuple[int, np.ndarray, float]]:
@@ -791,7 +725,7 @@ def stationary_start_depth(lattice: Lattice, q_dist: QDist, tolerance: float, ho
 
     P = lattice.n_parity
     st = stationary(lattice, q_dist, 1.0, structure=False)
-    layers = _Layers(lattice, q_dist)
+    layers = LayerMaps(lattice, q_dist)
     A = [a.toarray() for a in layers.A]
     noise = []  # S_p as a sparse (n'^2 x n) matrix acting on the source diagonal
     for p in range(P):

@@ -19,6 +19,10 @@ from .stats import DyadicSum
 
 BLOCK = 32
 """Realisations advanced together (the SIMD lanes); a compile-time constant of the kernel's loops."""
+BLOCK_BYTES_PER_BEAD = 32 * 8 * 12
+"""Memory of one block of ``BLOCK`` realisations per bead of a layer, for the planner's up-front
+check: two layers of state plus the window sums (4 arrays x 2 parities), with slack for the lattice
+tables (measured: ~700 B per bead without a window, see tests/stress/test_numerics.py)."""
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1

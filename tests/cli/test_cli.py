@@ -329,7 +329,7 @@ def test_a_stationary_solve_beyond_the_machine_is_refused_with_its_estimate(monk
     """The box's stationary state is estimated (time, memory) before it starts; a solve beyond
     the limits is refused naming both, with exit 2 and nothing written."""
     from pipeline.cli.exact import exact_command
-    from pipeline.model import exact as E
+    from pipeline import rates as E
 
     from pipeline.model import make_lattice
 

@@ -237,7 +237,7 @@ def test_the_shift_march_equals_the_general_layer_step(name, L, q):
     from pipeline.model import exact
 
     lat = make_lattice(name, L, "absorbing")
-    layers = exact._Layers(lat, q)
+    layers = exact.LayerMaps(lat, q)
     assert layers.shifts is not None
     n = layers.n[0]
     rng = np.random.default_rng(L)
@@ -274,7 +274,7 @@ def test_two_layers_per_pass_are_bit_identical_to_single_layers(p0, L):
     from pipeline.model import exact
 
     lat = make_lattice("chain", L, "absorbing")
-    layers = exact._Layers(lat, QDist("weak", 0.3))
+    layers = exact.LayerMaps(lat, QDist("weak", 0.3))
     n = layers.n[0]
     rng = np.random.default_rng(p0)
     X = rng.standard_normal((n, n))
