@@ -36,7 +36,7 @@ def _call(name: str, **kw) -> str:
     return f"pipeline.{name}(" + ", ".join(f"{k}={v!r}" for k, v in kw.items()) + ")"
 
 
-def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: bool = False,
+def run_sweep(spec, *, out: str | Path | None = None, scheduler=None, progress: bool = False,
               workers: int | None = None, memory_limit: str | None = None, replace: bool = False,
               log=None) -> xr.Dataset:
     """Run a sweep and return its dataset.
@@ -113,7 +113,7 @@ def run_sweep(spec, out: str | Path | None = None, scheduler=None, progress: boo
     attrs.update(sweep_yaml=source.text, sweep_hash=source.hash)  # the spec's, whatever the rounds add
     try:
         def run_once(p):
-            return run_in_memory(p, attrs, client=client, progress=progress), None
+            return run_in_memory(p, attrs=attrs, client=client, progress=progress), None
 
         if sweep.targets():
             ds, _ = accuracy_rounds(plan, run_once, log)
@@ -216,7 +216,7 @@ def _qdist(q_dist):
         raise InputError(f"q_dist {q_dist!r}: {e}") from None
 
 
-def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uniform", w0: float = 1.0,
+def exact(lattice: str = "chain", L: int = 32, *, boundary="absorbing", q_dist="uniform", w0: float = 1.0,
           depths: Sequence[int] | None = None) -> xr.Dataset:
     """Exact first and second moments of one point (no Monte Carlo).
 
@@ -270,7 +270,7 @@ def exact(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uni
                              "w0": float(w0), "method": "exact"})
 
 
-def simulate(lattice: str = "chain", L: int = 32, boundary="absorbing", q_dist="uniform", w0: float = 1.0,
+def simulate(lattice: str = "chain", L: int = 32, *, boundary="absorbing", q_dist="uniform", w0: float = 1.0,
              realisations: int = 256, depths: Sequence[int] | None = None, seed: int = 0) -> xr.Dataset:
     """Monte Carlo of one point, in memory: each realisation's mean weight ``W_r(t)`` (eq. c1)
     at ``depths`` (default: 24 depths up to ``3 L^2``), and its mean and spread.

@@ -380,7 +380,7 @@ def load_dataset(path, expected_sweep_hash: str | None = None) -> xr.Dataset:
                              f"to rebuild it from its task files") from None
 
 
-def point(ds: xr.Dataset, lattice: str | None = None, L: int | None = None, boundary: str | None = None,
+def point(ds: xr.Dataset, *, lattice: str | None = None, L: int | None = None, boundary: str | None = None,
           q_dist: str | None = None, w0: float | None = None, sweep: str | None = None) -> xr.Dataset:
     """A tidy view of one parameter point of a sweep dataset.
 
@@ -602,7 +602,7 @@ def _attrs_json(attrs: dict) -> bytes:
                        for k, v in attrs.items()}, sort_keys=True, default=plain).encode()
 
 
-def open_tasks(folder, spec=None, every_version: bool = False) -> xr.Dataset:
+def open_tasks(folder, *, spec=None, every_version: bool = False) -> xr.Dataset:
     """Every realisation stored in a sweep's task files, as one dataset (works on an unfinished
     sweep too: whatever blocks are on disk).
 

@@ -34,7 +34,7 @@ def _regular_file(path: Path, what: str) -> os.stat_result:
     return st
 
 
-def read_text_file(path: str | Path, what: str = "sweep file", max_bytes: int = MAX_TEXT_BYTES) -> str:
+def read_text_file(path: str | Path, *, what: str = "sweep file", max_bytes: int = MAX_TEXT_BYTES) -> str:
     """The UTF-8 text of a small regular file (a leading UTF-8 byte-order mark is dropped)."""
     path = Path(path)
     st = _regular_file(path, what)

@@ -84,7 +84,7 @@ class Point:
         return make_lattice(self.lattice, self.L, self.boundary)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PointPlan:
     point: Point
     realisations: int
@@ -622,9 +622,11 @@ def plan_sweep(sweep: Sweep) -> Plan:
             cov_depth = covariance_depth(lat, full_schedule)
         _check_weight_range(sweep, point, lat, obs.depth_max if mc_scenes else None,
                             max(full_schedule + ((window[1] - 1,) if window else ()), default=0))
-        plans.append(PointPlan(point, R, obs, scenes, window, lat.sites_per_layer, keep,
-                               exact_needs, exact_scenes, full_schedule, ref - exact_needs, cov_depth,
-                               method_costs, initial, mc_window))
+        plans.append(PointPlan(point=point, realisations=R, observables=obs, scenes=scenes, window=window,
+                               sites=lat.sites_per_layer, keep_realisation_profiles=keep,
+                               exact_needs=exact_needs, exact_scenes=exact_scenes, schedule=full_schedule,
+                               reference_needs=ref - exact_needs, covariance_depth=cov_depth,
+                               method_costs=method_costs, initial=initial, mc_window=mc_window))
     plan = Plan(sweep, _profiles_within_budget(sweep, plans), skipped)
     check_blocks_fit(plan)
     _check_dataset_fits(plan)
@@ -738,7 +740,8 @@ def task_seconds(pp: PointPlan, realisations: int, precision: str = "float64") -
     if not p.continuum:
         win = (o.window[1] - o.window[0] + o.window_stride - 1) // o.window_stride if o.window else 0
         return rates.task_seconds(p.lattice, p.q_dist.name, precision, pp.sites, o.depth_max, realisations,
-                                  win, o.histogram is not None, len(o.profile_depths), len(o.depths))
+                                  window_layers=win, histogram=o.histogram is not None,
+                                  profile_depths=len(o.profile_depths), recorded_depths=len(o.depths))
     c = CONTINUUM_SECONDS
     if p.q_dist.additive:
         events = len(o.depths) + len(o.profile_depths)

@@ -118,7 +118,7 @@ def _load(path: str) -> dict:
 
     try:
         # a regular file of at most 1 MiB: /dev/zero read without bound, a FIFO blocked for ever
-        return _checked(json.loads(read_text_file(path, "calibration file")), path)
+        return _checked(json.loads(read_text_file(path, what="calibration file")), path)
     except (OSError, ValueError) as e:  # JSONDecodeError, UnicodeDecodeError and InputError are ValueErrors
         where, fix = _origin_and_fix(Path(path))
         raise InputError(f"{where}: not a usable calibration of the cost model ({type(e).__name__}: {e}); "
@@ -189,7 +189,7 @@ def _kernel_seconds(rate: float, sites: float, depth: int, realisations: int) ->
 
 
 def task_seconds(lattice: str, q_name: str, precision: str, sites: float, depth: int, realisations: int,
-                 window_layers: int = 0, histogram: bool = False, profile_depths: int = 0,
+                 *, window_layers: int = 0, histogram: bool = False, profile_depths: int = 0,
                  recorded_depths: int = 0) -> float:
     """Estimated CPU-seconds of a task (the model in the module docstring)."""
     c = rates()["constants"]
@@ -220,22 +220,22 @@ def fastest_cpu_seconds(fn, repeats: int) -> float:
     return best
 
 
-def calibrate(quick: bool = False, log=print) -> dict:
+def calibrate(*, quick: bool = False, log=print) -> dict:
     """Measure the kernel rates and the model's constants in this process (one core).
 
     Kernel rates: each lattice x :data:`CALIBRATION_Q` x precision, a bare run (one recorded
     depth), the fastest of five.  Constants: uniform q on the chain, runs that add one kind of
     observation at a time, least squares over all of them (the fit's relative residuals are
     reported as ``fit_residual_max``)."""
-    kernel = calibrate_kernel(quick, log)
-    constants, resid = calibrate_constants(kernel["chain"]["uniform"]["float64"], quick, log)
+    kernel = calibrate_kernel(quick=quick, log=log)
+    constants, resid = calibrate_constants(kernel["chain"]["uniform"]["float64"], quick=quick, log=log)
     return {"machine": {"cpu": _cpu_model(), "processor": platform.processor() or platform.machine(),
                         "node": platform.node(), "cpu_count": os.cpu_count()},
             "measured": time.strftime("%Y-%m-%d"), "quick": quick, "kernel": kernel,
-            "constants": constants, "fit_residual_max": resid, "march": calibrate_march(quick, log)}
+            "constants": constants, "fit_residual_max": resid, "march": calibrate_march(quick=quick, log=log)}
 
 
-def calibrate_march(quick: bool = False, log=print) -> dict:
+def calibrate_march(*, quick: bool = False, log=print) -> dict:
     """The covariance march's ``bead2`` and ``bead`` coefficients per compiled path
     (:data:`MARCH_SIZES`): the least CPU time per layer at two sizes, ``t(n) = bead2 n^2 + bead n``
     solved through both (``bead`` kept >= 0, ``bead2`` > 0)."""
@@ -264,7 +264,7 @@ def calibrate_march(quick: bool = False, log=print) -> dict:
     return out
 
 
-def calibrate_kernel(quick: bool = False, log=print) -> dict:
+def calibrate_kernel(*, quick: bool = False, log=print) -> dict:
     """Kernel site-updates/s by lattice, q-distribution name and precision (see :func:`calibrate`)."""
     from .model import Observables, make_lattice, parse_q_dist, simulate
 
@@ -288,7 +288,7 @@ def calibrate_kernel(quick: bool = False, log=print) -> dict:
     return kernel
 
 
-def calibrate_constants(rate: float, quick: bool = False, log=print) -> tuple[dict, float]:
+def calibrate_constants(rate: float, *, quick: bool = False, log=print) -> tuple[dict, float]:
     """The model's constants, given the chain's uniform kernel ``rate`` (see :func:`calibrate`):
     the runs of :func:`constant_runs`, measured, fitted by :func:`fit_constants`."""
     from .model import parse_q_dist, simulate

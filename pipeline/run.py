@@ -81,7 +81,7 @@ def _timed(job):
     return fn(task), time.process_time() - c0
 
 
-def run_in_memory(plan: Plan, attrs: dict | None = None, client=None, progress: bool = False):
+def run_in_memory(plan: Plan, *, attrs: dict | None = None, client=None, progress: bool = False):
     """Run ``plan`` with no files: the merged dataset (for notebooks, tests and small sweeps).
     ``client``: a ``distributed.Client`` to compute the tasks on, else this process, one after
     the other.  Same tasks, streams and merge as :func:`run_plan`, so the same numbers.

@@ -547,7 +547,7 @@ def load_sweep(path: str | Path) -> tuple[Sweep, str]:
     A bare name (``"smoke"``) not found as a file names a shipped sweep (:func:`shipped_sweeps`)."""
     path = str(sweep_path(path))
     try:
-        text = read_text_file(path, "sweep file")
+        text = read_text_file(path, what="sweep file")
     except InputError as e:
         raise SpecError(str(e)) from None
     try:

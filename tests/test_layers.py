@@ -184,3 +184,36 @@ def test_a_planted_netcdf_read_outside_storage_is_found(tmp_path):
     (copy / "api.py").write_text((copy / "api.py").read_text()
                                  + "\n\ndef _planted(p):\n    import xarray as xr\n    return xr.open_dataset(p)\n")
     assert [v.split(": ")[1] for v in netcdf_outside_storage(copy)] == [".open_dataset"]
+
+
+POSITIONAL_SUBJECTS = {("pipeline.api", "exact"): 2, ("pipeline.api", "simulate"): 2}
+"""Public functions whose first defaulted parameters are their subject, not options: the README's
+``pipeline.exact("chain", 64)`` (lattice and L)."""
+
+
+def positional_options(package: Path) -> list[str]:
+    """Public functions of the package (Numba kernels aside) that take more than one option
+    (defaulted parameter) positionally: ``f(x, a=1, b=2)`` can be called ``f(x, 2, 1)``."""
+    out = []
+    for path in sorted(package.rglob("*.py")):
+        mod = module_name(package, path)
+        for node in ast.parse(path.read_text(), str(path)).body:
+            if not isinstance(node, ast.FunctionDef) or node.name.startswith("_"):
+                continue
+            if any(k in ast.unparse(d) for d in node.decorator_list for k in ("njit", "overload", "intrinsic")):
+                continue
+            positional = len(node.args.defaults) - POSITIONAL_SUBJECTS.get((mod, node.name), 0)
+            if positional > 1:
+                out.append(f"{mod}.{node.name}: {positional} options positional")
+    return out
+
+
+def test_options_are_keyword_only():
+    assert positional_options(ROOT / "pipeline") == []
+
+
+def test_a_planted_positional_option_is_found(tmp_path):
+    copy = tmp_path / "pipeline"
+    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    (copy / "plan.py").write_text((copy / "plan.py").read_text() + "\n\ndef planted(x, a=1, b=2):\n    return x\n")
+    assert positional_options(copy) == ["pipeline.plan.planted: 2 options positional"]

@@ -244,7 +244,7 @@ def _tail_bins(v: np.ndarray, counts: np.ndarray, v_min: float, v_max: float | N
     return ok, x
 
 
-def fit_tail(v: np.ndarray, counts: np.ndarray, v_min: float, v_max: float | None = None,
+def fit_tail(v: np.ndarray, counts: np.ndarray, v_min: float, *, v_max: float | None = None,
              law: str = "exponential") -> Fit:
     """Tail of a histogram by Poisson maximum likelihood over the bins in ``[v_min, v_max]``.
 
@@ -281,7 +281,7 @@ def tail_with_bootstrap(v: np.ndarray, realisation_counts: np.ndarray, v_min: fl
     beads and layers share the fractions above them), so the Poisson error is too small; this one
     is not.  The fit range is kept fixed across resamples."""
     rc = np.asarray(realisation_counts, dtype=float)
-    f = fit_tail(v, rc.sum(axis=0), v_min, v_max, law)
+    f = fit_tail(v, rc.sum(axis=0), v_min, v_max=v_max, law=law)
     name = "lambda" if law == "exponential" else "tau"
     ok, x = _tail_bins(v, rc.sum(axis=0), v_min, v_max, law == "power")
     boot = bootstrap_weights(rc.shape[0], B, seed) @ rc[:, ok]

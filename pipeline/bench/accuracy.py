@@ -96,7 +96,8 @@ def estimate(cfg: Config, seed: int, work: list | None = None) -> tuple[dict[str
                 counts = st.histogram[1:-1].astype(float)
                 edges = hist.edges
                 try:
-                    est["tail_rate"] = fit_tail(0.5 * (edges[1:] + edges[:-1]), counts, *TAIL_RANGE)["lambda"]
+                    est["tail_rate"] = fit_tail(0.5 * (edges[1:] + edges[:-1]), counts, v_min=TAIL_RANGE[0],
+                                                v_max=TAIL_RANGE[1])["lambda"]
                 except ValueError:
                     est["tail_rate"] = math.nan
         dW2[L] = float(Wr[:, inside].var(axis=0, ddof=1).mean())
@@ -164,7 +165,7 @@ def strategies(quick: bool) -> dict[str, list[Config]]:
     }
 
 
-def bench_accuracy(quick: bool = False, replicas: int | None = None, log=print) -> dict:
+def bench_accuracy(*, quick: bool = False, replicas: int | None = None, log=print) -> dict:
     """Every strategy's (CPU-seconds, error) points and fitted log-log slope, per quantity.
     ``replicas`` per rung: 8, or 40 with ``quick`` (cheap rungs; enough for the slope's standard
     error, about 0.07, to tell the ``-1/2`` law from an error floor's flatter slope)."""
@@ -224,7 +225,7 @@ def bench_accuracy(quick: bool = False, replicas: int | None = None, log=print) 
             "quantities": per_quantity}
 
 
-def paper_protocol(rate: float, log=print, replicas: int = 6) -> dict:
+def paper_protocol(rate: float, *, log=print, replicas: int = 6) -> dict:
     """What the paper's protocol costs here, its precision, and the cheapest Monte Carlo
     configuration reaching the paper's stated precision (b, c +- 0.1; zeta +- 0.05).
 

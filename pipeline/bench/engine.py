@@ -70,7 +70,7 @@ def _time_numpy(name, boundary, L, depth, R, dtype) -> float:
     return lat.sites_per_layer * depth * R / dt
 
 
-def bench_engine(quick: bool = False, repeats: int | None = None, log=print) -> list[EngineRow]:
+def bench_engine(*, quick: bool = False, repeats: int | None = None, log=print) -> list[EngineRow]:
     """Measure every lattice x dtype x {1, 2} workers; returns one row each."""
     from ..model import LATTICE_SHAPE, make_lattice
 
@@ -112,7 +112,7 @@ Q_CASES = ("uniform", "weak(0.3)", "two_valued(0.8)", "fixed", "singular", "diri
            "dirichlet(0.5)", "dirichlet(3)", "dirichlet(100)")
 
 
-def bench_q_dists(quick: bool = False, repeats: int | None = None, log=print) -> list[dict]:
+def bench_q_dists(*, quick: bool = False, repeats: int | None = None, log=print) -> list[dict]:
     """Kernel rate of each q-distribution of :data:`Q_CASES` on the chain, chain3 and box (one worker,
     float64, absorbing walls), as a ratio to uniform q measured in the same run, alternating."""
     from ..model import Observables, make_lattice, parse_q_dist, simulate
@@ -140,7 +140,7 @@ def bench_q_dists(quick: bool = False, repeats: int | None = None, log=print) ->
     return rows
 
 
-def bench_scaling(quick: bool = False, log=print) -> dict:
+def bench_scaling(*, quick: bool = False, log=print) -> dict:
     """Run time against work: chain (float64, one process) at several ``L`` (fixed layers x
     realisations) and several depths (fixed ``L``); the log-log slope of seconds against
     site-updates should be 1 (run time linear in ``L^d x depth x realisations``)."""

@@ -14,7 +14,7 @@ from pathlib import Path
 SWEEPS = ("q_distributions", "d2_disk")
 
 
-def bench_estimate(quick: bool = False, log=print) -> list[dict]:
+def bench_estimate(*, quick: bool = False, log=print) -> list[dict]:
     from ..api import run_sweep
     from ..plan import plan_sweep
     from ..spec import load_sweep, shipped_sweeps
@@ -46,7 +46,7 @@ def bench_estimate(quick: bool = False, log=print) -> list[dict]:
     return rows
 
 
-def bench_rates(quick: bool = False, path: str | None = None, log=print) -> dict:
+def bench_rates(*, quick: bool = False, path: str | None = None, log=print) -> dict:
     """Calibrate the cost model on this machine (:func:`pipeline.rates.calibrate`) and write it."""
     from .. import rates
 

@@ -21,7 +21,7 @@ GENERAL_UP_TO = 2000
 """Beads per layer up to which the general solve is timed beside the structured one."""
 
 
-def bench_march(quick: bool = False, log=print) -> list[dict]:
+def bench_march(*, quick: bool = False, log=print) -> list[dict]:
     import numpy as np
 
     from ..model import QDist, make_lattice
@@ -62,7 +62,7 @@ def bench_march(quick: bool = False, log=print) -> list[dict]:
     return rows
 
 
-def bench_stationary(quick: bool = False, log=print) -> list[dict]:
+def bench_stationary(*, quick: bool = False, log=print) -> list[dict]:
     import numpy as np
 
     from ..model import QDist, make_lattice
@@ -97,5 +97,5 @@ def bench_stationary(quick: bool = False, log=print) -> list[dict]:
     return rows
 
 
-def bench_exact(quick: bool = False, log=print) -> dict:
-    return {"march": bench_march(quick, log), "stationary": bench_stationary(quick, log)}
+def bench_exact(*, quick: bool = False, log=print) -> dict:
+    return {"march": bench_march(quick=quick, log=log), "stationary": bench_stationary(quick=quick, log=log)}

@@ -51,7 +51,7 @@ def _rows(report: Path) -> dict[str, tuple[float, float]]:
     return out
 
 
-def bench_paper(quick: bool = False, log=print) -> dict:
+def bench_paper(*, quick: bool = False, log=print) -> dict:
     runs = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -123,12 +123,13 @@ def _dispatch(args) -> int:
     if args.command == "report":
         from .report import report_command
 
-        return report_command(args.source, args.out, args.data, replace=args.replace)
+        return report_command(args.source, args.out, data_dir=args.data, replace=args.replace)
     if args.command == "exact":
         from .exact import exact_command
 
-        return exact_command(args.L, args.boundary, args.q_dist, args.d, args.N, args.geometry,
-                             args.w0, args.stationary, args.depths, args.json, lattice=args.lattice)
+        return exact_command(args.L, args.boundary, args.q_dist, d=args.d, N=args.N, geometry=args.geometry,
+                             w0=args.w0, stationary_only=args.stationary, depths=args.depths, json_path=args.json,
+                             lattice=args.lattice)
     if args.command == "schema":
         return _schema(args.out, args.format)
     if args.command == "bench":
@@ -138,7 +139,7 @@ def _dispatch(args) -> int:
     if args.command == "demo":
         from .demo import main as demo_main
 
-        return demo_main(args.L, args.realisations)
+        return demo_main(L=args.L, realisations=args.realisations)
     return 2
 
 

@@ -13,7 +13,7 @@ from ..model import Observables, QDist, make_lattice, simulate
 MAX_L, MAX_REALISATIONS = 200, 10_000  # a look at the engine in seconds; larger runs are sweeps
 
 
-def main(L: int = 50, realisations: int = 64) -> int:
+def main(*, L: int = 50, realisations: int = 64) -> int:
     try:
         positive_int(L, "--L", MAX_L)
         positive_int(realisations, "--realisations", MAX_REALISATIONS)

@@ -155,9 +155,9 @@ def _argv(L, boundary, q_dist, d, N, geometry, w0, depths, lattice=None) -> list
     return out + (["--depths", depths] if depths is not None else ["--stationary"])
 
 
-def exact_command(L: int, boundary: str, q_dist: str, d: int = 1, N: int | None = None,
+def exact_command(L: int, boundary: str, q_dist: str, *, d: int = 1, N: int | None = None,
                   geometry: str = "box", w0: float = 1.0, stationary_only: bool = False,
-                  depths: str | None = None, json_path: str | None = None, *, lattice: str | None = None) -> int:
+                  depths: str | None = None, json_path: str | None = None, lattice: str | None = None) -> int:
     """``python -m pipeline exact``; returns the exit status (:mod:`pipeline.errors`).  ``lattice``:
     the sweep files' name of the lattice, in place of ``d``, ``N``, ``geometry``."""
     try:

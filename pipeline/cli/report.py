@@ -10,7 +10,7 @@ from ..errors import ExitStatus, printable
 from ..reporting import is_current_file, make_report
 
 
-def report_command(source: str, out: str | None, data_dir: str = "data", replace: bool = False) -> int:
+def report_command(source: str, out: str | None, *, data_dir: str = "data", replace: bool = False) -> int:
     """``python -m pipeline report``; returns the exit status (:mod:`pipeline.errors`).  The
     default folder is ``reports/<sweep name>``; one that holds another dataset's report is
     refused unless ``replace``."""
@@ -32,7 +32,7 @@ def report_command(source: str, out: str | None, data_dir: str = "data", replace
             dataset = src
         rdir = Path(out) if out else (Path("reports") / sweep.name if expected_hash else None)
         if rdir is not None:
-            check_report_dir(rdir, report_source(None, dataset), replace)
+            check_report_dir(rdir, report_source(dataset_file=dataset), replace)
         if rdir is not None and is_current_file(dataset, rdir, expected_hash):
             # these very bytes were checked and reported by this code: nothing to open or redo
             print(f"report: {rdir / 'index.html'} (current: nothing redrawn)")
@@ -42,7 +42,7 @@ def report_command(source: str, out: str | None, data_dir: str = "data", replace
         ds = load_dataset(dataset, expected_hash)  # its sweep_name is a plain name: a folder under reports/
         if rdir is None:
             rdir = Path("reports") / ds.attrs["sweep_name"]
-            check_report_dir(rdir, report_source(None, dataset), replace)
+            check_report_dir(rdir, report_source(dataset_file=dataset), replace)
         writable_dir(rdir, "--out")
     except InputError as e:
         print(f"error: {printable(e)}", file=sys.stderr)

@@ -78,7 +78,7 @@ def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
     return "\n".join(lines)
 
 
-def sweep_command(path: str, out: str = "data", workers: int | None = None,
+def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
                   scheduler: str | None = None, dry_run: bool = False, report: bool = True,
                   report_dir: str | None = None, progress: bool = True, memory_limit: str | None = None,
                   lost_timeout: float = LOST_TIMEOUT, replace: bool = False) -> int:
@@ -105,7 +105,7 @@ def sweep_command(path: str, out: str = "data", workers: int | None = None,
             # before anything runs: the report folder may hold the report of another dataset
             # (this sweep's, run with another --out) that this run must not overwrite
             check_report_dir(report_dir or Path("reports") / sweep.name,
-                             report_source(None, Path(out) / sweep.name / "dataset.nc"), replace)
+                             report_source(dataset_file=Path(out) / sweep.name / "dataset.nc"), replace)
         if scheduler not in (None, "sync", "local") and not dry_run:  # before anything is written
             connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
     except (InputError, SchedulerLost) as e:

@@ -147,7 +147,7 @@ def _evaluate(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
     return sum(c[:, i:i + 1] * x[None, :] ** i for i in range(NC))
 
 
-def cdf_error(a: float, b: float, table: np.ndarray | None = None, points: int = 21) -> float:
+def cdf_error(a: float, b: float, *, table: np.ndarray | None = None, points: int = 21) -> float:
     """``max |F(X(u)) - u|`` over ``points`` values of ``t`` in every cell a draw can reach, both
     sides and halves, with ``F`` evaluated in log space (:func:`cdf_of_log2`): the Kolmogorov
     distance between the table's law (before rounding ``X`` to float64) and Beta(a, b), up to the

@@ -289,7 +289,7 @@ def event_depths(obs: Observables) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: Observables,
-                       realisations, seed: int = 0, key=(0, 0)) -> Statistics:
+                       realisations, *, seed: int = 0, key=(0, 0)) -> Statistics:
     """Realisations of eq. 7 on ``lattice``'s grid; the same :class:`Statistics` as the q-model.
 
     Realisation ``r`` draws from its own stream of ``SeedSequence(seed, spawn_key=(*key, r))``

@@ -42,7 +42,7 @@ def simulate(
     w0: float,
     observables: Observables,
     realisations: Sequence[int] | range,
-    seed: int = 0,
+    *, seed: int = 0,
     key: Sequence[int] = (0, 0),
     dtype: type = np.float64,
     initial_weights: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,

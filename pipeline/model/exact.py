@@ -322,7 +322,7 @@ def _initial(lattice: Lattice, w0: float, initial_mean, initial_cov):
     return m, K
 
 
-def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, initial_mean=None,
+def transient(lattice: Lattice, q_dist: QDist, w0: float, depths, *, initial_mean=None,
               initial_cov=None) -> list[Moments]:
     """Exact moments at each of ``depths`` (layers), marching the recursion layer by layer.
 
@@ -369,7 +369,7 @@ def mean_transient(lattice: Lattice, w0: float, depths) -> list[tuple[int, np.nd
     return out
 
 
-def stationary(lattice: Lattice, q_dist: QDist, w0: float, rtol: float = 1e-13,
+def stationary(lattice: Lattice, q_dist: QDist, w0: float, *, rtol: float = 1e-13,
                structure: bool = True) -> list[Moments]:
     """The stationary state with absorbing walls: one :class:`Moments` per layer parity.
 

@@ -257,7 +257,7 @@ memory its sweep's name and hash); kept through rebuilds, so that a report of an
 never written over it without ``replace``."""
 
 
-def report_source(ds=None, dataset_file: str | Path | None = None) -> str:
+def report_source(*, ds=None, dataset_file: str | Path | None = None) -> str:
     """The owner of a report made from ``dataset_file`` (its resolved path), or of the in-memory
     ``ds`` (its sweep's name: a later run of the same sweep, any version, rebuilds its own report)."""
     if dataset_file is not None:
@@ -409,7 +409,7 @@ def preload() -> None:
     warm_up()
 
 
-def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bool = False, jobs: int = 1,
+def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, *, force: bool = False, jobs: int = 1,
                 dataset_file: str | Path | None = None, replace: bool = False) -> Path:
     """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
     ``out_dir/index.html``; returns its path.  ``index.html`` is written last, atomically.
@@ -428,11 +428,11 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, force: bo
     if isinstance(dataset, xr.Dataset):
         ds = dataset
         check_sweep_dataset(ds, "report")
-        source = report_source(ds, dataset_file)
+        source = report_source(ds=ds, dataset_file=dataset_file)
         check_report_dir(out, source, replace)
     else:
         dataset_file = dataset
-        source = report_source(None, dataset_file)
+        source = report_source(ds=None, dataset_file=dataset_file)
         check_report_dir(out, source, replace)
         if not force and is_current_file(dataset, out):
             return out / "index.html"

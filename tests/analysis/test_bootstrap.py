@@ -11,7 +11,7 @@ def test_resampled_moments_equal_the_row_by_row_bootstrap():
     rng = np.random.default_rng(3)
     R = 257
     x = 1.6e5 + 40.0 * rng.standard_normal((R, 7, 5))  # a large mean, a small spread
-    idx = bootstrap_indices(R, 50)
+    idx = bootstrap_indices(R, B=50)
     means, variances = bootstrap_moments(x, idx)
     for b, i in enumerate(idx):
         np.testing.assert_allclose(means[b], x[i].mean(axis=0), rtol=1e-13)

@@ -191,7 +191,7 @@ def test_exponential_tail_rate():
         v = rng.exponential(1 / lam, 200_000)
         edges = np.linspace(0, 5, 51)
         c, _ = np.histogram(v, edges)
-        f = fit_tail(0.5 * (edges[1:] + edges[:-1]), c, 1.0, 4.0)
+        f = fit_tail(0.5 * (edges[1:] + edges[:-1]), c, 1.0, v_max=4.0)
         ests.append(f["lambda"]), errs.append(f.err("lambda"))
     bias_z, ratio, _ = _calibration(ests, errs, lam)
     assert bias_z < 4 and 0.7 < ratio < 1.4
@@ -205,8 +205,8 @@ def test_tail_fit_is_the_poisson_likelihood_not_least_squares_on_log_counts():
     centres = 0.5 * (edges[1:] + edges[:-1])
     p = np.diff(-np.exp(-lam * edges))
     # the law's own best exponential over the same bins (binning moves it from lam slightly)
-    exact = fit_tail(centres, 2000 * p, 1.0, 4.0)["lambda"]
-    est = np.array([fit_tail(centres, rng.poisson(2000 * p), 1.0, 4.0)["lambda"] for _ in range(400)])
+    exact = fit_tail(centres, 2000 * p, 1.0, v_max=4.0)["lambda"]
+    est = np.array([fit_tail(centres, rng.poisson(2000 * p), 1.0, v_max=4.0)["lambda"] for _ in range(400)])
     assert abs(est.mean() - exact) < 4 * est.std(ddof=1) / np.sqrt(est.size)
 
 
@@ -648,7 +648,7 @@ def test_the_tail_fit_recovers_an_exact_law_over_its_inclusive_range(law):
     counts = np.exp(c - s * x)
     inside = (v >= 1.0) & (v <= 4.0)
     counts[~inside] = 1e6 * (1 + np.arange(v.size))[~inside] % 7  # no law at all
-    f = fit_tail(v, counts, 1.0, 4.0, law=law)
+    f = fit_tail(v, counts, 1.0, v_max=4.0, law=law)
     name = "lambda" if law == "exponential" else "tau"
     assert (f[name], f["c"]) == pytest.approx((s, c), rel=1e-10)
     mu = np.exp(c - s * x[inside])
@@ -683,10 +683,10 @@ def test_the_tail_bootstrap_is_the_spread_of_each_resamples_fit(law):
                    for _ in range(R)])
     f = tail_with_bootstrap(v, rc, 1.0, 3.5, B=B, seed=seed, law=law)
     name = "lambda" if law == "exponential" else "tau"
-    g = fit_tail(v, rc.sum(axis=0), 1.0, 3.5, law=law)
+    g = fit_tail(v, rc.sum(axis=0), 1.0, v_max=3.5, law=law)
     assert f[name] == g[name] and f.extra["poisson_error"] == g.err(name)
     boot = bootstrap_weights(R, B, seed) @ rc
-    ref = [fit_tail(v, b, 1.0, 3.5, law=law)[name] for b in boot]
+    ref = [fit_tail(v, b, 1.0, v_max=3.5, law=law)[name] for b in boot]
     assert f.err(name) == pytest.approx(np.std(ref, ddof=1), rel=1e-8)
     assert set(f.errors) == {name, "c"} and np.isnan(f.err("c"))
     assert f.extra["error_method"] == f"bootstrap over {R} realisations ({B} resamples)"

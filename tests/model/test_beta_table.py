@@ -33,7 +33,7 @@ def test_every_table_is_within_its_error_bound(alpha, N):
 def test_the_error_measure_sees_a_wrong_table(a, b):
     """The check is not vacuous: the table of a shape 0.1 % off is far outside the bound."""
     wrong = BT.beta_table(a * 1.001, b * 1.001)
-    assert BT.cdf_error(a, b, wrong) > 100 * BT.TABLE_ERROR_BOUND
+    assert BT.cdf_error(a, b, table=wrong) > 100 * BT.TABLE_ERROR_BOUND
 
 
 @njit

@@ -26,7 +26,7 @@ def scene_fig1(ds: xr.Dataset) -> SceneResult:
     for p in sorted(pts, key=lambda p: p.L):
         t, W, se, tag = mean_curve(p)
         curves.append(Curve(f"L = {p.L}, absorbing{tag}", t + 1, W / p.w0, None if se is None else se / p.w0, L=p.L))
-        f = janssen_fit(p, "fig1_mean_weight")
+        f = janssen_fit(p, scene="fig1_mean_weight")
         tt = np.geomspace(1, t.max() + 1, 200)
         curves.append(Curve(f"Janssen fit, L = {p.L}", tt, janssen_law(tt, f) / p.w0, L=p.L, style="fit"))
         tmax = max(tmax, t.max())

@@ -69,7 +69,7 @@ def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
     if (not exact and "realisation_profile" in p.ds
             and np.isfinite(p.ds.realisation_profile.values[0]).any()):
         rp = p.ds.realisation_profile.values[:R]
-        idx = bootstrap_indices(R, resamples(B))
+        idx = bootstrap_indices(R, B=resamples(B))
     xs, ys, ss, bs, es = [], [], [], [], []
     for par in range(prof.shape[0]):
         ok = np.isfinite(prof[par]) & np.isfinite(pos[par, :, 0])

@@ -91,7 +91,7 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
             Ls2 = p.scale_length**2
             norm = Ls2 * p.w0
             curves.append(Curve(f"L = {p.L}{tag}", t / Ls2, W / norm, None if se is None else se / norm, L=p.L))
-            f = janssen_fit(p, "fig3_transient")
+            f = janssen_fit(p, scene="fig3_transient")
             tt = np.linspace(0, t.max(), 200)
             curves.append(Curve(f"Janssen, L = {p.L}", tt / Ls2, janssen_law(tt, f) / norm, L=p.L, style="fit"))
             ex = f.extra.get("exact")
@@ -122,7 +122,7 @@ def scene_fig3(ds: xr.Dataset) -> SceneResult:
         r.notes.append(f"{family_label(key)}: Janssen fit W_s (1 - exp(-t/t_s)), unweighted, over every recorded "
                        f"depth from 0 to the end of the stationary window; {errors}. Systematic: half the spread of the same fit over the windows "
                        f"t < {', '.join(f'{k:g}' for k in JANSSEN_WINDOWS)} L_s^2 and the standard one (of "
-                       f"{janssen_fit(fam[0], 'fig3_transient').extra['systematic_source']}): the "
+                       f"{janssen_fit(fam[0], scene='fig3_transient').extra['systematic_source']}): the "
                        f"single exponential is not the transient's law, so t_s depends on the window. Prediction: "
                        f"the same fit to the exact W(t) on the same depths. {scale_words(key[0])}.")
     r.reading = ("In scaled variables the transients of all sizes collapse: t_s ~ L^2 and W_s ~ L^2. Janssen's "

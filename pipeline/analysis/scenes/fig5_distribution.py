@@ -106,7 +106,7 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                     f = tail_with_bootstrap(v, rc, v_lo, v_hi, BOOTSTRAP, SEED, law)
                     flaggable = True
                 else:  # datasets written before per-realisation counts: Poisson errors, a lower bound
-                    f = fit_tail(v, counts, v_lo, v_hi, law)
+                    f = fit_tail(v, counts, v_lo, v_max=v_hi, law=law)
                     flaggable = False
             except ValueError as e:
                 r.notes.append(f"{family_label(key)}, L = {p.L}: no tail fit ({e})")
@@ -127,14 +127,14 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
                     # not the row's prediction: the law of w/(t+1) at finite depth with grain weight is not
                     # known exactly, and this two-moment match misses it by more than a large run's error
                     exp_counts = total * _beta_law_pdf(edges, n, var_v)
-                    matched = fit_tail(v, exp_counts, v_lo, v_hi, law)["lambda"]
+                    matched = fit_tail(v, exp_counts, v_lo, v_max=v_hi, law=law)["lambda"]
                     used_beta = True
                     note += (f"; the finite layer's Beta law (n = {n}) with the exact Var v = {var_v:.5f} at the "
                              f"window's depths, fitted the same way, gives {matched:.4f}: an approximation, not an "
                              f"exact value (not flagged)")
                 if k is not None:
                     gamma_counts = total * np.diff(_gamma_cdf(k, edges))
-                    asym = fit_tail(v, gamma_counts, v_lo, v_hi, law)["lambda"]
+                    asym = fit_tail(v, gamma_counts, v_lo, v_max=v_hi, law=law)["lambda"]
                     note += f"; L -> infinity: Gamma({k:g}) fitted the same way"
             else:
                 note += "; absorbing walls: no known law for P(v) (not flagged)"

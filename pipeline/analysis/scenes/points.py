@@ -184,7 +184,7 @@ def points_with(ds: xr.Dataset, variables: tuple[str, ...], r: SceneResult, miss
     return pts
 
 
-def bootstrap_indices(R: int, B: int | None = None, seed: int = SEED) -> np.ndarray:
+def bootstrap_indices(R: int, *, B: int | None = None, seed: int = SEED) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, R, size=(resamples(B), R))
 
 

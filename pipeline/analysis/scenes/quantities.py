@@ -32,7 +32,7 @@ def stationary(p: PointData, B: int | None = None) -> dict[str, float]:
     Ww = Wr[:, m]
     W_s = float(Ww.mean())
     dW2 = float(Ww.var(axis=0, ddof=1).mean())
-    idx = bootstrap_indices(Wr.shape[0], resamples(B))
+    idx = bootstrap_indices(Wr.shape[0], B=resamples(B))
     means, variances = bootstrap_moments(Ww, idx)  # per resample and window depth
     bs_W = means.mean(axis=1)
     bs_v = variances.mean(axis=1)
@@ -82,7 +82,7 @@ def width2(p: PointData, B: int | None = None) -> dict[str, float]:
         return float(msq[idx].mean() - (sub.mean(axis=0) ** 2).mean() + sub.var(axis=0, ddof=1).mean() / len(idx))
 
     value = est(np.arange(R))
-    idx = bootstrap_indices(R, resamples(B))
+    idx = bootstrap_indices(R, B=resamples(B))
     means, variances = bootstrap_moments(m, idx)  # the same estimate, every resample at once
     bs = msq[idx].mean(axis=1) - (means**2).mean(axis=1) + variances.mean(axis=1) / R
     return {"width2": value, "width2_err": float(bs.std(ddof=1)), "width2_exact": exact}
@@ -98,7 +98,7 @@ def _janssen_fit_exact(t, W) -> Fit:
     return f
 
 
-def janssen_fit(p: PointData, scene: str = "fig3_transient", B: int | None = None) -> Fit:
+def janssen_fit(p: PointData, *, scene: str = "fig3_transient", B: int | None = None) -> Fit:
     """Janssen fit (unweighted) over every recorded depth up to the window's end (the documented
     fit window), errors from a bootstrap over realisations.
 

@@ -31,7 +31,7 @@ def scene_table(ds: xr.Dataset) -> SceneResult:
         rows = []
         for p in fam:
             s = stationary(p)
-            f = janssen_fit(p, "table_scaling")
+            f = janssen_fit(p, scene="table_scaling")
             rows.append((p, s, f))
             r.per_L.append({"family": fam_lab, "L": p.L, "L_s": p.scale_length, "W_s": s["W_s"],
                             "W_s_err": s["W_s_err"], "t_s": f["t_s"], "t_s_err": f.err("t_s"), "dW2": s["dW2"],

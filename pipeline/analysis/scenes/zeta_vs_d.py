@@ -51,7 +51,7 @@ def _measure(p: PointData) -> dict[str, tuple[float, float, float | None]]:
         w = width2(p)
         if w:
             out["width2"] = (w["width2"], w["width2_err"], w.get("width2_exact", w2))
-    f = janssen_fit(p, NAME)
+    f = janssen_fit(p, scene=NAME)
     if math.isfinite(f["t_s"]):
         ex = f.extra["exact"]["t_s"] if "exact" in f.extra else None
         out["t_s"] = (f["t_s"], 0.0 if use_exact else f.err("t_s"), f["t_s"] if use_exact else ex)
