@@ -6,8 +6,9 @@ one call that returns an :class:`xarray.Dataset` (or the report's path).
 >>> ds = pipeline.run_sweep("sweeps/fig.yaml", out="data")  # resumable files, a local cluster
 >>> pipeline.report(ds, "reports/smoke")
 
-The command line (:mod:`pipeline.cli`) is a thin layer over these functions and the errors of
-:mod:`pipeline.errors`.
+The command line (:mod:`pipeline.cli`) parses its arguments, plans the sweep once (for
+``--dry-run`` and the progress line) and hands that plan to these functions; its exit statuses are
+the errors of :mod:`pipeline.errors`.
 """
 
 from __future__ import annotations

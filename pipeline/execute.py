@@ -175,7 +175,7 @@ def warm_kernels(plan: Plan) -> None:
                  dtype=np.dtype(plan.sweep.precision))
 
 
-def calibrate(plan: Plan, *, seconds: float = 0.3, modelled: bool = False):
+def measure_throughput(plan: Plan, *, seconds: float = 0.3, modelled: bool = False):
     """Measured kernel throughput (site-updates/s, one core) on a small lattice of the plan; with
     ``modelled``, ``(measured, what the cost model of pipeline.rates predicts for the same run)``."""
     from . import rates

@@ -63,7 +63,7 @@ class Point:
 
     @property
     def boundary_label(self) -> str:
-        return self.boundary[0] if len(set(self.boundary)) == 1 else "+".join(self.boundary)
+        return boundary_label(self.boundary)
 
     @property
     def is_absorbing(self) -> bool:

@@ -21,7 +21,7 @@ from .execute import compute_exact, compute_task, execute_exact, execute_task, w
 from .model.records import Statistics
 from .plan import Plan, Task
 from .spec import SweepSource
-from .store import MANIFEST, read_attrs, read_exact, read_task, write_manifest, write_netcdf
+from .store import MANIFEST, exact_arrays, read_attrs, read_exact, read_task, write_manifest, write_netcdf
 
 __all__ = ["CONNECT_TIMEOUT", "LOST_TIMEOUT", "connect", "run_in_memory", "run_plan", "RunOptions",
            "SweepResult", "Failure"]
@@ -108,21 +108,54 @@ def run_in_memory(plan: Plan, *, attrs: dict | None = None, client=None, progres
                 done.append(_timed(job))
                 bar.update(1)
     results = {task.hash: r for (_, task), (r, _) in zip(jobs, done)}
+    merged, exact_results, _ = merge_points(plan, lambda t: results[t.hash],
+                                            lambda et: exact_arrays(results[et.hash]))
+    base = sweep_attrs(plan, merged, float(sum(c for _, c in done)))
+    return build_dataset(plan, merged, base | (attrs or {}), exact=exact_results)
+
+
+def merge_points(plan: Plan, task_stats, exact_moments, *, failed=frozenset()):
+    """``(merged, exact, incomplete)``: each point's statistics merged over its tasks
+    (``task_stats(task)``), its exact moments over its exact tasks (``exact_moments(task)``), by the
+    point's index in ``plan.points``; a point with a task in ``failed`` (hashes) is left out and named
+    in ``incomplete``, never merged from its other blocks."""
     merged: dict[int, Statistics] = {}
+    exact: dict[int, dict] = {}
+    incomplete = []
     for i, pp in enumerate(plan.points):
-        for t in (t for t in tasks if t.point == pp.point):
-            merged[i] = results[t.hash] if i not in merged else merged[i].merge(results[t.hash])
-    exact_results = {}
-    for i, ets in enumerate(exact_tasks):
-        for et in ets:  # a point's tasks share their depths; their variables are merged
-            ds = results[et.hash]
-            exact_results[i] = exact_results.get(i, {}) | {k: ds[k].values for k in ds.data_vars} | {
-                "depth": ds["depth"].values}
-    base = {"sweep_name": plan.sweep.name, "seed": int(plan.sweep.seed), "precision": plan.sweep.precision,
-            "sweep_scenes": ",".join(plan.sweep.scenes), "complete": "true",
+        if pp.exact_needs or pp.reference_needs:
+            ets = [e for e in plan.exact_tasks if e.point == pp.point]
+            if any(et.hash in failed for et in ets):
+                incomplete.append(f"exact moments of {pp.point.lattice} L={pp.point.L}")
+            else:
+                exact[i] = {}
+                for et in ets:  # a point's tasks share their depths; their variables are merged
+                    exact[i] |= exact_moments(et)
+        if not pp.mc_scenes:
+            continue
+        st = None
+        ok = True
+        for t in (t for t in plan.tasks if t.point == pp.point):
+            if t.hash in failed:
+                ok = False
+                continue
+            s = task_stats(t)
+            st = s if st is None else st.merge(s)
+        if st is not None and ok:
+            merged[i] = st
+        else:
+            incomplete.append(f"{pp.point.lattice} L={pp.point.L} {pp.point.boundary_label} "
+                              f"{pp.point.q_dist.label} w0={pp.point.w0}")
+    return merged, exact, incomplete
+
+
+def sweep_attrs(plan: Plan, merged: dict[int, Statistics], cpu_seconds: float, *, incomplete=()) -> dict:
+    """The attributes of every sweep dataset that the plan and its merged points give."""
+    sweep = plan.sweep
+    return {"sweep_name": sweep.name, "seed": int(sweep.seed), "precision": sweep.precision,
+            "sweep_scenes": ",".join(sweep.scenes), "complete": "true" if not incomplete else "false",
             "site_updates_total": float(sum(s.site_updates for s in merged.values())),
-            "cpu_seconds_total": float(sum(c for _, c in done))}
-    return build_dataset(plan, merged, base | (attrs or {}), exact_results)
+            "cpu_seconds_total": float(cpu_seconds)}
 
 
 def sweep_lock(out: Path):
@@ -225,48 +258,15 @@ def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions
             _compute(todo, exact_todo, task_dir, exact_dir, result, files, options,
                      warm=(lambda: _KernelWarmer(plan).wait) if todo else None)
         # merge, point by point, reading every task file of the plan
-        merged: dict[int, Statistics] = {}
         failed_hashes = {f.task.hash for f in result.failures}
-        incomplete = []
-        cpu_total = 0.0
-        exact_results: dict[int, dict] = {}
-        for i, pp in enumerate(plan.points):
-            if pp.exact_needs or pp.reference_needs:
-                ets = [e for e in exact_tasks if e.point == pp.point]
-                if any(et.hash in failed_hashes for et in ets):
-                    incomplete.append(f"exact moments of {pp.point.lattice} L={pp.point.L}")
-                else:
-                    exact_results[i] = {}
-                    for et in ets:  # a point's tasks share their depths; their variables are merged
-                        exact_results[i] |= read_exact(exact_dir / et.filename, et.hash)
-            if not pp.mc_scenes:
-                continue
-            st = None
-            ok = True
-            for t in (t for t in tasks if t.point == pp.point):
-                if t.hash in failed_hashes:
-                    ok = False
-                    continue
-                s = read_task(task_dir / t.filename, t.hash)
-                st = s if st is None else st.merge(s)
-            if st is not None and ok:
-                merged[i] = st
-            else:
-                incomplete.append(f"{pp.point.lattice} L={pp.point.L} {pp.point.boundary_label} "
-                                  f"{pp.point.q_dist.label} w0={pp.point.w0}")
-        for t in tasks:
-            if t.hash not in failed_hashes:
-                cpu_total += _task_cpu(task_dir / t.filename)
+        merged, exact_results, incomplete = merge_points(
+            plan, lambda t: read_task(task_dir / t.filename, t.hash),
+            lambda et: read_exact(exact_dir / et.filename, et.hash), failed=failed_hashes)
+        cpu_total = sum(_task_cpu(task_dir / t.filename) for t in tasks if t.hash not in failed_hashes)
         attrs = provenance.attrs(f"q-model sweep {sweep.name}", options.command)
-        attrs.update({
-            "sweep_name": sweep.name, "sweep_yaml": sweep_text, "seed": int(sweep.seed),
-            "sweep_hash": this_hash, "inputs_hash": inputs,
-            "precision": sweep.precision, "sweep_scenes": ",".join(sweep.scenes),
-            "complete": "true" if not incomplete else "false",
-            "incomplete_points": "; ".join(incomplete),
-            "site_updates_total": float(sum(s.site_updates for s in merged.values())),
-            "cpu_seconds_total": cpu_total,
-        })
+        attrs.update(sweep_attrs(plan, merged, cpu_total, incomplete=incomplete))
+        attrs.update({"sweep_yaml": sweep_text, "sweep_hash": this_hash, "inputs_hash": inputs,
+                      "incomplete_points": "; ".join(incomplete)})
         if previous is not None and previous["sweep_hash"] == this_hash and previous["history"]:
             attrs["history"] = previous["history"] + "\n" + attrs["history"]  # CF: appended
         elif previous is not None:  # --replace: the record says what was replaced

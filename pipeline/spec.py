@@ -613,6 +613,8 @@ def q_dist_label(value) -> str:
 
 
 def boundary_label(value) -> str:
+    """A boundary as the dataset labels it: ``absorbing``, or per axis where the axes differ
+    (``absorbing+periodic``: a channel)."""
     return value if isinstance(value, str) else "+".join(value) if len(set(value)) > 1 else value[0]
 
 

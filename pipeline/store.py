@@ -260,11 +260,17 @@ def read_exact(path: Path, expected_hash: str) -> dict:
         with open_dataset(path) as ds:
             if ds.attrs.get("task_hash") != expected_hash:
                 raise TaskFileInvalid(f"{path}: stored hash does not match")
-            return {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
+            return exact_arrays(ds)
     except TaskFileInvalid:
         raise
     except Exception as e:
         raise TaskFileInvalid(f"{path}: unreadable exact-moment file ({type(e).__name__}: {e})") from e
+
+
+def exact_arrays(ds: xr.Dataset) -> dict:
+    """An exact-moment dataset (:func:`pipeline.execute.compute_exact`) as the arrays the dataset
+    builder reads: its variables and its depths."""
+    return {k: ds[k].values for k in ds.data_vars} | {"depth": ds["depth"].values}
 
 
 def task_files(folder: Path) -> list[Path]:

@@ -7,7 +7,8 @@ from pathlib import Path
 import xarray as xr
 import yaml
 
-from pipeline.cli.sweep import EXIT_OK, sweep_command
+from pipeline.cli.sweep import sweep_command
+from pipeline.errors import ExitStatus
 from pipeline.spec import SpecError, parse_sweep
 
 TINY = Path(__file__).parent / "data" / "tiny.yaml"
@@ -35,7 +36,7 @@ def test_rounds_stop_once_the_target_is_met(tmp_path, capsys):
     f = _spec(tmp_path, "goal", {"b": 0.02})
     # the sync scheduler: the same files and rounds, without starting a cluster per round
     assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=True,
-                         report_dir=str(tmp_path / "rep"), progress=False) == EXIT_OK
+                         report_dir=str(tmp_path / "rep"), progress=False) == ExitStatus.OK
     acc = _accuracy(tmp_path, "goal")
     assert acc["status"] == "targets met"
     errs = [r["achieved"]["fig2_profile"]["b"] for r in acc["rounds"]]
@@ -51,7 +52,7 @@ def test_rounds_stop_once_the_target_is_met(tmp_path, capsys):
 def test_an_unreachable_target_reports_the_budget_exhausted(tmp_path):
     f = _spec(tmp_path, "broke", {"b": 1e-5}, budget={"site_updates": 4e6})
     assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=False,
-                         progress=False) == EXIT_OK
+                         progress=False) == ExitStatus.OK
     acc = _accuracy(tmp_path, "broke")
     assert acc["status"] == "budget exhausted"
     spent = [r["site_updates"] for r in acc["rounds"]]
@@ -116,7 +117,7 @@ def test_a_size_that_meets_its_target_keeps_its_realisations(tmp_path):
     f = tmp_path / "sizes.yaml"
     f.write_text(yaml.safe_dump(d))
     assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=False,
-                         progress=False) == EXIT_OK
+                         progress=False) == ExitStatus.OK
     acc = _accuracy(tmp_path, "sizes")
     assert acc["status"] == "targets met"
     rounds = acc["rounds"]

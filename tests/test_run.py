@@ -13,7 +13,8 @@ import xarray as xr
 import yaml
 
 from pipeline import plan as plan_module
-from pipeline.cli.sweep import EXIT_BUSY, EXIT_INVALID, EXIT_OK, EXIT_TASKS_FAILED, sweep_command
+from pipeline.cli.sweep import sweep_command
+from pipeline.errors import ExitStatus
 from tests.conftest import dask_processes
 
 TINY = Path(__file__).parent / "data" / "tiny.yaml"
@@ -36,7 +37,7 @@ def _spec(tmp_path, name, **changes):
 
 def test_sweep_end_to_end_on_two_workers_and_task_files_open_together(tmp_path):
     out = tmp_path / "data"
-    assert sweep_command(str(TINY), out=str(out), workers=2, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(TINY), out=str(out), workers=2, report=False, progress=False) == ExitStatus.OK
     path = out / "tiny" / "dataset.nc"
     ds = xr.open_dataset(path)
     a = ds.sel(lattice="chain", L=12, boundary="absorbing", q_dist="uniform", w0=1.0)
@@ -88,7 +89,7 @@ def test_rerun_reuses_every_task_and_more_realisations_reuse_complete_blocks(tmp
     spec2 = _spec(tmp_path, "grow", task_seconds=1e-6, realisations=100)
     # another version of the sweep under the same name: refused, the dataset untouched ...
     before = (tmp_path / "data/grow/dataset.nc").read_bytes()
-    assert sweep_command(str(spec2), out=out, workers=1, report=False, progress=False) == EXIT_INVALID
+    assert sweep_command(str(spec2), out=out, workers=1, report=False, progress=False) == ExitStatus.INVALID
     err = capsys.readouterr().err
     assert "another version of sweep 'grow'" in err and "--replace" in err
     assert (tmp_path / "data/grow/dataset.nc").read_bytes() == before
@@ -145,7 +146,7 @@ def test_failing_tasks_are_reported_and_the_rest_completes(tmp_path, capsys, mon
     spec = _spec(tmp_path, "fails", axes={"lattice": ["chain"], "L": [8], "boundary": ["absorbing"],
                                           "w0": [1.0, 1e307]}, scenes={"fig3_transient": {"method": "monte_carlo"}})
     status = sweep_command(str(spec), out=str(tmp_path / "d"), workers=1, report=False, progress=False)
-    assert status == EXIT_TASKS_FAILED
+    assert status == ExitStatus.TASKS_FAILED
     err = capsys.readouterr().err
     assert "ValueError" in err and "w0=1e+307" in err and "puts the weights at" in err
     ds = xr.open_dataset(tmp_path / "d/fails/dataset.nc")
@@ -159,7 +160,7 @@ def test_second_sweep_on_the_same_folder_refuses(tmp_path, capsys):
 
     (tmp_path / "d" / "tiny").mkdir(parents=True)
     with FileLock(str(tmp_path / "d" / "tiny" / ".sweep.lock")):
-        assert sweep_command(str(TINY), out=str(tmp_path / "d"), report=False, progress=False) == EXIT_BUSY
+        assert sweep_command(str(TINY), out=str(tmp_path / "d"), report=False, progress=False) == ExitStatus.BUSY
     assert "another sweep is writing" in capsys.readouterr().err
 
 
@@ -168,7 +169,7 @@ def test_invalid_spec_exits_2_and_writes_nothing(tmp_path):
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "pipeline", "sweep", str(bad), "--out", str(out)],
                        env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True)
-    assert r.returncode == EXIT_INVALID
+    assert r.returncode == ExitStatus.INVALID
     assert "realisations" in r.stderr and "-1" in r.stderr and str(bad) in r.stderr
     assert not out.exists()
 
@@ -177,7 +178,7 @@ def test_unwritable_output_is_a_clear_error(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     # refused before any work starts, naming the option
-    assert sweep_command(str(TINY), out=str(blocker / "sub"), report=False, progress=False) == EXIT_INVALID
+    assert sweep_command(str(TINY), out=str(blocker / "sub"), report=False, progress=False) == ExitStatus.INVALID
     err = capsys.readouterr().err
     assert "--out" in err and "is a file, not a folder" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
@@ -294,12 +295,12 @@ def test_an_exact_file_of_another_point_is_refused_and_recomputed(tmp_path):
     assert read_exact(pa, a.hash)
     # the same through a sweep: run, misplace, rerun -> recomputed, equal to the first dataset
     out = tmp_path / "data"
-    assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == ExitStatus.OK
     first = _data_vars(out / "tiny" / "dataset.nc")
     exact_dir = out / "tiny" / "exact"
     shutil.copyfile(exact_dir / a.filename, exact_dir / b.filename)
     (out / "tiny" / "dataset.nc").unlink()  # rebuilt, so the exact files are read again
-    assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(TINY), out=str(out), workers=1, report=False, progress=False) == ExitStatus.OK
     read_exact(exact_dir / b.filename, b.hash)  # rewritten with its own hash
     xr.testing.assert_equal(first, _data_vars(out / "tiny" / "dataset.nc"))
 
@@ -408,14 +409,14 @@ def test_a_point_with_one_failed_block_is_left_out_and_the_dataset_incomplete(tm
     spec = _spec(tmp_path, "flaky", axes={"lattice": ["chain"], "L": [8, 12], "boundary": ["absorbing"]},
                  scenes={"fig3_transient": {"method": "monte_carlo"}})
     status = sweep_command(str(spec), out=str(tmp_path / "d"), scheduler="sync", report=False, progress=False)
-    assert status == EXIT_TASKS_FAILED and "injected fault" in capsys.readouterr().err
+    assert status == ExitStatus.TASKS_FAILED and "injected fault" in capsys.readouterr().err
     ds = xr.open_dataset(tmp_path / "d/flaky/dataset.nc")
     assert ds.attrs["complete"] == "false" and "L=12" in ds.attrs["incomplete_points"]
     assert int(ds.sel(L=12).n_realisations.squeeze()) == 0
     assert int(ds.sel(L=8).n_realisations.squeeze()) == 70
     ds.close()
     monkeypatch.setattr(execute, "compute_task", real)
-    assert sweep_command(str(spec), out=str(tmp_path / "d"), scheduler="sync", report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(spec), out=str(tmp_path / "d"), scheduler="sync", report=False, progress=False) == ExitStatus.OK
     with xr.open_dataset(tmp_path / "d/flaky/dataset.nc") as ds:
         assert ds.attrs["complete"] == "true" and int(ds.sel(L=12).n_realisations.squeeze()) == 70
 
@@ -444,10 +445,10 @@ def test_a_sweep_command_reads_and_plans_its_file_once(tmp_path, monkeypatch):
         if hasattr(importlib.import_module(module), "plan_sweep"):
             monkeypatch.setattr(sys.modules[module], "plan_sweep", counting_plan)
     assert sweep_command(str(TINY), out=str(tmp_path / "d"), scheduler="sync", report=False,
-                         progress=False) == EXIT_OK
+                         progress=False) == ExitStatus.OK
     assert calls == {"parse": 1, "plan": 1}
     # the rerun is current: read and planned once again, nothing run
     calls.update(parse=0, plan=0)
     assert sweep_command(str(TINY), out=str(tmp_path / "d"), scheduler="sync", report=False,
-                         progress=False) == EXIT_OK
+                         progress=False) == ExitStatus.OK
     assert calls == {"parse": 1, "plan": 1}

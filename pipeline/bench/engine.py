@@ -202,11 +202,11 @@ def main(argv_target: str, quick: bool, json_path: str | None, out_dir: str = "r
         rate = next((r["site_updates_per_s_per_core"] for r in result.get("engine", [])
                      if r["lattice"] == "chain" and r["dtype"] == "float64" and r["workers"] == 1), None)
         if rate is None:
-            from ..execute import calibrate
+            from ..execute import measure_throughput
             from ..plan import plan_sweep
             from ..spec import load_sweep, shipped_sweeps
 
-            rate = calibrate(plan_sweep(load_sweep(shipped_sweeps()["smoke"])[0]))
+            rate = measure_throughput(plan_sweep(load_sweep(shipped_sweeps()["smoke"])[0]))
         result["paper_protocol"] = paper_protocol(rate)
     if argv_target == "rates":
         from .estimate import bench_rates

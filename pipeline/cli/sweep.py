@@ -10,14 +10,10 @@ from pathlib import Path
 
 from .. import rates
 from ..errors import ExitStatus, InputError, OutputWriteError, SchedulerLost, SweepBusy, exit_status, printable
-from ..execute import calibrate
+from ..execute import measure_throughput
 from ..plan import Plan, plan_sweep
 from ..run import CONNECT_TIMEOUT, LOST_TIMEOUT, RunOptions, connect
 from ..spec import resolve_source
-
-EXIT_OK, EXIT_TASKS_FAILED, EXIT_INVALID, EXIT_BUSY, EXIT_IO, EXIT_SCHEDULER = (
-    ExitStatus.OK, ExitStatus.TASKS_FAILED, ExitStatus.INVALID, ExitStatus.BUSY, ExitStatus.IO, ExitStatus.SCHEDULER)
-
 
 def _machine() -> str:
     m = rates.rates()["machine"]
@@ -25,7 +21,7 @@ def _machine() -> str:
 
 
 def describe_plan(plan: Plan, rate: tuple[float, float] | None = None) -> str:
-    """The plan as a table (``--dry-run``); ``rate``: ``execute.calibrate(plan, modelled=True)``."""
+    """The plan as a table (``--dry-run``); ``rate``: ``execute.measure_throughput(plan, modelled=True)``."""
     tasks = plan.tasks
     lines = [f"sweep {plan.sweep.name}: {len(plan.points)} points to simulate, "
              f"{len(tasks)} tasks, {plan.site_updates:.3g} site-updates"]
@@ -111,8 +107,8 @@ def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
     except (InputError, SchedulerLost) as e:
         return _refused(e, "; nothing was run or written" if isinstance(e, SchedulerLost) else "")
     if dry_run:
-        print(describe_plan(plan, calibrate(plan, modelled=True)))
-        return EXIT_OK
+        print(describe_plan(plan, measure_throughput(plan, modelled=True)))
+        return ExitStatus.OK
     warming = _ReportPreload() if report else None
     try:
         options = RunOptions(scheduler=scheduler or "local", progress=progress, workers=workers,
@@ -134,7 +130,7 @@ def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
     else:
         print(f"wrote {res.dataset_path}  ({res.ran} tasks run, {res.reused} reused, "
               f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
-    status = EXIT_OK
+    status = ExitStatus.OK
     if res.failures:
         print(f"error: {len(res.failures)} task(s) failed after retries (nothing of them is in the dataset):",
               file=sys.stderr)
@@ -144,7 +140,7 @@ def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
                     else "exact moments")
             print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
                   f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
-        status = EXIT_TASKS_FAILED
+        status = ExitStatus.TASKS_FAILED
     if report:
         from ..reporting import is_current, is_current_file, make_report
 
