@@ -230,6 +230,17 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
         "long_name": "model of each q_dist entry", "description": "qmodel (eqs. 1-2) or continuum (eq. 7; the "
                                                                  "q_dist label names its noise)"})
     noises = {q_dist_label(q): q_dist_of(q) for q in plan.sweep.axes.q_dist}
+    # the q-distribution itself beside its label, so that an analysis reads it, never parses it back
+    all_coords["q_dist_name"] = ("q_dist", [
+        "" if isinstance(noises[q], Noise) else noises[q].name for q in coords["q_dist"]], {
+        "long_name": "q-distribution of each q_dist entry", "description": "pipeline.model.qdist.Q_DISTS "
+                                                                         "('' for a continuum entry)"})
+    all_coords["q_dist_parameter"] = ("q_dist", np.array([
+        np.nan if isinstance(noises[q], Noise) or noises[q].param is None else float(noises[q].param)
+        for q in coords["q_dist"]], dtype=float), {
+        "long_name": "parameter of each q_dist entry", "units": units.DIMENSIONLESS,
+        "description": "Dirichlet alpha, weak epsilon or two-valued p (pipeline.model.qdist.PARAMETERS); "
+                       "NaN where the entry has none"})
     all_coords["continuum_noise"] = ("q_dist", [
         json.dumps(dataclasses.asdict(noises[q])) if isinstance(noises[q], Noise) else ""
         for q in coords["q_dist"]], {"long_name": "continuum noise parameters (JSON)",

@@ -624,3 +624,32 @@ def test_provenance_names_the_code_without_git(tmp_path):
                           "print(a['git_commit'], a['code_hash'])"], capture_output=True, text=True, cwd=tmp_path,
                          env=dict(os.environ, PYTHONPATH=str(tmp_path)), timeout=120)
     assert out.stdout.split() == ["unknown", code_hash()], out.stdout + out.stderr
+
+
+def test_two_q_distributions_that_agree_to_six_digits_stay_two_families():
+    """Labels were ``%g``: Dirichlet 3.1415926 and 3.1415927 were both ``dirichlet(3.14159)``, one
+    ``q_dist`` coordinate for two points (whose task hashes differed), so one point's data stood
+    for both.  A label now reads back as its parameter exactly, and the dataset carries the
+    parameter itself (``q_dist_parameter``), which the analyses read (fig5's Gamma shape N alpha)."""
+    from pipeline.analysis.scenes.fig5_distribution import _gamma_shape_of
+    from pipeline.analysis.scenes.points import PointData
+    from pipeline.model.qdist import parse_q_dist
+
+    alphas = (3.1415926, 3.1415927)
+    ds = pipeline.run_sweep({
+        "name": "close", "seed": 3, "realisations": 32,
+        "axes": {"lattice": ["chain"], "L": [8], "boundary": ["periodic"],
+                 "q_dist": [{"name": "dirichlet", "alpha": a} for a in alphas]},
+        "depths": {"max": 16, "unit": "layers", "points": 4},
+        "window": {"start": 8, "length": 8, "unit": "layers", "points": 4},
+        "scenes": {"fig5_distribution": {"method": "monte_carlo"}}})
+    labels = [str(q) for q in ds.q_dist.values]
+    assert len(set(labels)) == 2
+    assert sorted(parse_q_dist(q).param for q in labels) == list(alphas)
+    assert sorted(ds.q_dist_parameter.values.tolist()) == list(alphas)
+    h = ds.histogram_counts.squeeze()
+    assert not np.array_equal(h.isel(q_dist=0).values, h.isel(q_dist=1).values)  # two points' own draws
+    for q in labels:
+        p = PointData("chain", 8, "periodic", q, 1.0,
+                      ds.sel(q_dist=q, lattice="chain", L=8, boundary="periodic", w0=1.0))
+        assert _gamma_shape_of(p) == 2 * parse_q_dist(q).param  # N alpha, N = 2

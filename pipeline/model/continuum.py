@@ -48,6 +48,7 @@ import numpy as np
 
 from .records import Observables, Statistics, seed_states, stream_key
 from .lattice import Lattice, make_lattice
+from .qdist import exact_number
 from .stats import DyadicSum
 
 NOISE_KINDS = ("white", "ou", "frozen", "multiplicative", "conserved")
@@ -121,15 +122,15 @@ class Noise:
 
     @property
     def label(self) -> str:
-        parts = [f"sigma={self.sigma:g}"]
+        parts = [f"sigma={exact_number(self.sigma)}"]
         if self.t_c is not None:
-            parts.append(f"t_c={self.t_c:g}")
+            parts.append(f"t_c={exact_number(self.t_c)}")
         if self.gamma is not None:
-            parts.append(f"Gamma={self.gamma:g}")
+            parts.append(f"Gamma={exact_number(self.gamma)}")
         if self.lam != 1.0:
-            parts.append(f"lambda={self.lam:g}")
+            parts.append(f"lambda={exact_number(self.lam)}")
         if self.step is not None:
-            parts.append(f"step={self.step:g}")
+            parts.append(f"step={exact_number(self.step)}")
         return f"EW-{self.kind}({', '.join(parts)})"
 
     def stream_key(self) -> tuple[int, ...]:

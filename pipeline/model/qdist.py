@@ -41,6 +41,14 @@ _RANGES = {"alpha": ("> 0", lambda x: x > 0), "epsilon": ("in (0, 1)", lambda x:
            "p": ("in [0, 1]", lambda x: 0 <= x <= 1)}
 
 
+def exact_number(x: float) -> str:
+    """``x`` as a label writes it: ``%g`` (``3``, ``0.2``) where that is ``x`` exactly, else the
+    shortest text that reads back as ``x`` (``3.1415926``).  Two parameters that differ give two
+    labels: with ``%g`` alone, Dirichlet 3.1415926 and 3.1415927 were one ``q_dist`` coordinate."""
+    short = f"{x:g}"
+    return short if float(short) == float(x) else repr(float(x))
+
+
 @dataclass(frozen=True)
 class QDist:
     """A q-distribution: ``name`` from :data:`Q_DISTS` and, for those in :data:`PARAMETERS`, its
@@ -78,7 +86,7 @@ class QDist:
 
     @property
     def label(self) -> str:
-        return f"{self.name}({self.param:g})" if self.name in PARAMETERS else self.name
+        return f"{self.name}({exact_number(self.param)})" if self.name in PARAMETERS else self.name
 
     def second_moments(self, N: int) -> tuple[float, float]:
         """``(E[q_k^2], E[q_k q_l])`` for ``k != l`` of one bead's split among ``N`` beads."""

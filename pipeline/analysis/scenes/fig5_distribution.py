@@ -6,11 +6,11 @@ method gives it, its target quantities) and its analysis."""
 from __future__ import annotations
 
 import math
-import re
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ...model.qdist import QDist
 from ..fits import fit_tail, tail_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, analysis_of
 from .points import PointData, family_label, point_families, points_with
@@ -57,11 +57,11 @@ def _beads(p: PointData) -> int:
 
 def _gamma_shape_of(p: PointData) -> float | None:
     """``N alpha``: the Gamma shape of the n -> infinity law of ``v`` (uniform: alpha = 1)."""
-    N = int(p.ds.neighbours)
-    if p.q_dist == "uniform":
-        return float(N)
-    m = re.fullmatch(r"dirichlet\(([^)]+)\)", p.q_dist)
-    return N * float(m.group(1)) if m else None
+    if "q_dist_name" not in p.ds.coords or not str(p.ds.q_dist_name.values):
+        return None  # a continuum entry (or a dataset of an earlier version)
+    param = float(p.ds.q_dist_parameter)
+    q = QDist(str(p.ds.q_dist_name.values), None if math.isnan(param) else param)
+    return q.stationary_gamma_shape(int(p.ds.neighbours))
 
 
 def _mean_field_words(k: float) -> str:
