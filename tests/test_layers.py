@@ -217,3 +217,19 @@ def test_a_planted_positional_option_is_found(tmp_path):
     shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
     (copy / "plan.py").write_text((copy / "plan.py").read_text() + "\n\ndef planted(x, a=1, b=2):\n    return x\n")
     assert positional_options(copy) == ["pipeline.plan.planted: 2 options positional"]
+
+
+def test_the_readme_stages_name_the_tree():
+    """README's "Layout" names every top-level module and subpackage of ``pipeline/`` and every file of
+    ``model/``, and every path it names exists."""
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"The stages:\n\n```\n(.*?)```", text, re.S).group(1)
+    named = set(re.findall(r"pipeline/[\w/]+(?:\.py)?/?", block))
+    for path in named:
+        assert (ROOT / path.rstrip("/")).exists() or (ROOT / path).exists(), path
+    words = set(re.findall(r"[\w]+\.py", block))
+    top = {p.name for p in (ROOT / "pipeline").glob("*.py")} - {"__init__.py", "__main__.py"}
+    model = {p.name for p in (ROOT / "pipeline" / "model").glob("*.py")} - {"__init__.py"}
+    subpackages = {p.name for p in (ROOT / "pipeline").iterdir() if (p / "__init__.py").exists()}
+    assert top - words == set() and model - words == set(), (sorted(top - words), sorted(model - words))
+    assert {s for s in subpackages if f"pipeline/{s}/" not in block} == set()
