@@ -107,7 +107,7 @@ def dropped_realisation_arrays(keep) -> tuple[str, ...]:
     return () if keep is True else REALISATION_ARRAYS if keep is False else UNREAD
 
 
-def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
+def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict, *,
                   exact: dict[int, dict] | None = None) -> xr.Dataset:
     """One dataset for the sweep; ``merged[i]`` holds the Monte Carlo statistics of
     ``plan.points[i]`` and ``exact[i]`` its exact moments (variables ``exact_*``)."""
@@ -115,137 +115,34 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
 
     exact = exact or {}
     coords = point_coords(plan)
-    shape = tuple(len(coords[d]) for d in POINT_DIMS)
     plans = [(pp, merged[i]) for i, pp in enumerate(plan.points) if i in merged]
-    n_depth = max([st.depths.size for _, st in plans] + [len(pp.schedule) for pp in plan.points] + [1])
-    n_real = max([st.n_realisations for _, st in plans] + [1])
-    lats = {i: pp.point.build_lattice() for i, (pp, _) in enumerate(plans)}
-    every = [pp.point.build_lattice() for pp in plan.points]
-    n_site = max([lat.n_sites for lat in every] + [1])
-    d_max = max([lat.d for lat in every] + [1])
     hist = next((pp.observables.histogram for pp, _ in plans if pp.observables.histogram), None)
-    n_bins = hist.n_bins if hist else 0
-
-    sizes = {"depth_index": n_depth, "realisation": n_real, "parity": 2, "site": n_site,
-             "axis": d_max, "v_edge": n_bins + 1, "v_bin": n_bins, "side": 2}
-    arrays: dict[str, np.ndarray] = {}
-    # never allocated, rather than built and dropped: they are most of a dataset's memory
-    dropped = set(dropped_realisation_arrays(plan.sweep.keep.realisations))
-
-    def arr(name, dtype=float, fill=np.nan):
-        if name not in arrays:
-            arrays[name] = np.full(shape + tuple(sizes[d] for d in VARIABLES[name].dims), fill, dtype=dtype)
-        return arrays[name]
-
-    for i, (pp, st) in enumerate(plans):
-        ix = _index(coords, pp)
-        lat = lats[i]
-        D, R = st.depths.size, st.n_realisations
-        # depth-resolved arrays go to their depth's slot of the point's schedule (shared with the
-        # exact moments, if any)
-        unified = np.array(pp.schedule if pp.schedule else st.depths, dtype=np.int64)
-        cols = np.searchsorted(unified, st.depths)
-        if D:
-            arr("depth")[ix][: unified.size] = unified
-            arr("scaled_depth")[ix][: unified.size] = unified / lat.scale_length**2
-            for name, values in (("realisation_weight", st.mean_weight), ("realisation_absorbed", st.absorbed)):
-                if name not in dropped:
-                    arr(name)[ix][:R][:, cols] = values
-        arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
-        if st.realisation_profile is not None and "realisation_profile" not in dropped:
-            Pp, nn = st.realisation_profile.shape[1:]
-            arr("realisation_profile")[ix][:R, :Pp, :nn] = st.realisation_profile
-        if st.realisation_mean_sq is not None and "realisation_mean_sq" not in dropped:
-            arr("realisation_mean_sq")[ix][:R] = st.realisation_mean_sq
-        arr("site_updates")[ix] = st.site_updates
-        arr("conservation_residual")[ix] = float(np.max(np.abs(st.residual))) if st.residual.size else np.nan
-        dv = derived(st)
-        for name, val in dv.items():
-            a = arr(name)
-            if VARIABLES[name].dims == ("depth_index",):
-                a[ix][cols] = val
-            else:
-                P, n = val.shape
-                a[ix][:P, :n] = val
-        _geometry(arr, ix, lat, pp)
-        P = lat.n_parity
-        if st.window_layers.sum():
-            arr("window_layers", dtype=np.int64, fill=0)[ix][:P] = st.window_layers
-        h = pp.observables.histogram
-        if h is not None and st.histogram.size:
-            c = st.histogram
-            arr("histogram_counts", dtype=np.int64, fill=0)[ix] = c[1:-1]
-            arr("histogram_outside", dtype=np.int64, fill=0)[ix] = [c[0], c[-1]]
-            total = c.sum()
-            width = (h.hi - h.lo) / h.n_bins
-            arr("pdf")[ix] = c[1:-1] / (total * width)
-            arr("pdf_se")[ix] = np.sqrt(c[1:-1]) / (total * width)
-            arr("v_scale")[ix] = h.scale
-            if st.realisation_histogram is not None and "realisation_histogram" not in dropped:
-                arr("realisation_histogram", dtype=np.int64, fill=0)[ix][:R] = st.realisation_histogram[:, 1:-1]
-
+    arrays = _PointArrays(plan, coords, plans, hist)
+    for pp, st in plans:
+        _fill_monte_carlo(arrays, _index(coords, pp), pp, st)
     scene_names = list(plan.sweep.scenes)
-    methods = np.full(shape + (len(scene_names),), "", dtype=object)  # "" where the scene does not run
-    initial = np.full(shape, "", dtype=object)
-    arr("n_realisations", dtype=np.int64, fill=0)  # 0 where nothing was simulated
+    methods = np.full(arrays.shape + (len(scene_names),), "", dtype=object)  # "" where the scene does not run
+    initial = np.full(arrays.shape, "", dtype=object)
+    arrays("n_realisations", dtype=np.int64, fill=0)  # 0 where nothing was simulated
     for i, pp in enumerate(plan.points):
         ix = _index(coords, pp)
         for s in pp.scenes:
             methods[ix + (scene_names.index(s),)] = "exact" if s in pp.exact_scenes else "monte_carlo"
         if pp.mc_scenes:
             initial[ix] = pp.initial
-        if i not in exact:
-            continue
-        ex = exact[i]
-        t = np.asarray(ex["depth"], dtype=float)
-        if t.size:
-            arr("depth")[ix][: t.size] = t
-            arr("scaled_depth")[ix][: t.size] = t / pp.point.build_lattice().scale_length**2
-        for name, val in ex.items():
-            if name == "depth":
-                continue
-            a = arr(name)
-            if VARIABLES[name].dims == ("depth_index",):
-                a[ix][: val.size] = val
-            elif VARIABLES[name].dims == ():
-                a[ix] = val
-            else:
-                P, n = val.shape
-                a[ix][:P, :n] = val
-        _geometry(arr, ix, pp.point.build_lattice(), pp)
+        if i in exact:
+            _fill_exact(arrays, ix, pp, exact[i])
 
     data_vars, coord_vars = {}, {}
     coordinate_names = {"depth", "scaled_depth", "position", "scaled_position"}
-    for name, a in arrays.items():
-        dims = POINT_DIMS + VARIABLES[name].dims
+    for name, a in arrays.arrays.items():
         target = coord_vars if name in coordinate_names else data_vars
-        target[name] = xr.Variable(dims, a, attrs=attrs_for(name))
+        target[name] = xr.Variable(POINT_DIMS + VARIABLES[name].dims, a, attrs=attrs_for(name))
     all_coords = {d: (d, coords[d]) for d in POINT_DIMS}
     if hist is not None:
         all_coords.update(_v_coords(hist.edges))
-    all_coords["axis"] = ("axis", ["x", "y"][:d_max])
-    models = {q_dist_label(q): ("continuum" if isinstance(q_dist_of(q), Noise) else "qmodel")
-              for q in plan.sweep.axes.q_dist}
-    all_coords["model"] = ("q_dist", [models[q] for q in coords["q_dist"]], {
-        "long_name": "model of each q_dist entry", "description": "qmodel (eqs. 1-2) or continuum (eq. 7; the "
-                                                                 "q_dist label names its noise)"})
-    noises = {q_dist_label(q): q_dist_of(q) for q in plan.sweep.axes.q_dist}
-    # the q-distribution itself beside its label, so that an analysis reads it, never parses it back
-    all_coords["q_dist_name"] = ("q_dist", [
-        "" if isinstance(noises[q], Noise) else noises[q].name for q in coords["q_dist"]], {
-        "long_name": "q-distribution of each q_dist entry", "description": "pipeline.model.qdist.Q_DISTS "
-                                                                         "('' for a continuum entry)"})
-    all_coords["q_dist_parameter"] = ("q_dist", np.array([
-        np.nan if isinstance(noises[q], Noise) or noises[q].param is None else float(noises[q].param)
-        for q in coords["q_dist"]], dtype=float), {
-        "long_name": "parameter of each q_dist entry", "units": units.DIMENSIONLESS,
-        "description": "Dirichlet alpha, weak epsilon or two-valued p (pipeline.model.qdist.PARAMETERS); "
-                       "NaN where the entry has none"})
-    all_coords["continuum_noise"] = ("q_dist", [
-        json.dumps(dataclasses.asdict(noises[q])) if isinstance(noises[q], Noise) else ""
-        for q in coords["q_dist"]], {"long_name": "continuum noise parameters (JSON)",
-                                     "description": "parameters of a continuum entry's noise (JSON; "
-                                                    "pipeline.model.continuum.Noise), empty for the q-model"})
+    all_coords["axis"] = ("axis", ["x", "y"][:arrays.sizes["axis"]])
+    all_coords.update(_q_dist_coords(plan, coords["q_dist"]))
     all_coords.update(coord_vars)
     ds = xr.Dataset(data_vars, coords=all_coords)
     ds["scene_method"] = xr.Variable(POINT_DIMS + ("scene",), methods.astype(str), attrs={
@@ -267,6 +164,122 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict,
     ds.attrs["scenes"] = json.dumps({f"{pp.point.lattice}/{pp.point.L}/{pp.point.boundary_label}/"
                                      f"{pp.point.q_dist.label}/{pp.point.w0:g}": list(pp.scenes) for pp in plan.points})
     return ds
+
+
+class _PointArrays:
+    """The dataset's arrays, dense over the point axes and allocated on first use:
+    ``arrays(name)`` is variable ``name`` (:data:`~pipeline.variables.VARIABLES`), NaN (or
+    ``fill``) where a point has no value."""
+
+    def __init__(self, plan: Plan, coords: dict, plans: list, hist):
+        self.shape = tuple(len(coords[d]) for d in POINT_DIMS)
+        every = [pp.point.build_lattice() for pp in plan.points]
+        n_bins = hist.n_bins if hist else 0
+        self.sizes = {"depth_index": max([st.depths.size for _, st in plans] + [len(pp.schedule) for pp in plan.points]
+                                         + [1]),
+                      "realisation": max([st.n_realisations for _, st in plans] + [1]), "parity": 2,
+                      "site": max([lat.n_sites for lat in every] + [1]), "axis": max([lat.d for lat in every] + [1]),
+                      "v_edge": n_bins + 1, "v_bin": n_bins, "side": 2}
+        self.arrays: dict[str, np.ndarray] = {}
+        # never allocated, rather than built and dropped: they are most of a dataset's memory
+        self.dropped = set(dropped_realisation_arrays(plan.sweep.keep.realisations))
+
+    def __call__(self, name: str, dtype=float, fill=np.nan) -> np.ndarray:
+        if name not in self.arrays:
+            self.arrays[name] = np.full(self.shape + tuple(self.sizes[d] for d in VARIABLES[name].dims), fill,
+                                        dtype=dtype)
+        return self.arrays[name]
+
+
+def _fill_monte_carlo(arr: _PointArrays, ix: tuple, pp: PointPlan, st: Statistics) -> None:
+    """One point's Monte Carlo statistics into the arrays at index ``ix``."""
+    lat = pp.point.build_lattice()
+    D, R = st.depths.size, st.n_realisations
+    # depth-resolved arrays go to their depth's slot of the point's schedule (shared with the
+    # exact moments, if any)
+    unified = np.array(pp.schedule if pp.schedule else st.depths, dtype=np.int64)
+    cols = np.searchsorted(unified, st.depths)
+    if D:
+        arr("depth")[ix][: unified.size] = unified
+        arr("scaled_depth")[ix][: unified.size] = unified / lat.scale_length**2
+        for name, values in (("realisation_weight", st.mean_weight), ("realisation_absorbed", st.absorbed)):
+            if name not in arr.dropped:
+                arr(name)[ix][:R][:, cols] = values
+    arr("n_realisations", dtype=np.int64, fill=0)[ix] = R
+    if st.realisation_profile is not None and "realisation_profile" not in arr.dropped:
+        Pp, nn = st.realisation_profile.shape[1:]
+        arr("realisation_profile")[ix][:R, :Pp, :nn] = st.realisation_profile
+    if st.realisation_mean_sq is not None and "realisation_mean_sq" not in arr.dropped:
+        arr("realisation_mean_sq")[ix][:R] = st.realisation_mean_sq
+    arr("site_updates")[ix] = st.site_updates
+    arr("conservation_residual")[ix] = float(np.max(np.abs(st.residual))) if st.residual.size else np.nan
+    for name, val in derived(st).items():
+        a = arr(name)
+        if VARIABLES[name].dims == ("depth_index",):
+            a[ix][cols] = val
+        else:
+            P, n = val.shape
+            a[ix][:P, :n] = val
+    _geometry(arr, ix, lat, pp)
+    if st.window_layers.sum():
+        arr("window_layers", dtype=np.int64, fill=0)[ix][:lat.n_parity] = st.window_layers
+    h = pp.observables.histogram
+    if h is not None and st.histogram.size:
+        c = st.histogram
+        arr("histogram_counts", dtype=np.int64, fill=0)[ix] = c[1:-1]
+        arr("histogram_outside", dtype=np.int64, fill=0)[ix] = [c[0], c[-1]]
+        total = c.sum()
+        width = (h.hi - h.lo) / h.n_bins
+        arr("pdf")[ix] = c[1:-1] / (total * width)
+        arr("pdf_se")[ix] = np.sqrt(c[1:-1]) / (total * width)
+        arr("v_scale")[ix] = h.scale
+        if st.realisation_histogram is not None and "realisation_histogram" not in arr.dropped:
+            arr("realisation_histogram", dtype=np.int64, fill=0)[ix][:R] = st.realisation_histogram[:, 1:-1]
+
+
+def _fill_exact(arr: _PointArrays, ix: tuple, pp: PointPlan, ex: dict) -> None:
+    """One point's exact moments (``exact_*`` variables and their depths) into the arrays."""
+    t = np.asarray(ex["depth"], dtype=float)
+    if t.size:
+        arr("depth")[ix][: t.size] = t
+        arr("scaled_depth")[ix][: t.size] = t / pp.point.build_lattice().scale_length**2
+    for name, val in ex.items():
+        if name == "depth":
+            continue
+        a = arr(name)
+        if VARIABLES[name].dims == ("depth_index",):
+            a[ix][: val.size] = val
+        elif VARIABLES[name].dims == ():
+            a[ix] = val
+        else:
+            P, n = val.shape
+            a[ix][:P, :n] = val
+    _geometry(arr, ix, pp.point.build_lattice(), pp)
+
+
+def _q_dist_coords(plan: Plan, labels: list[str]) -> dict:
+    """What each ``q_dist`` entry is, beside its label: its model, its q-distribution and parameter,
+    a continuum entry's noise, so that an analysis reads them and never parses a label back."""
+    noises = {q_dist_label(q): q_dist_of(q) for q in plan.sweep.axes.q_dist}
+    return {
+        "model": ("q_dist", ["continuum" if isinstance(noises[q], Noise) else "qmodel" for q in labels], {
+            "long_name": "model of each q_dist entry",
+            "description": "qmodel (eqs. 1-2) or continuum (eq. 7; the q_dist label names its noise)"}),
+        "q_dist_name": ("q_dist", ["" if isinstance(noises[q], Noise) else noises[q].name for q in labels], {
+            "long_name": "q-distribution of each q_dist entry",
+            "description": "pipeline.model.qdist.Q_DISTS ('' for a continuum entry)"}),
+        "q_dist_parameter": ("q_dist", np.array([
+            np.nan if isinstance(noises[q], Noise) or noises[q].param is None else float(noises[q].param)
+            for q in labels], dtype=float), {
+            "long_name": "parameter of each q_dist entry", "units": units.DIMENSIONLESS,
+            "description": "Dirichlet alpha, weak epsilon or two-valued p (pipeline.model.qdist.PARAMETERS); "
+                           "NaN where the entry has none"}),
+        "continuum_noise": ("q_dist", [
+            json.dumps(dataclasses.asdict(noises[q])) if isinstance(noises[q], Noise) else "" for q in labels], {
+            "long_name": "continuum noise parameters (JSON)",
+            "description": "parameters of a continuum entry's noise (JSON; pipeline.model.continuum.Noise), "
+                           "empty for the q-model"}),
+    }
 
 
 def _v_coords(edges: np.ndarray) -> dict:

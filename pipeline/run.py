@@ -274,7 +274,7 @@ def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions
                 f"{provenance.now_iso()}: replaced: the dataset of sweep hash {previous['sweep_hash']} (another "
                 f"version of the sweep file; its task files stay in tasks/, outside this version's "
                 f"{MANIFEST})\n" + attrs["history"])
-        ds = build_dataset(plan, merged, attrs, exact_results)
+        ds = build_dataset(plan, merged, attrs, exact=exact_results)
         path = out / "dataset.nc"
         write_netcdf(ds, path)
         result.dataset_path = path
