@@ -80,7 +80,6 @@ def run_sweep(spec, *, out: str | Path | None = None, scheduler=None, progress: 
         As the command line's exit statuses 5, 3 and 4.
     """
     from . import provenance
-    from .cluster import connect
     from .accuracy import accuracy_rounds
     from .run import run_in_memory
 
@@ -98,18 +97,7 @@ def run_sweep(spec, *, out: str | Path | None = None, scheduler=None, progress: 
     plan = plan_sweep(sweep)
     scheduler = "sync" if scheduler is None else scheduler
     _check_scheduler(scheduler)
-    client, own = None, None
-    if scheduler != "sync":
-        from distributed import Client
-
-        if isinstance(scheduler, Client):
-            client = scheduler
-        elif scheduler == "local":
-            from .cluster import connect_client
-
-            client, own, _ = connect_client(workers, None, log, memory_limit)
-        else:
-            client = connect(scheduler)
+    client, own = _client_for(scheduler, workers, memory_limit, log)
     attrs = provenance.attrs(f"q-model sweep {sweep.name}", call)
     attrs.update(sweep_yaml=source.text, sweep_hash=source.hash)  # the spec's, whatever the rounds add
     try:
@@ -126,6 +114,25 @@ def run_sweep(spec, *, out: str | Path | None = None, scheduler=None, progress: 
             if own is not None:
                 own.close()
     return ds
+
+
+def _client_for(scheduler, workers: int | None, memory_limit: str | None, log):
+    """``(client, own cluster)`` of an in-memory run: none for ``"sync"``; a private LocalCluster
+    for ``"local"``; the given ``distributed.Client``, or one connected to an address."""
+    if scheduler == "sync":
+        return None, None
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler, None
+    if scheduler == "local":
+        from .cluster import connect_client
+
+        client, own, _ = connect_client(workers, None, log, memory_limit=memory_limit)
+        return client, own
+    from .cluster import connect
+
+    return connect(scheduler), None
 
 
 def run_sweep_to_folder(spec, out: str | Path, *, options: RunOptions | None = None, plan: Plan | None = None,

@@ -218,41 +218,8 @@ def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions
             stale.unlink(missing_ok=True)
         tasks = plan.tasks
         result = SweepResult(None)
-        todo = []
-        for t in tasks:
-            path = task_dir / t.filename
-            if path.exists():
-                try:
-                    read_task(path, t.hash)
-                    result.reused += 1
-                    continue
-                except TaskFileInvalid as e:
-                    result.recomputed_invalid.append(str(e))
-                    log(f"warning: {e}; recomputing")
-                    path.unlink(missing_ok=True)
-            todo.append(t)
-        exact_tasks = plan.exact_tasks
-        exact_todo = []
-        for et in exact_tasks:
-            path = exact_dir / et.filename
-            if not path.is_file():  # to compute (reading would import xarray, ~0.2 s, for nothing)
-                exact_todo.append(et)
-                continue
-            try:
-                read_exact(path, et.hash)
-            except (TaskFileInvalid, OSError):
-                exact_todo.append(et)
-        if exact_tasks:
-            served = sorted({s for pp in plan.points for s in pp.exact_scenes})
-            log(f"exact moments for {len({t.point for t in exact_tasks})} point(s) ({len(exact_tasks)} task(s), "
-                f"{len(exact_todo)} to compute): "
-                + (f"scenes {', '.join(served)}; " if served else "")
-                + "references for the Monte Carlo scenes' predictions")
-        log(f"sweep {sweep.name}: {len(plan.points)} points, {len(tasks)} tasks "
-            f"({result.reused} already done, {len(todo)} to run), "
-            f"{sum(t.site_updates for t in todo):.3g} site-updates to go")
-        for point, why in plan.skipped:
-            log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
+        todo, exact_todo = _tasks_to_run(plan, task_dir, exact_dir, result, log)
+        _log_plan(plan, result, todo, exact_todo, log)
         if todo or exact_todo:
             # the kernels load (or compile) here while the cluster starts; tasks go out once they have
             _compute(todo, exact_todo, task_dir, exact_dir, result, files, options,
@@ -267,13 +234,7 @@ def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions
         attrs.update(sweep_attrs(plan, merged, cpu_total, incomplete=incomplete))
         attrs.update({"sweep_yaml": sweep_text, "sweep_hash": this_hash, "inputs_hash": inputs,
                       "incomplete_points": "; ".join(incomplete)})
-        if previous is not None and previous["sweep_hash"] == this_hash and previous["history"]:
-            attrs["history"] = previous["history"] + "\n" + attrs["history"]  # CF: appended
-        elif previous is not None:  # --replace: the record says what was replaced
-            attrs["history"] = (previous["history"] + "\n" if previous["history"] else "") + (
-                f"{provenance.now_iso()}: replaced: the dataset of sweep hash {previous['sweep_hash']} (another "
-                f"version of the sweep file; its task files stay in tasks/, outside this version's "
-                f"{MANIFEST})\n" + attrs["history"])
+        attrs["history"] = _history(previous, this_hash, attrs["history"])
         ds = build_dataset(plan, merged, attrs, exact=exact_results)
         path = out / "dataset.nc"
         write_netcdf(ds, path)
@@ -283,6 +244,66 @@ def run_plan(plan: Plan, out_dir: Path, source: SweepSource, options: RunOptions
     finally:
         if lock is not None:
             lock.release()
+
+
+def _tasks_to_run(plan: Plan, task_dir: Path, exact_dir: Path, result: SweepResult, log) -> tuple[list, list]:
+    """``(tasks, exact tasks)`` of the plan whose files are missing or unreadable (counting the
+    reused ones in ``result``); an invalid task file is named, removed and recomputed."""
+    todo = []
+    for t in plan.tasks:
+        path = task_dir / t.filename
+        if path.exists():
+            try:
+                read_task(path, t.hash)
+                result.reused += 1
+                continue
+            except TaskFileInvalid as e:
+                result.recomputed_invalid.append(str(e))
+                log(f"warning: {e}; recomputing")
+                path.unlink(missing_ok=True)
+        todo.append(t)
+    exact_todo = []
+    for et in plan.exact_tasks:
+        path = exact_dir / et.filename
+        if not path.is_file():  # to compute (reading would import xarray, ~0.2 s, for nothing)
+            exact_todo.append(et)
+            continue
+        try:
+            read_exact(path, et.hash)
+        except (TaskFileInvalid, OSError):
+            exact_todo.append(et)
+    return todo, exact_todo
+
+
+def _log_plan(plan: Plan, result: SweepResult, todo: list, exact_todo: list, log) -> None:
+    """What the sweep will run, reuse and skip, in words."""
+    exact_tasks = plan.exact_tasks
+    if exact_tasks:
+        served = sorted({s for pp in plan.points for s in pp.exact_scenes})
+        log(f"exact moments for {len({t.point for t in exact_tasks})} point(s) ({len(exact_tasks)} task(s), "
+            f"{len(exact_todo)} to compute): "
+            + (f"scenes {', '.join(served)}; " if served else "")
+            + "references for the Monte Carlo scenes' predictions")
+    log(f"sweep {plan.sweep.name}: {len(plan.points)} points, {len(plan.tasks)} tasks "
+        f"({result.reused} already done, {len(todo)} to run), "
+        f"{sum(t.site_updates for t in todo):.3g} site-updates to go")
+    for point, why in plan.skipped:
+        log(f"  skipped {point.lattice} L={point.L} {point.boundary_label} {point.q_dist.label}: {why}")
+
+
+def _history(previous: dict | None, this_hash: str, entry: str) -> str:
+    """The dataset's ``history`` (CF): this run's ``entry`` appended to the previous dataset's, and,
+    where it replaces another version of the sweep (``--replace``), a line that says so."""
+    from . import provenance
+
+    if previous is not None and previous["sweep_hash"] == this_hash and previous["history"]:
+        return previous["history"] + "\n" + entry
+    if previous is not None:
+        return (previous["history"] + "\n" if previous["history"] else "") + (
+            f"{provenance.now_iso()}: replaced: the dataset of sweep hash {previous['sweep_hash']} (another "
+            f"version of the sweep file; its task files stay in tasks/, outside this version's "
+            f"{MANIFEST})\n" + entry)
+    return entry
 
 
 def _check_writable(folder: Path) -> None:

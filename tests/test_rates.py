@@ -145,7 +145,8 @@ def test_the_constants_calibrate_on_this_machine():
     ("BAD_MARCH", "march.pairs.bead2 = -1.0")])
 def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tmp_path, monkeypatch, capsys,
                                                                              content, reason):
-    from pipeline.cli.sweep import EXIT_INVALID, sweep_command
+    from pipeline.cli.sweep import sweep_command
+    from pipeline.errors import ExitStatus
 
     path = tmp_path / "rates.json"
     if content is not None:
@@ -163,7 +164,7 @@ def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tm
     rates._load.cache_clear()
     rates._resolved.cache_clear()
     out = tmp_path / "out"
-    assert sweep_command("smoke", out=str(out), report=False, progress=False) == EXIT_INVALID
+    assert sweep_command("smoke", out=str(out), report=False, progress=False) == ExitStatus.INVALID
     err = capsys.readouterr().err
     assert err.startswith(f"error: QMODEL_RATES={path}: not a usable calibration") and reason in err, err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
@@ -173,7 +174,7 @@ def test_an_unusable_calibration_is_refused_naming_the_file_and_what_is_wrong(tm
     rates.machine_file().write_text("{bad")
     rates._load.cache_clear()
     rates._resolved.cache_clear()
-    assert sweep_command("smoke", dry_run=True) == EXIT_INVALID
+    assert sweep_command("smoke", dry_run=True) == ExitStatus.INVALID
     assert "this machine's calibration" in capsys.readouterr().err
     rates._load.cache_clear()
     rates._resolved.cache_clear()

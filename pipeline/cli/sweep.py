@@ -81,29 +81,15 @@ def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
     """``python -m pipeline sweep``; returns the exit status (:mod:`pipeline.errors`).
     Raises :class:`SweepInterrupted` on SIGINT/SIGTERM (the command line turns it into 130/143)."""
     from ..api import run_sweep_to_folder
-    from ..inputs import memory_size, positive_float, positive_int, writable_dir
 
     try:
         source = resolve_source(path)  # read, validated and planned once: the run is handed both
         sweep = source.sweep
         rates.rates()  # a calibration the planner cannot use is refused here, before anything runs
         plan = plan_sweep(sweep)
-        if workers is not None:
-            positive_int(workers, "--workers", maximum=1024)
-        if memory_limit is not None:
-            memory_size(memory_limit, "--worker-memory")
-        positive_float(lost_timeout, "--lost-timeout")
-        writable_dir(out, "--out")
-        if report and not dry_run:
-            from ..reporting import check_report_dir, report_source
-
-            writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
-            # before anything runs: the report folder may hold the report of another dataset
-            # (this sweep's, run with another --out) that this run must not overwrite
-            check_report_dir(report_dir or Path("reports") / sweep.name,
-                             report_source(dataset_file=Path(out) / sweep.name / "dataset.nc"), replace)
-        if scheduler not in (None, "sync", "local") and not dry_run:  # before anything is written
-            connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
+        _check_options(sweep, out=out, workers=workers, scheduler=scheduler, dry_run=dry_run, report=report,
+                       report_dir=report_dir, memory_limit=memory_limit, lost_timeout=lost_timeout,
+                       replace=replace)
     except (InputError, SchedulerLost) as e:
         return _refused(e, "; nothing was run or written" if isinstance(e, SchedulerLost) else "")
     if dry_run:
@@ -132,14 +118,7 @@ def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
               f"{res.site_updates:.3g} site-updates, {res.cpu_seconds:.1f} CPU-s, {res.wall_seconds:.1f} s wall)")
     status = ExitStatus.OK
     if res.failures:
-        print(f"error: {len(res.failures)} task(s) failed after retries (nothing of them is in the dataset):",
-              file=sys.stderr)
-        for f in res.failures:
-            p = f.task.point
-            what = (f"realisations [{f.task.start}, {f.task.stop})" if hasattr(f.task, "start")
-                    else "exact moments")
-            print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
-                  f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
+        _print_failures(res.failures)
         status = ExitStatus.TASKS_FAILED
     if report:
         from ..reporting import is_current, is_current_file, make_report
@@ -162,6 +141,41 @@ def sweep_command(path: str, *, out: str = "data", workers: int | None = None,
             return _refused(OSError(f"cannot write the report under {rdir}: {e}"))
         print(f"report: {index}" + (" (current: nothing redrawn)" if current else ""))
     return status
+
+
+def _check_options(sweep, *, out, workers, scheduler, dry_run, report, report_dir, memory_limit, lost_timeout,
+                   replace) -> None:
+    """Every option checked before anything runs (:class:`InputError` naming the option): the
+    folders writable, a report folder not another dataset's, a ``--scheduler`` reachable."""
+    from ..inputs import memory_size, positive_float, positive_int, writable_dir
+
+    if workers is not None:
+        positive_int(workers, "--workers", maximum=1024)
+    if memory_limit is not None:
+        memory_size(memory_limit, "--worker-memory")
+    positive_float(lost_timeout, "--lost-timeout")
+    writable_dir(out, "--out")
+    if report and not dry_run:
+        from ..reporting import check_report_dir, report_source
+
+        writable_dir(report_dir or Path("reports") / sweep.name, "--report-dir")
+        # before anything runs: the report folder may hold the report of another dataset
+        # (this sweep's, run with another --out) that this run must not overwrite
+        check_report_dir(report_dir or Path("reports") / sweep.name,
+                         report_source(dataset_file=Path(out) / sweep.name / "dataset.nc"), replace)
+    if scheduler not in (None, "sync", "local") and not dry_run:  # before anything is written
+        connect(scheduler, min(CONNECT_TIMEOUT, lost_timeout)).close()
+
+
+def _print_failures(failures) -> None:
+    print(f"error: {len(failures)} task(s) failed after retries (nothing of them is in the dataset):",
+          file=sys.stderr)
+    for f in failures:
+        p = f.task.point
+        what = (f"realisations [{f.task.start}, {f.task.stop})" if hasattr(f.task, "start")
+                else "exact moments")
+        print(f"  {p.lattice} L={p.L} {p.boundary_label} {p.q_dist.label} w0={p.w0} "
+              f"{what}: {f.error}" + (f"\n{f.traceback}" if f.traceback else ""), file=sys.stderr)
 
 
 class _ReportPreload:

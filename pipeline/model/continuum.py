@@ -300,48 +300,67 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
     ``w0 n t / lambda + w0 n - sum_i w_i`` (periodic: 0 up to rounding), residual 0 (the balance is
     the definition here).  Profiles, window sums and histogram as in the q-model (one parity).
     """
-    obs = observables
     if not math.isfinite(w0) or w0 < 0:
         raise ValueError(f"w0 must be finite and >= 0, got {w0!r}")
     realisations = np.asarray(list(realisations), dtype=np.int64)
     if realisations.size == 0:
         raise ValueError("no realisations to run")
     g = grid(lattice)
-    n = g.n
-    R = realisations.size
-    events, win = event_depths(obs)
-    rec = np.array(obs.depths, dtype=np.int64)
-    prof = np.array(obs.profile_depths, dtype=np.int64)
+    events, win = event_depths(observables)
+    record = _Recorder(observables, noise, w0, realisations, g.n, win)
+    w = np.full((realisations.size, g.n), float(w0))
+    if 0 in events:
+        record(0, w)
     if noise.additive:  # NumPy streams, one per realisation
         gens = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(*map(int, key), int(r)))))
                 for r in realisations]
+        _run_additive(g, noise, w0, events, gens, w, record)
     else:  # xoshiro256+ states for the Numba integrator, seeded exactly as the q-model's
-        gens = seed_states(seed, key, realisations)
-    hist = obs.histogram
-    hist_counts = np.zeros((R, (hist.n_bins if hist else 0) + 2), dtype=np.int64)  # per realisation
-    mean_w = np.zeros((R, rec.size))
-    absorbed = np.zeros((R, rec.size))
-    prof_w = np.zeros((R, prof.size, n))
-    prof_w2 = np.zeros((R, prof.size, n))
-    win_w = np.zeros((R, 1, n))
-    win_w2 = np.zeros((R, 1, n))
-    win_layers = np.zeros(1, dtype=np.int64)
-    in_window = set(win.tolist())
-    rec_i = {int(t): k for k, t in enumerate(rec)}
-    prof_i = {int(t): k for k, t in enumerate(prof)}
+        _run_multiplicative(g, noise, w0, events, seed_states(seed, key, realisations), w, record)
+    if not np.all(np.isfinite(record.mean_w)):
+        from .records import NonFiniteWeight
 
-    def record(t, w):  # w: (R, n)
-        if t in rec_i:
+        raise NonFiniteWeight(f"non-finite weight in the continuum model ({noise.label}, "
+                              f"lattice {lattice.name}, L = {lattice.L})")
+    return record.statistics(int(events[-1]) if events.size else 0)
+
+
+class _Recorder:
+    """What the integration records at each event depth ``t`` of every realisation (``record(t, w)``,
+    ``w``: ``(R, n)``): the spatial mean and what the walls absorbed, profiles, window sums and
+    the histogram of ``v``; :meth:`statistics` gives them as the q-model's :class:`Statistics`."""
+
+    def __init__(self, obs: Observables, noise: Noise, w0: float, realisations: np.ndarray, n: int, win):
+        R = realisations.size
+        self.obs, self.noise, self.w0, self.realisations, self.n = obs, noise, w0, realisations, n
+        self.rec = np.array(obs.depths, dtype=np.int64)
+        self.prof = np.array(obs.profile_depths, dtype=np.int64)
+        hist = self.hist = obs.histogram
+        self.hist_counts = np.zeros((R, (hist.n_bins if hist else 0) + 2), dtype=np.int64)  # per realisation
+        self.mean_w = np.zeros((R, self.rec.size))
+        self.absorbed = np.zeros((R, self.rec.size))
+        self.prof_w = np.zeros((R, self.prof.size, n))
+        self.prof_w2 = np.zeros((R, self.prof.size, n))
+        self.win_w = np.zeros((R, 1, n))
+        self.win_w2 = np.zeros((R, 1, n))
+        self.win_layers = np.zeros(1, dtype=np.int64)
+        self.in_window = set(win.tolist())
+        self.rec_i = {int(t): k for k, t in enumerate(self.rec)}
+        self.prof_i = {int(t): k for k, t in enumerate(self.prof)}
+
+    def __call__(self, t, w) -> None:
+        n, hist = self.n, self.hist
+        if t in self.rec_i:
             tot = w.sum(axis=1)
-            mean_w[:, rec_i[t]] = tot / n
-            absorbed[:, rec_i[t]] = w0 * n * (t / noise.lam + 1.0) - tot
-        if t in prof_i:
-            prof_w[:, prof_i[t]] = w
-            prof_w2[:, prof_i[t]] = w * w
-        if t in in_window:
-            win_w[:, 0] += w
-            win_w2[:, 0] += w * w
-            win_layers[0] += 1
+            self.mean_w[:, self.rec_i[t]] = tot / n
+            self.absorbed[:, self.rec_i[t]] = self.w0 * n * (t / self.noise.lam + 1.0) - tot
+        if t in self.prof_i:
+            self.prof_w[:, self.prof_i[t]] = w
+            self.prof_w2[:, self.prof_i[t]] = w * w
+        if t in self.in_window:
+            self.win_w[:, 0] += w
+            self.win_w2[:, 0] += w * w
+            self.win_layers[0] += 1
             if hist is not None:
                 sc = hist.scale / (t + 1.0) if hist.per_depth else hist.scale
                 nbins = hist.n_bins
@@ -350,40 +369,32 @@ def simulate_continuum(lattice: Lattice, noise: Noise, w0: float, observables: O
                 b[v < 0] = 0
                 ok = (v >= 0) & (v < nbins)
                 b[ok] = v[ok].astype(np.int64) + 1
+                R = self.realisations.size
                 rows = np.repeat(np.arange(R), n).reshape(R, n)
-                np.add.at(hist_counts, (rows, b), 1)
+                np.add.at(self.hist_counts, (rows, b), 1)
 
-    w = np.full((R, n), float(w0))
-    if 0 in events:
-        record(0, w)
-    if noise.additive:
-        _run_additive(g, noise, w0, events, gens, w, record)
-    else:
-        _run_multiplicative(g, noise, w0, events, gens, w, record)
-    if not np.all(np.isfinite(mean_w)):
-        from .records import NonFiniteWeight
+    def statistics(self, depth: int) -> Statistics:
+        """The recorded statistics of a run to ``depth`` layers."""
+        n, prof, obs = self.n, self.prof, self.obs
 
-        raise NonFiniteWeight(f"non-finite weight in the continuum model ({noise.label}, "
-                              f"lattice {lattice.name}, L = {lattice.L})")
+        def dyadic(arr, shape):
+            s = DyadicSum(shape)
+            for k, r in enumerate(self.realisations):
+                s.add_leaf(int(r), arr[k])
+            return s
 
-    def dyadic(arr, shape):
-        s = DyadicSum(shape)
-        for k, r in enumerate(realisations):
-            s.add_leaf(int(r), arr[k])
-        return s
-
-    layers = max(int(win_layers[0]), 1)
-    win_rm2 = (win_w / layers) ** 2
-    rprof = win_w / layers if obs.window else None
-    rmsq = win_w2[:, 0].mean(axis=1) / layers if obs.window else None
-    updates = int(n * (int(events[-1]) if events.size else 0) * R)
-    return Statistics(realisations=realisations, depths=rec.astype(np.int64), mean_weight=mean_w,
-                      absorbed=absorbed, residual=np.zeros_like(mean_w), profile_depths=prof,
-                      profile_w=dyadic(prof_w, (prof.size, n)), profile_w2=dyadic(prof_w2, (prof.size, n)),
-                      window_layers=win_layers, window_w=dyadic(win_w, (1, n)), window_w2=dyadic(win_w2, (1, n)),
-                      window_rmean2=dyadic(win_rm2, (1, n)), histogram=hist_counts.sum(axis=0),
-                      final_weights=None, site_updates=updates, realisation_profile=rprof,
-                      realisation_mean_sq=rmsq, realisation_histogram=hist_counts)
+        layers = max(int(self.win_layers[0]), 1)
+        win_rm2 = (self.win_w / layers) ** 2
+        rprof = self.win_w / layers if obs.window else None
+        rmsq = self.win_w2[:, 0].mean(axis=1) / layers if obs.window else None
+        updates = int(n * depth * self.realisations.size)
+        return Statistics(realisations=self.realisations, depths=self.rec.astype(np.int64), mean_weight=self.mean_w,
+                          absorbed=self.absorbed, residual=np.zeros_like(self.mean_w), profile_depths=prof,
+                          profile_w=dyadic(self.prof_w, (prof.size, n)), profile_w2=dyadic(self.prof_w2, (prof.size, n)),
+                          window_layers=self.win_layers, window_w=dyadic(self.win_w, (1, n)),
+                          window_w2=dyadic(self.win_w2, (1, n)), window_rmean2=dyadic(win_rm2, (1, n)),
+                          histogram=self.hist_counts.sum(axis=0), final_weights=None, site_updates=updates,
+                          realisation_profile=rprof, realisation_mean_sq=rmsq, realisation_histogram=self.hist_counts)
 
 
 def _run_additive(g, noise, w0, events, gens, w, record):

@@ -11,7 +11,8 @@ import yaml
 
 from pipeline.analysis.scenes import analyse
 from pipeline.plan import PlanError, plan_sweep
-from pipeline.cli.sweep import EXIT_OK, sweep_command
+from pipeline.cli.sweep import sweep_command
+from pipeline.errors import ExitStatus
 from pipeline.spec import parse_sweep
 
 TINY = Path(__file__).parents[1] / "data" / "tiny.yaml"
@@ -33,7 +34,7 @@ def test_continuum_and_qmodel_share_one_dataset_and_the_comparison_scene(tmp_pat
     f = tmp_path / "cont.yaml"
     f.write_text(yaml.safe_dump(_spec()))
     assert sweep_command(str(f), out=str(tmp_path / "d"), scheduler="sync", report=True,
-                         report_dir=str(tmp_path / "rep"), progress=False) == EXIT_OK
+                         report_dir=str(tmp_path / "rep"), progress=False) == ExitStatus.OK
     ds = xr.open_dataset(tmp_path / "d" / "cont" / "dataset.nc")
     labels = list(ds.q_dist.values)
     assert labels == ["uniform", "EW-white(sigma=1)", "EW-conserved(sigma=0.2887)"]

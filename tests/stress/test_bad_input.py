@@ -4,7 +4,8 @@ status 2, a message naming the file (and the field or line), and nothing written
 import pytest
 import yaml
 
-from pipeline.cli.sweep import EXIT_INVALID, sweep_command
+from pipeline.cli.sweep import sweep_command
+from pipeline.errors import ExitStatus
 from tests.test_spec import BASE
 
 TEXT = yaml.safe_dump(BASE)
@@ -47,7 +48,7 @@ def test_hostile_sweep_files_exit_2_and_write_nothing(tmp_path, capsys, case):
     f.write_text(text)
     out = tmp_path / "out"
     assert sweep_command(str(f), out=str(out), report=True, report_dir=str(tmp_path / "rep"),
-                         progress=False) == EXIT_INVALID
+                         progress=False) == ExitStatus.INVALID
     err = capsys.readouterr().err
     assert str(f) in err and fragment in err, err
     assert not out.exists() and not (tmp_path / "rep").exists()

@@ -25,7 +25,8 @@ import yaml
 from pipeline.plan import plan_sweep
 from pipeline.run import run_in_memory
 from pipeline.store import write_netcdf
-from pipeline.cli.sweep import EXIT_BUSY, EXIT_OK, EXIT_SCHEDULER, EXIT_TASKS_FAILED, sweep_command
+from pipeline.cli.sweep import sweep_command
+from pipeline.errors import ExitStatus
 from pipeline.spec import load_sweep
 from pipeline.store import TaskFileInvalid, read_task
 from tests.conftest import dask_processes
@@ -127,7 +128,7 @@ def test_a_worker_killed_mid_task_is_rescheduled(tmp_path):
         workers[0].send_signal(signal.SIGKILL)
         workers[0].wait()
         th.join(timeout=300)
-        assert status.get("rc") == EXIT_OK
+        assert status.get("rc") == ExitStatus.OK
         done, total = _finished_files_are_whole(spec, out)
         assert done == total
         xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "workerdeath" / "dataset.nc"))
@@ -141,7 +142,7 @@ def _first_task(spec, out):
 def test_damaged_or_misplaced_task_files_are_recomputed_never_merged(tmp_path, capsys):
     spec = _spec(tmp_path, "damaged", L=24, blocks=4)
     out = tmp_path / "d"
-    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == ExitStatus.OK
     ref = _data(out / "damaged" / "dataset.nc")
     plan, task_dir = _first_task(spec, out)
     a, b, c = (task_dir / t.filename for t in plan.tasks[:3])
@@ -155,17 +156,17 @@ def test_damaged_or_misplaced_task_files_are_recomputed_never_merged(tmp_path, c
             read_task(path, t.hash)
     capsys.readouterr()
     # the dataset, built before the damage, is still current: a rerun leaves it alone ...
-    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == ExitStatus.OK
     assert "is current" in capsys.readouterr().out
     # ... and when it has to be rebuilt (here: removed), the damaged files are found and recomputed
     (out / "damaged" / "dataset.nc").unlink()
-    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == ExitStatus.OK
     text = capsys.readouterr().out
     assert "2 to run" in text and "does not match" in text
     xr.testing.assert_equal(ref, _data(out / "damaged" / "dataset.nc"))
     # a task file deleted (to have it recomputed) makes the dataset not current
     (task_dir / plan.tasks[2].filename).unlink()
-    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == EXIT_OK
+    assert sweep_command(str(spec), out=str(out), workers=1, report=False, progress=False) == ExitStatus.OK
     assert "1 to run" in capsys.readouterr().out
 
 
@@ -176,8 +177,8 @@ def test_two_sweeps_at_once_never_interleave(tmp_path):
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
     results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
     codes = sorted(rc for rc, _ in results)
-    assert codes == [EXIT_OK, EXIT_BUSY], results
-    assert any("another sweep is writing" in err for rc, err in results if rc == EXIT_BUSY)
+    assert codes == [ExitStatus.OK, ExitStatus.BUSY], results
+    assert any("another sweep is writing" in err for rc, err in results if rc == ExitStatus.BUSY)
     xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "twice" / "dataset.nc"))
 
 
@@ -288,7 +289,7 @@ def test_a_lost_scheduler_or_cluster_ends_the_sweep_and_a_new_one_resumes(tmp_pa
         th.join(timeout=60)
         assert not th.is_alive(), "the sweep did not give up within a bounded time"
         waited = time.monotonic() - t0
-    assert status["rc"] == EXIT_SCHEDULER
+    assert status["rc"] == ExitStatus.SCHEDULER
     err = capsys.readouterr().err
     # every worker gone: caught as the cluster being empty, or as a finished task whose result
     # died with its worker; either way within the 4 s asked for, and said so
@@ -300,7 +301,7 @@ def test_a_lost_scheduler_or_cluster_ends_the_sweep_and_a_new_one_resumes(tmp_pa
     assert not (out / "lost" / "dataset.nc").exists()
     (tmp_path / "new").mkdir()
     with dask_processes(tmp_path / "new", ENV, workers=2) as (address, _):
-        assert sweep_command(str(spec), out=str(out), scheduler=address, report=False, progress=False) == EXIT_OK
+        assert sweep_command(str(spec), out=str(out), scheduler=address, report=False, progress=False) == ExitStatus.OK
     assert not list(out.rglob("*.tmp"))
     xr.testing.assert_equal(_reference(tmp_path, spec), _data(out / "lost" / "dataset.nc"))
 
@@ -317,7 +318,7 @@ def test_a_task_over_the_worker_memory_limit_is_reported_and_the_rest_completes(
     out = tmp_path / "o"
     r = subprocess.run(_cmd(spec, out, "--workers", "1", "--worker-memory", "400MiB"), env=ENV,
                        capture_output=True, text=True, timeout=300)
-    assert r.returncode == EXIT_TASKS_FAILED, r.stderr[-3000:]
+    assert r.returncode == ExitStatus.TASKS_FAILED, r.stderr[-3000:]
     lines = [ln for ln in r.stderr.splitlines() if "L=1000000" in ln]
     assert lines and all("every worker that ran it died (memory limit per worker: 0.391 GiB)" in ln
                          for ln in lines), r.stderr[-3000:]
