@@ -409,6 +409,82 @@ def preload() -> None:
     warm_up()
 
 
+def _scene_html(res, ds, out: Path, table, several: bool, inputs: dict, drawn: dict, figures: dict,
+                written: list, pending: list) -> list[str]:
+    """One scene's section of the page: its figure (queued in ``pending`` where its data changed,
+    its digest in ``figures``), reading, records, notes and per-size table (its CSV written)."""
+    parts = [f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>"]
+    if res.missing:
+        return parts + [f"<p class=missing>No result: {html.escape(res.missing)}</p>"]
+    if res.panels:
+        meta = _figure_metadata(ds, res)
+        figures[res.name] = panels_digest(res.panels, meta)
+        files = figure_paths(out / res.name)
+        if drawn.get(res.name) != figures[res.name] or not all(f.is_file() for f in files):
+            pending.append((res.panels, out / res.name, meta))
+        written += [f.name for f in files]
+        parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
+                     f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
+    if res.reading:
+        parts.append(f"<p class=reading>{html.escape(res.reading)}</p>")
+    parts.append(_records_html(table, res.name, several))
+    for n in res.notes:
+        parts.append(f"<p class=note>{html.escape(n)}</p>")
+    extra = res.per_L
+    if extra:
+        hdr = list(PER_L_COLUMNS)
+        written += _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra],
+                              PER_L_COLUMNS, _table_about(ds, inputs, f"{res.name}: {res.title}, per L"))
+        parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
+                     "<th>ΔW² [w0²]</th></tr>")
+        for e in extra:
+            parts.append(f"<tr><td class=q>{html.escape(e['family'])}</td><td>{e['L']}</td><td>{e['R']}</td>"
+                         f"<td>{_fmt(e['W_s'], e['W_s_err'])}</td><td>{_fmt(e['t_s'], e['t_s_err'])}</td>"
+                         f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
+        parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
+    return parts
+
+
+def _provenance_html(ds, inputs: dict) -> list[str]:
+    """The page's provenance: the dataset's record, the report's code, the sweep file."""
+    from ..provenance import now_iso
+
+    prov = ["<h2 id=provenance>Provenance</h2><table>"]
+    for k in ("source", "history", "git_commit", "code_hash", "seed", "precision", "library_versions", "host",
+              "site_updates_total", "cpu_seconds_total", "method"):
+        if k in ds.attrs:
+            v = ds.attrs[k]
+            if k == "site_updates_total":
+                v = f"{float(v):.4g}"
+            prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(str(v))}</td></tr>")
+    for k, v in (("dataset content sha256", inputs["dataset"]),
+                 ("report", f"{_this_code()} (code {inputs['code']}), {now_iso()}")):
+        prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(v)}</td></tr>")
+    prov.append("</table><p>Tables: <a href='tables.csv'>tables.csv</a> (its columns and provenance: "
+                "<a href='tables.csv-metadata.json'>tables.csv-metadata.json</a>, W3C CSV on the Web). Sweep file:</p>")
+    prov.append(f"<pre>{html.escape(ds.attrs.get('sweep_yaml', '(not recorded)'))}</pre>")
+    return prov
+
+
+def _report_input(dataset, out: Path, *, force: bool, dataset_file, replace: bool):
+    """``(dataset, its file, the report's owner)`` once the dataset is checked and the folder may
+    take its report; ``None`` where that file's report is already current there."""
+    import xarray as xr
+
+    from ..dataset import check_sweep_dataset, load_dataset
+
+    if isinstance(dataset, xr.Dataset):
+        check_sweep_dataset(dataset, "report")
+        source = report_source(ds=dataset, dataset_file=dataset_file)
+        check_report_dir(out, source, replace)
+        return dataset, dataset_file, source
+    source = report_source(ds=None, dataset_file=dataset)
+    check_report_dir(out, source, replace)
+    if not force and is_current_file(dataset, out):
+        return None
+    return load_dataset(dataset), dataset, source
+
+
 def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, *, force: bool = False, jobs: int = 1,
                 dataset_file: str | Path | None = None, replace: bool = False) -> Path:
     """Analyse ``dataset`` (a loaded sweep dataset, or the path of one) and write
@@ -420,23 +496,11 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, *, force:
     ``dataset_file``: the file a loaded ``dataset`` was read from (a path ``dataset`` is its own),
     recorded so that :func:`is_current_file` can tell a rerun that nothing changed.  A folder
     holding another dataset's report (:data:`OWNER`) is refused unless ``replace``."""
-    import xarray as xr
-
-    from ..dataset import check_sweep_dataset, load_dataset
-
     out = Path(out_dir)
-    if isinstance(dataset, xr.Dataset):
-        ds = dataset
-        check_sweep_dataset(ds, "report")
-        source = report_source(ds=ds, dataset_file=dataset_file)
-        check_report_dir(out, source, replace)
-    else:
-        dataset_file = dataset
-        source = report_source(ds=None, dataset_file=dataset_file)
-        check_report_dir(out, source, replace)
-        if not force and is_current_file(dataset, out):
-            return out / "index.html"
-        ds = load_dataset(dataset)
+    opened = _report_input(dataset, out, force=force, dataset_file=dataset_file, replace=replace)
+    if opened is None:  # the report of this very file is there
+        return out / "index.html"
+    ds, dataset_file, source = opened
     out.mkdir(parents=True, exist_ok=True)
     owner = json.dumps({"source": source, "sweep_name": str(ds.attrs.get("sweep_name", ""))})
     if not (out / OWNER).is_file() or (out / OWNER).read_text() != owner:  # a current report is left untouched
@@ -477,59 +541,14 @@ def make_report(dataset: str | Path | xr.Dataset, out_dir: str | Path, *, force:
         if ds.attrs.get("accuracy"):
             parts.append(_accuracy_html(json.loads(ds.attrs["accuracy"])))
         for res in results:
-            parts.append(f"<h2 id='{res.name}'>{html.escape(res.name)}: {html.escape(res.title)}</h2>")
-            if res.missing:
-                parts.append(f"<p class=missing>No result: {html.escape(res.missing)}</p>")
-                continue
-            if res.panels:
-                meta = _figure_metadata(ds, res)
-                figures[res.name] = panels_digest(res.panels, meta)
-                files = figure_paths(out / res.name)
-                if drawn.get(res.name) != figures[res.name] or not all(f.is_file() for f in files):
-                    pending.append((res.panels, out / res.name, meta))
-                written += [f.name for f in files]
-                parts.append(f"<p><img src='{files[0].name}' alt='{html.escape(res.title)}'></p>"
-                             f"<p class=note>Vector version: <a href='{files[1].name}'>{files[1].name}</a></p>")
-            if res.reading:
-                parts.append(f"<p class=reading>{html.escape(res.reading)}</p>")
-            parts.append(_records_html(table, res.name, several))
-            for n in res.notes:
-                parts.append(f"<p class=note>{html.escape(n)}</p>")
-            extra = res.per_L
-            if extra:
-                hdr = list(PER_L_COLUMNS)
-                written += _write_csv(out / f"{res.name}_per_L.csv", hdr, [[e[h] for h in hdr] for e in extra],
-                                      PER_L_COLUMNS, _table_about(ds, inputs, f"{res.name}: {res.title}, per L"))
-                parts.append("<table><tr><th>family</th><th>L</th><th>R</th><th>W_s [w0]</th><th>t_s [layers]</th>"
-                             "<th>ΔW² [w0²]</th></tr>")
-                for e in extra:
-                    parts.append(f"<tr><td class=q>{html.escape(e['family'])}</td><td>{e['L']}</td><td>{e['R']}</td>"
-                                 f"<td>{_fmt(e['W_s'], e['W_s_err'])}</td><td>{_fmt(e['t_s'], e['t_s_err'])}</td>"
-                                 f"<td>{_fmt(e['dW2'], e['dW2_err'])}</td></tr>")
-                parts.append(f"</table><p class=note>CSV: <a href='{res.name}_per_L.csv'>{res.name}_per_L.csv</a></p>")
+            parts += _scene_html(res, ds, out, table, several, inputs, drawn, figures, written, pending)
         drawers.draw(pending)  # before index.html: the page never points at a figure not yet drawn
     columns = {"record": "the record's number"} | dict(COLUMNS)
     flat = table.reset_index("record") if table.sizes.get("record", 0) else table
     csv_rows = [[i] + [_csv_value(flat[c].values[i]) for c in COLUMNS] for i in range(table.sizes.get("record", 0))]
     written += _write_csv(out / "tables.csv", list(columns), csv_rows, columns,
                           _table_about(ds, inputs, "every scene's results, one record per family and size"))[1:]
-    prov = ["<h2 id=provenance>Provenance</h2><table>"]
-    for k in ("source", "history", "git_commit", "code_hash", "seed", "precision", "library_versions", "host",
-              "site_updates_total", "cpu_seconds_total", "method"):
-        if k in ds.attrs:
-            v = ds.attrs[k]
-            if k == "site_updates_total":
-                v = f"{float(v):.4g}"
-            prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(str(v))}</td></tr>")
-    from ..provenance import now_iso
-
-    for k, v in (("dataset content sha256", inputs["dataset"]),
-                 ("report", f"{_this_code()} (code {inputs['code']}), {now_iso()}")):
-        prov.append(f"<tr><td class=q>{k}</td><td class=q>{html.escape(v)}</td></tr>")
-    prov.append("</table><p>Tables: <a href='tables.csv'>tables.csv</a> (its columns and provenance: "
-                "<a href='tables.csv-metadata.json'>tables.csv-metadata.json</a>, W3C CSV on the Web). Sweep file:</p>")
-    prov.append(f"<pre>{html.escape(ds.attrs.get('sweep_yaml', '(not recorded)'))}</pre>")
-    parts += prov
+    parts += _provenance_html(ds, inputs)
     parts.append("</body></html>")
     index = out / "index.html"
     with atomic_path(index) as tmp:
