@@ -233,3 +233,40 @@ def test_the_readme_stages_name_the_tree():
     subpackages = {p.name for p in (ROOT / "pipeline").iterdir() if (p / "__init__.py").exists()}
     assert top - words == set() and model - words == set(), (sorted(top - words), sorted(model - words))
     assert {s for s in subpackages if f"pipeline/{s}/" not in block} == set()
+
+
+LONGEST = 80
+"""Lines (docstring included) a plain-Python function of the package may take."""
+
+
+def long_functions(package: Path) -> list[str]:
+    """Functions over :data:`LONGEST` lines; a Numba kernel may be longer where a comment above it
+    says why (its body is what the compiler specialises as a whole)."""
+    out = []
+    for path in sorted(package.rglob("*.py")):
+        lines = path.read_text().splitlines()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            size = node.end_lineno - node.lineno + 1
+            if size <= LONGEST:
+                continue
+            compiled = any("njit" in ast.unparse(d) for d in node.decorator_list)
+            first = min([d.lineno for d in node.decorator_list] + [node.lineno])
+            explained = first >= 2 and lines[first - 2].lstrip().startswith("#")
+            if not (compiled and explained):
+                out.append(f"{path.relative_to(package.parent)}:{node.lineno} {node.name}: {size} lines")
+    return out
+
+
+def test_no_function_is_longer_than_a_screen():
+    assert long_functions(ROOT / "pipeline") == []
+
+
+def test_a_planted_long_function_is_found(tmp_path):
+    copy = tmp_path / "pipeline"
+    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    body = "".join(f"    x{i} = {i}\n" for i in range(LONGEST))
+    (copy / "plan.py").write_text((copy / "plan.py").read_text() + f"\n\ndef planted():\n{body}")
+    assert long_functions(copy) == [f"pipeline/plan.py:{len((ROOT / 'pipeline/plan.py').read_text().splitlines()) + 3} "
+                                    f"planted: {LONGEST + 1} lines"]

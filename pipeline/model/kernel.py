@@ -346,6 +346,10 @@ def call_run_block(*args):
     return result
 
 
+# Over 80 lines, and left so: the block driver's layer loop with its recording steps, compiled as one
+# specialisation per lattice size and q-distribution; the work inside it is already in helpers (the
+# scatter loops here, the fractions in fractions.py), and what remains is the loop's bookkeeping,
+# whose speed `python -m pipeline bench engine` measures; a split would be a change to measure first.
 @njit(nogil=True)
 def _run_block(w, nxt, targets, n_active, w0, dist, alpha, N, s, depth_max, records, profile, window, histogram,
                tables):

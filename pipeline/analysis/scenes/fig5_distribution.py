@@ -76,6 +76,73 @@ def _mean_field_words(k: float) -> str:
     return f" = {k ** k / math.factorial(k - 1):.4g} {power} exp(-{k}v)" + ("" if k == 2 else f" (= {k}^{k} {power} e^(-{k}v)/{k - 1}!)")
 
 
+def _tail_of_point(r: SceneResult, key: tuple, p: PointData, v: np.ndarray, edges: np.ndarray
+                   ) -> tuple[list[Curve], set[str]]:
+    """One point's P(v) curve and tail fit (its row added to ``r``), and which laws its note quotes
+    (``beta``: the finite layer's Beta law, ``power``: a singular q's power law)."""
+    lat, b, q, w0 = key
+    pdf, se = p.ds.pdf.values, p.ds.pdf_se.values
+    ok = pdf > 0
+    curves = [Curve(f"L = {p.L}", v[ok], pdf[ok], se[ok], L=p.L)]
+    used: set[str] = set()
+    counts = p.ds.histogram_counts.values.astype(float)
+    R = int(p.ds.n_realisations)
+    rc = p.ds.realisation_histogram.values[:R] if "realisation_histogram" in p.ds else None
+    mean_v = float(np.sum(v * pdf) / np.sum(pdf))
+    populated = np.nonzero(counts >= 25)[0]
+    v_hi = float(v[populated[-1]]) if populated.size else float(v[-1])
+    singular = q == "singular"
+    law = "power" if singular else "exponential"
+    v_lo = 2.0 * (edges[1] - edges[0]) if singular else 2.0 * mean_v
+    name = "tau" if singular else "lambda"
+    try:
+        if rc is not None and np.any(rc):
+            f = tail_with_bootstrap(v, rc, v_lo, v_hi, BOOTSTRAP, SEED, law)
+            flaggable = True
+        else:  # datasets written before per-realisation counts: Poisson errors, a lower bound
+            f = fit_tail(v, counts, v_lo, v_max=v_hi, law=law)
+            flaggable = False
+    except ValueError as e:
+        r.notes.append(f"{family_label(key)}, L = {p.L}: no tail fit ({e})")
+        return curves, used
+    total = counts.sum() + float(p.ds.histogram_outside.values.sum())
+    pred = asym = None
+    note = f"v in [{f.extra['v_min']:.2f}, {f.extra['v_max']:.2f}]; {f.extra['error_method']}"
+    if singular:
+        asym = _singular_exponent(int(p.ds.dimension))
+        used.add("power")
+        note += ("; singular q: a river network, P(w) ~ w^-tau (Coppersmith et al. 1996; tau = 4/3 in "
+                 "1+1 dimensions); no exact finite-size value (not flagged)")
+    elif b == "periodic":
+        k = _gamma_shape_of(p)
+        var_v = p.scalar("exact_periodic_v_variance")
+        n = _beads(p)
+        if var_v is not None and k is not None:
+            # not the row's prediction: the law of w/(t+1) at finite depth with grain weight is not
+            # known exactly, and this two-moment match misses it by more than a large run's error
+            exp_counts = total * _beta_law_pdf(edges, n, var_v)
+            matched = fit_tail(v, exp_counts, v_lo, v_max=v_hi, law=law)["lambda"]
+            used.add("beta")
+            note += (f"; the finite layer's Beta law (n = {n}) with the exact Var v = {var_v:.5f} at the "
+                     f"window's depths, fitted the same way, gives {matched:.4f}: an approximation, not an "
+                     f"exact value (not flagged)")
+        if k is not None:
+            gamma_counts = total * np.diff(_gamma_cdf(k, edges))
+            asym = fit_tail(v, gamma_counts, v_lo, v_max=v_hi, law=law)["lambda"]
+            note += f"; L -> infinity: Gamma({k:g}) fitted the same way"
+    else:
+        note += "; absorbing walls: no known law for P(v) (not flagged)"
+    if p.initial == "stationary_mean":
+        note += "; Monte Carlo from the exact stationary mean profile (window from its second moments' relaxation)"
+    r.rows.append(Row(f"tail {'exponent tau' if singular else 'rate lambda'} ({b}, L = {p.L})",
+                      f[name], f.err(name), pred, note=note, asymptotic=asym, flaggable=flaggable,
+                      key="tail_rate", L=p.L, family=key))
+    vv = np.linspace(f.extra["v_min"], f.extra["v_max"], 50)
+    yy = np.exp(f["c"] - f[name] * (np.log(vv) if singular else vv)) / (total * (edges[1] - edges[0]))
+    curves.append(Curve(f"{law} fit, L = {p.L}: {name} = {f[name]:.2f}", vv, yy, L=p.L, style="fit"))
+    return curves, used
+
+
 def scene_fig5(ds: xr.Dataset) -> SceneResult:
     r = SceneResult("fig5_distribution", "Distribution P(v) of the normalised weight")
     pts = points_with(ds, ("pdf",), r, "no histogram in this dataset", None)
@@ -88,64 +155,10 @@ def scene_fig5(ds: xr.Dataset) -> SceneResult:
         curves = []
         lat, b, q, w0 = key
         for p in fam:
-            pdf, se = p.ds.pdf.values, p.ds.pdf_se.values
-            ok = pdf > 0
-            curves.append(Curve(f"L = {p.L}", v[ok], pdf[ok], se[ok], L=p.L))
-            counts = p.ds.histogram_counts.values.astype(float)
-            R = int(p.ds.n_realisations)
-            rc = p.ds.realisation_histogram.values[:R] if "realisation_histogram" in p.ds else None
-            mean_v = float(np.sum(v * pdf) / np.sum(pdf))
-            populated = np.nonzero(counts >= 25)[0]
-            v_hi = float(v[populated[-1]]) if populated.size else float(v[-1])
-            singular = q == "singular"
-            law = "power" if singular else "exponential"
-            v_lo = 2.0 * (edges[1] - edges[0]) if singular else 2.0 * mean_v
-            name = "tau" if singular else "lambda"
-            try:
-                if rc is not None and np.any(rc):
-                    f = tail_with_bootstrap(v, rc, v_lo, v_hi, BOOTSTRAP, SEED, law)
-                    flaggable = True
-                else:  # datasets written before per-realisation counts: Poisson errors, a lower bound
-                    f = fit_tail(v, counts, v_lo, v_max=v_hi, law=law)
-                    flaggable = False
-            except ValueError as e:
-                r.notes.append(f"{family_label(key)}, L = {p.L}: no tail fit ({e})")
-                continue
-            total = counts.sum() + float(p.ds.histogram_outside.values.sum())
-            pred = asym = None
-            note = f"v in [{f.extra['v_min']:.2f}, {f.extra['v_max']:.2f}]; {f.extra['error_method']}"
-            if singular:
-                asym = _singular_exponent(int(p.ds.dimension))
-                used_power = True
-                note += ("; singular q: a river network, P(w) ~ w^-tau (Coppersmith et al. 1996; tau = 4/3 in "
-                         "1+1 dimensions); no exact finite-size value (not flagged)")
-            elif b == "periodic":
-                k = _gamma_shape_of(p)
-                var_v = p.scalar("exact_periodic_v_variance")
-                n = _beads(p)
-                if var_v is not None and k is not None:
-                    # not the row's prediction: the law of w/(t+1) at finite depth with grain weight is not
-                    # known exactly, and this two-moment match misses it by more than a large run's error
-                    exp_counts = total * _beta_law_pdf(edges, n, var_v)
-                    matched = fit_tail(v, exp_counts, v_lo, v_max=v_hi, law=law)["lambda"]
-                    used_beta = True
-                    note += (f"; the finite layer's Beta law (n = {n}) with the exact Var v = {var_v:.5f} at the "
-                             f"window's depths, fitted the same way, gives {matched:.4f}: an approximation, not an "
-                             f"exact value (not flagged)")
-                if k is not None:
-                    gamma_counts = total * np.diff(_gamma_cdf(k, edges))
-                    asym = fit_tail(v, gamma_counts, v_lo, v_max=v_hi, law=law)["lambda"]
-                    note += f"; L -> infinity: Gamma({k:g}) fitted the same way"
-            else:
-                note += "; absorbing walls: no known law for P(v) (not flagged)"
-            if p.initial == "stationary_mean":
-                note += "; Monte Carlo from the exact stationary mean profile (window from its second moments' relaxation)"
-            r.rows.append(Row(f"tail {'exponent tau' if singular else 'rate lambda'} ({b}, L = {p.L})",
-                              f[name], f.err(name), pred, note=note, asymptotic=asym, flaggable=flaggable,
-                              key="tail_rate", L=p.L, family=key))
-            vv = np.linspace(f.extra["v_min"], f.extra["v_max"], 50)
-            yy = np.exp(f["c"] - f[name] * (np.log(vv) if singular else vv)) / (total * (edges[1] - edges[0]))
-            curves.append(Curve(f"{law} fit, L = {p.L}: {name} = {f[name]:.2f}", vv, yy, L=p.L, style="fit"))
+            got, used = _tail_of_point(r, key, p, v, edges)
+            curves += got
+            used_beta |= "beta" in used
+            used_power |= "power" in used
         if b == "periodic" and q != "singular" and fam:
             k = _gamma_shape_of(fam[0])
             if k is not None:

@@ -70,6 +70,54 @@ KEYS = {"dW2": "zeta", "width2": "width_zeta", "W_s": "W_s", "t_s": "t_s"}
 continuum_vs_qmodel's exponents), and ``<key>_local`` for the local exponents."""
 
 
+def _quantity_rows(r: SceneResult, panel: dict, key: tuple, fam: list, measured: list, q: str, lab: str, d: int):
+    """One family's local exponents of quantity ``q`` (rows and curve) and their extrapolation to
+    L -> infinity: ``(fit, exact only)``, or ``None`` with fewer than three sizes that have it."""
+    qlab, factor, asym = QUANTITIES[q]
+    # the sizes that have the quantity (a Monte Carlo point without per-realisation
+    # profiles has no width), at least three of them; the note names those left out
+    have = [i for i, m in enumerate(measured) if q in m]
+    if len(have) < 3:
+        return None
+    fam_q, meas = [fam[i] for i in have], [measured[i] for i in have]
+    left_out = [p.L for i, p in enumerate(fam) if i not in have]
+    Ls = np.array([p.scale_length for p in fam_q])
+    y = np.array([m[q][0] for m in meas])
+    se = np.array([m[q][1] for m in meas])
+    if not np.all(y > 0) or not np.all(np.isfinite(se)):
+        return None
+    Lbar, a, cov = local_exponents(Ls, y, se)
+    a, cov = a * factor, cov * factor**2
+    err = np.sqrt(np.diag(cov))
+    ex = [m[q][2] for m in meas]
+    a_ex = (None if any(e is None or not e > 0 for e in ex)
+            else local_exponents(Ls, np.array(ex, dtype=float), np.zeros(len(ex)))[1] * factor)
+    exact_only = bool(np.all(se == 0))
+    for i in range(a.size):
+        if not exact_only:
+            r.rows.append(Row(f"local {qlab} (L {fam_q[i].L} -> {fam_q[i + 1].L}) [{lab}]", float(a[i]),
+                              float(err[i]), None if a_ex is None else float(a_ex[i]),
+                              asymptotic=asym(d), key=f"{KEYS[q]}_local", variance=False, family=key,
+                              size=fam_q[i + 1].L))
+    fit = extrapolate_in_inverse_size(Lbar, a, cov)
+    largest = (f"{a[-1]:.4f}" + ("" if exact_only else f" ± {err[-1]:.4f}")
+               + f" (L {fam_q[-2].L} -> {fam_q[-1].L})")
+    r.rows.append(Row(f"{qlab}, L -> infinity [{lab}]", fit["a_inf"], fit.err("a_inf"),
+                      asymptotic=asym(d), systematic=fit.extra.get("systematic"), key=KEYS[q],
+                      note=(f"{'a + c/Lbar + e/Lbar^2' if fit.extra['degree'] == 2 else 'a + c/Lbar'} "
+                            f"over the {fit.extra['n']} largest local exponents (from Lbar = "
+                            f"{fit.extra.get('L_min', math.nan):.3g}); largest sizes: {largest}"
+                            + ("; exact values" if exact_only else "")
+                            + (f"; L = {', '.join(map(str, left_out))} left out (no value there)"
+                               if left_out else "")), family=key))
+    x = 1.0 / Lbar
+    panel["curves"].append(Curve(lab, x, a, None if exact_only else err, group=lab))
+    where = key[0] if key[1] == "absorbing" else f"{key[0]}, {key[1]}"  # the channel is a box too
+    panel["curves"].append(Curve(f"L -> infinity [{where}]", np.array([0.0]), np.array([fit["a_inf"]]),
+                                     None if exact_only else np.array([fit.err("a_inf")]), group=lab))
+    return fit, exact_only
+
+
 def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
     r = SceneResult(NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2")
     # every point with walls on some axis has a stationary state: the box, and the channel too
@@ -87,49 +135,10 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
         d = int(fam[0].ds.dimension)
         lab = f"d = {d}: {family_label(key)}"
         measured = [_measure(p) for p in fam]
-        for q, (qlab, factor, asym) in QUANTITIES.items():
-            # the sizes that have the quantity (a Monte Carlo point without per-realisation
-            # profiles has no width), at least three of them; the note names those left out
-            have = [i for i, m in enumerate(measured) if q in m]
-            if len(have) < 3:
-                continue
-            fam_q, meas = [fam[i] for i in have], [measured[i] for i in have]
-            left_out = [p.L for i, p in enumerate(fam) if i not in have]
-            Ls = np.array([p.scale_length for p in fam_q])
-            y = np.array([m[q][0] for m in meas])
-            se = np.array([m[q][1] for m in meas])
-            if not np.all(y > 0) or not np.all(np.isfinite(se)):
-                continue
-            Lbar, a, cov = local_exponents(Ls, y, se)
-            a, cov = a * factor, cov * factor**2
-            err = np.sqrt(np.diag(cov))
-            ex = [m[q][2] for m in meas]
-            a_ex = (None if any(e is None or not e > 0 for e in ex)
-                    else local_exponents(Ls, np.array(ex, dtype=float), np.zeros(len(ex)))[1] * factor)
-            exact_only = bool(np.all(se == 0))
-            for i in range(a.size):
-                if not exact_only:
-                    r.rows.append(Row(f"local {qlab} (L {fam_q[i].L} -> {fam_q[i + 1].L}) [{lab}]", float(a[i]),
-                                      float(err[i]), None if a_ex is None else float(a_ex[i]),
-                                      asymptotic=asym(d), key=f"{KEYS[q]}_local", variance=False, family=key,
-                                      size=fam_q[i + 1].L))
-            fit = extrapolate_in_inverse_size(Lbar, a, cov)
-            largest = (f"{a[-1]:.4f}" + ("" if exact_only else f" ± {err[-1]:.4f}")
-                       + f" (L {fam_q[-2].L} -> {fam_q[-1].L})")
-            r.rows.append(Row(f"{qlab}, L -> infinity [{lab}]", fit["a_inf"], fit.err("a_inf"),
-                              asymptotic=asym(d), systematic=fit.extra.get("systematic"), key=KEYS[q],
-                              note=(f"{'a + c/Lbar + e/Lbar^2' if fit.extra['degree'] == 2 else 'a + c/Lbar'} "
-                                    f"over the {fit.extra['n']} largest local exponents (from Lbar = "
-                                    f"{fit.extra.get('L_min', math.nan):.3g}); largest sizes: {largest}"
-                                    + ("; exact values" if exact_only else "")
-                                    + (f"; L = {', '.join(map(str, left_out))} left out (no value there)"
-                                       if left_out else "")), family=key))
-            summary.append((d, q, fit, exact_only))
-            x = 1.0 / Lbar
-            panels[q]["curves"].append(Curve(lab, x, a, None if exact_only else err, group=lab))
-            where = key[0] if key[1] == "absorbing" else f"{key[0]}, {key[1]}"  # the channel is a box too
-            panels[q]["curves"].append(Curve(f"L -> infinity [{where}]", np.array([0.0]), np.array([fit["a_inf"]]),
-                                             None if exact_only else np.array([fit.err("a_inf")]), group=lab))
+        for q in QUANTITIES:
+            got = _quantity_rows(r, panels[q], key, fam, measured, q, lab, d)
+            if got is not None:
+                summary.append((d, q, *got))
     if not summary:
         r.missing = "no family (lattice, boundary, q) with three or more sizes: no local exponents"
         return r
