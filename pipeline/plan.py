@@ -22,10 +22,10 @@ import numpy as np
 from . import rates
 from .errors import PlanError
 from .scene_registry import SCENES, scenes as registered_scenes
-from .model.continuum import Noise, continuum_lattice
+from .model.continuum import continuum_lattice
 from .model.records import BLOCK, BLOCK_BYTES_PER_BEAD, DIRICHLET_SAMPLER, Histogram, Observables, check_weights
 from .model.lattice import Lattice, make_lattice
-from .model.qdist import QDist
+from .model.qdist import AxisEntry, QDist
 from .spec import Sweep, boundary_label, q_dist_label, q_dist_of
 
 SCHEMA_VERSION = 5
@@ -54,12 +54,12 @@ class Point:
     lattice: str
     L: int
     boundary: tuple[str, ...]
-    q_dist: QDist | Noise  # a Noise: the continuum model of eq. 7 on this lattice's geometry
+    q_dist: AxisEntry  # QDist, or Noise: the continuum model of eq. 7 on this lattice's geometry
     w0: float
 
     @property
     def continuum(self) -> bool:
-        return isinstance(self.q_dist, Noise)
+        return self.q_dist.model == "continuum"
 
     @property
     def boundary_label(self) -> str:
@@ -71,11 +71,7 @@ class Point:
 
     def key(self) -> tuple:
         """Canonical identity (streams, hashes): everything that defines the model."""
-        if self.continuum:
-            return ("continuum", self.lattice, self.L, self.boundary, self.q_dist.kind,
-                    self.q_dist.alpha, float(self.w0))
-        return ("qmodel", self.lattice, self.L, self.boundary, self.q_dist.name,
-                self.q_dist.param, float(self.w0))
+        return (self.q_dist.model, self.lattice, self.L, self.boundary, *self.q_dist.identity(), float(self.w0))
 
     def build_lattice(self) -> Lattice:
         """The q-model lattice, or for a continuum point its grid (one parity, see continuum.py)."""
@@ -120,8 +116,26 @@ class PointPlan:
         return tuple(s for s in self.scenes if s not in self.exact_scenes)
 
 
+class _Stored:
+    """A unit of work named by its identity: ``hash`` (of :meth:`identity`) and the file it is
+    stored in, ``<FILE_PREFIX>-<hash>.nc``; the one place identity, hash and file name meet."""
+
+    FILE_PREFIX = ""
+
+    def identity(self) -> dict:  # pragma: no cover - each kind of task defines its own
+        raise NotImplementedError
+
+    @property
+    def hash(self) -> str:
+        return _identity_hash(self.identity())
+
+    @property
+    def filename(self) -> str:
+        return f"{self.FILE_PREFIX}-{self.hash[:32]}.nc"
+
+
 @dataclass(frozen=True)
-class ExactTask:
+class ExactTask(_Stored):
     """The exact moments one point needs: for the scenes served by the exact method
     (the registry's ``Scene.exact``) and as the predictions its Monte Carlo scenes are compared with
     (:func:`reference_needs`).  ``window``/``stride``: the sampled window layers (periodic
@@ -133,20 +147,13 @@ class ExactTask:
     window: tuple[int, int] | None = None
     stride: int = 1
     covariance_depth: int = 0
+    FILE_PREFIX = "exact"
 
     def identity(self) -> dict:
         return {"schema": SCHEMA_VERSION, "kind": "exact", "point": list(map(_jsonable, self.point.key())),
                 "needs": sorted(self.needs), "depths": list(self.depths),
                 "window": list(self.window) if self.window else None, "stride": self.stride,
                 "covariance_depth": self.covariance_depth}
-
-    @property
-    def hash(self) -> str:
-        return _identity_hash(self.identity())
-
-    @property
-    def filename(self) -> str:
-        return f"exact-{self.hash[:32]}.nc"
 
     @property
     def seconds(self) -> float:
@@ -158,7 +165,7 @@ class ExactTask:
 
 
 @dataclass(frozen=True)
-class Task:
+class Task(_Stored):
     """A block of realisations of one point: the unit of work, of storage and of resume."""
 
     point: Point
@@ -170,6 +177,7 @@ class Task:
     keep_realisation_profiles: bool = False
     seconds: float = field(default=0.0, compare=False)  # estimated CPU-seconds (scheduling only)
     initial: str = "empty"  # the top layer: w0 everywhere, or the exact stationary mean profile
+    FILE_PREFIX = "task"
 
     def identity(self) -> dict:
         o = self.observables
@@ -186,14 +194,6 @@ class Task:
                else {}),
             **({"initial": self.initial} if self.initial != "empty" else {}),  # the paper's start: hashes as before
         }
-
-    @property
-    def hash(self) -> str:
-        return _identity_hash(self.identity())
-
-    @property
-    def filename(self) -> str:
-        return f"task-{self.hash[:32]}.nc"
 
     @property
     def site_updates(self) -> float:
@@ -556,7 +556,7 @@ def reference_needs(point: Point, lat: Lattice, scenes, schedule) -> tuple[froze
             else:
                 depth = 0
     elif ("periodic_v" in wanted and translation_invariant(lat)
-          and point.q_dist.name in ("uniform", "dirichlet")):
+          and not point.continuum and point.q_dist.name in ("uniform", "dirichlet")):
         needs.add("periodic_v")
     return frozenset(needs), depth
 

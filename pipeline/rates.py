@@ -235,22 +235,29 @@ def calibrate(*, quick: bool = False, log=print) -> dict:
             "constants": constants, "fit_residual_max": resid, "march": calibrate_march(quick=quick, log=log)}
 
 
+def march_setup(name: str, L: int):
+    """``(lattice, its layer maps, a start)`` for timing the covariance march of lattice ``name`` of
+    size ``L`` with walls, uniform q: eight layers of transient compile the march and end in a state
+    with variance, from which the timings march (``bench rates`` and ``bench exact``)."""
+    from .model import QDist, make_lattice
+    from .model import exact
+
+    lat = make_lattice(name, L, "absorbing")
+    q = QDist("uniform")
+    (start,) = exact.transient(lat, q, 1.0, [8])
+    return lat, exact.LayerMaps(lat, q), start
+
+
 def calibrate_march(*, quick: bool = False, log=print) -> dict:
     """The covariance march's ``bead2`` and ``bead`` coefficients per compiled path
     (:data:`MARCH_SIZES`): the least CPU time per layer at two sizes, ``t(n) = bead2 n^2 + bead n``
     solved through both (``bead`` kept >= 0, ``bead2`` > 0)."""
-    from .model import QDist, make_lattice
-    from .model import exact
-
     repeats = 1 if quick else 3
     out = {}
     for path, (name, sizes) in MARCH_SIZES.items():
         per_layer = []
         for L in ((s // 4 for s in sizes) if quick else sizes):
-            lat = make_lattice(name, L, "absorbing")
-            q = QDist("uniform")
-            layers = exact.LayerMaps(lat, q)
-            (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
+            lat, layers, start = march_setup(name, L)
             n_layers = 2 * max(50, int((2e6 if quick else 5e7) / lat.n_sites**2 / 2))
             dt = fastest_cpu_seconds(lambda: layers.march(0, n_layers, start.mean, start.cov, 1.0), repeats)
             per_layer.append((float(lat.n_sites), dt / n_layers))

@@ -24,16 +24,11 @@ GENERAL_UP_TO = 2000
 def bench_march(*, quick: bool = False, log=print) -> list[dict]:
     import numpy as np
 
-    from ..model import QDist, make_lattice
-    from ..model import exact
-    from ..rates import covariance_layer_seconds, fastest_cpu_seconds, march_cost
+    from ..rates import covariance_layer_seconds, fastest_cpu_seconds, march_cost, march_setup
 
     rows = []
     for name, L in [(name, L) for name in ("chain", "chain3") for L in ((50, 100) if quick else MARCH_SIZES)]:
-        lat = make_lattice(name, L, "absorbing")
-        q = QDist("uniform")
-        layers = exact.LayerMaps(lat, q)
-        (start,) = exact.transient(lat, q, 1.0, [8])  # compiles the march; a start with variance
+        lat, layers, start = march_setup(name, L)
         n_layers = max(200, int(4e7 / L**2))  # enough that copying K in and out is small
 
         def general():

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -108,13 +109,15 @@ class Noise:
                 raise ValueError(f"step must be finite and >= {MIN_STEP:g} layers, got {self.step!r} (the Euler "
                                  f"scheme takes 1/step steps per layer)")
 
-    # the interface the planner and dataset use for q-distributions
-    name = "continuum"
+    model: ClassVar[str] = "continuum"  # a q_dist axis entry (qdist.AxisEntry), not a q-distribution
 
     @property
-    def alpha(self) -> tuple:
-        """Everything besides the kind that defines the model (identity of tasks and streams)."""
+    def parameters(self) -> tuple:
+        """Everything besides the kind that defines the model."""
         return (self.sigma, self.t_c, self.gamma, self.lam, self.step)
+
+    def identity(self) -> tuple:
+        return (self.kind, self.parameters)
 
     @property
     def additive(self) -> bool:
@@ -134,7 +137,7 @@ class Noise:
         return f"EW-{self.kind}({', '.join(parts)})"
 
     def stream_key(self) -> tuple[int, ...]:
-        return stream_key("continuum", self.kind, *self.alpha)
+        return stream_key("continuum", self.kind, *self.parameters)
 
 
 @dataclass(frozen=True, eq=False)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar, Protocol
 
 UNIFORM, DIRICHLET, FIXED, SINGULAR, WEAK, TWO_VALUED = 0, 1, 2, 3, 4, 5
 _CODES = {"uniform": UNIFORM, "dirichlet": DIRICHLET, "fixed": FIXED, "singular": SINGULAR,
@@ -39,6 +40,20 @@ PARAMETERS = {"dirichlet": "alpha", "weak": "epsilon", "two_valued": "p"}
 """The one parameter of each distribution that has one (the others take none)."""
 _RANGES = {"alpha": ("> 0", lambda x: x > 0), "epsilon": ("in (0, 1)", lambda x: 0 < x < 1),
            "p": ("in [0, 1]", lambda x: 0 <= x <= 1)}
+
+
+class AxisEntry(Protocol):
+    """What an entry of a sweep's ``q_dist`` axis is to the planner, the streams and the dataset:
+    the q-model's :class:`QDist` or the continuum model's ``continuum.Noise``."""
+
+    model: ClassVar[str]  # "qmodel" (eqs. 1-2) or "continuum" (eq. 7)
+
+    @property
+    def label(self) -> str:
+        """The ``q_dist`` coordinate of its points (reads back as the entry, exactly)."""
+
+    def identity(self) -> tuple:
+        """Everything that defines the model, for task identities and random streams."""
 
 
 def exact_number(x: float) -> str:
@@ -56,6 +71,7 @@ class QDist:
 
     name: str
     param: float | None = None
+    model: ClassVar[str] = "qmodel"
 
     def __post_init__(self):
         if self.name not in _CODES:
@@ -73,6 +89,9 @@ class QDist:
     def code(self) -> int:
         """Integer code the kernel branches on."""
         return _CODES[self.name]
+
+    def identity(self) -> tuple:
+        return (self.name, self.param)
 
     @property
     def alpha(self) -> float | None:
