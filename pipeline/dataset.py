@@ -262,7 +262,7 @@ def _q_dist_coords(plan: Plan, labels: list[str]) -> dict:
     a continuum entry's noise, so that an analysis reads them and never parses a label back."""
     noises = {q_dist_label(q): q_dist_of(q) for q in plan.sweep.axes.q_dist}
     return {
-        "model": ("q_dist", ["continuum" if isinstance(noises[q], Noise) else "qmodel" for q in labels], {
+        "model": ("q_dist", [noises[q].model for q in labels], {
             "long_name": "model of each q_dist entry",
             "description": "qmodel (eqs. 1-2) or continuum (eq. 7; the q_dist label names its noise)"}),
         "q_dist_name": ("q_dist", ["" if isinstance(noises[q], Noise) else noises[q].name for q in labels], {
