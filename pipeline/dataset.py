@@ -141,7 +141,7 @@ def build_dataset(plan: Plan, merged: dict[int, Statistics], attrs: dict, *,
     all_coords = {d: (d, coords[d]) for d in POINT_DIMS}
     if hist is not None:
         all_coords.update(_v_coords(hist.edges))
-    all_coords["axis"] = ("axis", ["x", "y"][:arrays.sizes["axis"]])
+    all_coords["axis"] = ("axis", ["x", "y", "z", "u"][:arrays.sizes["axis"]])
     all_coords.update(_q_dist_coords(plan, coords["q_dist"]))
     all_coords.update(coord_vars)
     ds = xr.Dataset(data_vars, coords=all_coords)

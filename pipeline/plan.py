@@ -333,7 +333,7 @@ paper); ``stationary_mean``, the exact stationary mean profile of the walls' pro
 (:func:`pipeline.model.exact.stationary_mean`), so that the window is reached in about half the
 depth (:func:`stationary_start`); ``auto``, the latter at every absorbing point whose Monte Carlo
 scenes read the window only (no W(t) transient) where it is the shorter way."""
-START_PROBE_SIZE = {"chain": 16, "chain3": 16, "box": 8, "hcp": 8, "disk": 6}
+START_PROBE_SIZE = {"chain": 16, "chain3": 16, "box": 8, "hcp": 8, "disk": 6, "box3": 4, "box4": 3}
 START_MARGIN = 1.05
 """The relaxation from the stationary mean is measured exactly on the same lattice, boundary and
 q at a small size (:data:`START_PROBE_SIZE`, ~0.01-0.05 s), in units of the slowest mode's depth

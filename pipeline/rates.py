@@ -29,12 +29,12 @@ from pathlib import Path
 
 from .errors import InputError
 from .model.exact import d4_symmetric, march_path, separable_factors
-from .model.lattice import Lattice
+from .model.lattice import LATTICE_SHAPE, Lattice
 from .model.records import BLOCK
 
 RATES_FILE = Path(__file__).with_name("rates.json")
 CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")
-CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 24}
+CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 24, "box3": 8, "box4": 4}
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
 MARCH_SIZES = {"pairs": ("chain", (100, 300)), "shift": ("chain3", (60, 180))}
 """The lattice and two sizes at which ``bench rates`` times each compiled path of the exact
@@ -171,9 +171,14 @@ def kernel_rate(lattice: str, q_name: str, precision: str = "float64") -> float:
     """Calibrated kernel site-updates per second of one worker; a q-distribution or precision not
     calibrated falls back to uniform q, then to float64."""
     table = rates()["kernel"]
-    by_q = table.get(lattice) or table["chain"]
+    scale = 1.0
+    if lattice not in table:  # not calibrated (bench rates measures it): the box's, per share moved
+        ref = "box" if "box" in table else "chain"
+        scale = LATTICE_SHAPE[ref][1] / LATTICE_SHAPE.get(lattice, LATTICE_SHAPE[ref])[1]
+        lattice = ref
+    by_q = table[lattice]
     by_p = by_q.get(q_name) or by_q["uniform"]
-    return float(by_p.get(precision) or by_p["float64"])
+    return scale * float(by_p.get(precision) or by_p["float64"])
 
 
 def _terms(sites: float, depth: int, realisations: int, window_layers: int = 0, histogram: bool = False,

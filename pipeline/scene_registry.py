@@ -132,7 +132,7 @@ SHIPPED: tuple[Scene, ...] = (
     targets=("zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
     window_in_schedule=True, exact_cost_to_window=True),
     Scene(
-    "zeta_vs_d", "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2",
+    "zeta_vs_d", "Finite-size analysis of zeta, the width exponent, W_s and t_s, in each dimension d of the sweep",
     frozenset({"depths", "stationary", "profile"}), exact=frozenset({"means", "stationary"}),
     targets=("zeta", "width_zeta", "W_s", "t_s"), references=frozenset({"means", "stationary"}),
     window_in_schedule=True, exact_cost_to_window=True),

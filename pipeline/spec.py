@@ -45,7 +45,7 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 class LatticeSpec(_Model):
     """A lattice by dimension, neighbours and geometry (alternative to its name)."""
 
-    d: Literal[1, 2]
+    d: Literal[1, 2, 3, 4]
     N: int = Field(description="beads below each bead")
     geometry: Literal["box", "disk"] = "box"
 
@@ -115,10 +115,11 @@ class ContinuumSpec(_Model):
 class Axes(_Model):
     """Axes of the sweep; the sweep is their cartesian product (see ``Sweep.zip``)."""
 
-    lattice: list[Union[Literal["chain", "chain3", "box", "disk", "hcp"], LatticeSpec]] = Field(
+    lattice: list[Union[Literal["chain", "chain3", "box", "disk", "hcp", "box3", "box4"], LatticeSpec]] = Field(
         default_factory=lambda: ["chain"], min_length=1,
         description="chain (d=1,N=2), chain3 (d=1,N=3), box (d=2,N=4), disk (d=2,N=4), "
-                    "hcp (d=2,N=3: close-packed triangular layers, a rhombic silo)")
+                    "hcp (d=2,N=3: close-packed triangular layers, a rhombic silo), "
+                    "box3 (d=3,N=8) and box4 (d=4,N=16): the box's hypercubic silos")
     L: list[int] = Field(min_length=1, description="linear size in beads (disk: radius R), >= 3")
     boundary: list[Union[Literal["periodic", "absorbing"], list[Literal["periodic", "absorbing"]]]] = Field(
         default_factory=lambda: ["absorbing"], min_length=1,
@@ -309,10 +310,12 @@ class Sweep(_Model):
             if axis not in seen and len(set(values)) != len(values):
                 raise ValueError(f"axes.{axis}: values repeat ({', '.join(values)}); a value may repeat "
                                  f"only in a zip group, where it pairs with another axis")
-        if any(lat == "hcp" for lat in self.axes.lattice) and any(
-                isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
-            raise ValueError("axes.q_dist: the continuum model has no grid for lattice hcp (chain, "
-                             "chain3, box and disk have one); sweep hcp with q-distributions only")
+        gridless = sorted({n for lat in self.axes.lattice
+                           if (n := lat if isinstance(lat, str) else lat.name()) in ("hcp", "box3", "box4")})
+        if gridless and any(isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
+            raise ValueError(f"axes.q_dist: the continuum model has no grid for lattice {', '.join(gridless)} "
+                             f"(chain, chain3, box and disk have one); sweep {', '.join(gridless)} with "
+                             f"q-distributions only")
         # before the checks below walk every point
         n_points = self.n_points()
         if n_points > MAX_POINTS:

@@ -49,6 +49,10 @@ def test_the_shipped_sweeps_are_valid():
     ({"axes__lattice": ["disk"], "axes__boundary": ["periodic"]}, "absorbing wall only"),
     ({"axes__lattice": ["hcp"], "axes__q_dist": [{"model": "continuum", "noise": "white", "sigma": 0.1}]},
      "no grid for lattice hcp"),
+    ({"axes__lattice": [{"d": 3, "N": 8}], "axes__q_dist": [{"model": "continuum", "noise": "white", "sigma": 0.1}]},
+     "no grid for lattice box3"),
+    ({"axes__lattice": [{"d": 3, "N": 4}]}, "no lattice has d = 3, N = 4"),
+    ({"axes__lattice": [{"d": 5, "N": 32}]}, "axes.lattice.0"),
     ({"seed": "abc"}, "seed"),
     ({"scenes": {}}, "scenes"),
     ({"zip": [["L", "w0"]]}, "different lengths"),
@@ -112,9 +116,10 @@ def test_q_dist_labels_are_accepted_and_a_bare_parameterised_name_is_refused():
 
 def test_a_lattice_by_dimension_and_neighbours():
     """``{d: 2, N: 3}`` is the close-packed hcp lattice, ``{d: 2, N: 4}`` the box, with its disk
-    by geometry."""
+    by geometry; ``{d: 3, N: 8}`` and ``{d: 4, N: 16}`` the hypercubic silos box3 and box4."""
     for spec, name in (({"d": 2, "N": 3}, "hcp"), ({"d": 2, "N": 4}, "box"),
-                       ({"d": 2, "N": 4, "geometry": "disk"}, "disk"), ({"d": 1, "N": 3}, "chain3")):
+                       ({"d": 2, "N": 4, "geometry": "disk"}, "disk"), ({"d": 1, "N": 3}, "chain3"),
+                       ({"d": 3, "N": 8}, "box3"), ({"d": 4, "N": 16}, "box4")):
         assert parse_sweep(with_(axes__lattice=[spec], axes__boundary=["absorbing"])).axes.lattice == [name]
 
 

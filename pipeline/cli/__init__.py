@@ -48,15 +48,16 @@ def _parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("exact", help="exact first and second moments of one point (no Monte Carlo)")
     e.add_argument("--L", type=int, required=True, help="linear size: beads per row (disk: radius R)")
-    e.add_argument("--lattice", default=None, choices=["chain", "chain3", "box", "disk", "hcp"],
+    e.add_argument("--lattice", default=None, choices=["chain", "chain3", "box", "disk", "hcp", "box3", "box4"],
                    help="the lattice by the sweep files' name (overrides --d, --N, --geometry)")
     e.add_argument("--boundary", default="absorbing",
                    help="absorbing or periodic, or one per axis joined by ',' (e.g. absorbing,periodic: a channel)")
     e.add_argument("--q-dist", default="uniform",
                    help="as in a sweep file: uniform, fixed, singular, dirichlet(ALPHA), weak(EPSILON), "
                         "two_valued(P), or the mapping form, e.g. '{name: dirichlet, alpha: 3}'")
-    e.add_argument("--d", type=int, default=1, choices=[1, 2], help="layer dimension (with --N, --geometry)")
-    e.add_argument("--N", type=int, default=None, help="beads below each bead (d = 1: 2 or 3; d = 2: 4, box or disk, or 3, hcp)")
+    e.add_argument("--d", type=int, default=1, choices=[1, 2, 3, 4], help="layer dimension (with --N, --geometry)")
+    e.add_argument("--N", type=int, default=None,
+                   help="beads below each bead (d = 1: 2 or 3; d = 2: 4, box or disk, or 3, hcp; d = 3: 8; d = 4: 16)")
     e.add_argument("--geometry", default="box", choices=["box", "disk"], help="d = 2, N = 4: the square box or the disk")
     e.add_argument("--w0", type=float, default=1.0, help="grain weight w0 (default 1)")
     g = e.add_mutually_exclusive_group()

@@ -51,7 +51,7 @@ def _checked(L, boundary, q_dist, d, N, geometry, w0, depths, json_path, lattice
     naming the option otherwise."""
     positive_int(L, "--L")
     positive_float(w0, "--w0")
-    N = N if N is not None else (2 if d == 1 else 4)
+    N = N if N is not None else 2**d  # the hypercubic silo of d (the chain, the box, box3, box4)
     if lattice is not None:
         name = lattice
     else:

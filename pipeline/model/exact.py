@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import symmetry
-from .lattice import Lattice
+from .lattice import HYPERCUBES, Lattice
 from .qdist import QDist
 from .records import check_weights
 
@@ -760,7 +760,7 @@ def slowest_mode_depth(lattice: Lattice) -> float:
     if not lattice.absorbing:
         return math.inf
     walls = sum(b == "absorbing" for b in lattice.boundary)
-    if lattice.name in ("chain", "box"):
+    if lattice.name in HYPERCUBES:
         # the box's period map is the Kronecker product of its axes' chain maps (periodic axes
         # have eigenvalue 1), so its rate is the chain's times the walled axes: no eigensolve,
         # whatever the size (an eigsh at L = 10^5 ran for minutes)

@@ -25,6 +25,12 @@ Conventions (positions in bead spacings, depth ``t`` in layers, top layer ``t = 
     ``L x L`` beads per layer, stacked body-centred: each bead passes to the four beads at offsets
     ``(+-1/2, +-1/2)`` below.  Along each axis positions alternate as for ``chain``; each axis is
     periodic or absorbing on its own (a channel mixes them).  ``Gamma = 1/8`` per axis.
+``box3``, ``box4`` (d = 3, N = 8; d = 4, N = 16) -- the box's hypercubic generalisation.
+    ``L^d`` beads per layer; each bead passes to the ``2^d`` beads at offsets ``+-1/2`` on every
+    axis below, the layers alternating their offset; each axis periodic or absorbing on its own,
+    walls at ``0`` and ``L + 1/2`` as for the chain.  ``Gamma = 1/8`` per axis; the stationary
+    mean profile with walls on every axis is the product sine series of
+    :func:`hypercube_profile` (``square_box_profile`` in d = 2).
 ``hcp`` (d = 2, N = 3) -- close-packed triangular layers, as Coppersmith et al. (PRE 53, 4673,
     1996) simulate in 2+1 dimensions.
     ``L x L`` beads per layer on a triangular lattice of unit spacing (axes ``a1 = (1, 0)``,
@@ -60,6 +66,7 @@ Arrays (``P`` parities, ``n`` = most beads in a layer, ``N`` beads below each be
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -149,9 +156,11 @@ class Lattice:
             return w0 / (2 * self.d * self.gamma) * (R**2 - np.sum(x**2, axis=-1))
         if self.d != 1:
             if set(self.boundary) != {"absorbing"}:
-                raise ValueError("the box's stationary profile is given here for absorbing walls on both axes")
+                raise ValueError("the box's stationary profile is given here for absorbing walls on every axis")
             L = self.wall_span
-            return w0 * L * L * square_box_profile(x[..., 0] / L, x[..., 1] / L, self.gamma)
+            if self.d == 2:
+                return w0 * L * L * square_box_profile(x[..., 0] / L, x[..., 1] / L, self.gamma)
+            return w0 * L * L * hypercube_profile(x / L, self.gamma)
         x1 = x[..., 0]
         return w0 / (2 * self.gamma) * x1 * (self.wall_span - x1)
 
@@ -167,6 +176,30 @@ def square_box_profile(X, Y, gamma: float, terms: int = 399) -> np.ndarray:
     sx = np.sin(np.pi * np.multiply.outer(X.ravel(), k))
     sy = np.sin(np.pi * np.multiply.outer(Y.ravel(), k))
     return (np.sum((sx @ coef) * sy, axis=1) / gamma).reshape(X.shape)
+
+
+def hypercube_profile(X, gamma: float, terms: int | None = None) -> np.ndarray:
+    """Eq. 7's stationary profile in the d-cube with absorbing walls, ``Gamma lap w = -w0``, ``w = 0``
+    on the walls, as ``w / (w0 L_w^2)`` at ``X = x / L_w`` (``... x d``): the product sine series
+    ``(1/Gamma) sum_{m odd} (4/pi)^d prod_a sin(m_a pi X_a) / m_a / (pi^2 sum_a m_a^2)`` (d = 1:
+    ``X (1 - X) / (2 Gamma)``; d = 2: :func:`square_box_profile`).  ``terms``: odd ``m_a <= terms``; the
+    defaults (79 in d = 3, 39 in d = 4) put the centre within 1e-5 (d = 3) and 1e-4 (d = 4) relative of
+    a sum with twice the terms (``tests/model/test_hypercube.py``)."""
+    X = np.asarray(X, dtype=float)
+    d = X.shape[-1]
+    terms = terms if terms is not None else {1: 999, 2: 399, 3: 79}.get(d, 39)
+    k = np.arange(1, terms + 1, 2, dtype=float)
+    flat = X.reshape(-1, d)
+    out = np.zeros(flat.shape[0])
+    grids = np.meshgrid(*([k] * d), indexing="ij")
+    coef = (4.0 / np.pi) ** d / (np.prod(grids, axis=0) * np.pi**2 * np.sum(np.square(grids), axis=0))
+    for start in range(0, flat.shape[0], 256):  # in chunks: the sines are (points x terms) per axis
+        sines = [np.sin(np.pi * np.multiply.outer(flat[start:start + 256, a], k)) for a in range(d)]
+        t = np.tensordot(sines[-1], coef, axes=([1], [d - 1]))  # (points, m_0 .. m_{d-2})
+        for a in range(d - 2, -1, -1):
+            t = np.einsum("pm,p" + "abc"[:a] + "m->p" + "abc"[:a], sines[a], t)
+        out[start:start + 256] = t
+    return (out / gamma).reshape(X.shape[:-1])
 
 
 def _axis_tables(L: int, boundary: str, half_step: bool):
@@ -245,6 +278,41 @@ def box(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
                    positions, gamma=1 / 8, wall_span=L + 0.5)
 
 
+def _hypercube(L: int, boundary: tuple[str, ...], d: int, name: str) -> Lattice:
+    """d-dimensional body-centred stacking of ``L^d`` layers (``box3``, ``box4``): ``N = 2^d`` beads
+    below, offset by +-1/2 on every axis, each axis as the chain's; boundary per axis.  Bead ``j``
+    of a layer is at grid index ``j = sum_a i_a L^(d-1-a)``, and its targets run through the axes'
+    choices in order (the box's own order in d = 2)."""
+    bs = _check_boundary(tuple(boundary), d)
+    axes = [_axis_tables(L, b, half_step=True) for b in bs]
+    n, N = L**d, 2**d
+    targets = np.empty((2, n, N), dtype=np.int64)
+    positions = np.empty((2, n, d))
+    for p in range(2):
+        for k, choice in enumerate(itertools.product(*[axes[a][0][p] for a in range(d)])):
+            index = np.zeros([L] * d, dtype=np.int64)
+            wall = np.zeros([L] * d, dtype=bool)
+            for a, ix in enumerate(choice):
+                shape = [1] * d
+                shape[a] = L
+                index = index + ix.reshape(shape) * L ** (d - 1 - a)
+                wall = wall | (ix.reshape(shape) < 0)
+            targets[p, :, k] = np.where(wall, -1, index).ravel()
+        for a, g in enumerate(np.meshgrid(*[axes[a][1][p] for a in range(d)], indexing="ij")):
+            positions[p, :, a] = g.ravel()
+    return _finish(name, d, N, L, bs, targets, np.array([n, n]), positions, gamma=1 / 8, wall_span=L + 0.5)
+
+
+def box3(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 3, N = 8 hypercubic silo of ``L^3`` layers; boundary per axis (x, y, z)."""
+    return _hypercube(L, boundary, 3, "box3")
+
+
+def box4(L: int, boundary: tuple[str, ...] = ("absorbing",)) -> Lattice:
+    """d = 4, N = 16 hypercubic silo of ``L^4`` layers; boundary per axis."""
+    return _hypercube(L, boundary, 4, "box4")
+
+
 RHOMBUS_EIGENVALUE = 24.8986
 """``kappa``: the first Dirichlet eigenvalue of the 60-degree rhombus of unit side
 (``-lap u = kappa u``).  From ``hcp``'s own slowest mode, ``kappa(L) = L_w^2 / (Gamma tau_1)`` with
@@ -314,11 +382,15 @@ def _finish(name, d, N, L, boundary, targets, n_active, positions, gamma, wall_s
 
 
 LATTICES: dict[str, Callable[..., Lattice]] = {"chain": chain, "chain3": chain3, "box": box, "disk": disk,
-                                               "hcp": hcp}
+                                               "hcp": hcp, "box3": box3, "box4": box4}
 """Registry: lattice name -> builder ``f(L, boundary) -> Lattice``."""
 
-LATTICE_SHAPE = {"chain": (1, 2), "chain3": (1, 3), "box": (2, 4), "disk": (2, 4), "hcp": (2, 3)}
+LATTICE_SHAPE = {"chain": (1, 2), "chain3": (1, 3), "box": (2, 4), "disk": (2, 4), "hcp": (2, 3), "box3": (3, 8),
+                 "box4": (4, 16)}
 """Lattice name -> ``(d, N)``."""
+
+HYPERCUBES = {"chain": 1, "box": 2, "box3": 3, "box4": 4}
+"""The lattices whose means maps are Kronecker products of ``d`` chain maps, by ``d``."""
 
 
 def approx_sites(name: str, L: int) -> float:
@@ -327,7 +399,9 @@ def approx_sites(name: str, L: int) -> float:
     before its arrays are allocated."""
     if name not in LATTICES:
         raise ValueError(f"unknown lattice {name!r}; known: {sorted(LATTICES)}")
-    return float(L) if name in ("chain", "chain3") else math.pi * float(L) ** 2 if name == "disk" else float(L) ** 2
+    if name == "disk":
+        return math.pi * float(L) ** 2
+    return float(L) ** LATTICE_SHAPE[name][0]
 
 
 def make_lattice(name: str, L: int, boundary: str | tuple[str, ...]) -> Lattice:

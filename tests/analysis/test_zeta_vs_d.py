@@ -77,3 +77,22 @@ def test_a_size_without_a_quantity_leaves_only_that_size_out_of_its_exponents():
     assert "left out" not in ext["zeta"].note
     assert ext["zeta"].value == full["zeta"].value
     assert abs(ext["width_zeta"].value - 2.0) < 0.02
+
+
+def test_the_hypercubic_silos_run_through_the_scene_with_their_own_law():
+    """``box3`` and ``box4`` (issue 36, part 1): the exact moments of L = 4, 5, 6 (d = 3) and 3, 4, 5
+    (d = 4) give each family its rows, labelled by d, with the law (4 - d)/2 as the asymptote of
+    zeta (1/2 and 0) and 2 for the others; exact rows carry no error and are not flagged.  (At these
+    sizes the extrapolations are far from settled: the verdict needs the product solver's sizes.)"""
+    sweep = _sweep("exact", [4, 5, 6])
+    sweep["axes"]["lattice"] = ["box3"]
+    res3 = _rows(pipeline.run_sweep(sweep))
+    sweep = _sweep("exact", [3, 4, 5], name="zvd4")
+    sweep["axes"]["lattice"] = ["box4"]
+    res4 = _rows(pipeline.run_sweep(sweep))
+    for res, d in ((res3, 3), (res4, 4)):
+        ext = {r.key: r for r in res.rows if r.key in EXTRAPOLATED}
+        assert set(ext) == EXTRAPOLATED
+        assert ext["zeta"].asymptotic == (4 - d) / 2
+        assert all(ext[k].asymptotic == 2.0 for k in ("width_zeta", "W_s", "t_s"))
+        assert all(r.error == 0 and not r.flagged and f"d = {d}" in r.quantity for r in ext.values())

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ...model.lattice import hypercube_profile
 from ..fits import Fit, fit_profile, fit_profile_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SceneResult, resamples, analysis_of
 from .points import PointData, bootstrap_indices, family_label, point_families, points_with
@@ -77,11 +78,12 @@ def _scaled_profile(p: PointData, B: int | None = None, exact: bool = False):
             continue
         if p.lattice == "disk":
             x = np.hypot(pos[par, ok, 0], pos[par, ok, 1]) / Ls
-        elif int(p.ds.dimension) == 2:
-            # box: the row nearest the centre line y = L_w / 2
-            y = pos[par, :, 1]
-            ymid = y[ok][np.argmin(np.abs(y[ok] - p.span / 2))]
-            ok &= np.isclose(y, ymid)
+        elif int(p.ds.dimension) >= 2:
+            # box, box3, box4: the row along x nearest the centre line (every other axis at L_w / 2)
+            for a in range(1, int(p.ds.dimension)):
+                y = pos[par, :, a]
+                ymid = y[ok][np.argmin(np.abs(y[ok] - p.span / 2))]
+                ok &= np.isclose(y, ymid)
             x = pos[par, ok, 0] / Ls
         else:
             x = pos[par, ok, 0] / Ls
@@ -125,6 +127,15 @@ def _law_words(p: PointData, asym) -> str:
     if p.lattice == "disk":
         return (f"Law (eq. b7, radius R_eff): w0 (R_eff^2 - r^2) / (4 Gamma), so a = c = {1 / (4 * g):.4g}, b = 0 "
                 f"in r / R_eff.")
+    if p.lattice in ("box3", "box4") and asym is not None and "curve" in asym:
+        d = int(p.ds.dimension)
+        centre = float(hypercube_profile(np.full((1, d), 0.5), g)[0])
+        return (f"Law: the continuum solution of eq. 7 in the {d}-cube, a product sine series (centre w / L_w^2 = "
+                f"{centre * g:.4f} / Gamma = {centre:.3f}); its centre row (every other axis at L_w / 2) is no "
+                f"parabola, and the L -> infinity a, b, c are the parabola fitted to that row.")
+    if p.lattice in ("box3", "box4"):
+        return ("Walls on some axes only: no L -> infinity law is quoted for its centre row; the prediction at each "
+                "size is the same fit to the exact profile.")
     if p.lattice == "box" and asym is not None and "curve" in asym:
         return ("Law: the continuum solution of eq. 7 in the square, a double sine series (centre w / L_w^2 = "
                 f"0.0737 / Gamma = {0.0737 / g:.3f}); its centre row is no parabola, and the L -> infinity a, b, c "

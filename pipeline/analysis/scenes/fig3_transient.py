@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...model.lattice import RHOMBUS_EIGENVALUE
+from ...model.lattice import HYPERCUBES, RHOMBUS_EIGENVALUE
 from ..fits import Fit, fit_slowest_mode, slowest_mode_with_bootstrap
 from .result import BOOTSTRAP, Curve, Row, SEED, SceneResult, resamples, analysis_of
 from .quantities import JANSSEN_WINDOWS, janssen_law, mean_curve, mean_curve_points, profile_asymptote, scale_words, janssen_fit
@@ -72,8 +72,8 @@ def _tau1_asymptote(p: PointData) -> float | None:
         return 1 / (g * 2.404825557695773**2)
     if p.lattice in ("chain", "chain3"):
         return 1 / (g * math.pi**2)
-    if p.lattice == "box" and p.boundary == "absorbing":
-        return 1 / (2 * g * math.pi**2)
+    if p.lattice in HYPERCUBES and p.boundary == "absorbing":  # the d-cube: d walled axes
+        return 1 / (HYPERCUBES[p.lattice] * g * math.pi**2)
     if p.lattice == "hcp" and p.boundary == "absorbing":  # the 60-degree rhombus
         return 1 / (g * RHOMBUS_EIGENVALUE)
     return None

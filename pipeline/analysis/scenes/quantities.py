@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ...model.lattice import square_box_profile
+from ...model.lattice import hypercube_profile, square_box_profile
 from ..fits import Fit, fit_janssen, fit_power_law, janssen_with_bootstrap
 from .points import family_of, PointData, bootstrap_indices, points_with, bootstrap_moments
 from .result import Row, SEED, SceneResult, resamples
@@ -190,6 +190,17 @@ def profile_asymptote(p: PointData) -> dict | None:
         return {"a": 0.0, "b": 1 / (2 * g), "c": 1 / (2 * g)}
     if p.lattice == "disk":  # eq. b7, d = 2: (1 / (4 Gamma)) (1 - (r / R)^2)
         return {"a": 1 / (4 * g), "b": 0.0, "c": 1 / (4 * g)}
+    if p.lattice in ("box3", "box4") and set(p.boundary.split("+")) == {"absorbing"}:
+        X = np.linspace(0.0, 1.0, 201)
+
+        def row(x):  # the centre row of the d-cube: every other axis at 1/2
+            x = np.atleast_1d(np.asarray(x, dtype=float))
+            pts = np.full(x.shape + (int(p.ds.dimension),), 0.5)
+            pts[..., 0] = x
+            return hypercube_profile(pts, g)
+
+        c2, c1, c0 = np.polyfit(X, row(X), 2)
+        return {"a": float(c0), "b": float(c1), "c": float(-c2), "curve": row}
     if p.lattice == "box" and set(p.boundary.split("+")) == {"absorbing"}:
         X = np.linspace(0.0, 1.0, 401)
         w = square_box_profile(X, 0.5, g)

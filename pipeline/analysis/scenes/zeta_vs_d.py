@@ -1,4 +1,4 @@
-"""Scene ``zeta_vs_d``: finite-size analysis of the exponents, d = 1 and d = 2.
+"""Scene ``zeta_vs_d``: finite-size analysis of the exponents, in each dimension d of the sweep.
 
 The paper's ``zeta = (4 - d)/2`` (``Delta W^2 ~ L^(2 zeta)``), ``W_s ~ L^2`` and ``t_s ~ L^2``
 hold as ``L -> infinity``; at the sizes one can run, the exponents of fits over all sizes are
@@ -119,7 +119,7 @@ def _quantity_rows(r: SceneResult, panel: dict, key: tuple, fam: list, measured:
 
 
 def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
-    r = SceneResult(NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s in d = 1 and d = 2")
+    r = SceneResult(NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s, in each dimension d of the sweep")
     # every point with walls on some axis has a stationary state: the box, and the channel too
     pts = [p for p in points(ds) if "absorbing" in p.boundary
            and (p.has("weight_variance") or p.has("exact_stationary_weight_variance"))]
