@@ -32,7 +32,8 @@ avoids marching ~20 L^2 layers and the ``1e-16 L^2`` stall of time stepping near
 Memory: ``K`` is ``n x n`` (``n`` beads per layer): every lattice and boundary in d = 1, and in
 d = 2 up to ``n ~ 5000`` beads (L ~ 70; ``K`` then takes 200 MB).  The stationary state reaches
 further where the lattice has structure: the box's mean maps are Kronecker products of two chain
-maps (its product eigenbasis, :data:`MAX_SEPARABLE_SITES`), the disk has the square's eight
+maps, box3's and box4's of three and four (their product eigenbasis, :data:`MAX_SEPARABLE_SITES`;
+:func:`_stationary_product`), the disk has the square's eight
 symmetries (its adapted basis, :mod:`.symmetry`, :data:`MAX_SYMMETRIC_SITES`).
 """
 
@@ -58,9 +59,10 @@ if TYPE_CHECKING:
 
 MAX_EXACT_SITES = 5000
 MAX_SEPARABLE_SITES = 16384
-"""Beads per layer up to which the stationary state of a separable lattice (the box: its mean
-maps are Kronecker products of two chain maps) is solved in its product eigenbasis
-(:func:`stationary`): ``O(n^2.5)`` work, four ``n x n`` arrays at most (L = 128: 2.1 GB each)."""
+"""Beads per layer up to which the stationary state of a separable lattice (the box, box3, box4:
+their mean maps are Kronecker products of d chain maps) is solved in its product eigenbasis
+(:func:`stationary`): ``O(n^2 d L)`` work, four ``n x n`` arrays at most (n = 16384: 2.1 GB each;
+box L <= 128, box3 L <= 25, box4 L <= 11)."""
 MAX_SYMMETRIC_SITES = 16000
 """Beads per layer up to which the stationary state of a D4-symmetric lattice (the disk, R <= 71)
 is solved in its symmetry-adapted basis (:func:`_stationary_symmetric`): ``O(n^3 / 50)`` work, two
@@ -385,7 +387,7 @@ def stationary(lattice: Lattice, q_dist: QDist, w0: float, *, rtol: float = 1e-1
     perms = _d4_permutations(lattice.name, lattice.L, tuple(lattice.boundary)) if structure and not factors else None
     layers = LayerMaps(lattice, q_dist, max_sites(lattice, True) if structure else MAX_EXACT_SITES)
     if factors:
-        return _stationary_separable(layers, factors, w0, rtol)
+        return (_stationary_separable if len(factors[0]) == 2 else _stationary_product)(layers, factors, w0, rtol)
     if perms is not None:
         return _stationary_symmetric(layers, perms, w0, rtol)
     P = lattice.n_parity
@@ -522,7 +524,7 @@ def _cycle_moments(means, covariances, layers: "LayerMaps", w0: float) -> list[M
 def site_limit(name: str, no_march: bool) -> int:
     """:func:`max_sites` from the lattice's name alone (no arrays built): for refusing a size
     before its lattice is allocated (``exact --L 1e9`` allocated 7.45 GiB first)."""
-    if no_march and name == "box":
+    if no_march and name in ("box", "box3", "box4"):
         return MAX_SEPARABLE_SITES
     if no_march and name == "disk":
         return MAX_SYMMETRIC_SITES
@@ -553,12 +555,35 @@ def _d4_permutations(name: str, L: int, boundary: tuple[str, ...]):
     return symmetry.d4_permutations(make_lattice(name, L, boundary))
 
 
-def separable_factors(lattice: Lattice) -> list[tuple[np.ndarray, np.ndarray]] | None:
-    """For the box (d = 2, both axes of one lattice of chains), the chain maps ``(A_x, A_y)`` of
-    each parity with ``A_p = A_x (x) A_y`` exactly (checked), else ``None``."""
-    if lattice.name != "box" or lattice.n_parity != 2:
+def separable_factors(lattice: Lattice) -> list[tuple[np.ndarray, ...]] | None:
+    """For the box and its hypercubic silos (every axis a chain), the chain maps ``(A_x, A_y, ...)``
+    of each parity with ``A_p = A_x (x) A_y (x) ...`` exactly (checked), else ``None``."""
+    if lattice.name not in ("box", "box3", "box4") or lattice.n_parity != 2:
         return None
-    return _box_factors(lattice.L, tuple(lattice.boundary))
+    if lattice.name == "box":
+        return _box_factors(lattice.L, tuple(lattice.boundary))
+    return _hypercube_factors(lattice.name, lattice.L, tuple(lattice.boundary))
+
+
+@lru_cache(maxsize=16)
+def _hypercube_factors(name: str, L: int, boundary: tuple[str, ...]):
+    """:func:`separable_factors` of ``box3``/``box4``: one chain map per axis and parity."""
+    from scipy import sparse
+    from .lattice import make_lattice
+
+    d = HYPERCUBES[name]
+    per_axis = boundary * d if len(boundary) == 1 else boundary
+    chains = [mean_maps(make_lattice("chain", L, b)) for b in per_axis]
+    A = mean_maps(make_lattice(name, L, boundary))
+    out = []
+    for p in range(2):
+        K = chains[0][p]
+        for c in chains[1:]:
+            K = sparse.kron(K, c[p], format="csr")
+        if K.shape != A[p].shape or abs(K - A[p]).max() > 0:
+            return None
+        out.append(tuple(c[p].toarray() for c in chains))
+    return out
 
 
 @lru_cache(maxsize=16)  # the planner asks once per scene and point; the lattice is rebuilt from the same key
@@ -647,6 +672,77 @@ def _stationary_separable(layers: "LayerMaps", factors, w0: float, rtol: float) 
         del Y
         symmetrise(K0)
         K1 = _to_basis(K0, factors[0][0].T, factors[0][1].T)  # A_0 K_0 A_0^T
+        symmetrise(K1)
+        S = S0.tocoo()
+        np.add.at(K1, (S.row, S.col), S.data)
+        return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
+
+    v = _solve_diagonals(cycle, offsets[-1], rtol)
+    return _cycle_moments(means, cycle(v, True, final=True)[0], layers, w0)
+
+
+def _kron_left(X: np.ndarray, Us) -> np.ndarray:
+    """``(U_0 (x) U_1 (x) ...)^T X`` for ``X`` ``(n_0 n_1 ..., m)``: one product per factor, along its
+    axis of the rows of ``X`` seen as ``(n_0, n_1, ...)`` (:func:`_left_kron` in d factors)."""
+    m = X.shape[1]
+    Z = Us[0].T @ np.ascontiguousarray(X).reshape(Us[0].shape[0], -1)
+    lead = Us[0].shape[1]
+    for U in Us[1:]:
+        Z = np.matmul(U.T, Z.reshape(lead, U.shape[0], -1))
+        lead *= U.shape[1]
+    return Z.reshape(-1, m)
+
+
+def _kron_diagonal(Z: np.ndarray, Us) -> np.ndarray:
+    """``diag(Z (U_0 (x) U_1 (x) ...)^T)``: row ``(i_0, i_1, ...)`` of ``Z`` against ``U_0[i_0] (x) U_1[i_1]
+    (x) ...``, contracting one axis at a time (``O(n^2 d n_a)``)."""
+    d = len(Us)
+    rows, cols = "ijkl"[:d], "cdef"[:d]
+    T = Z.reshape(*(U.shape[0] for U in Us), *(U.shape[1] for U in Us))
+    for a in range(d - 1, -1, -1):
+        T = np.einsum(f"{rows}{cols[:a + 1]},{rows[a]}{cols[a]}->{rows}{cols[:a]}", T, Us[a])
+    return T.ravel()
+
+
+def _stationary_product(layers: "LayerMaps", factors, w0: float, rtol: float) -> list[Moments]:
+    """:func:`stationary` of a hypercubic silo (``box3``, ``box4``): as :func:`_stationary_separable`
+    in d factors, the period map ``B = B_0 (x) B_1 (x) ...`` diagonal in ``V_0 (x) V_1 (x) ...``, so
+    every change of basis is d small products per row block (``O(d n^2 L)`` instead of ``O(n^3)``).
+    The same unknowns (the diagonals), GMRES and final step as the box's."""
+    from functools import reduce
+
+    from .exact_kernels import divide_by_one_minus_outer, symmetrise
+
+    A = layers.A
+    P, d = 2, len(factors[0])
+    eigen = [np.linalg.eigh(0.5 * (B + B.T)) for B in (factors[1][a] @ factors[0][a] for a in range(d))]
+    Vs = [V for _, V in eigen]
+    VsT = [V.T for V in Vs]
+    lam = reduce(np.multiply.outer, [lv for lv, _ in eigen]).ravel()  # in the order of V_0 (x) V_1 ...
+    c = w0 + A[1] @ np.full(layers.n[1], float(w0))  # one period of the sources from m = 0
+    m0 = _kron_left((_kron_left(c[:, None], Vs)[:, 0] / (1.0 - lam))[:, None], VsT)[:, 0]
+    means = [m0, w0 + A[0] @ m0]
+    offsets = np.concatenate([[0], np.cumsum([layers.n[p] for p in range(P)])])
+    AVs = [factors[0][a] @ Vs[a] for a in range(d)]  # A_0 M = (A_0 V_0) (x) (A_1 V_1) ...
+
+    def cycle(v: np.ndarray, with_source: bool, final: bool = False) -> tuple[list[np.ndarray], np.ndarray]:
+        vs = [v[offsets[p]:offsets[p + 1]] + (means[p] ** 2 if with_source else 0.0) for p in range(P)]
+        S0 = layers.sparse_noise(0, vs[0])
+        R = layers.sparse_noise(1, vs[1]) + A[1] @ S0 @ A[1].T
+        # M^T R M by the factors (2 d BLAS products on R made dense) rather than the sparse R times
+        # the dense M: R has 3^d entries a row (81 in d = 4), and csr times dense is scalar code
+        # (box4 L = 7: 11 of 17 s before)
+        Y = _kron_left(np.ascontiguousarray(_kron_left(R.toarray(), Vs).T), Vs)
+        divide_by_one_minus_outer(Y, lam)
+        if not final:
+            d0 = _kron_diagonal(_kron_left(Y, VsT), Vs)
+            d1 = _kron_diagonal(_kron_left(Y, [G.T for G in AVs]), AVs) + S0.diagonal()
+            return [], np.concatenate([d0, d1])
+        K0 = _kron_left(np.ascontiguousarray(_kron_left(Y, VsT).T), VsT)  # M Y M^T
+        del Y
+        symmetrise(K0)
+        A0T = [F.T for F in factors[0]]
+        K1 = _kron_left(np.ascontiguousarray(_kron_left(K0, A0T).T), A0T)  # A_0 K_0 A_0^T
         symmetrise(K1)
         S = S0.tocoo()
         np.add.at(K1, (S.row, S.col), S.data)

@@ -112,3 +112,31 @@ def test_the_product_sine_profile_reduces_to_the_known_ones_and_solves_eq_7():
         wall = np.full((1, d), 0.5)
         wall[0, 0] = 0.0
         assert abs(hypercube_profile(wall, 1.0)[0]) < 1e-12
+
+
+@pytest.mark.parametrize("name,L,boundary", [("box3", 4, ("absorbing",)), ("box3", 6, ("absorbing",)),
+                                             ("box3", 5, ("absorbing", "absorbing", "periodic")),
+                                             ("box4", 3, ("absorbing",)), ("box4", 4, ("absorbing",)),
+                                             ("box4", 4, ("absorbing", "periodic", "absorbing", "periodic"))])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("dirichlet", 3.0)])
+def test_the_product_solve_is_the_general_solve(name, L, boundary, q):
+    """The stationary state in the d-fold product eigenbasis (``exact._stationary_product``: the
+    means maps are Kronecker products of d chain maps) against the general solve of the same
+    lattice (``structure=False``): means, covariances and absorbed loads to 1e-10 relative."""
+    lat = make_lattice(name, L, boundary)
+    factors = exact.separable_factors(lat)
+    assert factors is not None and len(factors[0]) == lat.d
+    fast = exact.stationary(lat, q, 1.0)
+    general = exact.stationary(lat, q, 1.0, structure=False)
+    for f, g in zip(fast, general):
+        np.testing.assert_allclose(f.mean, g.mean, rtol=1e-10, atol=0)
+        np.testing.assert_allclose(f.cov, g.cov, rtol=0, atol=1e-10 * np.abs(g.cov).max())
+        assert f.absorbed == pytest.approx(g.absorbed, rel=1e-10)
+
+
+def test_the_product_solver_reaches_beyond_the_general_one():
+    """With no covariance march the hypercubes take the separable limit (16384 beads per layer:
+    box3 to L = 25, box4 to L = 11) where the general solve stops at 5000."""
+    assert exact.max_sites(make_lattice("box3", 8, "absorbing"), True) == exact.MAX_SEPARABLE_SITES
+    assert exact.site_limit("box4", True) == exact.MAX_SEPARABLE_SITES
+    assert exact.site_limit("box4", False) == exact.MAX_EXACT_SITES
