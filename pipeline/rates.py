@@ -34,7 +34,7 @@ from .model.records import BLOCK
 
 RATES_FILE = Path(__file__).with_name("rates.json")
 CALIBRATION_Q = ("uniform", "fixed", "singular", "weak(0.3)", "two_valued(0.8)", "dirichlet(1)")
-CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 24, "box3": 8, "box4": 4}
+CALIBRATION_SIZES = {"chain": 512, "chain3": 256, "box": 24, "disk": 14, "hcp": 24, "box3": 16, "box4": 8}
 CONSTANTS = ("c_window", "c_histogram", "c_profile", "c_record", "c_layer", "c_realisation", "c_task")
 MARCH_SIZES = {"pairs": ("chain", (100, 300)), "shift": ("chain3", (60, 180))}
 """The lattice and two sizes at which ``bench rates`` times each compiled path of the exact
@@ -173,7 +173,7 @@ def kernel_rate(lattice: str, q_name: str, precision: str = "float64") -> float:
     table = rates()["kernel"]
     scale = 1.0
     if lattice not in table:  # not calibrated (bench rates measures it): the box's, per share moved
-        ref = "box" if "box" in table else "chain"
+        ref = "box" if table.get("box", {}).get("uniform", {}).get("float64") else "chain"
         scale = LATTICE_SHAPE[ref][1] / LATTICE_SHAPE.get(lattice, LATTICE_SHAPE[ref])[1]
         lattice = ref
     by_q = table[lattice]
@@ -284,7 +284,7 @@ def calibrate_kernel(*, quick: bool = False, log=print) -> dict:
     target = 3e6 if quick else 1e8
     kernel: dict = {}
     for name, L in CALIBRATION_SIZES.items():
-        lat = make_lattice(name, L // 4 if quick else L, "absorbing")
+        lat = make_lattice(name, max(3, L // 4) if quick else L, "absorbing")
         kernel[name] = {}
         for label in CALIBRATION_Q:
             q = parse_q_dist(label)
@@ -410,12 +410,16 @@ def covariance_layer_seconds(lattice: Lattice, cost: dict | None = None) -> floa
     return n * n * per_bead2 + n * c["bead"] + c["layer"]
 
 
-STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5), "symmetric": (5.8e-10, 2.8, 4.6)}
+STATIONARY_COST = {"general": (6e-9, 3.0, 12.0), "separable": (8.0e-8, 2.25, 4.5), "symmetric": (5.8e-10, 2.8, 4.6),
+                   "box3": (3.24e-8, 2.3, 4.6), "box4": (4.03e-9, 2.5, 4.6)}
 """Seconds ``a n^k`` and peak bytes ``b n^2 8`` of a stationary solve on ``n`` beads per layer (wall,
 2 cores).  Separable (the box), measured at L = 48, 64, 96, 128: 3.1, 12.0 (17.3 in a slower hour),
 66.6, 276 s, and 0.71 GB at L = 64, 8.6 GB at L = 128; symmetric (the disk), at R = 32, 48, 64: 6.2,
-40, 185 s and 0.69, 1.9, 5.2 GB."""
-STATIONARY_SMALL = {"general": (0.008, 0.0), "separable": (0.01, 3.5e-4), "symmetric": (0.04, 2.5e-4)}
+40, 185 s and 0.69, 1.9, 5.2 GB.  The hypercubes in their product eigenbasis: box3 at L = 12, 16, 20,
+24: 2.4, 8.3, 34.1, 119.7 s (peak RSS 6.9 GB at L = 24); box4 at L = 6, 8, 9, 11: 0.9, 11.9, 14.1,
+104.9 s (7.6 GB at L = 11)."""
+STATIONARY_SMALL = {"general": (0.008, 0.0), "separable": (0.01, 3.5e-4), "symmetric": (0.04, 2.5e-4),
+                    "box3": (0.01, 3.5e-4), "box4": (0.01, 3.5e-4)}
 """Seconds ``fixed + per_bead n`` a stationary solve adds to ``a n^k`` (the set-up: the maps, the
 symmetry basis), which dominate small sizes: measured (warm, wall, two runs) box L = 16, 24, 32:
 0.12-0.14, 0.47-0.54, 0.68-0.98 s where ``a n^k`` gives 0.02, 0.13, 0.48; disk R = 8, 16, 24:
@@ -431,7 +435,8 @@ def stationary_fits(lattice: Lattice, memory_bytes: float | None) -> bool:
 
 def stationary_estimate(lattice: Lattice) -> tuple[float, float]:
     """``(seconds, bytes)`` a :func:`pipeline.model.exact.stationary` solve of ``lattice`` is expected to take."""
-    kind = ("separable" if separable_factors(lattice) is not None else
+    separable = separable_factors(lattice) is not None
+    kind = (lattice.name if separable and lattice.name in ("box3", "box4") else "separable" if separable else
             "symmetric" if d4_symmetric(lattice) else "general")
     a, k, b = STATIONARY_COST[kind]
     fixed, per_bead = STATIONARY_SMALL[kind]

@@ -87,14 +87,15 @@ def test_estimate_quick_compares_the_planners_seconds_with_the_measured_ones(tmp
 
 def test_exact_quick_times_the_march_both_ways_and_the_stationary_solves(tmp_path):
     """``bench exact``: the shift march (chain, chain3) and the general step give the same
-    covariance (to rounding), both timed, the planner's estimate beside them; stationary solves of the box and the disk beside their estimates."""
+    covariance (to rounding), both timed, the planner's estimate beside them; stationary solves of the box, box3, box4 and the disk beside their
+    estimates, each against the general solve of the same lattice."""
     assert bench_main("exact", True, str(tmp_path / "x.json"), str(tmp_path / "page")) == 0
     res = json.loads((tmp_path / "x.json").read_text())["exact"]
     assert [(r["lattice"], r["L"]) for r in res["march"]] == [("chain", 50), ("chain", 100), ("chain3", 50), ("chain3", 100)]
     for r in res["march"]:
         assert r["max_relative_difference"] < 1e-13 and r["general_ms_per_layer"] > 0 and r["shift_ms_per_layer"] > 0
         assert r["planner_ms_per_layer"] > 0
-    assert {r["lattice"] for r in res["stationary"]} == {"box", "disk"}
+    assert {r["lattice"] for r in res["stationary"]} == {"box", "disk", "box3", "box4"}
     assert all(r["seconds"] > 0 and r["estimated_seconds"] > 0 for r in res["stationary"])
     # the structured solves (box: product eigenbasis; disk: D4-adapted basis) against the general one
     assert all(r["max_relative_difference"] < 1e-12 and r["general_seconds"] > 0 for r in res["stationary"])

@@ -5,8 +5,8 @@
   layer step it replaced for them (``exact.LayerMaps.step``), per layer, the least CPU time of three
   alternating repeats, the largest difference of their covariances, and the planner's estimate
   (:func:`pipeline.rates.march_cost`, calibrated by ``bench rates``) beside them.
-- The stationary solve (``exact.stationary``) of the square box (separable: product eigenbasis) and
-  the disk (D4-adapted basis), wall seconds beside the estimate the planner and ``exact
+- The stationary solve (``exact.stationary``) of the square box and the hypercubic box3 and box4
+  (separable: product eigenbasis) and the disk (D4-adapted basis), wall seconds beside the estimate the planner and ``exact
   --stationary`` use, and, up to the general solve's reach at moderate cost, the general solve of
   the same lattice in the same run (its seconds, the speed-up, the largest difference).
 """
@@ -16,7 +16,8 @@ from __future__ import annotations
 import time
 
 MARCH_SIZES = (100, 200, 300, 400)
-STATIONARY_SIZES = {"box": (32, 48, 64, 96, 128), "disk": (16, 24, 32, 48, 64)}
+STATIONARY_SIZES = {"box": (32, 48, 64, 96, 128), "disk": (16, 24, 32, 48, 64), "box3": (12, 16, 20, 24),
+                    "box4": (6, 8, 9, 11)}
 GENERAL_UP_TO = 2000
 """Beads per layer up to which the general solve is timed beside the structured one."""
 
@@ -64,7 +65,7 @@ def bench_stationary(*, quick: bool = False, log=print) -> list[dict]:
     from ..model import exact
     from ..rates import stationary_estimate
 
-    sizes = {"box": (16, 24), "disk": (8, 12)} if quick else STATIONARY_SIZES
+    sizes = {"box": (16, 24), "disk": (8, 12), "box3": (6, 8), "box4": (4, 5)} if quick else STATIONARY_SIZES
     rows = []
     for name, Ls in sizes.items():
         for L in Ls:
