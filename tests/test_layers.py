@@ -89,6 +89,14 @@ def violations(package: Path, layers: list[list[str]]) -> list[str]:
     return out
 
 
+def planted(tmp_path: Path, module: str, code: str) -> Path:
+    """A copy of the package with ``code`` appended to ``module`` (a path below ``pipeline/``)."""
+    copy = tmp_path / "pipeline"
+    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    (copy / module).write_text((copy / module).read_text() + code)
+    return copy
+
+
 def test_every_import_goes_down_the_layers_and_none_is_in_a_cycle():
     layers = readme_layers()
     assert violations(ROOT / "pipeline", layers) == []
@@ -116,10 +124,7 @@ def test_the_model_imports_nothing_of_the_package_outside_it():
 def test_a_planted_upward_import_is_found(tmp_path, module, line, expect):
     """The check itself: an upward import planted in a copy of the package is reported, with the
     cycle it closes where it closes one."""
-    copy = tmp_path / "pipeline"
-    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
-    target = copy / module
-    target.write_text(target.read_text() + f"\n\ndef _planted():\n    {line}\n")
+    copy = planted(tmp_path, module, f"\n\ndef _planted():\n    {line}\n")
     found = violations(copy, readme_layers())
     if expect is None:
         assert found == []
@@ -146,9 +151,7 @@ def test_no_module_imports_a_private_name_of_another():
 
 
 def test_a_planted_private_import_is_found(tmp_path):
-    copy = tmp_path / "pipeline"
-    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
-    (copy / "run.py").write_text((copy / "run.py").read_text() + "\n\ndef _planted():\n    from .store import _encoding\n")
+    copy = planted(tmp_path, "run.py", "\n\ndef _planted():\n    from .store import _encoding\n")
     assert private_imports(copy) == ["pipeline/run.py: store._encoding"]
 
 
@@ -179,10 +182,7 @@ def test_only_the_storage_layer_reads_or_writes_netcdf():
 
 
 def test_a_planted_netcdf_read_outside_storage_is_found(tmp_path):
-    copy = tmp_path / "pipeline"
-    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
-    (copy / "api.py").write_text((copy / "api.py").read_text()
-                                 + "\n\ndef _planted(p):\n    import xarray as xr\n    return xr.open_dataset(p)\n")
+    copy = planted(tmp_path, "api.py", "\n\ndef _planted(p):\n    import xarray as xr\n    return xr.open_dataset(p)\n")
     assert [v.split(": ")[1] for v in netcdf_outside_storage(copy)] == [".open_dataset"]
 
 
@@ -213,9 +213,7 @@ def test_options_are_keyword_only():
 
 
 def test_a_planted_positional_option_is_found(tmp_path):
-    copy = tmp_path / "pipeline"
-    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
-    (copy / "plan.py").write_text((copy / "plan.py").read_text() + "\n\ndef planted(x, a=1, b=2):\n    return x\n")
+    copy = planted(tmp_path, "plan.py", "\n\ndef planted(x, a=1, b=2):\n    return x\n")
     assert positional_options(copy) == ["pipeline.plan.planted: 2 options positional"]
 
 
@@ -264,9 +262,7 @@ def test_no_function_is_longer_than_a_screen():
 
 
 def test_a_planted_long_function_is_found(tmp_path):
-    copy = tmp_path / "pipeline"
-    shutil.copytree(ROOT / "pipeline", copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
     body = "".join(f"    x{i} = {i}\n" for i in range(LONGEST))
-    (copy / "plan.py").write_text((copy / "plan.py").read_text() + f"\n\ndef planted():\n{body}")
+    copy = planted(tmp_path, "plan.py", f"\n\ndef planted():\n{body}")
     assert long_functions(copy) == [f"pipeline/plan.py:{len((ROOT / 'pipeline/plan.py').read_text().splitlines()) + 3} "
                                     f"planted: {LONGEST + 1} lines"]

@@ -672,13 +672,21 @@ def _stationary_separable(layers: "LayerMaps", factors, w0: float, rtol: float) 
         del Y
         symmetrise(K0)
         K1 = _to_basis(K0, factors[0][0].T, factors[0][1].T)  # A_0 K_0 A_0^T
-        symmetrise(K1)
-        S = S0.tocoo()
-        np.add.at(K1, (S.row, S.col), S.data)
-        return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
+        return _last_cycle(K0, K1, S0)
 
     v = _solve_diagonals(cycle, offsets[-1], rtol)
     return _cycle_moments(means, cycle(v, True, final=True)[0], layers, w0)
+
+
+def _last_cycle(K0: np.ndarray, K1: np.ndarray, S0) -> tuple[list[np.ndarray], np.ndarray]:
+    """The stationary cycle's covariances ``[K_0, K_1]`` and their diagonals, from ``K_0`` and
+    ``K_1 = A_0 K_0 A_0^T`` (symmetrised here, in place) plus the sparse noise ``S_0``."""
+    from .exact_kernels import symmetrise
+
+    symmetrise(K1)
+    S = S0.tocoo()
+    np.add.at(K1, (S.row, S.col), S.data)
+    return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
 
 
 def _kron_left(X: np.ndarray, Us) -> np.ndarray:
@@ -743,10 +751,7 @@ def _stationary_product(layers: "LayerMaps", factors, w0: float, rtol: float) ->
         symmetrise(K0)
         A0T = [F.T for F in factors[0]]
         K1 = _kron_left(np.ascontiguousarray(_kron_left(K0, A0T).T), A0T)  # A_0 K_0 A_0^T
-        symmetrise(K1)
-        S = S0.tocoo()
-        np.add.at(K1, (S.row, S.col), S.data)
-        return [K0, K1], np.concatenate([np.diag(K0), np.diag(K1)])
+        return _last_cycle(K0, K1, S0)
 
     v = _solve_diagonals(cycle, offsets[-1], rtol)
     return _cycle_moments(means, cycle(v, True, final=True)[0], layers, w0)

@@ -70,27 +70,26 @@ def _scaling_html(result: dict, out: Path) -> list[str]:
     return parts
 
 
+def _section(title: str, note: str, head: list[str], rows: list[list]) -> list[str]:
+    """A section of one table: its heading, a note on how it was measured, the table."""
+    return [f"<h2>{title}</h2><p class='note'>{note}</p>", _table(head, rows)]
+
+
 def _q_dists_html(result: dict, out: Path) -> list[str]:
-    parts: list[str] = []
-    parts.append("<h2>q-distributions</h2><p class='note'>kernel site-updates per second, one worker, float64, "
-                 "absorbing walls; best of the repeats, alternating; the ratio to uniform q of the same run "
-                 "is the headline.</p>")
-    parts.append(_table(["lattice", "L", "q_dist", "site-updates/s", "ratio to uniform"],
-                        [[r["lattice"], r["L"], r["q_dist"], _g(r["site_updates_per_s"]),
-                          f"{r['ratio_to_uniform']:.3f}"] for r in result["q_dists"]]))
-    return parts
+    return _section("q-distributions", "kernel site-updates per second, one worker, float64, absorbing walls; best "
+                    "of the repeats, alternating; the ratio to uniform q of the same run is the headline.",
+                    ["lattice", "L", "q_dist", "site-updates/s", "ratio to uniform"],
+                    [[r["lattice"], r["L"], r["q_dist"], _g(r["site_updates_per_s"]), f"{r['ratio_to_uniform']:.3f}"]
+                     for r in result["q_dists"]])
 
 
 def _estimate_html(result: dict, out: Path) -> list[str]:
-    parts: list[str] = []
-    parts.append("<h2>Cost estimates</h2><p class='note'>the planner's CPU-seconds (pipeline.rates, "
-                 "calibrated by <code>bench rates</code>) against the tasks' measured CPU-seconds, warm "
-                 "Numba cache, one process.</p>")
-    parts.append(_table(["sweep", "method", "lattice", "q_dist", "precision", "estimated s", "measured s", "ratio"],
-                        [[r["sweep"], r.get("method", "monte_carlo"), r["lattice"], r["q_dist"], r["precision"],
-                          f"{r['estimated_cpu_seconds']:.2f}", f"{r['measured_cpu_seconds']:.2f}",
-                          f"{r['ratio']:.2f}"] for r in result["estimate"]]))
-    return parts
+    return _section("Cost estimates", "the planner's CPU-seconds (pipeline.rates, calibrated by <code>bench "
+                    "rates</code>) against the tasks' measured CPU-seconds, warm Numba cache, one process.",
+                    ["sweep", "method", "lattice", "q_dist", "precision", "estimated s", "measured s", "ratio"],
+                    [[r["sweep"], r.get("method", "monte_carlo"), r["lattice"], r["q_dist"], r["precision"],
+                      f"{r['estimated_cpu_seconds']:.2f}", f"{r['measured_cpu_seconds']:.2f}", f"{r['ratio']:.2f}"]
+                     for r in result["estimate"]])
 
 
 def _exact_html(result: dict, out: Path) -> list[str]:
