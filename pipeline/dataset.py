@@ -239,10 +239,11 @@ def _fill_monte_carlo(arr: _PointArrays, ix: tuple, pp: PointPlan, st: Statistic
 
 def _fill_exact(arr: _PointArrays, ix: tuple, pp: PointPlan, ex: dict) -> None:
     """One point's exact moments (``exact_*`` variables and their depths) into the arrays."""
+    lat = pp.point.build_lattice()
     t = np.asarray(ex["depth"], dtype=float)
     if t.size:
         arr("depth")[ix][: t.size] = t
-        arr("scaled_depth")[ix][: t.size] = t / pp.point.build_lattice().scale_length**2
+        arr("scaled_depth")[ix][: t.size] = t / lat.scale_length**2
     for name, val in ex.items():
         if name == "depth":
             continue
@@ -254,7 +255,7 @@ def _fill_exact(arr: _PointArrays, ix: tuple, pp: PointPlan, ex: dict) -> None:
         else:
             P, n = val.shape
             a[ix][:P, :n] = val
-    _geometry(arr, ix, pp.point.build_lattice(), pp)
+    _geometry(arr, ix, lat, pp)
 
 
 def _q_dist_coords(plan: Plan, labels: list[str]) -> dict:

@@ -15,7 +15,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -206,11 +206,13 @@ class Plan:
     points: list[PointPlan]
     skipped: list[tuple[Point, str]] = field(default_factory=list)
 
-    @property
+    # computed once: a plan is not changed after planning, and the runner, the merge and the
+    # command line each read these lists several times
+    @cached_property
     def tasks(self) -> list[Task]:
         return [t for pp in self.points if pp.mc_scenes for t in tasks_for(pp, self.sweep)]
 
-    @property
+    @cached_property
     def exact_tasks(self) -> list[ExactTask]:
         """Each point's exact moments: one task, or two where the covariance march is long enough
         (:data:`SPLIT_MARCH_SECONDS`) that the rest (the stationary solve, the means) is worth

@@ -90,10 +90,7 @@ def run_in_memory(plan: Plan, *, attrs: dict | None = None, client=None, progres
 
     from .dataset import build_dataset
 
-    tasks = plan.tasks
-    every_exact = plan.exact_tasks
-    exact_tasks = [[e for e in every_exact if e.point == pp.point] for pp in plan.points]
-    jobs = [(compute_task, t) for t in tasks] + [(compute_exact, e) for ets in exact_tasks for e in ets]
+    jobs = [(compute_task, t) for t in plan.tasks] + [(compute_exact, e) for e in plan.exact_tasks]
     with tqdm(total=len(jobs), unit="task", disable=not progress, mininterval=0.5) as bar:
         if client is not None:
             from distributed import as_completed
@@ -122,9 +119,15 @@ def merge_points(plan: Plan, task_stats, exact_moments, *, failed=frozenset()):
     merged: dict[int, Statistics] = {}
     exact: dict[int, dict] = {}
     incomplete = []
+    tasks_of: dict = {}  # point -> its tasks, in the plan's order
+    for t in plan.tasks:
+        tasks_of.setdefault(t.point, []).append(t)
+    exact_of: dict = {}
+    for et in plan.exact_tasks:
+        exact_of.setdefault(et.point, []).append(et)
     for i, pp in enumerate(plan.points):
         if pp.exact_needs or pp.reference_needs:
-            ets = [e for e in plan.exact_tasks if e.point == pp.point]
+            ets = exact_of.get(pp.point, [])
             if any(et.hash in failed for et in ets):
                 incomplete.append(f"exact moments of {pp.point.lattice} L={pp.point.L}")
             else:
@@ -135,7 +138,7 @@ def merge_points(plan: Plan, task_stats, exact_moments, *, failed=frozenset()):
             continue
         st = None
         ok = True
-        for t in (t for t in plan.tasks if t.point == pp.point):
+        for t in tasks_of.get(pp.point, []):
             if t.hash in failed:
                 ok = False
                 continue

@@ -26,7 +26,7 @@ from .inputs import read_text_file
 from .scene_registry import scenes as registered_scenes
 from .model.lattice import LATTICE_SHAPE
 from .model.records import BLOCK_BYTES_PER_BEAD
-from .model.continuum import NOISE_KINDS, Noise
+from .model.continuum import GRID_LATTICES, NOISE_KINDS, Noise
 from .model.qdist import PARAMETERS, Q_DISTS, QDist, parse_q_dist
 
 
@@ -311,11 +311,11 @@ class Sweep(_Model):
                 raise ValueError(f"axes.{axis}: values repeat ({', '.join(values)}); a value may repeat "
                                  f"only in a zip group, where it pairs with another axis")
         gridless = sorted({n for lat in self.axes.lattice
-                           if (n := lat if isinstance(lat, str) else lat.name()) in ("hcp", "box3", "box4")})
+                           if (n := lat if isinstance(lat, str) else lat.name()) not in GRID_LATTICES})
         if gridless and any(isinstance(q, ContinuumSpec) for q in self.axes.q_dist):
             raise ValueError(f"axes.q_dist: the continuum model has no grid for lattice {', '.join(gridless)} "
-                             f"(chain, chain3, box and disk have one); sweep {', '.join(gridless)} with "
-                             f"q-distributions only")
+                             f"({', '.join(GRID_LATTICES[:-1])} and {GRID_LATTICES[-1]} have one); sweep "
+                             f"{', '.join(gridless)} with q-distributions only")
         # before the checks below walk every point
         n_points = self.n_points()
         if n_points > MAX_POINTS:

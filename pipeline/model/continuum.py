@@ -179,6 +179,10 @@ def _axis(L: int, boundary: str, span: float):
     return (i + 1.0) * h, np.stack([left, right], axis=1), h
 
 
+GRID_LATTICES = ("chain", "chain3", "box", "disk")
+"""The lattices whose geometry has a continuum grid (:func:`grid`); the spec refuses the others."""
+
+
 def grid(lattice: Lattice) -> Grid:
     """The continuum grid of ``lattice``'s geometry and boundary (see the module doc)."""
     name, L, d = lattice.name, lattice.L, lattice.d
