@@ -23,8 +23,9 @@ from . import rates
 from .errors import PlanError
 from .scene_registry import SCENES, scenes as registered_scenes
 from .model.continuum import continuum_lattice
-from .model.records import BLOCK, BLOCK_BYTES_PER_BEAD, DIRICHLET_SAMPLER, Histogram, Observables, check_weights
-from .model.lattice import Lattice, make_lattice
+from .model.records import (BLOCK, BLOCK_BYTES_PER_BEAD, DIRICHLET_SAMPLER, SPACING_N, SPACINGS_SAMPLER, Histogram,
+                            Observables, check_weights)
+from .model.lattice import LATTICE_SHAPE, Lattice, make_lattice
 from .model.qdist import AxisEntry, QDist
 from .spec import Sweep, boundary_label, q_dist_label, q_dist_of
 
@@ -192,12 +193,20 @@ class Task(_Stored):
             "realisation_profiles": self.keep_realisation_profiles,
             **({"dirichlet_sampler": DIRICHLET_SAMPLER} if getattr(self.point.q_dist, "name", None) == "dirichlet"
                else {}),
+            **({"spacings_sampler": SPACINGS_SAMPLER} if _draws_spacings(self.point) else {}),
             **({"initial": self.initial} if self.initial != "empty" else {}),  # the paper's start: hashes as before
         }
 
     @property
     def site_updates(self) -> float:
         return _sites_per_layer(self.point) * self.observables.depth_max * (self.stop - self.start)
+
+
+def _draws_spacings(point: Point) -> bool:
+    """Whether the point's fractions are the kernel's sorted spacings (uniform or weak q on box3,
+    box4), whose sampler then names its tasks (hashes of every other task as before)."""
+    return (getattr(point.q_dist, "name", None) in ("uniform", "weak")
+            and LATTICE_SHAPE.get(point.lattice, (0, 0))[1] in SPACING_N)
 
 
 @dataclass

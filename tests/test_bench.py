@@ -25,7 +25,7 @@ def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
     rows = result["engine"]
     assert result["scaling"]["rows"] and result["q_dists"]  # the whole run, as on the page
     assert result["provenance"]["git_commit"] and result["provenance"]["history"].endswith("bench engine --quick")
-    assert {r["lattice"] for r in rows} == {"chain", "chain3", "box", "disk", "hcp"}
+    assert {r["lattice"] for r in rows} == {"chain", "chain3", "box", "disk", "hcp", "box3", "box4"}
     assert {(r["dtype"], r["workers"]) for r in rows} == {(t, w) for t in ("float64", "float32") for w in (1, 2)}
     for r in rows:
         assert ENGINE_FIELDS <= set(r) and set(r) == set(EngineRow.__dataclass_fields__)
@@ -34,8 +34,9 @@ def test_engine_quick_writes_every_field_for_every_lattice(tmp_path):
         assert 0 < r["site_updates_per_s"] < 1e12 and 0 < r["numpy_site_updates_per_s"] < 1e12
         assert r["ratio_to_numpy_per_core"] == pytest.approx(
             r["site_updates_per_s_per_core"] / r["numpy_site_updates_per_s"], rel=1e-9)
+        assert r["shares_per_s_per_core"] == pytest.approx(r["site_updates_per_s_per_core"] * r["N"], rel=1e-9)
     page = (tmp_path / "page" / "index.html").read_text()
-    for lattice in ("chain", "chain3", "box", "disk", "hcp"):
+    for lattice in ("chain", "chain3", "box", "disk", "hcp", "box3", "box4"):
         assert lattice in page
     assert "q-distributions" in page and "two_valued(0.8)" in page and "dirichlet(0.01)" in page
     assert "Provenance" in page and result["provenance"]["git_commit"] in page

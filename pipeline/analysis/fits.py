@@ -122,8 +122,9 @@ def extrapolate_in_inverse_size(Lbar: np.ndarray, a: np.ndarray, cov: np.ndarray
 
     The leading finite-size corrections of the q-model's moments are powers of ``1/L`` (the
     wall's boundary layer: e.g. ``W_s = (2 L_w^2 + L_w) / 3`` for the chain).  With five or more
-    exponents: ``a_inf + c x + e x^2`` over the largest five, and the systematic is the distance to
-    the line ``a_inf + c x`` over the largest four; with three or four: the line over all, and the
+    exponents: ``a_inf + c x + e x^2`` over the largest five, and the systematic is the largest
+    distance to its neighbouring protocols: the line ``a_inf + c x`` over the largest four and
+    over the largest three, and (six or more) the quadratic over the largest six; with three or four: the line over all, and the
     systematic is its distance to the line without the smallest size; with two: the line through
     both, and no systematic (``nan``).  ``errors["a_inf"]`` is the statistical error alone."""
     Lbar, a = np.asarray(Lbar, dtype=float), np.asarray(a, dtype=float)
@@ -147,7 +148,10 @@ def extrapolate_in_inverse_size(Lbar: np.ndarray, a: np.ndarray, cov: np.ndarray
 
     if n >= 5:
         (value, err), k, degree = gls(5, 2), 5, 2
-        systematic = abs(value - gls(4, 1)[0])
+        # the neighbouring protocols: one degree less over one and two fewer sizes, the same
+        # degree over one size more
+        others = [gls(4, 1)[0], gls(3, 1)[0]] + ([gls(6, 2)[0]] if n >= 6 else [])
+        systematic = max(abs(value - o) for o in others)
     elif n >= 3:
         (value, err), k, degree = gls(n, 1), n, 1
         systematic = abs(value - gls(n - 1, 1)[0])
@@ -156,6 +160,37 @@ def extrapolate_in_inverse_size(Lbar: np.ndarray, a: np.ndarray, cov: np.ndarray
         systematic = math.nan
     return Fit({"a_inf": value}, {"a_inf": err},
                {"n": k, "degree": degree, "systematic": systematic, "L_min": float(Lbar[n - k])})
+
+
+GROWTH_LAWS = {"power": "A L_s^p", "log": "a + b ln L_s", "constant": "a + c / L_s"}
+"""Two-parameter descriptions of a quantity's dependence on size (:func:`compare_growth_laws`): a
+power law, logarithmic growth (what the linear theory gives for Delta W^2 at its upper critical
+dimension, d = 4, where zeta = 0), and a constant approached as 1/L (the wall's boundary layer)."""
+
+
+def compare_growth_laws(L: np.ndarray, y: np.ndarray, se: np.ndarray) -> dict[str, Fit]:
+    """Each law of :data:`GROWTH_LAWS` fitted to ``y(L)`` by weighted least squares: with ``se``
+    (Monte Carlo) or, where every ``se`` is 0 (exact values), relative weights ``sigma = y`` (so the
+    residuals are relative).  ``extra["residual"]``: the RMS of ``(y - fit) / sigma`` (Monte
+    Carlo: ``sqrt(chi^2 / n)``, ~1 for a law the data cannot reject; exact: the RMS relative
+    deviation), ``extra["relative_residual"]``: the RMS of ``(y - fit) / y``.  Needs three sizes."""
+    L, y, se = (np.asarray(v, dtype=float) for v in (L, y, se))
+    if L.size < 3 or not np.all(y > 0):
+        raise ValueError(f"compare_growth_laws needs three or more positive values, got {y.size}")
+    exact = bool(np.all(se == 0))
+    sigma = y if exact else se
+    slope = float(np.polyfit(np.log(L), np.log(y), 1)[0])
+    forms = {"power": (lambda x, A, p: A * x**p, (float(y[0] / L[0] ** slope), slope), ("A", "p")),
+             "log": (lambda x, a, b: a + b * np.log(x), (float(y[0]), 0.0), ("a", "b")),
+             "constant": (lambda x, a, c: a + c / x, (float(y[-1]), 0.0), ("a", "c"))}
+    out = {}
+    for law, (f, p0, names) in forms.items():
+        fit = _curve_fit(f, L, y, sigma, p0, names)
+        r = y - f(L, *fit.params.values())
+        fit.extra.update(residual=float(np.sqrt(np.mean((r / sigma) ** 2))),
+                         relative_residual=float(np.sqrt(np.mean((r / y) ** 2))), law=GROWTH_LAWS[law])
+        out[law] = fit
+    return out
 
 
 def collapse_cost(zeta: float, curves: list[tuple[np.ndarray, np.ndarray, float]], grid: np.ndarray) -> float:

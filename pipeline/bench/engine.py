@@ -26,6 +26,8 @@ CASES = [  # (lattice, boundary, L for the full run, L for --quick)
     ("box", "periodic", 32, 8),
     ("disk", "absorbing", 18, 5),
     ("hcp", "periodic", 28, 6),
+    ("box3", "periodic", 12, 4),
+    ("box4", "periodic", 6, 3),
 ]
 
 
@@ -43,6 +45,7 @@ class EngineRow:
     ns_per_update: float
     numpy_site_updates_per_s: float
     ratio_to_numpy_per_core: float
+    shares_per_s_per_core: float = 0.0  # N shares per site-update: lattices of different N compared
 
 
 def _time_kernel(args) -> tuple[float, int]:
@@ -100,11 +103,12 @@ def bench_engine(*, quick: bool = False, repeats: int | None = None, log=print) 
                         rates.append(updates / max(t for t, _ in results))
                     rate = statistics.median(rates)
                     row = EngineRow(name, d, N, boundary, L, dtype, workers, rate, rate / workers,
-                                    1e9 / (rate / workers), np_rate, rate / workers / np_rate)
+                                    1e9 / (rate / workers), np_rate, rate / workers / np_rate, rate / workers * N)
                     rows.append(row)
                     log(f"{name:7s} d={d} N={N} {boundary:9s} L={L:<4d} {dtype:7s} workers={workers}  "
                         f"{rate:9.3g} upd/s ({row.ns_per_update:5.2f} ns/update/core)  "
-                        f"numpy {np_rate:9.3g}  ratio {row.ratio_to_numpy_per_core:5.1f}x")
+                        f"numpy {np_rate:9.3g}  ratio {row.ratio_to_numpy_per_core:5.1f}x  "
+                        f"{row.shares_per_s_per_core:9.3g} shares/s/core")
     return rows
 
 

@@ -10,7 +10,10 @@ aggregation property (:func:`beta_table.dirichlet_betas`): ``log2`` of the quant
 piecewise-polynomial table and exponentiated, so the lanes vectorise (no logarithm, no rejection);
 the law is within ``beta_table.KOLMOGOROV_BOUND`` (< 1e-9) of the exact one in CDF distance.  They
 are drawn for :data:`CHUNK_BEADS` beads at a time, on stack copies of the lanes' states
-(:func:`_draw_dirichlet`).  Other N draw normalised Gamma variates (Marsaglia & Tsang, scalar).
+(:func:`_draw_dirichlet`).  Uniform and weak fractions at N = 8, 16 (box3, box4) are the spacings
+of sorted unit draws, sorted by a comparator network (:func:`odd_even_network`; the loop is
+``kernel._spacings_scatter``); other N and laws draw normalised Gamma variates (Marsaglia & Tsang,
+scalar).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from .qdist import DIRICHLET, FIXED, SINGULAR, TWO_VALUED, UNIFORM, WEAK
 from .records import BLOCK
 from .streams import U64, UB, bits_as_double, double_as_bits, next_bits, next_double, normal_pair, units2, units3
 
-def _stack_buffer(ty, size):
+def stack_buffer(ty, size):
     """An intrinsic returning a pointer to ``size`` numbers of type ``ty`` on the calling
     function's stack.
 
@@ -100,7 +103,8 @@ LOG_GAMMA_BELOW = 0.05
 def simplex_fractions(q, s, dist, alpha, N, lg):
     """Fill ``q[k B + l]`` (``k < N - 1``) with one bead's fractions, for every lane ``l``
     (uniform on the simplex as Dirichlet(1), from normalised exponential variates)."""
-    # Only lattices with N > 4 come here (N = 2, 3, 4 have fused loops below).
+    # Only lattices with N > 4 come here (N = 2, 3, 4 have fused loops below, and uniform and weak
+    # q at N = 8, 16 kernel._spacings_scatter).
     if dist == FIXED:
         for l0 in range((N - 1) * BLOCK):
             q[l0] = 1.0 / N
@@ -309,8 +313,8 @@ def _side_offset(tab, off):
 # records.DIRICHLET_SAMPLER is part of a Dirichlet task's identity.
 CHUNK_BEADS = 16
 """Beads whose Dirichlet fractions are drawn at once (the lanes' states are copied once per chunk)."""
-_stack_states = _stack_buffer(types.uint64, 4 * BLOCK)
-_stack_fractions = _stack_buffer(types.float64, CHUNK_BEADS * 3 * BLOCK)
+_stack_states = stack_buffer(types.uint64, 4 * BLOCK)
+_stack_fractions = stack_buffer(types.float64, CHUNK_BEADS * 3 * BLOCK)
 CHUNK_COUNT_SLOT = 2 * 4 * BLOCK
 _CHUNK = CHUNK_COUNT_SLOT + 8
 FRACTIONS_HEAD = _CHUNK + CHUNK_BEADS * 3 * BLOCK
@@ -325,7 +329,7 @@ def _draw_dirichlet(s, lg, N):
     ``lg``, ``[_CHUNK + (b (N - 1) + k) B + l]``, from the tables at ``lg[FRACTIONS_HEAD:]`` (the
     compositions of :func:`beta_table.dirichlet_betas`; one generator output per Beta draw, its
     upper 32 bits).  The lanes work on stack copies of their states and fractions (see
-    :func:`_stack_buffer`), copied back at the end."""
+    :func:`stack_buffer`), copied back at the end."""
     st = carray(_stack_states(), (4 * BLOCK,))
     fb = carray(_stack_fractions(), (CHUNK_BEADS * 3 * BLOCK,))
     for i in range(4 * BLOCK):
@@ -414,7 +418,7 @@ def bead_shares(dist, N, s, l, alpha, lg, wj):  # pragma: no cover - resolved at
 
 
 @njit
-def _exchange(a, b):
+def compare_exchange(a, b):
     """``(min, max)`` of two unit draws from one comparison (draws are never NaN).  Left to
     LLVM to inline (a conditional expression inlined by Numba upsets its IR checks)."""
     k = a < b
@@ -425,7 +429,7 @@ def _exchange(a, b):
 def _uniform_shares3(s, l, wj):
     # spacings of two sorted uniforms, from cumulative shares (one FMA each, see units2)
     a, b = units2(s, l)
-    lo, hi = _exchange(a, b)
+    lo, hi = compare_exchange(a, b)
     c1 = lo * wj - wj
     c2 = hi * wj - wj
     return c1, c2 - c1, wj - c2
@@ -435,9 +439,9 @@ def _uniform_shares3(s, l, wj):
 def _uniform_shares4(s, l, wj):
     # spacings of three sorted uniforms (three compare-exchanges), from cumulative shares
     a, b, c = units3(s, l)
-    lo, hi = _exchange(a, b)
-    x1, t = _exchange(lo, c)
-    mid, top = _exchange(t, hi)
+    lo, hi = compare_exchange(a, b)
+    x1, t = compare_exchange(lo, c)
+    mid, top = compare_exchange(t, hi)
     c1 = x1 * wj - wj
     c2 = mid * wj - wj
     c3 = top * wj - wj
@@ -502,6 +506,30 @@ def _shares_impl(dist, N, s, l, alpha, lg, wj):
         a2 = q2 * wj
         return a0, a1, a2, ((wj - a0) - a1) - a2
     return shares4
+
+
+def odd_even_network(m: int) -> np.ndarray:
+    """Comparators ``(i, j)``, ``i < j``, ``(n_comparators, 2)`` int64, that sort ``m`` values in
+    place (Batcher's odd-even merge sort on the next power of two, the comparators that touch the
+    padding dropped: padding with +inf at the top never moves).  m = 7: 16 comparators (the known
+    minimum), m = 15: 59 (minimum 56)."""
+    n = 1
+    while n < m:
+        n *= 2
+    pairs = []
+    p = 1
+    while p < n:
+        k = p
+        while k >= 1:
+            for j in range(k % p, n - k, 2 * k):
+                for i in range(min(k, n - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p) and i + j + k < m:
+                        pairs.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
 
 
 def pair_shares(dist, s, l, alpha, lg, wa, wb):  # pragma: no cover - resolved at compile time

@@ -30,13 +30,14 @@ numba_env.harden_cache()  # a corrupt on-disk cache recompiles; a change to any 
 from typing import NamedTuple
 
 import numpy as np
-from numba import literally, njit, typeof, types
+from numba import carray, literally, njit, typeof, types
 from numba.extending import overload
 
-from .fractions import CHUNK_BEADS, CHUNK_COUNT_SLOT, bead_shares, pair_shares, prepare_fractions, simplex_fractions
-from .qdist import DIRICHLET
-from .records import BLOCK, STATUS_NONFINITE, STATUS_OK
-from .streams import U64, UB
+from .fractions import (CHUNK_BEADS, CHUNK_COUNT_SLOT, compare_exchange, bead_shares, odd_even_network,
+                        pair_shares, prepare_fractions, simplex_fractions, stack_buffer)
+from .qdist import DIRICHLET, UNIFORM, WEAK
+from .records import BLOCK, SPACING_N, STATUS_NONFINITE, STATUS_OK
+from .streams import U64, UB, units3_of, xoshiro_step
 
 CONTRACT = {"contract"}
 """LLVM fast-math flag of the scatter loops: fuse ``m w - w`` into one FMA (single-use products
@@ -211,6 +212,59 @@ def _scatter4(w, nxt, targets, p, n_src, s, dist, alpha, lg):
             nxt[t3 + l] += a3
 
 
+def _spacings_scatter_source(N: int, weak: bool) -> str:
+    """Source of the scatter loop of uniform (or weak) fractions at N = 8, 16 (eq. 2), written out
+    per N so that a lane's ``N - 1`` unit draws, their sorting network and its ``N`` shares stay in
+    registers.  Share ``k`` is the difference of the cumulative shares ``c_k - c_{k-1}``:
+    uniform ``c_k = u_(k) w_j`` (one FMA, ``m w - w``), weak ``c_k = (k + 1)(1 - eps) w_j / N +
+    eps u_(k) w_j``; the last is ``w_j - c_{N-2}``.  So a bead's shares sum to ``w_j`` up to one
+    rounding each, and none is negative.  The shares pass through a stack buffer (one row per
+    neighbour) and then one loop per neighbour: written straight to ``nxt`` in the lane loop, the
+    ``N`` stores (rows that may coincide: the wall) need more run-time alias checks than LLVM makes,
+    and the loop ran scalar (N = 16: 3x slower)."""
+    m = N - 1
+    body = [f"def scatter(w, nxt, targets, p, n_src, s, eps):",
+            f"    a = (1.0 - eps) / {N}",
+            f"    sh = carray(shares_buffer(), ({N} * BLOCK,))",
+            "    for j in range(n_src):",
+            "        jb = U64(j) * UB",
+            "        for l0 in range(BLOCK):", "            l = U64(l0)", "            wj = w[jb + l]"]
+    body += ["            s0, s1, s2, s3 = s[l], s[UB + l], s[U64(2) * UB + l], s[U64(3) * UB + l]"]
+    for g in range((m + 2) // 3):
+        body += ["            r, s0, s1, s2, s3 = xoshiro_step(s0, s1, s2, s3)",
+                 f"            m{3 * g}, m{3 * g + 1}, m{3 * g + 2} = units3_of(r)"]
+    body += ["            s[l], s[UB + l], s[U64(2) * UB + l], s[U64(3) * UB + l] = s0, s1, s2, s3"]
+    body += [f"            m{i}, m{k} = compare_exchange(m{i}, m{k})" for i, k in odd_even_network(m)]
+    if weak:
+        body += ["            aw = a * wj"]
+        body += [f"            c{k} = {k + 1}.0 * aw + eps * (m{k} * wj - wj)" for k in range(m)]
+    else:
+        body += [f"            c{k} = m{k} * wj - wj" for k in range(m)]
+    body += ["            sh[l] = c0"]
+    body += [f"            sh[U64({k}) * UB + l] = c{k} - c{k - 1}" for k in range(1, m)]
+    body += [f"            sh[U64({m}) * UB + l] = wj - c{m - 1}"]
+    body += [f"        for k in range({N}):",
+             "            tk = U64(targets[p, j, k]) * UB",
+             "            kb = U64(k) * UB",
+             "            for l0 in range(BLOCK):",
+             "                l = U64(l0)",
+             "                nxt[tk + l] += sh[kb + l]"]
+    return "\n".join(body) + "\n"
+
+
+def _spacings_scatter(N: int, weak: bool):
+    """The compiled loop of :func:`_spacings_scatter_source`:
+    ``scatter(w, nxt, targets, p, n_src, s, eps)``."""
+    names = {"U64": U64, "UB": UB, "BLOCK": BLOCK, "units3_of": units3_of, "xoshiro_step": xoshiro_step,
+             "compare_exchange": compare_exchange, "carray": carray,
+             "shares_buffer": stack_buffer(types.float64, N * BLOCK)}
+    exec(_spacings_scatter_source(N, weak), names)  # noqa: S102 - our own generated loop, no input
+    return njit(fastmath=CONTRACT)(names["scatter"])
+
+
+_SPACINGS_SCATTER = {(N, dist): _spacings_scatter(N, dist == WEAK) for N in SPACING_N for dist in (UNIFORM, WEAK)}
+
+
 def _scatter(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):  # pragma: no cover
     raise NotImplementedError
 
@@ -228,6 +282,14 @@ def _scatter_impl(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):
             return True
 
         return impl
+    if n in SPACING_N and isinstance(dist, types.IntegerLiteral) and dist.literal_value in (UNIFORM, WEAK):
+        g = _SPACINGS_SCATTER[(n, dist.literal_value)]
+
+        def spacings(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):
+            g(w, nxt, targets, p, n_src, s, alpha)
+            return True
+
+        return spacings
 
     def generic(N, w, nxt, targets, p, n_src, s, dist, alpha, lg):
         return False

@@ -31,6 +31,14 @@ DIRICHLET_SAMPLER = "beta-table-1"
 """Names the kernel's Dirichlet draws (their law and their use of each lane's stream); part of a
 Dirichlet task's identity, so that results of another sampler are never taken for this one's."""
 
+SPACING_N = (8, 16)
+"""Bead counts (box3, box4) whose uniform and weak fractions are the spacings of ``N - 1`` sorted
+unit draws (``streams.units3``, sorted by ``fractions.odd_even_network``; ``kernel._spacings_scatter``)."""
+SPACINGS_SAMPLER = "sorted-units3-1"
+"""Names those draws (their law and their use of each lane's stream); part of the identity of a task
+that uses them, so that results of the earlier sampler (normalised Gamma variates) are never taken
+for these.  A change to the draws must rename it."""
+
 
 class NonFiniteWeight(FloatingPointError):
     """A weight stopped being finite; names the realisation and the depth."""

@@ -110,7 +110,14 @@ def units2(s, l):
 def units3(s, l):
     """Three unit draws from one output: bits 63-43, 42-22, 21-1, a 2^21 grid (moments moved
     by O(2^-42), far below any statistical error)."""
-    r = next_bits(s, l)
+    return units3_of(next_bits(s, l))
+
+
+@njit(inline="always")
+def units3_of(r):
+    """The three unit draws of :func:`units3` from the raw output ``r`` (for loops that step a
+    lane's state in registers: several loads and stores of one state per iteration stop LLVM
+    vectorising across lanes)."""
     return (bits_as_double(((r >> U64(12)) & _MASK21) | _ONE_MID21),
             bits_as_double(((r << U64(9)) & _MASK21) | _ONE_MID21),
             bits_as_double(((r << U64(30)) & _MASK21) | _ONE_MID21))

@@ -49,12 +49,13 @@ def _engine_html(result: dict, out: Path) -> list[str]:
     parts: list[str] = []
     rows = [[r["lattice"], r["d"], r["N"], r["boundary"], r["L"], r["dtype"], r["workers"],
              _g(r["site_updates_per_s"]), _g(r["site_updates_per_s_per_core"]), f"{r['ns_per_update']:.2f}",
-             _g(r["numpy_site_updates_per_s"]), f"{r['ratio_to_numpy_per_core']:.1f}"] for r in result["engine"]]
+             _g(r["numpy_site_updates_per_s"]), f"{r['ratio_to_numpy_per_core']:.1f}",
+             _g(r.get("shares_per_s_per_core", float("nan")))] for r in result["engine"]]
     parts.append("<h2>Engine throughput</h2><p class='note'>site-updates per second (L^d x realisations x "
                  "layers over wall time), medians; the ratio to the NumPy implementation measured in the same run "
-                 "is the headline.</p>")
+                 "is the headline; shares per second (N per site-update) compare lattices of different N.</p>")
     parts.append(_table(["lattice", "d", "N", "boundary", "L", "dtype", "workers", "site-updates/s",
-                         "per core", "ns/update/core", "NumPy per core", "ratio"], rows))
+                         "per core", "ns/update/core", "NumPy per core", "ratio", "shares/s per core"], rows))
     return parts
 
 

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
 HEADLINE = (("zeta", "ζ (ΔW² ~ L_s^(2ζ))"), ("width_zeta", "ζ_width (width² ~ L_s^(2ζ_width))"),
             ("W_s", "exponent of W_s ~ L_s^a"), ("t_s", "exponent of t_s ~ L_s^b"))
 """The quantities of the headline verdicts, by their record key."""
+SHORT = {"zeta": "ζ", "width_zeta": "ζ_width", "W_s": "W_s exponent", "t_s": "t_s exponent"}
 SOURCES = ("zeta_vs_d", "table_scaling", "continuum_vs_qmodel", "fig4_fluctuations")
 """Where a headline exponent is read, first found first: the extrapolation L -> infinity, else
 the power-law fit over the sweep's sizes, else the collapse."""
@@ -55,6 +56,75 @@ def headline(table: xr.Dataset, family: tuple, key: str) -> dict | None:
             return {v: table[v].values[i].item() if hasattr(table[v].values[i], "item") else table[v].values[i]
                     for v in ("value", "error", "exact", "asymptotic", "systematic", "method", "label")} | {"scene": scene}
     return None
+
+
+SETTLED = 0.02
+"""An extrapolated exponent within two uncertainties of its law is said to *agree* with it when that
+uncertainty is at most this (exponent units); with a larger one it is *consistent, not settled*."""
+
+
+def law_verdict(value: float, error: float, systematic: float, law: float) -> str:
+    """What an exponent extrapolated to L -> infinity says about its law: the uncertainty ``u`` is
+    the statistical error and the systematic in quadrature; within ``2 u`` of the law it agrees
+    (``u <= SETTLED``) or is consistent but not settled; beyond, it differs, by so many ``u``."""
+    stat = error if math.isfinite(error) else 0.0
+    syst = systematic if math.isfinite(systematic) else 0.0
+    u = math.hypot(stat, syst)
+    gap = value - law
+    if u == 0:
+        return f"{value:.4g} against {law:g}: no uncertainty estimated (too few sizes to extrapolate twice)"
+    if abs(gap) <= 2 * u:
+        how = "agrees with" if u <= SETTLED else "is consistent with, but does not settle,"
+        return f"{_fmt(value)} (uncertainty {u:.2g}) {how} {law:g}"
+    return (f"{_fmt(value)} (uncertainty {u:.2g}) differs from {law:g} by {gap:+.3g} ({abs(gap) / u:.1f} u): "
+            "these sizes do not reach the law (corrections beyond the extrapolation's, or the law fails)")
+
+
+def growth_law_verdict(table: xr.Dataset, family: tuple) -> str | None:
+    """Which of the growth laws of ``zeta_vs_d`` (records ``dW2_law_*``) describes Delta W^2(L_s)
+    of ``family`` best, by the residuals recorded."""
+    from ..analysis.fits import GROWTH_LAWS
+
+    lat, _, b, q, w = family
+    got = []
+    for law, form in GROWTH_LAWS.items():
+        sel = np.flatnonzero((table.quantity.values == f"dW2_law_{law}") & (table.lattice.values == lat)
+                             & (table.boundary.values == b) & (table.q_dist.values == q) & (table.w0.values == w))
+        if sel.size:
+            got.append((float(table.value.values[sel[0]]), form))
+    if len(got) < 2:
+        return None
+    got.sort()
+    said = (f"ΔW²(L_s) best described by {got[0][1]} (RMS residual {got[0][0]:.2g}), then "
+            + ", then ".join(f"{form} ({res:.2g})" for res, form in got[1:]))
+    slope = np.flatnonzero((table.quantity.values == "dW2_law_log_b") & (table.lattice.values == lat)
+                           & (table.boundary.values == b) & (table.q_dist.values == q) & (table.w0.values == w))
+    if slope.size and float(table.value.values[slope[0]]) < 0:
+        said += "; ΔW² decreases with L_s over these sizes (the logarithm's slope b < 0: no logarithmic growth)"
+    return said
+
+
+def verdicts_html(table: xr.Dataset, fams: list[tuple]) -> str:
+    """Per dimension d and family: what the extrapolated exponents say about their laws ((4 - d)/2,
+    2, 2, 2: :func:`law_verdict`) and, where recorded, which growth law describes Delta W^2."""
+    items = []
+    for fam in sorted(fams, key=lambda f: f[1]):
+        said = []
+        for key, lab in HEADLINE:
+            h = headline(table, fam, key)
+            if h is None or h["scene"] != "zeta_vs_d" or not math.isfinite(h["asymptotic"]):
+                continue
+            said.append(f"{SHORT[key]}: " + law_verdict(h["value"], h["error"], h["systematic"], h["asymptotic"]))
+        if (g := growth_law_verdict(table, fam)) is not None:
+            said.append(g)
+        if said:
+            items.append(f"<li><b>d = {fam[1]}</b> ({html.escape(f'{fam[0]}, {fam[2]}, q: {fam[3]}')}): "
+                         + html.escape("; ".join(said)) + ".</li>")
+    if not items:
+        return ""
+    return ("<p>What the data decide, per d (the extrapolations L → ∞ of zeta_vs_d against their laws; "
+            f"uncertainty u: statistical and systematic in quadrature; agreement within 2u, settled where "
+            f"u ≤ {SETTLED:g}):</p><ul>" + "".join(items) + "</ul>")
 
 
 def summary_html(table: xr.Dataset, ds: xr.Dataset) -> str:
@@ -103,5 +173,6 @@ def summary_html(table: xr.Dataset, ds: xr.Dataset) -> str:
                      "to it at finite L is a reading, never a flag):</p><table><tr><th>family</th>"
                      + "".join(f"<th>{html.escape(lab)}</th>" for _, lab in HEADLINE) + "</tr>" + "".join(rows)
                      + "</table>")
+        parts.append(verdicts_html(table, fams))
     parts.append("</section>")
     return "\n".join(parts)

@@ -274,6 +274,14 @@ def test_extrapolation_in_inverse_size_recovers_the_limit_with_honest_errors():
     g = extrapolate_in_inverse_size(Lbar[:4], 1.0 - 1.7 / Lbar[:4], np.zeros((4, 4)))
     assert g["a_inf"] == pytest.approx(1.0, abs=1e-12) and g.extra["degree"] == 1 and g.extra["systematic"] < 1e-12
     assert np.isnan(extrapolate_in_inverse_size(Lbar[:2], 1.0 - 1.7 / Lbar[:2], np.zeros((2, 2))).extra["systematic"])
+    # a steep correction (~ Lbar^-8) that only the smallest of six sizes shows: the largest five and
+    # the lines over four and three are exact, so only the quadratic over all six tells that the
+    # expansion has not converged there; the systematic says so (the line over four alone said 0)
+    a = 1.0 - 1.7 / Lbar + np.where(Lbar == Lbar[0], 0.05, 0.0)
+    h = extrapolate_in_inverse_size(Lbar, a, np.zeros((6, 6)))
+    quad6 = np.linalg.lstsq(np.vander(1 / Lbar, 3, increasing=True), a, rcond=None)[0][0]
+    assert h["a_inf"] == pytest.approx(1.0, abs=1e-10)
+    assert h.extra["systematic"] == pytest.approx(abs(quad6 - 1.0), rel=1e-9) and h.extra["systematic"] > 0.01
 
     for L in (np.array([16.0, 32.0, 64.0, 128.0, 256.0, 512.0]), np.array([16.0, 32.0, 64.0, 128.0])):
         y = L**2 * (1 + 3 / L)
@@ -719,3 +727,27 @@ def test_the_batched_least_squares_reaches_each_rows_optimum_from_a_distant_star
     for y, p in zip(Y, P):
         ref = curve_fit(janssen, t, y, p0=(500.0, 700.0), xtol=1e-15, ftol=1e-15, gtol=1e-15)[0]
         assert p == pytest.approx(ref, rel=1e-7)
+
+
+def test_growth_laws_are_told_apart_by_their_residuals():
+    """Exact values of each law (no error: relative weights) are fitted exactly by their own law
+    (RMS residual < 1e-9) and worse by the other two; Monte Carlo values of ``a + b ln L`` with
+    1-sigma Gaussian noise (fixed seed) leave that law an RMS residual of about one standard error
+    (0.5-1.6 at 12 sizes) and a power law, with the same noise, a larger one."""
+    from pipeline.analysis.fits import compare_growth_laws
+
+    L = np.array([6.0, 8, 11, 16, 23, 32, 45, 64, 90, 128, 180, 256])
+    for law, y in (("log", 1.0 + 3.0 * np.log(L)), ("power", 2.0 * L**0.7), ("constant", 5.0 + 3.0 / L)):
+        fits = compare_growth_laws(L, y, np.zeros(L.size))
+        assert fits[law].extra["residual"] < 1e-9, (law, fits[law].extra)
+        assert min(f.extra["residual"] for k, f in fits.items() if k != law) > 1e-3, law
+        assert fits[law].extra["relative_residual"] == pytest.approx(fits[law].extra["residual"], abs=1e-12)
+    y = 1.0 + 3.0 * np.log(L)
+    se = 0.01 * y
+    noisy = y + se * np.random.default_rng(5).standard_normal(L.size)
+    fits = compare_growth_laws(L, noisy, se)
+    assert 0.5 < fits["log"].extra["residual"] < 1.6
+    assert fits["power"].extra["residual"] > 2 * fits["log"].extra["residual"]
+    assert fits["log"]["b"] == pytest.approx(3.0, abs=4 * fits["log"].err("b"))
+    with pytest.raises(ValueError, match="three or more"):
+        compare_growth_laws(L[:2], y[:2], se[:2])

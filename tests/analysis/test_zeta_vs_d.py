@@ -2,6 +2,7 @@
 values, and its Monte Carlo local exponents agree with the exact ones at the same sizes."""
 
 import numpy as np
+import pytest
 
 import pipeline
 from pipeline.analysis.scenes import analyse
@@ -96,3 +97,37 @@ def test_the_hypercubic_silos_run_through_the_scene_with_their_own_law():
         assert ext["zeta"].asymptotic == (4 - d) / 2
         assert all(ext[k].asymptotic == 2.0 for k in ("width_zeta", "W_s", "t_s"))
         assert all(r.error == 0 and not r.flagged and f"d = {d}" in r.quantity for r in ext.values())
+
+
+def test_delta_w2_is_set_against_a_power_law_a_logarithm_and_a_constant_by_residuals():
+    """At d = 4 (box4, exact, L = 3 ... 6) the scene records, per law, the RMS relative residual of
+    Delta W^2(L_s); each equals an independent weighted least-squares fit (numpy.polyfit of the
+    log law and the 1/L law with weights 1/y, a line in log-log for the power law), and the note
+    names the smallest first (the better description by its residuals, not assumed)."""
+    sweep = _sweep("exact", [3, 4, 5, 6], name="zvd4laws")
+    sweep["axes"]["lattice"] = ["box4"]
+    ds = pipeline.run_sweep(sweep)
+    res = _rows(ds)
+    laws = {r.key: r for r in res.rows if r.key in ("dW2_law_power", "dW2_law_log", "dW2_law_constant")}
+    assert len(laws) == 3
+    shapes = {r.key: r for r in res.rows if r.key in ("dW2_law_power_p", "dW2_law_log_b", "dW2_law_constant_a")}
+    assert len(shapes) == 3
+    assert all(r.error == 0 and not r.flagged and "d = 4" in r.quantity for r in laws.values())
+    from pipeline.analysis.scenes.points import points
+
+    pts = sorted(points(ds), key=lambda p: p.L)
+    Ls = np.array([p.scale_length for p in pts])
+    y = np.array([p.scalar("exact_stationary_weight_variance") for p in pts])
+    for key, x in (("dW2_law_log", np.log(Ls)), ("dW2_law_constant", 1.0 / Ls)):
+        c = np.polyfit(x, y, 1, w=1.0 / y)
+        rms = np.sqrt(np.mean(((y - np.polyval(c, x)) / y) ** 2))
+        assert laws[key].value == pytest.approx(rms, rel=1e-6), key
+        assert shapes[key + ("_b" if key.endswith("log") else "_a")].value == pytest.approx(
+            c[0] if key.endswith("log") else c[1], rel=1e-6)
+    c = np.polyfit(np.log(Ls), np.log(y), 1)
+    rms_log = np.sqrt(np.mean(((y - np.exp(np.polyval(c, np.log(Ls)))) / y) ** 2))
+    assert laws["dW2_law_power"].value <= rms_log * (1 + 1e-6)  # least squares in y does at least as well
+    best = min(laws.values(), key=lambda r: r.value)
+    sentence = next(n for n in res.notes if "is best described by" in n)
+    form = best.quantity.split("Delta W^2 = ")[1].split(":")[0]
+    assert sentence.split("is best described by ")[1].startswith(form), (sentence, form)

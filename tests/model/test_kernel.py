@@ -361,3 +361,67 @@ def test_a_cached_kernel_is_stamped_by_every_file_it_inlines(tmp_path, monkeypat
     assert numba_env.model_stamp() == before
     (copy / "fractions.py").write_text((copy / "fractions.py").read_text() + "\n# an edit\n")
     assert numba_env.model_stamp() != before
+
+
+@pytest.mark.parametrize("m", [7, 15, 3, 12])
+def test_the_odd_even_network_sorts_every_input(m):
+    """Every 0-1 input (the 0-1 principle: a comparator network that sorts all of them sorts
+    every input) and random reals with ties come out sorted."""
+    net = F.odd_even_network(m)
+    assert (net[:, 0] < net[:, 1]).all() and net.max() < m
+
+    def run(v):
+        v = v.copy()
+        for i, k in net:
+            a, b = np.minimum(v[..., i], v[..., k]), np.maximum(v[..., i], v[..., k])
+            v[..., i], v[..., k] = a, b
+        return v
+
+    bits = (np.arange(2**m)[:, None] >> np.arange(m)) & 1
+    assert (np.diff(run(bits), axis=1) >= 0).all()
+    x = np.random.default_rng(m).integers(0, 5, (1000, m)).astype(float)
+    np.testing.assert_array_equal(run(x), np.sort(x, axis=1))
+
+
+def _spacing_split(N, q, R):
+    """One bead of load 1 per realisation split by the kernel's N = 8, 16 loop: ``(R, N)`` shares
+    (each share lands on its own row, so the table's rows are the shares)."""
+    from pipeline.model.engine import seed_states
+    from pipeline.model.qdist import UNIFORM, WEAK
+
+    scatter = K._SPACINGS_SCATTER[(N, WEAK if q.name == "weak" else UNIFORM)]
+    eps = q.param if q.name == "weak" else 1.0
+    n_src = R // K.BLOCK
+    targets = np.arange(n_src * N, dtype=np.int64).reshape(1, n_src, N)
+    w = np.ones(n_src * K.BLOCK)
+    nxt = np.zeros((n_src * N + 1) * K.BLOCK)
+    s = np.ascontiguousarray(seed_states(11, (N,), range(K.BLOCK))).ravel()
+    scatter(w, nxt, targets, 0, n_src, s, eps)
+    # row (j N + k), lane l: bead j's share k in lane l
+    return nxt[: n_src * N * K.BLOCK].reshape(n_src, N, K.BLOCK).transpose(0, 2, 1).reshape(-1, N)
+
+
+@pytest.mark.parametrize("N", [8, 16])
+@pytest.mark.parametrize("q", [QDist("uniform"), QDist("weak", 0.4)], ids=["uniform", "weak(0.4)"])
+def test_hypercube_shares_are_uniform_on_the_simplex(N, q):
+    """The sorted-spacing shares of box3/box4 (N = 8, 16): each bead passes on its load to one
+    rounding per share, no share is negative, and the law is the simplex's (weak: ``(1 - eps)/N +
+    eps`` times it): every share's marginal is Beta(1, N - 1) by a Kolmogorov-Smirnov test
+    (p > 1e-4), ``E q_k^2`` and ``E q_0 q_{N-1}`` as ``QDist.second_moments`` (4 SE), and the two
+    ends of a bead uncorrelated with the next bead's."""
+    from scipy import stats
+
+    R = 64_000
+    x = _spacing_split(N, q, R)
+    assert (x >= 0).all()
+    np.testing.assert_allclose(x.sum(axis=1), 1.0, rtol=0, atol=N * 2.0**-52)
+    eps = q.param if q.name == "weak" else 1.0
+    u = (x - (1 - eps) / N) / eps  # the underlying uniform spacings
+    for k in (0, N // 2, N - 1):
+        assert stats.kstest(u[:, k], stats.beta(1, N - 1).cdf).pvalue > 1e-4, k
+    eq2, e11 = q.second_moments(N)
+    for vals, target in ((x[:, :].ravel() ** 2, eq2), (x[:, 0] * x[:, N - 1], e11)):
+        assert abs(vals.mean() - target) < 4 * vals.std() / np.sqrt(vals.size), (vals.mean(), target)
+    a = x[:-K.BLOCK, 0]
+    b = x[K.BLOCK:, N - 1]  # the same lane's next bead
+    assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(a.size)

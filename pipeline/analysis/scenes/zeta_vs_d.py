@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..fits import extrapolate_in_inverse_size, local_exponents
+from ..fits import GROWTH_LAWS, compare_growth_laws, extrapolate_in_inverse_size, local_exponents
 from .points import PointData, family_label, point_families, points
 from .quantities import exact_width2, janssen_fit, stationary, width2
 from .result import Curve, Row, SceneResult, analysis_of
@@ -118,6 +118,46 @@ def _quantity_rows(r: SceneResult, panel: dict, key: tuple, fam: list, measured:
     return fit, exact_only
 
 
+LAW_KEYS = {law: f"dW2_law_{law}" for law in GROWTH_LAWS}
+"""Row keys of the residuals of Delta W^2(L_s) against each law of ``fits.GROWTH_LAWS``."""
+LAW_SHAPES = {"power": "p", "log": "b", "constant": "a"}
+"""The parameter of each law recorded beside its residual (key ``<law key>_<name>``): the power,
+the slope of the logarithm (its sign: growth or decrease), the constant approached."""
+
+
+def _growth_law_rows(r: SceneResult, key: tuple, fam: list, measured: list, lab: str) -> str | None:
+    """Delta W^2(L_s) of one family against a power law, ``a + b ln L_s`` and ``a + c/L_s``
+    (:func:`fits.compare_growth_laws`): one row per law, its RMS residual (relative for exact
+    values, in standard errors for Monte Carlo), and the sentence saying which describes the data
+    best; ``None`` with fewer than four sizes."""
+    have = [(p, m["dW2"]) for p, m in zip(fam, measured) if "dW2" in m]
+    if len(have) < 4 or not all(v[0] > 0 for _, v in have):
+        return None
+    Ls = np.array([p.scale_length for p, _ in have])
+    fits = compare_growth_laws(Ls, np.array([v[0] for _, v in have]), np.array([v[1] for _, v in have]))
+    exact = all(v[1] == 0 for _, v in have)
+    unit = "relative" if exact else "in standard errors"
+    sizes = f"L = {have[0][0].L} to {have[-1][0].L}"
+    for law, f in fits.items():
+        r.rows.append(Row(f"Delta W^2 = {f.extra['law']}: RMS residual ({unit}) [{lab}]", f.extra["residual"],
+                          0.0 if exact else math.nan, key=LAW_KEYS[law], family=key, flaggable=False,
+                          note=f"least squares over {sizes}"))
+        shape = LAW_SHAPES[law]
+        r.rows.append(Row(f"Delta W^2 = {f.extra['law']}: {shape} [{lab}]", f[shape],
+                          0.0 if exact else f.err(shape), key=f"{LAW_KEYS[law]}_{shape}", family=key,
+                          flaggable=False, note=f"least squares over {sizes}"))
+    order = sorted(fits, key=lambda k: fits[k].extra["residual"])
+    best, second = fits[order[0]].extra, fits[order[1]].extra
+    if not exact and second["residual"] <= 1.5:
+        return (f"{lab}: Delta W^2 over {sizes} does not tell {best['law']} from {second['law']} (both within "
+                f"their errors: RMS residuals {best['residual']:.2g} and {second['residual']:.2g} standard errors)")
+    b = fits["log"]["b"]
+    return (f"{lab}: Delta W^2 over {sizes} is best described by {best['law']} (RMS residual {best['residual']:.2g}, "
+            f"{unit}), then " + ", then ".join(f"{fits[k].extra['law']} ({fits[k].extra['residual']:.2g})"
+                                               for k in order[1:])
+            + f"; it {'grows' if b > 0 else 'decreases'} with L_s over these sizes")
+
+
 def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
     r = SceneResult(NAME, "Finite-size analysis of zeta, the width exponent, W_s and t_s, in each dimension d of the sweep")
     # every point with walls on some axis has a stationary state: the box, and the channel too
@@ -129,6 +169,7 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
     panels = {q: {"title": lab, "xlabel": "1 / Lbar  (Lbar = sqrt(L_s L_s'))", "ylabel": "local exponent",
                   "curves": []} for q, (lab, _, _) in QUANTITIES.items()}
     summary = []
+    laws: list[str] = []
     for key, fam in point_families(pts).items():
         if len(fam) < 3:
             continue
@@ -139,6 +180,8 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
             got = _quantity_rows(r, panels[q], key, fam, measured, q, lab, d)
             if got is not None:
                 summary.append((d, q, *got))
+        if (sentence := _growth_law_rows(r, key, fam, measured, lab)) is not None:
+            laws.append(sentence)
     if not summary:
         r.missing = "no family (lattice, boundary, q) with three or more sizes: no local exponents"
         return r
@@ -158,6 +201,12 @@ def scene_zeta_vs_d(ds: xr.Dataset) -> SceneResult:
                  "powers of 1/L (the wall's boundary layer). What the data decide: whether the extrapolated exponent "
                  "agrees with (4 - d)/2 (zeta) and 2 (width, W_s, t_s) within its statistical and systematic "
                  "errors; what they cannot: corrections beyond 1/L that set in only above the largest size.")
+    r.notes.extend(f"{s}." for s in laws)
+    if laws:
+        r.notes.append("Delta W^2 against three two-parameter laws (rows 'Delta W^2 = ...'): a power law, the "
+                       "logarithm the linear theory gives at its upper critical dimension (d = 4, zeta = 0), and a "
+                       "constant approached as 1/L_s; the better description is the smaller residual, stated "
+                       "from the fits, not assumed.")
     r.notes.append("Exact rows carry no statistical error; their extrapolation's uncertainty is the systematic "
                    "column alone. Monte Carlo errors: bootstrap over realisations per size, propagated into the "
                    "local exponents with their covariance (neighbours share a size) and into the generalised "
