@@ -289,6 +289,7 @@ def read_task_file(path: Path) -> xr.Dataset:
         ds = read_dataset(path)
     except Exception as e:  # noqa: BLE001
         raise InputError(f"{path}: unreadable task file ({type(e).__name__}: {e})") from None
-    if not str(ds.attrs.get("task_hash", "")).startswith(Path(path).stem.removeprefix("task-")):
+    named = Path(path).stem.removeprefix("task-")
+    if not named or not str(ds.attrs.get("task_hash", "")).startswith(named):
         raise InputError(f"{path}: its task_hash attribute does not match its name")
     return ds

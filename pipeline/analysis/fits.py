@@ -170,15 +170,16 @@ dimension, d = 4, where zeta = 0), and a constant approached as 1/L (the wall's 
 
 def compare_growth_laws(L: np.ndarray, y: np.ndarray, se: np.ndarray) -> dict[str, Fit]:
     """Each law of :data:`GROWTH_LAWS` fitted to ``y(L)`` by weighted least squares: with ``se``
-    (Monte Carlo) or, where every ``se`` is 0 (exact values), relative weights ``sigma = y`` (so the
-    residuals are relative).  ``extra["residual"]``: the RMS of ``(y - fit) / sigma`` (Monte
+    where every value has an error (Monte Carlo), else (exact values, or exact values beside Monte
+    Carlo ones) with relative weights ``sigma = y``, so the residuals are relative
+    (``extra["weighted"]`` says which).  ``extra["residual"]``: the RMS of ``(y - fit) / sigma`` (Monte
     Carlo: ``sqrt(chi^2 / n)``, ~1 for a law the data cannot reject; exact: the RMS relative
     deviation), ``extra["relative_residual"]``: the RMS of ``(y - fit) / y``.  Needs three sizes."""
     L, y, se = (np.asarray(v, dtype=float) for v in (L, y, se))
     if L.size < 3 or not np.all(y > 0):
         raise ValueError(f"compare_growth_laws needs three or more positive values, got {y.size}")
-    exact = bool(np.all(se == 0))
-    sigma = y if exact else se
+    weighted = bool(np.all(se > 0))  # else exact values, or exact among Monte Carlo: relative weights
+    sigma = se if weighted else y
     slope = float(np.polyfit(np.log(L), np.log(y), 1)[0])
     forms = {"power": (lambda x, A, p: A * x**p, (float(y[0] / L[0] ** slope), slope), ("A", "p")),
              "log": (lambda x, a, b: a + b * np.log(x), (float(y[0]), 0.0), ("a", "b")),
@@ -188,7 +189,8 @@ def compare_growth_laws(L: np.ndarray, y: np.ndarray, se: np.ndarray) -> dict[st
         fit = _curve_fit(f, L, y, sigma, p0, names)
         r = y - f(L, *fit.params.values())
         fit.extra.update(residual=float(np.sqrt(np.mean((r / sigma) ** 2))),
-                         relative_residual=float(np.sqrt(np.mean((r / y) ** 2))), law=GROWTH_LAWS[law])
+                         relative_residual=float(np.sqrt(np.mean((r / y) ** 2))), law=GROWTH_LAWS[law],
+                         weighted=weighted)
         out[law] = fit
     return out
 

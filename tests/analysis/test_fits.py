@@ -751,3 +751,9 @@ def test_growth_laws_are_told_apart_by_their_residuals():
     assert fits["log"]["b"] == pytest.approx(3.0, abs=4 * fits["log"].err("b"))
     with pytest.raises(ValueError, match="three or more"):
         compare_growth_laws(L[:2], y[:2], se[:2])
+    # exact values beside Monte Carlo ones (a family the exact method reaches only in part): relative
+    # weights, finite residuals, the same as for exact values throughout
+    mixed = compare_growth_laws(L, y, np.where(L > 100, se, 0.0))
+    assert not any(f.extra["weighted"] for f in mixed.values()) and fits["log"].extra["weighted"]
+    for law, f in compare_growth_laws(L, y, np.zeros(L.size)).items():
+        assert mixed[law].extra["residual"] == pytest.approx(f.extra["residual"], rel=1e-9, abs=1e-12)

@@ -135,7 +135,6 @@ def _janssen_in_units_of_w0(p: PointData, use_exact: bool, stop: float, B: int) 
         W = W / p.w0
         keep = t < stop
         f = _janssen_fit_exact(t[keep], W[keep])
-        f.extra["exact_served"] = True
         ref = W
         Wr = None
     else:

@@ -127,16 +127,17 @@ the slope of the logarithm (its sign: growth or decrease), the constant approach
 
 def _growth_law_rows(r: SceneResult, key: tuple, fam: list, measured: list, lab: str) -> str | None:
     """Delta W^2(L_s) of one family against a power law, ``a + b ln L_s`` and ``a + c/L_s``
-    (:func:`fits.compare_growth_laws`): one row per law, its RMS residual (relative for exact
-    values, in standard errors for Monte Carlo), and the sentence saying which describes the data
-    best; ``None`` with fewer than four sizes."""
+    (:func:`fits.compare_growth_laws`): one row per law, its RMS residual (in standard errors where
+    every size is Monte Carlo, else relative), its shape parameter (:data:`LAW_SHAPES`), and the
+    sentence saying which describes the data best; ``None`` with fewer than four sizes."""
     have = [(p, m["dW2"]) for p, m in zip(fam, measured) if "dW2" in m]
     if len(have) < 4 or not all(v[0] > 0 for _, v in have):
         return None
     Ls = np.array([p.scale_length for p, _ in have])
     fits = compare_growth_laws(Ls, np.array([v[0] for _, v in have]), np.array([v[1] for _, v in have]))
     exact = all(v[1] == 0 for _, v in have)
-    unit = "relative" if exact else "in standard errors"
+    weighted = next(iter(fits.values())).extra["weighted"]
+    unit = "in standard errors" if weighted else "relative"
     sizes = f"L = {have[0][0].L} to {have[-1][0].L}"
     for law, f in fits.items():
         r.rows.append(Row(f"Delta W^2 = {f.extra['law']}: RMS residual ({unit}) [{lab}]", f.extra["residual"],
@@ -144,11 +145,12 @@ def _growth_law_rows(r: SceneResult, key: tuple, fam: list, measured: list, lab:
                           note=f"least squares over {sizes}"))
         shape = LAW_SHAPES[law]
         r.rows.append(Row(f"Delta W^2 = {f.extra['law']}: {shape} [{lab}]", f[shape],
-                          0.0 if exact else f.err(shape), key=f"{LAW_KEYS[law]}_{shape}", family=key,
+                          0.0 if exact else f.err(shape) if weighted else math.nan,
+                          key=f"{LAW_KEYS[law]}_{shape}", family=key,
                           flaggable=False, note=f"least squares over {sizes}"))
     order = sorted(fits, key=lambda k: fits[k].extra["residual"])
     best, second = fits[order[0]].extra, fits[order[1]].extra
-    if not exact and second["residual"] <= 1.5:
+    if weighted and second["residual"] <= 1.5:
         return (f"{lab}: Delta W^2 over {sizes} does not tell {best['law']} from {second['law']} (both within "
                 f"their errors: RMS residuals {best['residual']:.2g} and {second['residual']:.2g} standard errors)")
     b = fits["log"]["b"]
