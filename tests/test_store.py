@@ -302,3 +302,26 @@ def test_a_failed_write_reports_the_free_space_or_that_it_is_unknown(tmp_path, m
     with pytest.raises(OutputWriteError, match=r"\(free space unknown; a full disk"):
         store.write_netcdf(ds, tmp_path / "f.nc")
     assert os.listdir(tmp_path) == []  # and nothing left behind
+
+
+def test_a_write_on_a_dask_worker_does_not_go_through_the_scheduler(tmp_path, monkeypatch):
+    """With a distributed client as the default scheduler (as on a worker), a write still runs on
+    the synchronous scheduler: xarray then takes a local lock, not a cluster-wide one held through
+    the scheduler, so a task's write does not depend on the scheduler staying up."""
+    import dask
+    import dask.local
+    from dask.base import get_scheduler
+    from distributed import Client
+
+    seen = []
+    real = xr.Dataset.to_netcdf
+
+    def spy(self, *args, **kwargs):
+        seen.append(get_scheduler())
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", spy)
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None):
+        assert get_scheduler() is not dask.local.get_sync  # the client is the default here
+        store.write_netcdf(xr.Dataset({"x": ("i", np.arange(3.0))}), tmp_path / "f.nc")
+    assert seen == [dask.local.get_sync]

@@ -216,6 +216,13 @@ def test_the_janssen_fit_of_monte_carlo_has_bootstrap_errors_and_the_exact_predi
     assert f.extra["exact"]["t_s"] == pytest.approx(30.0, rel=1e-6)
     assert f.extra["systematic_source"] == "exact W(t)"
     assert f.extra["fit_window"] == (0.0, 100.0)  # t < window_stop = 110
+    # the systematic: the exact curve's fits, the standard window beside t < L_s^2 = 81 (nine depths)
+    from pipeline.analysis.fits import fit_janssen
+
+    ref = janssen(t, 50.0, 30.0)
+    alt = [fit_janssen(t[t < 110], ref[t < 110]), fit_janssen(t[t < 81], ref[t < 81])]
+    want = 0.5 * (max(a["t_s"] for a in alt) - min(a["t_s"] for a in alt))
+    assert f.extra["systematic"]["t_s"] == pytest.approx(want, rel=1e-6, abs=1e-9)
 
 
 def test_the_mean_curve_follows_the_scenes_method():
@@ -443,6 +450,16 @@ def test_the_width_rows_per_size_and_their_exponent():
     assert "zeta_width" in exp.quantity and "L-independent shape" in exp.note
 
 
+def test_a_size_without_its_exact_width_has_no_prediction():
+    from pipeline.analysis.scenes.result import SceneResult
+
+    fam = _width_family()
+    fam[1] = PointData("chain", fam[1].L, "absorbing", "uniform", 1.0, fam[1].ds.drop_vars("exact_local_variance"))
+    r = SceneResult("t", "t")
+    Q.width_rows(r, fam, np.array([p.scale_length for p in fam]))
+    assert [row.prediction is None for row in r.rows] == [False, True, False, True]  # and so no exact exponent
+
+
 def test_exact_widths_have_no_per_size_rows_and_no_prediction():
     """A family served exactly: only the exponent, without statistical error, and no prediction
     (it is the exact value itself); a family with a size that has no width: no rows at all."""
@@ -474,14 +491,17 @@ def test_each_absorbing_point_has_its_stationary_estimates(monkeypatch):
     t = 10.0 * np.arange(12)
     mc = _mc_point(exact_mean_weight=("depth_index", janssen(t, 50.0, 30.0)), exact_saturation_weight=((), 50.0),
                    exact_stationary_weight_variance=((), 2.5))
-    w, _, _ = _width_point(R=40)
+    K = np.full((2, 7), 0.9)
+    K[:, 6] = NAN
+    K[1, 5] = NAN
+    w, _, _ = _width_point(R=40, exact_local=K)
     mc = PointData("chain", 8, "absorbing", "uniform", 1.0, xr.merge([mc.ds, w.ds.drop_vars("n_realisations")]))
     served = _mc_point(methods={"table_scaling": "exact"}, exact_saturation_weight=((), 50.0),
                        exact_stationary_weight_variance=((), 2.5))
     served = PointData("chain", 12, "absorbing", "uniform", 1.0,
                        served.ds.assign(position=(("parity", "site", "axis"), np.zeros((1, 12, 1)))))
     periodic = PointData("chain", 16, "periodic", "uniform", 1.0, mc.ds)
-    monkeypatch.setattr(P, "points", lambda ds, boundary=None: [mc, served, periodic])
+    monkeypatch.setattr(P, "points", lambda ds, boundary=None: [periodic, mc, served])  # a periodic point is passed over
     r = Q.point_estimates(None)
     assert r.missing is None
     by = {(row.key, row.L): row for row in r.rows}
@@ -494,5 +514,53 @@ def test_each_absorbing_point_has_its_stationary_estimates(monkeypatch):
     assert by[("W_s", 12)].method == "exact" and by[("W_s", 12)].error == 0 and by[("dW2", 12)].value == 2.5
     assert "exact" in by[("W_s", 12)].note and "bootstrap" in by[("W_s", 8)].note
     assert all(row.family[0] == "chain" for row in r.rows) and all(f"L = {row.L}" in row.quantity for row in r.rows)
+    d = by[("dW2", 8)]
+    assert d.error == s["dW2_err"] and d.method == "monte_carlo" and "bootstrap" in d.note
+    wd = by[("width2", 8)]
+    assert wd.error == Q.width2(mc)["width2_err"] and wd.method == "monte_carlo"
+    assert wd.prediction == pytest.approx(0.9)  # the exact tr K / n beside the Monte Carlo width
+    assert "unbiased" in wd.note and wd.L == 8
+    assert by[("dW2", 12)].method == "exact" and by[("dW2", 12)].error == 0 and "exact" in by[("dW2", 12)].note
+    assert r.name == Q.STATIONARY and r.title
+    # a profile-only point (no depth recorded): its exact values where it has both, else nothing
+    K = np.full((2, 7), 0.7)
+    K[:, 6] = NAN
+    K[1, 5] = NAN
+    w_ex, _, _ = _width_point(exact_local=K, method="exact")
+    prof = PointData("chain", 20, "absorbing", "uniform", 1.0, w_ex.ds.assign(
+        exact_saturation_weight=((), 7.0), exact_stationary_weight_variance=((), 0.5)))
+    half = PointData("chain", 24, "absorbing", "uniform", 1.0, w_ex.ds.assign(exact_saturation_weight=((), 7.0)))
+    calls = []
+
+    def fake(ds, boundary="absorbing"):
+        calls.append((ds, boundary))
+        return [prof, half]
+
+    monkeypatch.setattr(P, "points", fake)
+    r = Q.point_estimates("the dataset")
+    assert calls == [("the dataset", None)]  # every boundary: the periodic ones are skipped here
+    by = {(row.key, row.L): row for row in r.rows}
+    assert set(by) == {("W_s", 20), ("dW2", 20), ("width2", 20), ("width2", 24)}
+    assert (by[("W_s", 20)].value, by[("W_s", 20)].error, by[("W_s", 20)].method) == (7.0, 0.0, "exact")
+    assert (by[("dW2", 20)].value, by[("dW2", 20)].error) == (0.5, 0.0) and "exact" in by[("dW2", 20)].note
+    assert by[("width2", 20)].method == "exact" and by[("width2", 20)].note == "exact tr K / n"
+    assert by[("width2", 20)].value == pytest.approx(0.7) and by[("width2", 20)].error == 0
     monkeypatch.setattr(P, "points", lambda ds, boundary=None: [periodic])
     assert "no absorbing point" in Q.point_estimates(None).missing
+
+
+def test_the_points_with_a_mean_curve(monkeypatch):
+    import sys
+
+    from pipeline.analysis.scenes.result import SceneResult
+
+    P = sys.modules["pipeline.analysis.scenes.points"]
+    t = np.array([0.0, 10.0])
+    mk = lambda **v: PointData("chain", 8, "absorbing", "uniform", 1.0, xr.Dataset({"depth": ("depth_index", t), **v}))  # noqa: E731
+    mc, ex, none = mk(mean_weight=("depth_index", t)), mk(exact_mean_weight=("depth_index", t)), mk()
+    monkeypatch.setattr(P, "points", lambda ds, boundary=None: [mc, ex, none])
+    r = SceneResult("t", "t")
+    assert Q.mean_curve_points("ds", r) == [mc, ex] and r.missing is None
+    monkeypatch.setattr(P, "points", lambda ds, boundary=None: [none])
+    assert Q.mean_curve_points("ds", r) is None
+    assert "no absorbing point with W(t)" in r.missing and "Monte Carlo or exact" in r.missing
