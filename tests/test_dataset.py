@@ -310,3 +310,75 @@ def test_a_bad_keep_is_refused_naming_the_field(keep, says):
 
     with pytest.raises(SpecError, match=says):
         parse_sweep({**yaml.safe_load(TINY.read_text()), "keep": keep})
+
+
+def test_the_content_digest_is_the_numbers_not_the_file(tmp_path, tiny):
+    """The same dataset in memory and read back from its file has one digest (strings come back as
+    bytes, integer attributes as numpy integers); any changed value, attribute or name changes it."""
+    from pipeline.dataset import content_digest
+
+    path = tmp_path / "d.nc"
+    write_netcdf(tiny, path)
+    back = xr.load_dataset(path)
+    d = content_digest(tiny)
+    assert len(d) == 64 and content_digest(back) == d
+    changed = tiny.copy(deep=True)
+    name = next(v for v in tiny.data_vars if tiny[v].dtype.kind == "f" and tiny[v].size)
+    flat = changed[name].values.reshape(-1)
+    k = int(np.flatnonzero(np.isfinite(flat))[0])
+    flat[k] += 1e-12 * max(abs(flat[k]), 1.0)
+    assert content_digest(changed) != d
+    assert content_digest(tiny.assign_attrs(extra=1)) != d
+    v = tiny.copy()
+    v[name].attrs = {**v[name].attrs, "units": "something else"}
+    assert content_digest(v) != d
+    assert content_digest(tiny.rename({name: name + "_x"})) != d
+    assert content_digest(tiny.assign_attrs(n=np.int64(7))) == content_digest(tiny.assign_attrs(n=7))
+
+
+def test_values_from_a_file_are_shown_short_and_inert():
+    from pipeline.dataset import _shown
+
+    assert _shown("abc") == "'abc'"
+    assert _shown(np.arange(3)) == "[0, 1, 2]" and _shown(np.int64(4)) == "4"
+    long = _shown("x" * 100)
+    assert len(long) == 60 and long.endswith("...") and long.startswith("'xxx")
+    assert len(_shown("x" * 57)) == 59 and not _shown("x" * 57).endswith("...")  # 'x...x' fits in 60
+    assert "\x1b" not in _shown("\x1b[2Jboom") and "\n" not in _shown("a\nb")
+
+
+def test_load_dataset_refuses_what_is_not_this_sweeps_dataset(tmp_path, tiny):
+    """A folder, a text file, a netCDF file that is no sweep dataset, another sweep version: each a
+    one-line InputError naming the file and the reason; the dataset itself loads unchanged."""
+    from pipeline.dataset import load_dataset
+
+    path = tmp_path / "dataset.nc"
+    write_netcdf(tiny, path)
+    good = load_dataset(path, tiny.attrs["sweep_hash"])
+    xr.testing.assert_identical(good, xr.load_dataset(path))
+    with pytest.raises(InputError, match="made from another version of sweep .*rerun the sweep"):
+        load_dataset(path, "0" * 16)
+    (tmp_path / "text.nc").write_text("hello")
+    with pytest.raises(InputError, match=r"text.nc: not a netCDF dataset"):
+        load_dataset(tmp_path / "text.nc")
+    write_netcdf(xr.Dataset({"x": ("i", np.arange(3.0))}), tmp_path / "other.nc")
+    with pytest.raises(InputError, match=r"other.nc: not a q-model sweep dataset \(missing"):
+        load_dataset(tmp_path / "other.nc")
+    with pytest.raises(InputError):
+        load_dataset(tmp_path)
+    hdf = tmp_path / "fake.nc"
+    hdf.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)  # the signature, then nothing
+    with pytest.raises(InputError, match=r"fake.nc: not a readable netCDF dataset \(\w+"):
+        load_dataset(hdf)
+
+
+def test_one_sweep_of_a_combined_dataset_gets_its_own_attributes_back(tiny, other):
+    both = combine([tiny, other])
+    with pytest.raises(InputError, match="combines 2 sweeps; give one of"):
+        point(both, L=8)
+    with pytest.raises(InputError, match=r"sweep = 'nope' is not in this dataset"):
+        point(both, L=8, sweep="nope")
+    p = point(both, L=8, boundary="absorbing", sweep=tiny.attrs["sweep_name"])
+    assert p.attrs["sweep_hash"] == tiny.attrs["sweep_hash"] and p.attrs["schema_version"] == tiny.attrs["schema_version"]
+    assert isinstance(p.attrs["schema_version"], int)
+    assert not [v for v in p.variables if str(v).startswith("sweep_")]
