@@ -87,7 +87,9 @@ def bench_engine(*, quick: bool = False, repeats: int | None = None, log=print) 
             R = 32 if quick else 64
             depth = max(4, int(target_updates / (lat.sites_per_layer * R)))
             d, N = LATTICE_SHAPE[name]
-            for dtype in ("float64", "float32"):
+            # --quick (the suite's run) times the hypercubes in float64 only: each float32 kernel of
+            # theirs is a first compile of ~6 s for a timing of milliseconds
+            for dtype in ("float64",) if quick and N > 4 else ("float64", "float32"):
                 # NumPy gets many realisations per call: whole-array operations want long rows
                 R_np = 256 if quick else 1024
                 depth_np = max(2, int(target_updates / 8 / (lat.sites_per_layer * R_np)))

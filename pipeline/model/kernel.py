@@ -223,7 +223,7 @@ def _spacings_scatter_source(N: int, weak: bool) -> str:
     ``N`` stores (rows that may coincide: the wall) need more run-time alias checks than LLVM makes,
     and the loop ran scalar (N = 16: 3x slower)."""
     m = N - 1
-    body = [f"def scatter(w, nxt, targets, p, n_src, s, eps):",
+    body = ["def scatter(w, nxt, targets, p, n_src, s, eps):",
             f"    a = (1.0 - eps) / {N}",
             f"    sh = carray(shares_buffer(), ({N} * BLOCK,))",
             "    for j in range(n_src):",
