@@ -220,8 +220,8 @@ def _spacings_scatter_source(N: int, weak: bool) -> str:
     eps u_(k) w_j``; the last is ``w_j - c_{N-2}``.  So a bead's shares sum to ``w_j`` up to one
     rounding each, and none is negative.  The shares pass through a stack buffer (one row per
     neighbour) and then one loop per neighbour: written straight to ``nxt`` in the lane loop, the
-    ``N`` stores (rows that may coincide: the wall) need more run-time alias checks than LLVM makes,
-    and the loop ran scalar (N = 16: 3x slower)."""
+    ``N`` stores (rows that may coincide: the wall) each need run-time alias checks, and the loop ran
+    1.7x slower at N = 16 (measured)."""
     m = N - 1
     body = ["def scatter(w, nxt, targets, p, n_src, s, eps):",
             f"    a = (1.0 - eps) / {N}",
