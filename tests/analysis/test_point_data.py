@@ -97,3 +97,61 @@ def test_the_scenes_bootstrap_draws_every_realisation_alike_and_repeats_with_its
     freq = np.bincount(idx.ravel(), minlength=R) / idx.size
     assert np.all(np.abs(freq - 1 / R) < 4 * np.sqrt((1 / R) * (1 - 1 / R) / idx.size)), freq
     np.testing.assert_array_equal(idx, bootstrap_indices(R))
+
+
+def _grid():
+    """A dataset over the point dimensions: chain L = 8, 12, absorbing and periodic. Simulated: L = 8
+    absorbing (4 realisations); exact only: L = 12 absorbing; neither: both periodic points."""
+    dims = ("lattice", "L", "boundary", "q_dist", "w0")
+    coords = {"lattice": ["chain"], "L": [8, 12], "boundary": ["absorbing", "periodic"], "q_dist": ["uniform"],
+              "w0": [1.0]}
+    R = np.zeros((1, 2, 2, 1, 1), dtype=np.int64)
+    R[0, 0, 0] = 4
+    ex = np.full((1, 2, 2, 1, 1), NAN)
+    ex[0, 1, 0] = 3.0
+    mean = np.full((1, 2, 2, 1, 1), NAN)
+    mean[0, 0, 0] = 1.0
+    return xr.Dataset({"n_realisations": (dims, R), "exact_saturation_weight": (dims, ex),
+                       "mean_weight": (dims, mean)}, coords=coords)
+
+
+def test_the_points_are_those_simulated_or_computed_exactly():
+    from pipeline.analysis.scenes.points import points
+
+    ds = _grid()
+    got = points(ds)
+    assert [(p.lattice, p.L, p.boundary, p.q_dist, p.w0) for p in got] == [
+        ("chain", 8, "absorbing", "uniform", 1.0), ("chain", 12, "absorbing", "uniform", 1.0)]
+    assert all(type(p.L) is int and type(p.w0) is float and type(p.lattice) is str for p in got)
+    assert points(ds, "periodic") == []
+    assert [p.L for p in points(ds, "absorbing")] == [8, 12]
+    one = ds.copy(deep=True)
+    one["n_realisations"][0, 1, 1] = 1  # a periodic point simulated, one realisation
+    assert [(p.L, p.boundary) for p in points(one)] == [(8, "absorbing"), (12, "absorbing"), (12, "periodic")]
+    assert [(p.L, p.boundary) for p in points(one, "periodic")] == [(12, "periodic")]
+
+
+def test_within_one_analysis_the_points_are_selected_once():
+    from pipeline.analysis.scenes.points import points, shared_points
+
+    ds = _grid()
+    with shared_points():
+        a, b = points(ds), points(ds)
+        assert a == b and a is not b and all(x is y for x, y in zip(a, b))  # the same points, a new list
+        assert points(ds, "periodic") == []  # another boundary: its own selection
+        other = ds.copy()
+        assert all(x is not y for x, y in zip(points(other), a))
+    assert all(x is not y for x, y in zip(points(ds), a))  # outside: selected afresh
+
+
+def test_points_with_a_variable_or_the_reason_there_are_none():
+    from pipeline.analysis.scenes.points import points_with
+    from pipeline.analysis.scenes.result import SceneResult
+
+    ds = _grid()
+    r = SceneResult("t", "t")
+    got = points_with(ds, ("mean_weight",), r, "no W(t)")
+    assert [p.L for p in got] == [8] and r.missing is None
+    assert [p.L for p in points_with(ds, ("nothing", "exact_saturation_weight"), r, "x")] == [12]
+    assert points_with(ds, ("mean_weight",), r, "no W(t) here", boundary="periodic") is None
+    assert r.missing == "no W(t) here"
