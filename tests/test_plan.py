@@ -519,3 +519,68 @@ def test_a_block_beyond_this_machine_is_refused_by_the_planner_not_the_sweep_fil
         plan_sweep(sweep)
     monkeypatch.setattr(machine, "machine_memory_bytes", lambda: 64 * 2**30)
     assert plan_sweep(sweep).points
+
+
+def _identity_cases():
+    """A Monte Carlo task and an exact task of a small sweep, and each of their fields changed."""
+    import dataclasses
+
+    from pipeline.model.records import Histogram, Observables
+
+    spec = {"name": "ident", "seed": 1, "axes": {"lattice": ["chain"], "L": [8], "boundary": ["absorbing"]},
+            "realisations": 64, "depths": {"max": 2, "unit": "L2", "points": 5},
+            "window": {"start": "auto", "length": 1, "unit": "L2", "points": 4},
+            "scenes": {"fig4_fluctuations": {"method": "monte_carlo"}, "fig1_mean_weight": {"method": "exact"}}}
+    plan = plan_sweep(parse_sweep(spec))
+    task, exact = plan.tasks[0], plan.exact_tasks[0]
+    o = task.observables
+    point = dataclasses.replace(task.point, L=10)
+    obs = [dataclasses.replace(o, depths=o.depths + (999,)), dataclasses.replace(o, profile_depths=(3,)),
+           dataclasses.replace(o, window=(1, 50)), dataclasses.replace(o, window_stride=o.window_stride + 2),
+           dataclasses.replace(o, histogram=Histogram(0.0, 2.0, 10, 1.0, False))]
+    tasks = ([dataclasses.replace(task, point=point), dataclasses.replace(task, start=task.start + 32),
+              dataclasses.replace(task, stop=task.stop + 32), dataclasses.replace(task, seed=task.seed + 1),
+              dataclasses.replace(task, precision="float32"),
+              dataclasses.replace(task, keep_realisation_profiles=not task.keep_realisation_profiles),
+              dataclasses.replace(task, initial="stationary_mean")]
+             + [dataclasses.replace(task, observables=x) for x in obs])
+    exacts = [dataclasses.replace(exact, point=point), dataclasses.replace(exact, needs=exact.needs | {"window"}),
+              dataclasses.replace(exact, depths=exact.depths + (999,)), dataclasses.replace(exact, window=(1, 50)),
+              dataclasses.replace(exact, stride=exact.stride + 2),
+              dataclasses.replace(exact, covariance_depth=exact.covariance_depth + 5)]
+    return task, tasks, exact, exacts
+
+
+def test_every_field_of_a_task_names_its_file():
+    """A task's hash (its file's name) changes with each thing that changes its numbers: the point,
+    the realisations, the seed, the precision, kept profiles, the top layer, and every observable;
+    an exact task's with its point, what it computes, its depths, window, stride and march depth.
+    Equal tasks hash alike, whatever object holds them."""
+    import dataclasses
+
+    task, tasks, exact, exacts = _identity_cases()
+    for base, variants in ((task, tasks), (exact, exacts)):
+        hashes = [base.hash] + [v.hash for v in variants]
+        assert len(set(hashes)) == len(hashes), [i for i, h in enumerate(hashes) if hashes.count(h) > 1]
+        assert dataclasses.replace(base).hash == base.hash and base.filename.endswith(".nc")
+        assert base.filename == f"{base.FILE_PREFIX}-{base.hash[:32]}.nc"
+    assert task.identity()["seed"] == task.seed and task.identity()["realisations"] == [task.start, task.stop]
+    assert exact.identity()["kind"] == "exact" and "kind" not in task.identity()
+
+
+@pytest.mark.parametrize("lattice,q,sampler", [("box3", "uniform", "spacings"), ("box4", "weak(0.3)", "spacings"),
+                                               ("box3", "dirichlet(2)", "dirichlet"), ("box", "uniform", None),
+                                               ("chain", "weak(0.3)", None)])
+def test_a_task_names_the_sampler_that_drew_its_fractions(lattice, q, sampler):
+    """Uniform and weak q on box3/box4 are drawn by sorted spacings, Dirichlet q by the Beta tables:
+    each names its sampler in the task's identity (results of another sampler are never reused);
+    the other lattices' tasks carry neither name, so their hashes are those of before."""
+    from pipeline.model.records import DIRICHLET_SAMPLER, SPACINGS_SAMPLER
+
+    spec = {"name": "samp", "seed": 1, "axes": {"lattice": [lattice], "L": [4], "boundary": ["absorbing"],
+                                                "q_dist": [q]},
+            "realisations": 32, "depths": {"max": 1, "unit": "L2", "points": 3},
+            "scenes": {"fig1_mean_weight": {"method": "monte_carlo"}}}
+    ident = plan_sweep(parse_sweep(spec)).tasks[0].identity()
+    assert ident.get("spacings_sampler") == (SPACINGS_SAMPLER if sampler == "spacings" else None)
+    assert ident.get("dirichlet_sampler") == (DIRICHLET_SAMPLER if sampler == "dirichlet" else None)
