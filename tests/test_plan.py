@@ -584,3 +584,13 @@ def test_a_task_names_the_sampler_that_drew_its_fractions(lattice, q, sampler):
     ident = plan_sweep(parse_sweep(spec)).tasks[0].identity()
     assert ident.get("spacings_sampler") == (SPACINGS_SAMPLER if sampler == "spacings" else None)
     assert ident.get("dirichlet_sampler") == (DIRICHLET_SAMPLER if sampler == "dirichlet" else None)
+
+
+def test_the_task_names_stay_those_of_earlier_versions():
+    """Same sweep, same seeds -> the same task hashes (files of earlier runs are found and reused,
+    and a refactor that renames a key of the identity shows here): the hashes of this small sweep's
+    first Monte Carlo and exact tasks as every version since the last landing (f04e94d) gives them.
+    A deliberate change of what names a task bumps ``SCHEMA_VERSION`` and updates these."""
+    task, _, exact, _ = _identity_cases()
+    assert task.hash == "134311403862c9d324d96bf6ca30700be40cfee43c622e7a71b78506a8ff7dd0"
+    assert exact.hash == "436ab2335ed51d656b02e3c891a1988d273b0055c4bb9a2a4617380275dd81a3"
