@@ -530,8 +530,6 @@ def odd_even_network(m: int) -> np.ndarray:
     return np.array(pairs, dtype=np.int64).reshape(-1, 2)
 
 
-
-
 def pair_shares(dist, s, l, alpha, lg, wa, wb):  # pragma: no cover - resolved at compile time
     raise NotImplementedError
 

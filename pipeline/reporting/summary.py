@@ -43,13 +43,18 @@ def families(table: xr.Dataset) -> list[tuple]:
     return seen
 
 
+def _of_family(table: xr.Dataset, family: tuple) -> np.ndarray:
+    """Which records belong to ``family`` ``(lattice, d, boundary, q_dist, w0)``."""
+    lat, _, b, q, w = family
+    return ((table.lattice.values == lat) & (table.boundary.values == b) & (table.q_dist.values == q)
+            & (table.w0.values == w))
+
+
 def headline(table: xr.Dataset, family: tuple, key: str) -> dict | None:
     """The record that states ``key`` for ``family`` over all sizes (first of :data:`SOURCES`)."""
-    lat, _, b, q, w = family
+    mine = _of_family(table, family)
     for scene in SOURCES:
-        sel = ((table.scene.values == scene) & (table.quantity.values == key) & (table.lattice.values == lat)
-               & (table.boundary.values == b) & (table.q_dist.values == q) & (table.w0.values == w)
-               & (table.L.values == 0))
+        sel = (table.scene.values == scene) & (table.quantity.values == key) & mine & (table.L.values == 0)
         idx = np.flatnonzero(sel)
         if idx.size:
             i = int(idx[0])
@@ -84,22 +89,22 @@ def growth_law_verdict(table: xr.Dataset, family: tuple) -> str | None:
     """Which of the growth laws of ``zeta_vs_d`` (records ``dW2_law_*``) describes Delta W^2(L_s)
     of ``family`` best, by the residuals recorded."""
     from ..analysis.fits import GROWTH_LAWS
+    from ..analysis.scenes.zeta_vs_d import LAW_KEYS, LAW_SHAPES
 
-    lat, _, b, q, w = family
-    got = []
-    for law, form in GROWTH_LAWS.items():
-        sel = np.flatnonzero((table.quantity.values == f"dW2_law_{law}") & (table.lattice.values == lat)
-                             & (table.boundary.values == b) & (table.q_dist.values == q) & (table.w0.values == w))
-        if sel.size:
-            got.append((float(table.value.values[sel[0]]), form))
+    mine = _of_family(table, family)
+
+    def value(quantity):
+        idx = np.flatnonzero((table.quantity.values == quantity) & mine)
+        return float(table.value.values[idx[0]]) if idx.size else None
+
+    got = [(res, form) for law, form in GROWTH_LAWS.items() if (res := value(LAW_KEYS[law])) is not None]
     if len(got) < 2:
         return None
     got.sort()
     said = (f"ΔW²(L_s) best described by {got[0][1]} (RMS residual {got[0][0]:.2g}), then "
             + ", then ".join(f"{form} ({res:.2g})" for res, form in got[1:]))
-    slope = np.flatnonzero((table.quantity.values == "dW2_law_log_b") & (table.lattice.values == lat)
-                           & (table.boundary.values == b) & (table.q_dist.values == q) & (table.w0.values == w))
-    if slope.size and float(table.value.values[slope[0]]) < 0:
+    slope = value(f"{LAW_KEYS['log']}_{LAW_SHAPES['log']}")
+    if slope is not None and slope < 0:
         said += "; ΔW² decreases with L_s over these sizes (the logarithm's slope b < 0: no logarithmic growth)"
     return said
 
@@ -139,8 +144,7 @@ def summary_html(table: xr.Dataset, ds: xr.Dataset) -> str:
         parts.append("<table><tr><th>family</th><th>d</th><th>sizes L</th><th>method per scene</th></tr>")
         for fam in fams:
             lat, d, b, q, w = fam
-            mine = ((table.lattice.values == lat) & (table.boundary.values == b) & (table.q_dist.values == q)
-                    & (table.w0.values == w))
+            mine = _of_family(table, fam)
             sizes = sorted({int(x) for x in table.L.values[mine] if int(x) != 0})
             methods = {}
             for s, m in zip(table.scene.values[mine], table.method.values[mine]):
